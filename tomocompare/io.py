@@ -1,0 +1,386 @@
+"""Volumes in and out: TIFF stacks (ImageJ calibration), slice folders, HDF5, zarr; VTI export.
+
+Readers register under a format name; an unknown format error lists the known
+ones. Every reader returns a :class:`analysis.Volume` whose voxel size is in µm,
+converted here from the file's unit. Every writer writes to a temporary name and
+renames, so an interrupted write leaves nothing behind.
+
+Calibration rules: an explicit ``voxel_size`` wins over the file's; a file
+without calibration and no ``voxel_size`` is an error (never a silent 1 µm).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from analysis import CalibrationError, InputError, Volume, atomic_path, validate_voxel_size
+
+__all__ = ["read_volume", "write_volume", "write_vti", "volume_format", "READ_FORMATS", "WRITE_FORMATS",
+           "split_dataset_path"]
+
+_UNIT_TO_UM = {"um": 1.0, "µm": 1.0, "\\u00b5m": 1.0, "micron": 1.0, "microns": 1.0, "micrometer": 1.0,
+               "micrometre": 1.0, "nm": 1e-3, "nanometer": 1e-3, "mm": 1e3, "millimeter": 1e3, "m": 1e6,
+               "cm": 1e4, "μm": 1.0}
+
+
+def _unit_factor(unit, source) -> float | None:
+    if unit is None:
+        return None
+    key = str(unit).strip().lower()
+    if key in ("", "pixel", "pixels", "px"):
+        return None
+    if key not in _UNIT_TO_UM:
+        raise CalibrationError(f"unknown length unit {unit!r}; known: {sorted(_UNIT_TO_UM)}", file=source)
+    return _UNIT_TO_UM[key]
+
+
+def split_dataset_path(path) -> tuple[Path, str | None]:
+    """Split ``file.h5:/group/data`` into the file and the dataset key (``None`` if absent)."""
+    text = str(path)
+    for ext in (".h5:", ".hdf5:", ".zarr:"):
+        if ext in text:
+            i = text.index(ext) + len(ext) - 1
+            return Path(text[:i]), text[i + 1:] or None
+    return Path(text), None
+
+
+def volume_format(path) -> str:
+    """Format name of a volume path: ``tiff``, ``folder``, ``hdf5``, ``zarr`` or ``vti``."""
+    file, _ = split_dataset_path(path)
+    name = file.name.lower()
+    if name.endswith(".zarr"):
+        return "zarr"
+    if name.endswith((".tif", ".tiff")):
+        return "tiff"
+    if name.endswith((".h5", ".hdf5")):
+        return "hdf5"
+    if name.endswith(".vti"):
+        return "vti"
+    if file.is_dir():
+        return "folder"
+    known = ["*.tif/*.tiff", "folder of *.tif slices", "*.h5[:/dataset]", "*.zarr", "*.vti (write only)"]
+    raise InputError(f"unknown volume format; known: {known}", file=file)
+
+
+# ------------------------------------------------------------------- readers
+def _tiff_calibration(tf, source):
+    """Voxel size (z, y, x) µm from ImageJ metadata and resolution tags, or None."""
+    ij = tf.imagej_metadata or {}
+    page = tf.pages[0]
+    factor = _unit_factor(ij.get("unit"), source)
+    try:
+        xres = page.tags["XResolution"].value
+        yres = page.tags["YResolution"].value
+        px = xres[1] / xres[0] if xres[0] else None
+        py = yres[1] / yres[0] if yres[0] else None
+    except KeyError:
+        px = py = None
+    if factor is None:
+        return None, ij
+    pz = ij.get("spacing", px)
+    if px is None or py is None or pz is None:
+        return None, ij
+    return (float(pz) * factor, float(py) * factor, float(px) * factor), ij
+
+
+def _check_array(data, source):
+    if data.ndim == 4 and data.shape[-1] in (3, 4):
+        raise InputError(f"RGB/RGBA stack of shape {data.shape}: convert to one grayscale channel", file=source)
+    if data.ndim == 2:
+        raise InputError(f"a single 2D image of shape {data.shape}: expected a 3D stack (z, y, x)", file=source)
+    if data.ndim != 3:
+        raise InputError(f"expected a 3D stack (z, y, x), got shape {data.shape}", file=source)
+    if data.dtype.kind not in "biuf":
+        raise InputError(f"unsupported pixel type {data.dtype}", file=source)
+
+
+def _finish(data, vs_file, voxel_size, source, meta) -> Volume:
+    vs = validate_voxel_size(voxel_size if voxel_size is not None else vs_file, source=source)
+    info = meta.pop("tomocompare", {}) if isinstance(meta.get("tomocompare"), dict) else {}
+    kind = info.get("kind", "grayscale")
+    origin = info.get("origin_um", (0.0, 0.0, 0.0))
+    return Volume(data, vs, origin, kind if kind in Volume.KINDS else "grayscale", {"source": str(source), **meta})
+
+
+def _read_tiff(path, key, voxel_size, lazy):
+    import tifffile
+
+    try:
+        with tifffile.TiffFile(path) as tf:
+            vs, ij = _tiff_calibration(tf, path)
+            series = tf.series[0]
+            if series.keyframe.samplesperpixel > 1:
+                raise InputError(f"RGB/multi-channel TIFF ({series.keyframe.samplesperpixel} samples per pixel):"
+                                 " convert to one grayscale channel", file=path)
+            data = series.asarray()
+    except InputError:
+        raise
+    except Exception as exc:  # tifffile raises many types for corrupt files
+        raise InputError(f"cannot read TIFF ({type(exc).__name__}: {exc})", file=path) from None
+    data = np.squeeze(data) if data.ndim > 3 else data
+    _check_array(data, path)
+    meta = {}
+    if "Info" in ij:
+        try:
+            meta["tomocompare"] = json.loads(ij["Info"])
+        except (TypeError, ValueError):
+            pass
+    return _finish(data, vs, voxel_size, path, meta)
+
+
+def _read_folder(path, key, voxel_size, lazy):
+    import tifffile
+
+    files = sorted(p for p in Path(path).iterdir() if p.suffix.lower() in (".tif", ".tiff"))
+    if not files:
+        raise InputError("folder holds no .tif/.tiff slices", file=path)
+    slices, vs = [], None
+    for i, f in enumerate(files):
+        try:
+            with tifffile.TiffFile(f) as tf:
+                if i == 0:
+                    vs, _ = _tiff_calibration(tf, f)
+                img = tf.asarray()
+        except Exception as exc:
+            raise InputError(f"cannot read slice ({type(exc).__name__}: {exc})", file=f, slice_=i) from None
+        if img.ndim != 2:
+            raise InputError(f"slice is not a 2D grayscale image (shape {img.shape})", file=f, slice_=i)
+        if slices and img.shape != slices[0].shape:
+            raise InputError(f"slice shape {img.shape} differs from the first slice's {slices[0].shape}",
+                             file=f, slice_=i)
+        slices.append(img)
+    return _finish(np.stack(slices), vs, voxel_size, path, {})
+
+
+def _attrs_calibration(attrs, source):
+    for name in ("voxel_size_um", "element_size_um"):
+        if name in attrs:
+            return tuple(float(v) for v in np.broadcast_to(np.asarray(attrs[name], float), (3,)))
+    return None
+
+
+def _read_hdf5(path, key, voxel_size, lazy):
+    import h5py
+
+    try:
+        h = h5py.File(path, "r")
+    except OSError as exc:
+        raise InputError(f"cannot read HDF5 ({exc})", file=path) from None
+    try:
+        if key is None:
+            names = []
+            h.visititems(lambda n, o: names.append(n) if isinstance(o, h5py.Dataset) and o.ndim >= 2 else None)
+            if len(names) != 1:
+                raise InputError(f"name the dataset as file.h5:/path; datasets: {names}", file=path)
+            key = names[0]
+        if key not in h or not isinstance(h[key], h5py.Dataset):
+            raise InputError(f"no dataset {key!r}", file=path)
+        ds = h[key]
+        source = f"{path}:{key}"
+        vs = _attrs_calibration(ds.attrs, source)
+        meta = {"tomocompare": {k: (json.loads(ds.attrs[k]) if k == "origin_um" else ds.attrs[k])
+                                for k in ("kind", "origin_um") if k in ds.attrs}}
+        if isinstance(meta["tomocompare"].get("kind"), bytes):
+            meta["tomocompare"]["kind"] = meta["tomocompare"]["kind"].decode()
+        if lazy:
+            import dask.array as da
+
+            data = da.from_array(ds, chunks=ds.chunks or "auto")
+            meta["_h5file"] = h  # keep the file open for the lazy array
+        else:
+            data = ds[()]
+            h.close()
+        _check_array(data, source)
+        return _finish(data, vs, voxel_size, source, meta)
+    except BaseException:
+        h.close()
+        raise
+
+
+def _read_zarr(path, key, voxel_size, lazy):
+    import zarr
+
+    try:
+        node = zarr.open(str(path), mode="r")
+    except Exception as exc:
+        raise InputError(f"cannot open zarr store ({type(exc).__name__}: {exc})", file=path) from None
+    if key is not None:
+        node = node[key]
+    elif not hasattr(node, "shape"):
+        arrays = [k for k, _ in node.arrays()]
+        if len(arrays) != 1:
+            raise InputError(f"name the array as store.zarr:/name; arrays: {arrays}", file=path)
+        node = node[arrays[0]]
+    attrs = dict(node.attrs)
+    vs = _attrs_calibration(attrs, path)
+    meta = {"tomocompare": {k: attrs[k] for k in ("kind", "origin_um") if k in attrs}}
+    if lazy:
+        import dask.array as da
+
+        data = da.from_zarr(node)
+    else:
+        data = node[...]
+    _check_array(data, path)
+    return _finish(data, vs, voxel_size, path, meta)
+
+
+READ_FORMATS = {"tiff": _read_tiff, "folder": _read_folder, "hdf5": _read_hdf5, "zarr": _read_zarr}
+
+
+def read_volume(path, *, voxel_size=None, lazy: bool = False) -> Volume:
+    """Read a calibrated volume.
+
+    Parameters
+    ----------
+    path : str or Path
+        ``stack.tif``, a folder of slice TIFFs, ``file.h5[:/dataset]`` or ``store.zarr[:/array]``.
+    voxel_size : float or (z, y, x) tuple, optional
+        Voxel size in µm; overrides the file's calibration. Required when the file has none.
+    lazy : bool
+        Return a dask array for HDF5 and zarr (out-of-core); TIFF and folders are read whole.
+
+    Returns
+    -------
+    Volume
+        Data in (z, y, x) order, voxel size in µm.
+
+    Raises
+    ------
+    InputError
+        Missing, corrupt, 2D or RGB input, unknown format.
+    CalibrationError
+        No calibration in the file and no ``voxel_size``, or a non-positive one.
+    """
+    file, key = split_dataset_path(path)
+    if not file.exists():
+        raise InputError("no such file or folder", file=file)
+    fmt = volume_format(path)
+    if fmt not in READ_FORMATS:
+        raise InputError(f"cannot read format {fmt!r}; readable: {sorted(READ_FORMATS)}", file=file)
+    return READ_FORMATS[fmt](file, key, voxel_size, lazy)
+
+
+# ------------------------------------------------------------------- writers
+def _imagej_dtype(data):
+    """ImageJ holds 8-bit, 16-bit and 32-bit float: map other dtypes without loss where possible."""
+    if data.dtype == np.bool_:
+        return data.astype(np.uint8)
+    if data.dtype in (np.uint8, np.uint16, np.float32):
+        return data
+    if data.dtype.kind in "iu" and data.size and data.min() >= 0 and data.max() <= 65535:
+        return data.astype(np.uint16)
+    if data.dtype.kind in "iu" and (not data.size or np.abs(data).max() < 2**24):
+        return data.astype(np.float32)  # exact for |value| < 2**24 (label ids)
+    if data.dtype.kind == "f":
+        return data.astype(np.float32)
+    raise InputError(f"cannot store {data.dtype} values up to {data.max()} in an ImageJ TIFF; use HDF5 or zarr")
+
+
+def _info(volume) -> dict:
+    return {"kind": volume.kind, "origin_um": list(volume.origin_um)}
+
+
+def _write_tiff(volume, path, key, compression):
+    import tifffile
+
+    data = _imagej_dtype(np.asarray(volume.data))
+    vz, vy, vx = volume.voxel_size_um
+    with atomic_path(path) as tmp:
+        tifffile.imwrite(tmp, data, imagej=True, resolution=(1.0 / vx, 1.0 / vy),
+                         metadata={"spacing": vz, "unit": "micron", "axes": "ZYX", "Info": json.dumps(_info(volume))},
+                         compression=compression)
+
+
+def _write_hdf5(volume, path, key, compression):
+    import h5py
+
+    key = key or "/volume"
+    with atomic_path(path) as tmp:
+        if Path(path).exists():
+            import shutil
+
+            shutil.copyfile(path, tmp)
+        with h5py.File(tmp, "a") as h:
+            if key in h:
+                del h[key]
+            data = volume.data
+            chunks = tuple(min(s, 64) for s in data.shape) if all(data.shape) else None
+            ds = h.create_dataset(key, shape=data.shape, dtype=data.dtype, chunks=chunks,
+                                  compression="gzip" if compression else None)
+            _store_blocks(data, ds)
+            ds.attrs["voxel_size_um"] = np.asarray(volume.voxel_size_um)
+            ds.attrs["element_size_um"] = np.asarray(volume.voxel_size_um)
+            ds.attrs["kind"] = volume.kind
+            ds.attrs["origin_um"] = json.dumps(list(volume.origin_um))
+
+
+def _store_blocks(data, target):
+    """Copy ``data`` (numpy or dask) into ``target`` slab by slab along z (bounded memory for dask)."""
+    if hasattr(data, "compute"):
+        import dask.array as da
+
+        da.store(data, target, lock=True)
+    else:
+        target[...] = data
+
+
+def _write_zarr(volume, path, key, compression):
+    import zarr
+
+    with atomic_path(path, directory=True) as tmp:
+        data = volume.data
+        chunks = tuple(min(s, 128) for s in data.shape)
+        arr = zarr.create_array(store=str(tmp), shape=data.shape, dtype=data.dtype, chunks=chunks, overwrite=True)
+        _store_blocks(data, arr)
+        arr.attrs.update({"voxel_size_um": list(volume.voxel_size_um), "kind": volume.kind,
+                          "origin_um": list(volume.origin_um)})
+
+
+def write_vti(volume: Volume, path) -> Path:
+    """Export a volume as VTK ImageData (``.vti``) for ParaView, cell data named ``values``, µm."""
+    import pyvista as pv
+
+    data = np.asarray(volume.data)
+    nz, ny, nx = data.shape
+    vz, vy, vx = volume.voxel_size_um
+    oz, oy, ox = volume.origin_um
+    grid = pv.ImageData(dimensions=(nx + 1, ny + 1, nz + 1), spacing=(vx, vy, vz), origin=(ox, oy, oz))
+    grid.cell_data["values"] = data.ravel(order="C")  # x fastest, as VTK expects
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        grid.save(str(tmp))
+    return path
+
+
+WRITE_FORMATS = {"tiff": _write_tiff, "hdf5": _write_hdf5, "zarr": _write_zarr}
+
+
+def write_volume(volume: Volume, path, *, compression=None) -> Path:
+    """Write a calibrated volume; the format follows the file name.
+
+    Parameters
+    ----------
+    volume : Volume
+    path : str or Path
+        ``*.tif`` (ImageJ hyperstack, voxel size and unit ``micron`` so Fiji shows µm;
+        8/16-bit and 32-bit float; wider integer labels are stored as float32, exact
+        below 2**24), ``file.h5[:/dataset]`` (attributes ``voxel_size_um``,
+        ``element_size_um``, ``kind``, ``origin_um``), ``store.zarr`` (same attributes) or ``*.vti``.
+    compression : str, optional
+        TIFF compression (e.g. ``"zlib"``) or any true value for gzip in HDF5.
+
+    Returns
+    -------
+    Path
+    """
+    file, key = split_dataset_path(path)
+    fmt = "vti" if file.suffix.lower() == ".vti" else volume_format(file) if file.suffix else "folder"
+    if fmt == "vti":
+        return write_vti(volume, file)
+    if fmt not in WRITE_FORMATS:
+        raise InputError(f"cannot write format {fmt!r}; writable: {sorted(WRITE_FORMATS) + ['vti']}", file=file)
+    WRITE_FORMATS[fmt](volume, file, key, compression)
+    return file
