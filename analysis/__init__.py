@@ -6,9 +6,11 @@ nothing from ``sim`` or ``tomocompare``.
 """
 
 from ._errors import CalibrationError, InputError
+from ._convex import overlaps, pair_overlaps
 from ._files import atomic_path
 from ._geometry import (matrix_to_quaternion, normal_to_quaternion, quaternion_to_matrix, quaternion_to_normal,
                         random_quaternions, random_unit_vectors)
+from ._packing import random_packing
 from ._progress import progress
 from ._table import OPTIONAL_COLUMNS, REQUIRED_COLUMNS, SHAPES, ParticleTable, read_particles, write_particles
 from ._volume import Volume, validate_voxel_size
@@ -19,4 +21,5 @@ __all__ = [
     "Volume", "validate_voxel_size",
     "quaternion_to_matrix", "matrix_to_quaternion", "normal_to_quaternion", "quaternion_to_normal",
     "random_quaternions", "random_unit_vectors",
+    "random_packing", "overlaps", "pair_overlaps",
 ]

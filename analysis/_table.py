@@ -295,9 +295,9 @@ def read_particles(path) -> ParticleTable:
         Missing file, unknown format, unparsable or invalid values (naming file, row, column).
     """
     file, key = _split_h5(path)
+    fmt = _format_of(file)
     if not file.exists():
         raise InputError("no such file", file=file)
-    fmt = _format_of(file)
     if fmt == "csv":
         return _read_csv(file)
     if fmt == "npz":

@@ -1,0 +1,112 @@
+"""Volume files: calibration round trips (ImageJ metadata as Fiji reads it), formats, bad input."""
+
+import json
+
+import numpy as np
+import pytest
+import tifffile
+
+from analysis import CalibrationError, InputError, Volume
+from tomocompare.io import read_volume, write_volume, write_vti
+
+
+@pytest.fixture
+def vol(rng):
+    return Volume((rng.random((6, 7, 8)) * 1000).astype(np.uint16), (0.5, 0.25, 0.125), (1.0, 2.0, 3.0),
+                  kind="grayscale")
+
+
+@pytest.mark.parametrize("name", ["v.tif", "v.h5", "v.h5:/group/data", "v.zarr"])
+def test_round_trip_keeps_values_and_calibration(tmp_path, vol, name):
+    path = f"{tmp_path}/{name}"
+    write_volume(vol, path)
+    back = read_volume(path)
+    np.testing.assert_array_equal(np.asarray(back.data), vol.data)
+    assert back.voxel_size_um == pytest.approx(vol.voxel_size_um)
+    assert back.origin_um == pytest.approx(vol.origin_um)
+    assert back.data.dtype == np.uint16
+
+
+def test_tiff_is_an_imagej_hyperstack_in_microns(tmp_path, vol):
+    write_volume(vol, tmp_path / "v.tif")
+    with tifffile.TiffFile(tmp_path / "v.tif") as tf:
+        assert tf.is_imagej
+        ij = tf.imagej_metadata
+        assert ij["unit"] == "micron" and ij["spacing"] == pytest.approx(0.5) and ij["slices"] == 6
+        xres = tf.pages[0].tags["XResolution"].value
+        assert xres[1] / xres[0] == pytest.approx(0.125)  # pixels per µm → µm per pixel
+        assert json.loads(ij["Info"])["kind"] == "grayscale"
+
+
+def test_foreign_imagej_tiff_in_nanometres(tmp_path):
+    data = np.zeros((3, 4, 5), np.uint8)
+    tifffile.imwrite(tmp_path / "nm.tif", data, imagej=True, resolution=(1 / 50.0, 1 / 50.0),
+                     metadata={"spacing": 100.0, "unit": "nm"})
+    v = read_volume(tmp_path / "nm.tif")
+    assert v.voxel_size_um == pytest.approx((0.1, 0.05, 0.05))
+
+
+def test_missing_calibration_needs_voxel_size(tmp_path):
+    tifffile.imwrite(tmp_path / "raw.tif", np.zeros((3, 4, 5), np.uint8), photometric="minisblack")
+    with pytest.raises(CalibrationError, match="--voxel-size"):
+        read_volume(tmp_path / "raw.tif")
+    assert read_volume(tmp_path / "raw.tif", voxel_size=0.2).voxel_size_um == (0.2, 0.2, 0.2)
+    with pytest.raises(CalibrationError, match="positive"):
+        read_volume(tmp_path / "raw.tif", voxel_size=0)
+
+
+def test_bad_stacks(tmp_path, vol):
+    tifffile.imwrite(tmp_path / "flat.tif", np.zeros((4, 5), np.uint8))
+    with pytest.raises(InputError, match="2D image"):
+        read_volume(tmp_path / "flat.tif", voxel_size=1)
+    tifffile.imwrite(tmp_path / "rgb.tif", np.zeros((3, 4, 5, 3), np.uint8), photometric="rgb")
+    with pytest.raises(InputError, match="RGB"):
+        read_volume(tmp_path / "rgb.tif", voxel_size=1)
+    write_volume(vol, tmp_path / "v.tif")
+    raw = (tmp_path / "v.tif").read_bytes()
+    (tmp_path / "cut.tif").write_bytes(raw[: len(raw) // 3])
+    with pytest.raises(InputError, match="cut.tif"):
+        read_volume(tmp_path / "cut.tif")
+    (tmp_path / "junk.tif").write_bytes(b"not a tiff at all")
+    with pytest.raises(InputError, match="cannot read TIFF"):
+        read_volume(tmp_path / "junk.tif")
+    (tmp_path / "v.tif.bak").write_bytes(raw)
+    with pytest.raises(InputError, match="unknown volume format"):
+        read_volume(tmp_path / "v.tif.bak")
+
+
+def test_slice_folder(tmp_path, vol):
+    folder = tmp_path / "slices"
+    folder.mkdir()
+    for k, img in enumerate(vol.data):
+        tifffile.imwrite(folder / f"s{k:03d}.tif", img, imagej=True, resolution=(8.0, 4.0),
+                         metadata={"unit": "um", "spacing": 0.5})
+    v = read_volume(folder)
+    np.testing.assert_array_equal(v.data, vol.data)
+    assert v.voxel_size_um == pytest.approx((0.5, 0.25, 0.125))
+
+
+def test_lazy_hdf5_is_dask(tmp_path, vol):
+    write_volume(vol, tmp_path / "v.h5")
+    v = read_volume(tmp_path / "v.h5", lazy=True)
+    assert hasattr(v.data, "compute")
+    np.testing.assert_array_equal(v.data.compute(), vol.data)
+
+
+def test_labels_beyond_16_bit_survive_tiff(tmp_path):
+    labels = np.arange(2 * 3 * 4, dtype=np.uint32).reshape(2, 3, 4) * 10000
+    write_volume(Volume(labels, 1.0, kind="labels"), tmp_path / "l.tif")
+    back = read_volume(tmp_path / "l.tif")
+    np.testing.assert_array_equal(np.asarray(back.data).astype(np.uint32), labels)
+    assert back.kind == "labels"
+
+
+def test_vti_export_for_paraview(tmp_path, vol):
+    import pyvista as pv
+
+    write_vti(vol, tmp_path / "v.vti")
+    grid = pv.read(tmp_path / "v.vti")
+    assert grid.dimensions == (9, 8, 7)
+    assert grid.spacing == pytest.approx((0.125, 0.25, 0.5))
+    # x varies fastest: value at (z=0, y=0, x=1) is the second cell
+    assert grid.cell_data["values"][1] == vol.data[0, 0, 1]
