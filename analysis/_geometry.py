@@ -86,10 +86,14 @@ def normal_to_quaternion(n) -> np.ndarray:
     """
     n = np.asarray(n, dtype=np.float64)
     n = n / np.linalg.norm(n, axis=-1, keepdims=True)
-    # q = (1 + ez·n, ez × n) normalised; ez × n = (-n_y, n_x, 0)
-    q = np.stack([1.0 + n[..., 2], -n[..., 1], n[..., 0], np.zeros(n.shape[:-1])], axis=-1)
+    # q = (1 + ez·n, ez × n) normalised, ez × n = (-n_y, n_x, 0). Near n = -e_z, 1 + n_z cancels:
+    # use the identity 1 + n_z = (n_x² + n_y²) / (1 - n_z) there (exact for unit n).
+    nz = n[..., 2]
+    transverse = n[..., 0] ** 2 + n[..., 1] ** 2
+    w = np.where(nz >= 0, 1.0 + nz, transverse / np.maximum(1.0 - nz, 1e-300))
+    q = np.stack([w, -n[..., 1], n[..., 0], np.zeros(n.shape[:-1])], axis=-1)
     norm = np.linalg.norm(q, axis=-1, keepdims=True)
-    antiparallel = norm[..., 0] < 1e-12
+    antiparallel = norm[..., 0] == 0.0  # exactly -e_z
     q = np.where(antiparallel[..., None], np.array([0.0, 1.0, 0.0, 0.0]), q / np.where(norm > 0, norm, 1.0))
     return q
 

@@ -17,19 +17,22 @@ def test_target_fraction_inside_box_no_overlap(shape):
     c = t.centers_um
     assert np.all(c - br[:, None] >= [0, 0, 0]) and np.all(c + br[:, None] <= [40, 30, 30])
     # independent check: a fine point grid, each point inside at most one body
-    g = np.stack(np.meshgrid(*[np.arange(0.05, e, 0.25) for e in (40, 30, 30)], indexing="ij"), -1).reshape(-1, 3)
-    count = np.zeros(len(g), dtype=int)
+    h = 0.25
+    axes = [np.arange(h / 2, e, h) for e in (40, 30, 30)]
+    count = np.zeros([a.size for a in axes], dtype=np.int8)
     R = t.rotation_matrices
     for i in range(len(t)):
-        near = np.abs(g - c[i]).max(axis=1) <= br[i]
-        local = (g[near] - c[i]) @ R[i]
+        lo = np.maximum(((c[i] - br[i]) / h).astype(int), 0)
+        hi = np.minimum(((c[i] + br[i]) / h).astype(int) + 2, count.shape)
+        sub = np.stack(np.meshgrid(*[a[l:u] for a, l, u in zip(axes, lo, hi)], indexing="ij"), -1)
+        local = (sub - c[i]) @ R[i]
         if shape == "platelet":
-            inside = (np.abs(local[:, 2]) <= t["thickness"][i] / 2) & (np.hypot(local[:, 0], local[:, 1]) <= t["radius"][i])
+            inside = (np.abs(local[..., 2]) <= t["thickness"][i] / 2) & (np.hypot(local[..., 0], local[..., 1]) <= t["radius"][i])
         elif shape == "cube":
-            inside = np.all(np.abs(local) <= t["radius"][i], axis=1)
+            inside = np.all(np.abs(local) <= t["radius"][i], axis=-1)
         else:
-            inside = np.linalg.norm(local, axis=1) <= t["radius"][i]
-        count[np.nonzero(near)[0][inside]] += 1
+            inside = np.linalg.norm(local, axis=-1) <= t["radius"][i]
+        count[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]] += inside
     assert count.max() <= 1
 
 
