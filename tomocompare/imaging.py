@@ -1,0 +1,177 @@
+"""A synthetic X-ray holo-tomography model: fraction volume → grayscale stack with known truth.
+
+The imaging model of :func:`synthetic_tomogram`, in the order it is applied (intensities on a
+normalised scale where 0 and 1 are the ends of the output range):
+
+1. **Contrast.** ``C = background + (foreground − background) · f``, ``f`` the partial-volume
+   fraction in [0, 1] (:func:`tomocompare.voxelize.voxelize` in ``fraction`` mode).
+2. **Blur.** ``B = G_σ * C``, a Gaussian point-spread function of standard deviation
+   ``psf_sigma_um`` µm, converted to voxels per axis with the volume's voxel size (anisotropic
+   voxels get anisotropic kernels). The 10–90 % rise of a blurred step edge is 2.563 σ.
+3. **Phase-contrast halo.** Propagation-based (holo-)tomography shows bright/dark fringes at
+   interfaces, proportional to the Laplacian of the projected phase (transport-of-intensity
+   equation). Modelled as ``I = B − halo · s² · ∇²(G_s * C)`` with ``s = max(psf_sigma_um,
+   one voxel)`` µm: the scale-normalised Laplacian of Gaussian, so that ``halo`` is dimensionless.
+   At a step of height Δ = foreground − background the fringes reach ±halo·Δ/√(2πe) ≈ ±0.242·halo·Δ
+   at ±s from the interface (bright on the dense side, dark on the light side for halo > 0).
+4. **Noise.** Poisson photon noise first, when ``poisson_photons`` = N is given: ``I ← Poisson(N·I)/N``
+   (N photons per unit intensity), then additive Gaussian (detector) noise of sd ``noise_sigma``.
+5. **Quantisation.** ``bit_depth`` 8 or 16: ``round(clip(I, 0, 1) · (2**bit_depth − 1))`` as uint8 /
+   uint16; 32: float32 ``I`` unclipped.
+
+Signal-to-noise ratio, recorded in ``meta["snr"]``: ``(foreground − background) / σ_noise`` with
+``σ_noise² = noise_sigma² + I_mid / N`` the noise variance at the mid grey level
+``I_mid = (foreground + background)/2`` (the Poisson term only with ``poisson_photons``); ``inf``
+when there is no noise.
+
+Large volumes: when ``fraction.data`` is a dask array (``read_volume(..., lazy=True)`` or an
+out-of-core ``voxelize``), the filters run block by block with ``map_overlap`` (halos of 4 σ, plus
+the halo scale) and the noise per block from seeds spawned from ``seed`` and the block index, so
+the result is a lazy dask array reproducible for a given seed and chunking (its noise differs from
+the in-memory result's; the noise-free part agrees).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from analysis import InputError, Volume
+
+__all__ = ["synthetic_tomogram", "BIT_DEPTHS"]
+
+BIT_DEPTHS = (8, 16, 32)
+
+
+def _check(name, value, *, low=0.0, allow_none=False):
+    if value is None and allow_none:
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(v) or v < low:
+        raise InputError(f"{name} must be finite and >= {low}, got {value!r}")
+    return v
+
+
+def _blur_and_halo(block, sigma_vox, halo, halo_vox, vs, halo_scale_um, background, foreground):
+    """Contrast, Gaussian PSF and LoG halo of one float block (numpy, float32 in, float32 out)."""
+    from scipy import ndimage as ndi
+
+    c = background + (foreground - background) * block.astype(np.float32)
+    img = ndi.gaussian_filter(c, sigma_vox, mode="nearest") if any(s > 0 for s in sigma_vox) else c.copy()
+    if halo != 0.0:
+        lap = np.zeros_like(c)
+        for axis in range(3):
+            order = [0, 0, 0]
+            order[axis] = 2
+            lap += ndi.gaussian_filter(c, halo_vox, order=order, mode="nearest") / np.float32(vs[axis] ** 2)
+        img -= np.float32(halo * halo_scale_um ** 2) * lap
+    return img
+
+
+def _noise_and_quantise(img, rng, noise_sigma, photons, bit_depth):
+    if photons is not None:
+        img = rng.poisson(np.clip(img, 0, None).astype(np.float64) * photons).astype(np.float32) / np.float32(photons)
+    if noise_sigma > 0:
+        img = img + rng.normal(0.0, noise_sigma, img.shape).astype(np.float32)
+    if bit_depth == 32:
+        return img.astype(np.float32, copy=False)
+    top = 2**bit_depth - 1
+    q = np.rint(np.clip(img, 0.0, 1.0) * top)
+    return q.astype(np.uint8 if bit_depth == 8 else np.uint16)
+
+
+def synthetic_tomogram(fraction: Volume, *, psf_sigma_um: float = 0.0, halo: float = 0.0,
+                       noise_sigma: float = 0.0, poisson_photons: float | None = None, bit_depth: int = 16,
+                       background: float = 0.2, foreground: float = 0.8, seed=None) -> Volume:
+    """Render a grayscale holo-tomography-like stack from a partial-volume fraction volume.
+
+    The model (contrast, Gaussian PSF, phase-contrast halo, Poisson and Gaussian noise,
+    quantisation) is described in the module docstring.
+
+    Parameters
+    ----------
+    fraction : Volume
+        Solid fraction in [0, 1], shape (nz, ny, nx) (kind ``fraction`` or ``binary``; numpy or dask data).
+    psf_sigma_um : float
+        Standard deviation of the Gaussian PSF in µm (0: no blur).
+    halo : float
+        Amplitude of the edge fringe (scale-normalised Laplacian of Gaussian), dimensionless (0: none).
+    noise_sigma : float
+        Standard deviation of additive Gaussian noise, on the normalised intensity scale.
+    poisson_photons : float, optional
+        Photons per unit intensity for Poisson noise (None: no Poisson noise).
+    bit_depth : {8, 16, 32}
+        uint8, uint16 (clipped to [0, 1] and scaled to the full range) or float32.
+    background, foreground : float
+        Intensities of fraction 0 and 1 on the normalised scale.
+    seed : int or numpy SeedSequence, optional
+        Passed to ``np.random.default_rng``.
+
+    Returns
+    -------
+    Volume
+        kind ``grayscale``, same shape, voxel size and origin. ``meta["imaging"]`` holds every
+        parameter, ``intensity_scale`` (output value of intensity 1.0) and ``snr``.
+
+    Raises
+    ------
+    InputError
+        Not a Volume, negative/non-finite parameters, unknown bit depth, background ≥ foreground.
+    """
+    if not isinstance(fraction, Volume):
+        raise InputError(f"expected a Volume of solid fraction, got {type(fraction).__name__}")
+    psf = _check("psf_sigma_um", psf_sigma_um)
+    halo = _check("halo", halo, low=-math.inf)
+    noise = _check("noise_sigma", noise_sigma)
+    photons = _check("poisson_photons", poisson_photons, allow_none=True)
+    if photons is not None and photons <= 0:
+        raise InputError(f"poisson_photons must be positive, got {poisson_photons!r}")
+    if bit_depth not in BIT_DEPTHS:
+        raise InputError(f"bit_depth must be one of {BIT_DEPTHS}, got {bit_depth!r}")
+    bg, fg = _check("background", background, low=-math.inf), _check("foreground", foreground, low=-math.inf)
+    if not fg > bg:
+        raise InputError(f"foreground ({foreground}) must exceed background ({background})")
+    vs = fraction.voxel_size_um
+    sigma_vox = tuple(psf / v for v in vs)
+    halo_scale_um = max(psf, max(vs)) if halo != 0.0 else 0.0
+    halo_vox = tuple(halo_scale_um / v for v in vs)
+    mid = 0.5 * (bg + fg)
+    var = noise**2 + (mid / photons if photons is not None else 0.0)
+    snr = (fg - bg) / math.sqrt(var) if var > 0 else math.inf
+    data = fraction.data
+    if hasattr(data, "map_overlap"):
+        reach = [int(math.ceil(4.0 * max(s, h))) + 1 for s, h in zip(sigma_vox, halo_vox)]
+        depth = {a: min(reach[a], max(0, data.shape[a] - 1)) for a in range(3)}
+        blurred = data.map_overlap(_blur_and_halo, depth=depth, boundary="nearest", dtype=np.float32,
+                                   sigma_vox=sigma_vox, halo=halo, halo_vox=halo_vox, vs=vs,
+                                   halo_scale_um=halo_scale_um, background=bg, foreground=fg)
+        seeds = np.random.SeedSequence(seed)
+        n_blocks = int(np.prod(blurred.numblocks))
+        children = seeds.spawn(n_blocks)
+        numblocks = blurred.numblocks
+        out_dtype = np.float32 if bit_depth == 32 else (np.uint8 if bit_depth == 8 else np.uint16)
+
+        def finish(block, block_id=None):
+            flat = int(np.ravel_multi_index(block_id, numblocks))
+            return _noise_and_quantise(block, np.random.default_rng(children[flat]), noise, photons, bit_depth)
+
+        out = blurred.map_blocks(finish, dtype=out_dtype)
+    else:
+        rng = np.random.default_rng(seed)
+        img = _blur_and_halo(np.asarray(data), sigma_vox, halo, halo_vox, vs, halo_scale_um, bg, fg)
+        out = _noise_and_quantise(img, rng, noise, photons, bit_depth)
+    imaging = {"model": "contrast + gaussian psf + LoG halo + poisson + gaussian noise + quantisation",
+               "psf_sigma_um": psf, "halo": halo, "halo_scale_um": halo_scale_um, "noise_sigma": noise,
+               "poisson_photons": photons, "bit_depth": int(bit_depth), "background": bg, "foreground": fg,
+               "seed": None if seed is None else (int(seed) if np.isscalar(seed) else str(seed)),
+               "intensity_scale": float(2**bit_depth - 1) if bit_depth != 32 else 1.0,
+               "snr": snr, "lazy": hasattr(data, "map_overlap")}
+    meta = {k: v for k, v in fraction.meta.items() if not k.startswith("_")}
+    meta["imaging"] = imaging
+    if "_h5file" in fraction.meta:
+        meta["_h5file"] = fraction.meta["_h5file"]  # keeps a lazy HDF5 source open
+    return Volume(out, vs, fraction.origin_um, "grayscale", meta)

@@ -1,0 +1,311 @@
+"""Particle tables → calibrated volumes: binary masks, partial-volume fractions, label images.
+
+One public function, :func:`voxelize`. The arithmetic is in the private numba kernels of
+:mod:`tomocompare._voxelize_kernels`; this wrapper validates, lays out the grid, and writes
+out-of-core volumes slab by slab.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from analysis import InputError, ParticleTable, Volume, atomic_path, progress, validate_voxel_size
+
+from . import _voxelize_kernels as _k
+from .io import read_volume, split_dataset_path
+
+__all__ = ["voxelize", "MODES", "DEFAULT_SUPERSAMPLE"]
+
+#: Output modes and their dtype.
+MODES = {"binary": "uint8, 1 where the voxel centre is inside a particle",
+         "fraction": "float32 in [0, 1], partial-volume occupancy (overlaps summed, clipped at 1)",
+         "labels": "uint16/uint32 particle label (id + label_offset) of the largest coverage ≥ 0.5, 0 = background"}
+#: Sub-voxels per axis in voxels cut by two or more faces, when ``supersample`` is not given.
+DEFAULT_SUPERSAMPLE = 4
+_SUPERSAMPLE_LEVELS = (1, 2, 4, 8, 16, 32)
+#: Target size of one out-of-core slab (bytes of output per slab).
+_SLAB_BYTES = 256 * 2**20
+
+
+def _grid(table: ParticleTable, vs, box_um, margin_um):
+    """(origin_um (z, y, x), shape (nz, ny, nx), box (x0, x1, y0, y1, z0, z1)) of the grid."""
+    if box_um is not None:
+        if margin_um is not None:
+            raise InputError("give either box_um (--box) or margin_um (--margin), not both: "
+                             "the margin only pads the default box around the particles")
+        box = np.asarray(box_um, dtype=float).reshape(-1)
+        if box.size != 6 or not np.all(np.isfinite(box)):
+            raise InputError(f"box must be 6 finite numbers x0 x1 y0 y1 z0 z1 (µm), got {box_um!r}")
+    else:
+        margin = 2.0 * max(vs) if margin_um is None else float(margin_um)
+        if not np.isfinite(margin) or margin < 0:
+            raise InputError(f"margin must be a finite number >= 0 µm, got {margin_um!r}")
+        c, br = table.centers_um, table.bounding_radius_um
+        lo, hi = (c - br[:, None]).min(axis=0) - margin, (c + br[:, None]).max(axis=0) + margin
+        box = np.array([lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]])
+    for a, name in enumerate("xyz"):
+        if not box[2 * a + 1] > box[2 * a]:
+            raise InputError(f"box {name}1 = {box[2 * a + 1]!r} must exceed {name}0 = {box[2 * a]!r} (µm)")
+    lo_xyz = box[0::2]
+    ext_xyz = box[1::2] - lo_xyz
+    vs_xyz = np.asarray(vs[::-1])
+    n_xyz = np.maximum(1, np.ceil(ext_xyz / vs_xyz - 1e-9).astype(np.int64))
+    return tuple(lo_xyz[::-1].tolist()), tuple(int(v) for v in n_xyz[::-1]), tuple(box.tolist())
+
+
+def _particle_arrays(table: ParticleTable, mode: str):
+    kinds = np.array([_k.KIND_CODES[s] for s in table["shape"]], dtype=np.int64)
+    rots = np.ascontiguousarray(table.rotation_matrices, dtype=np.float64)
+    rots[kinds == 2] = np.eye(3)
+    centers = np.ascontiguousarray(table.centers_um, dtype=np.float64)
+    radii = np.ascontiguousarray(table["radius"], dtype=np.float64)
+    halves = np.ascontiguousarray(0.5 * table["thickness"], dtype=np.float64)
+    # lab half-extents of each body's axis-aligned bounding box
+    ext = np.empty((len(table), 3))
+    cyl, cube = kinds == 0, kinds == 1
+    n = rots[:, :, 2]
+    ext[cyl] = radii[cyl, None] * np.sqrt(np.clip(1 - n[cyl] ** 2, 0, None)) + halves[cyl, None] * np.abs(n[cyl])
+    ext[cube] = radii[cube, None] * np.abs(rots[cube]).sum(axis=2)
+    ext[kinds == 2] = radii[kinds == 2, None]
+    return kinds, rots, centers, radii, halves, ext
+
+
+def _bbox(centers, ext, origin_zyx, shape_zyx, vs_zyx):
+    """Inclusive voxel index ranges (k0, k1, j0, j1, i0, i1), conservative by one voxel band."""
+    vs_xyz = np.asarray(vs_zyx[::-1])
+    o_xyz = np.asarray(origin_zyx[::-1])
+    n_xyz = np.asarray(shape_zyx[::-1])
+    band = 0.5 * np.sqrt((vs_xyz ** 2).sum())
+    lo = np.floor((centers - ext - band - o_xyz) / vs_xyz - 0.5).astype(np.int64)
+    hi = np.ceil((centers + ext + band - o_xyz) / vs_xyz - 0.5).astype(np.int64)
+    lo = np.clip(lo, 0, n_xyz - 1)
+    hi = np.clip(hi, -1, n_xyz - 1)
+    inside = np.all((centers + ext + band > o_xyz) & (centers - ext - band < o_xyz + n_xyz * vs_xyz), axis=1)
+    inside &= np.all(hi >= lo, axis=1)
+    bbox = np.stack([lo[:, 2], hi[:, 2], lo[:, 1], hi[:, 1], lo[:, 0], hi[:, 0]], axis=1)
+    return np.ascontiguousarray(bbox), inside
+
+
+def _labels_of(table: ParticleTable):
+    ids = np.asarray(table["id"], dtype=np.int64)
+    offset = int(1 - ids.min()) if ids.min() < 1 else 0
+    labels = ids + offset
+    if labels.max() >= 2**32 - 1:
+        raise InputError(f"particle ids up to {ids.max()} do not fit a uint32 label image")
+    dtype = np.uint16 if labels.max() < 65535 else np.uint32
+    return labels, offset, dtype
+
+
+def _slab_planes(shape, dtype) -> int:
+    """z-planes per slab: at most 64 and about _SLAB_BYTES of output."""
+    nz, ny, nx = shape
+    return int(max(1, min(nz, 64, _SLAB_BYTES // max(1, ny * nx * np.dtype(dtype).itemsize))))
+
+
+def _physical_memory_bytes():
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def voxelize(table: ParticleTable, *, voxel_size, box_um=None, margin_um=None, mode: str = "binary",
+             supersample: int | None = None, out=None) -> Volume:
+    """Voxelize a particle table on a regular grid.
+
+    Platelets are cylinders (``radius``, ``thickness``, normal), cubes have half-edge ``radius``
+    and the full orientation of their quaternion, spheres have ``radius``. Only the voxels inside
+    each particle's bounding box are visited, and along every row of x only the interval where
+    the particle can be; voxels surely inside are filled without further arithmetic.
+
+    Parameters
+    ----------
+    table : ParticleTable
+        Particles; lengths in µm.
+    voxel_size : float or (z, y, x) tuple
+        Voxel edge(s) in µm, keyword-only, required (validated by ``analysis.validate_voxel_size``).
+    box_um : (x0, x1, y0, y1, z0, z1), optional
+        Grid bounds in µm. The grid starts at the lower corner; its shape is
+        ``ceil(extent / voxel)`` per axis (the upper side rounds up to whole voxels). Particles
+        that stick out of the box are cut at its faces.
+    margin_um : float, optional
+        Without ``box_um``: the grid spans the particles' bounding spheres plus this margin on
+        every side (default: two voxels). Giving both ``box_um`` and ``margin_um`` is an error.
+    mode : {"binary", "fraction", "labels"}
+        ``"binary"``: uint8, 1 where the voxel centre is inside a particle.
+        ``"fraction"``: float32 partial-volume occupancy in [0, 1]; exact for voxels cut by one flat
+        face (closed-form cuboid/plane volume), tangent-plane for voxels cut by one curved face,
+        adaptive octree subdivision down to ``supersample`` per axis for voxels cut by several
+        faces (edges, corners); overlapping particles add up, clipped at 1.
+        ``"labels"``: the label of the particle with the largest coverage of the voxel, when that
+        coverage is at least 0.5, else 0 (background); ties go to the earlier row. The label is
+        ``id + label_offset``, with ``label_offset = 1 - min(id)`` when some id is below 1 (so
+        that 0 stays background), else 0; uint16 when the largest label is below 65535, else uint32.
+    supersample : {1, 2, 4, 8, 16, 32}, optional
+        Finest subdivision (sub-voxels per axis) of voxels cut by two or more faces, in fraction
+        and labels modes (default 4; 1 = centre point test there). The subdivision is adaptive
+        (octree): only sub-voxels still cut by several faces are split again, so the cost grows
+        about linearly with it. Ignored in binary mode.
+    out : str or Path, optional
+        ``file.h5[:/dataset]`` or ``store.zarr``: voxelize out-of-core, slab by slab along z
+        (only the particles meeting each slab are visited), written chunk-aligned with the
+        attributes of :func:`tomocompare.io.write_volume` (``voxel_size_um``, ``element_size_um``,
+        ``kind``, ``origin_um``). Peak memory is about one slab (≤ 256 MiB of output, twice that
+        in labels mode) plus the particle table. Written atomically: an error leaves nothing.
+
+    Returns
+    -------
+    Volume
+        ``data`` shape (nz, ny, nx); ``kind`` = ``mode``; ``origin_um`` the grid's lower corner
+        (z, y, x). With ``out``, ``data`` is a lazy dask array reading the written file.
+        ``meta`` holds ``mode``, ``supersample``, ``box_um``, ``n_particles``,
+        ``n_particles_in_box``, ``label_offset`` (labels) and ``particle_volume_um3`` (analytic
+        volume of all particles, whether or not inside the box).
+
+    Raises
+    ------
+    CalibrationError
+        Missing, zero, negative or non-finite voxel size.
+    InputError
+        Empty table, unknown mode, bad box or margin, a box that contains no particle (nothing to
+        voxelize: an all-zero volume is never written silently), bad ``supersample``, an ``out``
+        that is not HDF5/zarr, or an in-memory volume larger than half the machine's memory.
+
+    Notes
+    -----
+    Accuracy (benchmarks/results_voxelize.md): fraction-mode total volume of platelets is within
+    0.2 % of the analytic volume at voxel = thickness / 10 in any orientation; binary mode's error
+    is of the order of the voxel/thickness ratio.
+    """
+    if not isinstance(table, ParticleTable):
+        raise InputError(f"expected a ParticleTable, got {type(table).__name__}")
+    source = table.source
+    vs = validate_voxel_size(voxel_size, source=source)
+    if mode not in MODES:
+        raise InputError(f"unknown mode {mode!r}; modes: {list(MODES)}")
+    if len(table) == 0:
+        raise InputError("the particle table is empty: nothing to voxelize", file=source)
+    if supersample is None:
+        nsub = DEFAULT_SUPERSAMPLE
+    else:
+        if supersample not in _SUPERSAMPLE_LEVELS or isinstance(supersample, bool):
+            raise InputError(f"supersample must be one of {_SUPERSAMPLE_LEVELS} (sub-voxels per axis), "
+                             f"got {supersample!r}")
+        nsub = int(supersample)
+    origin, shape, box = _grid(table, vs, box_um, margin_um)
+    kinds, rots, centers, radii, halves, ext = _particle_arrays(table, mode)
+    bbox, inside = _bbox(centers, ext, origin, shape, vs)
+    if not inside.any():
+        raise InputError(f"the box {box} µm contains no particle (of {len(table)}): nothing to voxelize",
+                         file=source)
+    mode_code = _k.MODE_CODES[mode]
+    if mode == "labels":
+        labels, offset, dtype = _labels_of(table)
+    else:
+        labels, offset = np.zeros(len(table), np.int64), None
+        dtype = np.uint8 if mode == "binary" else np.float32
+    sel = np.nonzero(inside)[0]
+    parts = (kinds[sel], centers[sel], rots[sel], radii[sel], halves[sel], labels[sel], bbox[sel])
+    origin_xyz = np.asarray(origin[::-1], dtype=np.float64)
+    vs_xyz = np.asarray(vs[::-1], dtype=np.float64)
+    meta = {"mode": mode, "supersample": nsub if mode != "binary" else None, "box_um": list(box),
+            "n_particles": len(table), "n_particles_in_box": int(sel.size),
+            "particle_volume_um3": float(table.volumes_um3.sum())}
+    if source is not None:
+        meta["source"] = source
+    if offset is not None:
+        meta["label_offset"] = offset
+
+    def run(buf, best, z0, part_mask=None):
+        k_, c_, r_, ra_, h_, l_, b_ = parts if part_mask is None else (p[part_mask] for p in parts)
+        _k.voxelize_slab(buf, best, z0, k_, c_, r_, ra_, h_, l_, b_, origin_xyz, vs_xyz, mode_code, nsub)
+
+    if out is None:
+        nbytes = int(np.prod(shape)) * (np.dtype(dtype).itemsize + (4 if mode == "labels" else 0))
+        mem = _physical_memory_bytes()
+        if mem is not None and nbytes > mem // 2:
+            raise InputError(f"the volume {shape} needs {nbytes / 2**30:.1f} GiB, more than half this machine's "
+                             f"memory: give out=file.h5 or store.zarr to voxelize out-of-core")
+        data = np.zeros(shape, dtype)
+        best = _k.empty_best(shape, mode_code)
+        slab = _slab_planes(shape, dtype)
+        bbox_z = parts[6][:, :2]
+        starts = range(0, shape[0], slab)
+        for z0 in progress(starts, desc=f"voxelize ({mode})", unit="slab", disable=None if len(starts) > 4 else True):
+            z1 = min(shape[0], z0 + slab)
+            hit = (bbox_z[:, 1] >= z0) & (bbox_z[:, 0] < z1)
+            if hit.any():
+                run(data[z0:z1], best[z0:z1] if mode == "labels" else best, z0, hit)
+        return Volume(data, vs, origin, mode, meta)
+    return _voxelize_to_file(out, shape, dtype, vs, origin, mode, meta, parts, run)
+
+
+def _voxelize_to_file(out, shape, dtype, vs, origin, mode, meta, parts, run) -> Volume:
+    """Slab-by-slab voxelization into an HDF5 dataset or a zarr array (attributes as io.write_volume)."""
+    file, key = split_dataset_path(out)
+    name = file.name.lower()
+    if not name.endswith((".h5", ".hdf5", ".zarr")):
+        raise InputError("out-of-core output must be file.h5[:/dataset] or store.zarr", file=file)
+    nz, ny, nx = shape
+    slab = _slab_planes(shape, dtype)
+    chunks = (slab, min(ny, 256), min(nx, 256))
+    bbox_z = parts[6][:, :2]
+    attrs = {"voxel_size_um": list(vs), "kind": mode, "origin_um": list(origin)}
+    mode_code = _k.MODE_CODES[mode]
+    buf = np.zeros((slab,) + shape[1:], dtype)
+    best = _k.empty_best(buf.shape, mode_code)
+    starts = range(0, nz, slab)
+
+    def slabs():
+        for z0 in progress(starts, desc=f"voxelize ({mode}) → {file.name}", unit="slab"):
+            z1 = min(nz, z0 + slab)
+            view = buf[: z1 - z0]
+            view[...] = 0
+            bview = best
+            if mode == "labels":
+                bview = best[: z1 - z0]
+                bview[...] = 0
+            hit = (bbox_z[:, 1] >= z0) & (bbox_z[:, 0] < z1)
+            if hit.any():
+                run(view, bview, z0, hit)
+            yield z0, z1, view
+
+    if name.endswith(".zarr"):
+        import zarr
+
+        if key is not None:
+            raise InputError("out-of-core zarr output is a store.zarr without an inner array name", file=file)
+        with atomic_path(file, directory=True) as tmp:
+            arr = zarr.create_array(store=str(tmp), shape=shape, dtype=dtype, chunks=chunks, overwrite=True)
+            for z0, z1, view in slabs():
+                arr[z0:z1] = view
+            arr.attrs.update(attrs)
+    else:
+        import h5py
+
+        key = key or "/volume"
+        with atomic_path(file) as tmp:
+            if file.exists():  # keep the other datasets of an existing file, as io.write_volume does
+                import shutil
+
+                shutil.copyfile(file, tmp)
+            with h5py.File(tmp, "a") as h:
+                if key in h:
+                    del h[key]
+                ds = h.create_dataset(key, shape=shape, dtype=dtype, chunks=chunks)
+                for z0, z1, view in slabs():
+                    ds[z0:z1] = view
+                ds.attrs["voxel_size_um"] = np.asarray(vs)
+                ds.attrs["element_size_um"] = np.asarray(vs)
+                ds.attrs["kind"] = mode
+                ds.attrs["origin_um"] = json.dumps(list(origin))
+                ds.attrs["meta"] = json.dumps(meta)
+    vol = read_volume(str(file) if key is None or name.endswith(".zarr") else f"{file}:{key}", lazy=True)
+    vol.meta.update(meta)
+    vol.meta["path"] = str(Path(out))
+    return vol
+
