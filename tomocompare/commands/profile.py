@@ -1,0 +1,112 @@
+"""``tomocompare profile INPUT...``: density, orientation and percolation across the wall."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from analysis import DEFAULT_CONTACT_TOLERANCE_UM, InputError
+
+
+def register(subparsers):
+    p = subparsers.add_parser(
+        "profile", help="density / orientation / percolation profile across the wall",
+        description="Density profile across the wall in reduced coordinates, orientation mean and FWHM, "
+                    "percolating networks and structure, for particle tables, stacks, run directories "
+                    "or trajectories (time-lapse: one Results row per frame). Several inputs give one "
+                    "Results table and one profile per input.")
+    p.add_argument("inputs", nargs="+", metavar="INPUT",
+                   help="stack (tif/folder/h5/zarr), particle table (csv/h5/npz), run dir or trajectory.h5")
+    p.add_argument("-o", "--output", required=True, metavar="PROFILE.csv", help="profile CSV (batch: stem_NAME.csv)")
+    p.add_argument("--axis", default=None,
+                   help="wall-normal axis x, y or z (default x; for a trajectory the run's wall_axis)")
+    p.add_argument("--wavelength", default=None, metavar="L|auto",
+                   help="structural wavelength λ in µm, or 'auto' (period of the profile); "
+                        "default: the input's metadata, else auto")
+    p.add_argument("--bins", type=int, default=40, help="profile bins over the box (default 40)")
+    p.add_argument("--connectivity", type=int, default=26, choices=(6, 18, 26),
+                   help="voxel connectivity of connected regions (default 26)")
+    p.add_argument("--voxel-size", type=float, nargs="+", default=None, metavar="V",
+                   help="voxel size in µm (one value, or z y x) for stacks without calibration")
+    p.add_argument("--threshold", default="otsu", metavar="otsu|VALUE",
+                   help="grey value above which a voxel is solid (default otsu)")
+    p.add_argument("--contact-tolerance", type=float, default=DEFAULT_CONTACT_TOLERANCE_UM, metavar="UM",
+                   help=f"particles closer than this touch, µm (default {DEFAULT_CONTACT_TOLERANCE_UM})")
+    p.add_argument("--json", default=None, metavar="SUMMARY.json", help="summary JSON (batch: a list)")
+    p.add_argument("--plot", default=None, metavar="DIR", help="write PNG plots into DIR")
+    p.add_argument("--results", default=None, metavar="RESULTS.csv",
+                   help="Results table, one row per input or frame (batch default: PROFILE stem_results.csv)")
+    p.set_defaults(func=run)
+
+
+def _name(path, i, names):
+    stem = Path(str(path).split(".h5:")[0]).name
+    stem = re.sub(r"\.(csv|npz|h5|hdf5|tif|tiff|zarr)$", "", stem, flags=re.I)
+    stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", stem) or f"input{i}"
+    return f"{i}_{stem}" if stem in names else stem
+
+
+def run(args) -> int:
+    from .. import profile as pr
+
+    if args.bins < 1:
+        raise InputError(f"--bins must be ≥ 1, got {args.bins}")
+    vs = None if args.voxel_size is None else (args.voxel_size[0] if len(args.voxel_size) == 1
+                                                 else tuple(args.voxel_size))
+    out = Path(args.output)
+    batch = len(args.inputs) > 1
+    want_summary = bool(args.json or args.results or args.plot or batch)
+    kinds = [pr.input_kind(p) for p in args.inputs]  # fail before writing anything
+    common = dict(axis=args.axis or "x", wavelength=args.wavelength, bins=args.bins)
+    names: list[str] = []
+    rows, summaries = [], []
+    jobs = []
+    for i, (path, kind) in enumerate(zip(args.inputs, kinds)):
+        name = _name(path, i, names)
+        names.append(name)
+        timelapse = kind == "trajectory" or (kind == "run" and (Path(path) / "trajectory.h5").exists())
+        target = out if not batch else out.with_name(f"{out.stem}_{name}{out.suffix or '.csv'}")
+        if timelapse:
+            tl = pr.measure_trajectory(path, axis=args.axis,
+                                       wavelength=args.wavelength, bins=args.bins,
+                                       contact_tolerance_um=args.contact_tolerance, percolation=want_summary)
+            jobs.append(("timelapse", name, target, tl))
+            for j, s in enumerate(tl["summaries"]):
+                rows.append(pr.results_row(s, input=str(path), frame=int(tl["frame"][j]),
+                                           time_s=tl["time_s"][j],
+                                           interface_position_um=tl["interface_position_um"][j]))
+                summaries.append({"input": str(path), "frame": int(tl["frame"][j]), **s})
+        else:
+            r = pr.measure(path, **common, connectivity=args.connectivity, voxel_size=vs, threshold=args.threshold,
+                           contact_tolerance_um=args.contact_tolerance, percolation=want_summary)
+            jobs.append(("single", name, target, r))
+            rows.append(pr.results_row(r.summary, input=str(path)))
+            summaries.append(r.summary if not batch else {"input": str(path), **r.summary})
+    # all measured: now write
+    for kind, name, target, res in jobs:
+        if kind == "single":
+            pr.write_profile_csv(res.profile, target)
+            if args.plot:
+                pr.plot_profile(res, args.plot, name=name)
+        else:
+            import numpy as np
+
+            cols = {k: np.concatenate([p[k] for p in res["profiles"]]) for k in pr.PROFILE_COLUMNS}
+            nb = len(res["profiles"][0]["density"])
+            extra = dict(frame=np.repeat(res["frame"], nb), time_s=np.repeat(res["time_s"], nb))
+            pr.write_profile_csv(cols, target, extra=extra)
+            if args.plot:
+                pr.plot_timelapse(res, args.plot, name=name)
+                pr.plot_profile(res["results"][-1], args.plot, name=f"{name}_last")
+    if args.json:
+        single = not batch and len(summaries) == 1 and jobs[0][0] == "single"
+        pr.write_summary_json(summaries[0] if single else summaries, args.json)
+    results = args.results or (str(out.with_name(f"{out.stem}_results.csv")) if batch else None)
+    if results:
+        pr.write_results_csv(rows, results)
+    for s in summaries:
+        for w in s.get("warnings") or []:
+            import sys
+
+            print(f"tomocompare profile: warning: {s.get('input', args.inputs[0])}: {w}", file=sys.stderr)
+    return 0
