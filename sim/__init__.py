@@ -1,1 +1,18 @@
-"""sim — the LAMMPS side: scenes, rigid bodies, runs and trajectories. Depends on :mod:`analysis` only."""
+"""sim — the LAMMPS side: scenes, rigid bodies, runs and trajectories. Depends on :mod:`analysis` only.
+
+>>> import sim
+>>> scene = sim.preset("small")
+>>> result = sim.run(scene, "run/")                     # doctest: +SKIP
+>>> traj = sim.open_trajectory("run/")                  # doctest: +SKIP
+>>> traj.frame(-1).meta["front_lo_um"]                  # doctest: +SKIP
+"""
+
+from ._lammps import SimulationError
+from ._presets import list_presets, preset
+from ._run import RunResult, run
+from ._units import critical_distance_um
+from .scene import Scene, load_scene
+from .trajectory import Trajectory, open_trajectory
+
+__all__ = ["Scene", "load_scene", "preset", "list_presets", "run", "RunResult", "SimulationError",
+           "open_trajectory", "Trajectory", "critical_distance_um"]

@@ -1,0 +1,38 @@
+import pytest
+
+import sim
+
+
+def one_body_scene(shape, *, v_um_s, x_um=1.2, radius_um=None, normal=(1.0, 0.0, 0.0), box=10.0,
+                   mass_scale=100.0, timestep_s=2e-6, max_time_s=0.06, temperature_K=0.0, frame_s=0.002,
+                   engulfment="sphere"):
+    """A single body in front of the lower front (T = 0: deterministic, no thermal noise)."""
+    radius_um = radius_um if radius_um is not None else (0.5 if shape == "sphere" else 3.0)
+    return sim.load_scene({
+        "name": f"one-{shape}", "particles": {"shape": shape},
+        "bodies": [{"shape": shape, "center_um": [x_um, box / 2, box / 2], "normal": list(normal),
+                    "radius_um": radius_um}],
+        "box": {"size_um": [box, box, box]}, "fronts": {"speed_um_s": v_um_s},
+        "model": {"temperature_K": temperature_K, "engulfment": engulfment},
+        "integration": {"mass_scale": mass_scale, "timestep_s": timestep_s, "chunk_steps": 20},
+        "output": {"frame_interval_s": frame_s}, "stop": {"max_time_s": max_time_s}})
+
+
+@pytest.fixture(name="one_body_scene")
+def _one_body_scene_fixture():
+    return one_body_scene
+
+
+@pytest.fixture(scope="session")
+def small_run(tmp_path_factory):
+    """The `small` preset, run once for the session (≈ 20–60 s on one shared core)."""
+    out = tmp_path_factory.mktemp("small") / "run"
+    result = sim.run(sim.preset("small"), out)
+    return result
+
+
+@pytest.fixture(scope="session")
+def small_body_run(tmp_path_factory):
+    """The `small` preset with the body-level engulfment criterion (≈ 30–80 s on one shared core)."""
+    out = tmp_path_factory.mktemp("small-body") / "run"
+    return sim.run(sim.preset("small").replace(model={"engulfment": "body"}), out)

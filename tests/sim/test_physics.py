@@ -1,0 +1,135 @@
+"""Validation of the model against analytic force balances (real LAMMPS, T = 0 so the result is deterministic)."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import sim
+from sim import _units as U
+from sim._run import Model, prepare_run
+
+
+V_C = 35.0  # µm/s, the scenes' critical velocity (DESIGN.md); δ = 20.5 nm
+
+
+def _push(one_body_scene, tmp_path, shape, v, **kw):
+    res = sim.run(one_body_scene(shape, v_um_s=v, **kw), tmp_path / f"{shape}-{v:.2f}-{kw.get('engulfment')}")
+    last = res.trajectory().frame(-1)
+    gap_um = last["x"][0] - last.meta["front_lo_um"] - 0.5  # sphere surface to front
+    return res, gap_um
+
+
+@pytest.mark.parametrize("engulfment", ["sphere", "body"])
+@pytest.mark.parametrize("shape", ["sphere", "platelet"])
+def test_pushed_below_and_engulfed_above_critical_velocity(one_body_scene, tmp_path, shape, engulfment):
+    """Crossover within 10 % of the v_c implied by δ: pushed at 0.9 v_c, engulfed at 1.1 v_c.
+
+    With inertia negligible the front pushes with −∂W/∂h = |A|R/(6h²); the steady gap h* where this equals
+    the drag 6πηR v (per sphere; a flat platelet has as many contacts as spheres) is h* = δ √(v_c / v).
+    """
+    delta = sim.critical_distance_um(V_C)
+    pushed, gap = _push(one_body_scene, tmp_path, shape, 0.9 * V_C, engulfment=engulfment)
+    assert pushed.engulfed_fraction == 0.0 and pushed.stop_reason == "max_time"
+    assert gap == pytest.approx(delta * math.sqrt(1 / 0.9), rel=0.02)  # analytic steady gap, h* > δ
+    engulfed, _ = _push(one_body_scene, tmp_path, shape, 1.1 * V_C, engulfment=engulfment)
+    assert engulfed.engulfed_fraction == 1.0 and engulfed.stop_reason == "all_engulfed"
+    # once engulfed the body stays where the ice caught it while the front moves on
+    tr = engulfed.trajectory()
+    assert tr.frame(-1)["engulfed"][0] == 1
+
+
+def test_tilted_platelet_sphere_vs_body_criterion(one_body_scene, tmp_path):
+    """A platelet tilted 30° meets the front at its rim sphere, at v = 15 µm/s < v_c.
+
+    Free draining, the rim sphere must carry the body's drag Nγv; rotation raises the contact point's
+    mobility at most (1 + 4cos²θ) ≤ 5 times, so its force exceeds one sphere's critical force γ v_c when
+    N v / 5 > v_c: 49 · 15 / 5 = 147 > 35 µm/s. Per-sphere criterion: engulfed. Body criterion (total front
+    force vs N γ v_c): pushed, and the front torque turns it towards the front plane (tilt about x falls).
+    """
+    tilt = np.radians(30.0)
+    kw = dict(v_um_s=15.0, x_um=5.0, box=20.0, normal=(np.cos(tilt), np.sin(tilt), 0.0), radius_um=4.0,
+              mass_scale=1000.0, timestep_s=2e-5, max_time_s=0.25, frame_s=0.05)
+    by_sphere = sim.run(one_body_scene("platelet", engulfment="sphere", **kw), tmp_path / "sphere")
+    assert by_sphere.stop_reason == "all_engulfed"
+    by_body = sim.run(one_body_scene("platelet", engulfment="body", **kw), tmp_path / "body")
+    assert by_body.engulfed_fraction == 0.0
+    last = by_body.trajectory().frame(-1)
+    assert last["x"][0] > 5.0  # it was pushed
+    tilt_end = np.degrees(np.arccos(min(1.0, abs(last["nx"][0]))))
+    assert tilt_end < 25.0
+
+
+@pytest.mark.parametrize("mass_scale, timestep_s", [(100.0, 2e-6), (1000.0, 2e-6), (1000.0, 1e-6)])
+def test_steady_pushing_gap_independent_of_mass_scaling_and_timestep(one_body_scene, tmp_path, mass_scale, timestep_s):
+    """Mass scaling f vs 10 f and dt vs dt/2 leave the force balance (h* = δ√(v_c/v)) within 1 %."""
+    v = 20.0
+    _, gap = _push(one_body_scene, tmp_path, "sphere", v, mass_scale=mass_scale, timestep_s=timestep_s, max_time_s=0.04)
+    assert gap == pytest.approx(sim.critical_distance_um(V_C) * math.sqrt(V_C / v), rel=0.01)
+
+
+def test_free_body_reaches_drag_terminal_velocity(one_body_scene, tmp_path):
+    """A free platelet under a constant force F per sphere moves at F/γ, γ = 6πη(σ/2) per sphere.
+
+    The model's drag is free-draining: a body of N spheres has drag Nγ and feels NF, so v = F/γ
+    whatever N and orientation.
+    """
+    scene = one_body_scene("platelet", v_um_s=0.0, x_um=20.0, box=40.0, normal=(0.3, 0.5, 0.8), radius_um=4.0,
+                           mass_scale=1000.0, timestep_s=2e-5)
+    prepare_run(scene, tmp_path / "free")
+    model = Model(tmp_path / "free", log=False)
+    try:
+        model.create()
+        model.start_production()
+        gamma_kg_s = U.stokes_drag_kg_s(0.5, 1.8e-3)
+        v_target_um_s = 20.0
+        f_n = U.to_lammps(gamma_kg_s * v_target_um_s * 1e-6, "force_N")
+        model.cmd(f"fix push all addforce {f_n:.12g} 0.0 0.0")
+        model.advance(500, pre=True)  # 10 ms = 140 momentum relaxation times (f m/γ = 70 µs)
+        x0 = model.positions_um().mean(axis=0)
+        model.advance(500, pre=False)
+        x1 = model.positions_um().mean(axis=0)
+    finally:
+        model.close()
+    v = (x1 - x0) / 0.01  # µm/s over 500 steps of 20 µs
+    assert v[0] == pytest.approx(v_target_um_s, rel=0.02)
+    assert abs(v[1]) < 0.02 * v_target_um_s and abs(v[2]) < 0.02 * v_target_um_s
+
+
+def test_run_json_records_the_model(one_body_scene, tmp_path):
+    res = sim.run(one_body_scene("sphere", v_um_s=10.0, max_time_s=0.002), tmp_path / "r")
+    info = json.loads((tmp_path / "r" / "run.json").read_text())
+    assert info["wavelength_um"] == 10.0 and info["seed"] == 1 and info["lammps"]["lammps"] >= 20240829
+    assert info["units"]["lammps"] == "micro"
+    assert info["derived"]["delta_um"] == pytest.approx(sim.critical_distance_um(35.0))
+    assert info["status"] == "complete" and res.n_frames == info["n_frames"]
+
+
+def _tiny(mass_scale, timestep_s):
+    return sim.load_scene({
+        "name": "scaling", "seed": 5, "particles": {"shape": "platelet", "n": 6, "radius_mean_um": 3.0},
+        "box": {"size_um": [14.0, 16.0, 16.0]}, "fronts": {"speed_um_s": 25.0},
+        "model": {"temperature_K": 0.0, "engulfment": "body"},
+        "integration": {"mass_scale": mass_scale, "timestep_s": timestep_s, "chunk_steps": 20},
+        "output": {"frame_interval_s": 0.01}, "stop": {"max_time_s": 0.1}})
+
+
+@pytest.mark.parametrize("a, b", [((100.0, 2e-6), (1000.0, 2e-6)),   # mass scaling f vs 10 f
+                                  ((1000.0, 2e-5), (1000.0, 1e-5))])  # time step dt vs dt/2
+def test_final_state_independent_of_mass_scaling_and_timestep(tmp_path, a, b):
+    """Stated tolerance: final centres within 0.05 σ, normals within 1°, same engulfed bodies, solid
+    fraction between the fronts within 2 % (6 platelets pushed 2.5 µm by each front, T = 0)."""
+    ra = sim.run(_tiny(*a), tmp_path / "a").trajectory().frame(-1)
+    rb = sim.run(_tiny(*b), tmp_path / "b").trajectory().frame(-1)
+    assert np.abs(ra.centers_um - rb.centers_um).max() < 0.05
+    cos = np.clip(np.abs(np.sum(ra.normals * rb.normals, axis=1)), 0, 1)
+    assert np.degrees(np.arccos(cos)).max() < 1.0
+    assert (ra["engulfed"] == rb["engulfed"]).all()
+
+    def phi(t):
+        lo, hi = t.meta["front_lo_um"], t.meta["front_hi_um"]
+        inside = (t["x"] > lo) & (t["x"] < hi)
+        return t.volumes_um3[inside].sum() / ((hi - lo) * 16.0 * 16.0)
+
+    assert phi(ra) == pytest.approx(phi(rb), rel=0.02)

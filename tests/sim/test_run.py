@@ -1,0 +1,112 @@
+"""Runs: resume, failure, the small preset, frames readable by analysis."""
+
+import json
+
+import numpy as np
+import pytest
+
+import sim
+from analysis import InputError, read_particles
+
+
+def _tiny_scene(**over):
+    raw = {"name": "tiny", "seed": 3, "particles": {"shape": "platelet", "n": 6, "radius_mean_um": 3.0},
+           "box": {"size_um": [16.0, 16.0, 16.0]}, "fronts": {"speed_um_s": 25.0},
+           "model": {"temperature_K": 0.0}, "output": {"frame_interval_s": 0.004}, "stop": {"max_time_s": 0.03}}
+    raw.update(over)
+    return sim.load_scene(raw)
+
+
+def test_resume_continues_without_losing_or_repeating_a_frame(tmp_path):
+    whole = sim.run(_tiny_scene(), tmp_path / "whole")
+    part = sim.run(_tiny_scene(), tmp_path / "part", max_steps=650)  # 3 frames + half a frame's worth of steps
+    assert part.status == "interrupted" and part.stop_reason == "max_steps"
+    assert sim.open_trajectory(tmp_path / "part").n_frames == 4  # frames 0..3; steps after frame 3 are redone
+    done = sim.run(_tiny_scene(), tmp_path / "part", resume=True)
+    assert done.status == "complete"
+    a, b = sim.open_trajectory(tmp_path / "whole"), sim.open_trajectory(tmp_path / "part")
+    assert a.n_frames == b.n_frames == whole.n_frames
+    np.testing.assert_allclose(a.times_s, b.times_s, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a.fronts_um, b.fronts_um, rtol=0, atol=1e-9)
+    # T = 0: the continued run follows the same path (restart files hold positions and velocities)
+    np.testing.assert_allclose(a.frame(-1).centers_um, b.frame(-1).centers_um, atol=1e-3)
+    assert (a.frame(-1)["engulfed"] == b.frame(-1)["engulfed"]).all()
+    assert (tmp_path / "part" / "final.csv").exists() and (tmp_path / "part" / "log.lammps").exists()
+
+
+def test_resume_with_other_scene_is_refused(tmp_path):
+    sim.run(_tiny_scene(), tmp_path / "r", max_steps=100)
+    with pytest.raises(InputError, match="differs"):
+        sim.run(_tiny_scene(fronts={"speed_um_s": 40.0}), tmp_path / "r", resume=True)
+
+
+def test_blow_up_stops_with_the_step_and_keeps_frames(tmp_path):
+    # a time step far beyond m/γ makes the explicit integrator explode: the guard names the step
+    bad = _tiny_scene(integration={"mass_scale": 1.0, "timestep_s": 5e-5, "chunk_steps": 20})
+    with pytest.raises(sim.SimulationError, match=r"step \d+"):
+        sim.run(bad, tmp_path / "bad")
+    info = json.loads((tmp_path / "bad" / "run.json").read_text())
+    assert info["status"] == "failed" and "step" in info["error"]
+    assert not (tmp_path / "bad" / "final.csv").exists()
+
+
+def test_small_preset(small_run):
+    """The `small` preset: frames readable, fronts where x0 ± v t puts them, no overlaps, isotropic start."""
+    tr = small_run.trajectory()
+    assert small_run.status == "complete" and tr.n_frames >= 5
+    assert small_run.stop_reason in ("fronts_met", "all_engulfed")
+    first = read_particles(tr.frame_path(0))
+    assert set("id shape x y z radius thickness nx ny nz qw qx qy qz engulfed time".split()) <= set(first.columns)
+    for k in ("time_s", "front_lo_um", "front_hi_um", "wavelength_um", "wall_axis", "box_um", "n_initial"):
+        assert k in first.meta
+    assert first.meta["wall_axis"] == "x" and first.meta["wavelength_um"] == 24.0
+    v = 25.0
+    np.testing.assert_allclose(tr.fronts_um[:, 0], v * tr.times_s, atol=1e-9)
+    np.testing.assert_allclose(tr.fronts_um[:, 1], 24.0 - v * tr.times_s, atol=1e-9)
+    # isotropic start: S = (3<cos²θ> - 1)/2 about x within 3 standard errors of 0 (sd of P2 for uniform
+    # normals is 2/√20 · ... = 0.447; n ≈ 40 platelets)
+    s0 = 1.5 * np.mean(first["nx"] ** 2) - 0.5
+    assert abs(s0) < 3 * 0.447 / np.sqrt(len(first))
+    eng = tr.engulfed_fraction
+    assert eng[0] == 0.0 and np.all(np.diff(eng) >= 0) and eng[-1] > 0
+    for i in range(tr.n_frames):
+        d = tr.frame(i).meta["min_sphere_distance_um"]
+        assert d is None or d >= 0.7  # overlap tolerance: spheres of different bodies ≥ 0.7 σ apart
+    profile = pytest.importorskip("tomocompare.profile")
+    summary = profile.measure(tr.frame(-1)).summary  # frames are readable by `profile`
+    assert summary["wavelength_um"] == 24.0 and 0 < summary["max_density"] < 1
+    final = read_particles(small_run.run_dir / "final.csv")
+    assert len(final) == first.meta["n_initial"]
+
+
+def test_two_mpi_ranks_give_the_serial_run(tmp_path):
+    """--np 2 relaunches the run under the mpich wheel's mpiexec; at T = 0 it follows the serial path."""
+    serial = sim.run(_tiny_scene(), tmp_path / "np1")
+    mpi = sim.run(_tiny_scene(), tmp_path / "np2", n_procs=2)
+    assert mpi.status == "complete" and mpi.meta["np"] == 2 and serial.meta["np"] == 1
+    a, b = serial.trajectory(), mpi.trajectory()
+    assert a.n_frames == b.n_frames
+    np.testing.assert_allclose(a.frame(-1).centers_um, b.frame(-1).centers_um, atol=1e-6)
+
+
+def _between_fronts_density(table):
+    m = table.meta
+    lo, hi = m["front_lo_um"], m["front_hi_um"]
+    b = m["box_um"]
+    inside = (table["x"] > lo) & (table["x"] < hi)
+    return table.volumes_um3[inside].sum() / ((hi - lo) * (b[3] - b[2]) * (b[5] - b[4]))
+
+
+def test_small_preset_body_criterion_compacts_and_aligns(small_body_run):
+    """With the body-level criterion the fronts push the platelets: the solid fraction between the fronts
+    rises and the platelets turn parallel to the fronts (S about x rises from ≈ 0), as the front torque on
+    a tilted platelet does in isolation (test_physics)."""
+    tr = small_body_run.trajectory()
+    first = tr.frame(0)
+    half = int(np.argmax(tr.fronts_um[:, 1] - tr.fronts_um[:, 0] <= 0.6 * tr.wavelength_um))
+    assert half > 0
+    assert _between_fronts_density(tr.frame(half)) > 1.15 * _between_fronts_density(first)
+    s = [1.5 * np.mean(tr.frame(i)["nx"] ** 2) - 0.5 for i in (0, tr.n_frames - 1)]
+    assert abs(s[0]) < 3 * 0.447 / np.sqrt(len(first)) and s[1] > s[0] + 0.15
+    eng = tr.engulfed_fraction
+    assert np.all(np.diff(eng) >= 0) and eng[1] < 0.2  # few engulfed in the first frames, more later
