@@ -63,109 +63,77 @@ def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
+@numba.njit(cache=True, inline="always")
+def _line(simplex, ao):
+    """Simplex [a, b]: keep the edge or the point nearest the origin; returns (size, search direction)."""
+    ab = simplex[1] - simplex[0]
+    if _dot(ab, ao) > 0:
+        return 2, _cross(_cross(ab, ao), ab)
+    return 1, ao
+
+
+@numba.njit(cache=True, inline="always")
+def _triangle(simplex, ao):
+    """Simplex [a, b, c] (a newest): reduce to the feature nearest the origin; returns (size, direction)."""
+    a, b, c = simplex[0].copy(), simplex[1].copy(), simplex[2].copy()
+    ab, ac = b - a, c - a
+    abc = _cross(ab, ac)
+    if _dot(_cross(abc, ac), ao) > 0:
+        if _dot(ac, ao) > 0:
+            simplex[1] = c
+            return 2, _cross(_cross(ac, ao), ac)
+        return _line(simplex, ao)
+    if _dot(_cross(ab, abc), ao) > 0:
+        return _line(simplex, ao)
+    if _dot(abc, ao) > 0:
+        return 3, abc
+    simplex[1], simplex[2] = c, b  # origin below the face: flip the winding
+    return 3, -abc
+
+
 @numba.njit(cache=True)
 def _gjk(ka, ca, Ra, ra, ha, kb, cb, Rb, rb, hb, gap):
-    """True when body A inflated by ``gap`` intersects body B (touching counts)."""
+    """True when body A inflated by ``gap`` intersects body B (touching counts).
+
+    The simplex is kept newest-first; each step reduces it to the feature nearest the origin
+    and searches towards the origin from there.
+    """
     simplex = np.zeros((4, 3))
     d = cb - ca
     if _dot(d, d) < 1e-24:
         return True
     scale = ra + rb + ha + hb + gap + np.sqrt(_dot(ca, ca)) + 1.0
     eps = 1e-12 * scale
-    a = _support(ka, ca, Ra, ra, ha, gap, d) - _support(kb, cb, Rb, rb, hb, 0.0, -d)
-    simplex[0] = a
+    simplex[0] = _support(ka, ca, Ra, ra, ha, gap, d) - _support(kb, cb, Rb, rb, hb, 0.0, -d)
     n = 1
-    d = -a
+    d = -simplex[0]
     for _ in range(128):
         if _dot(d, d) < eps * eps:
             return True  # origin on the current simplex: touching
         a = _support(ka, ca, Ra, ra, ha, gap, d) - _support(kb, cb, Rb, rb, hb, 0.0, -d)
         if _dot(a, d) < 0.0:
             return False  # a separating direction exists
-        # push_front
         for i in range(n, 0, -1):
             simplex[i] = simplex[i - 1]
         simplex[0] = a
         n += 1
-        a = simplex[0]
         ao = -a
         if n == 2:
-            ab = simplex[1] - a
-            if _dot(ab, ao) > 0:
-                d = _cross(_cross(ab, ao), ab)
-            else:
-                n = 1
-                d = ao
+            n, d = _line(simplex, ao)
         elif n == 3:
-            b, c = simplex[1].copy(), simplex[2].copy()
-            ab, ac = b - a, c - a
-            abc = _cross(ab, ac)
-            if _dot(_cross(abc, ac), ao) > 0:
-                if _dot(ac, ao) > 0:
-                    simplex[1] = c
-                    n = 2
-                    d = _cross(_cross(ac, ao), ac)
-                else:
-                    n = 2
-                    if _dot(ab, ao) > 0:
-                        d = _cross(_cross(ab, ao), ab)
-                    else:
-                        n = 1
-                        d = ao
-            elif _dot(_cross(ab, abc), ao) > 0:
-                n = 2
-                if _dot(ab, ao) > 0:
-                    d = _cross(_cross(ab, ao), ab)
-                else:
-                    n = 1
-                    d = ao
-            else:
-                if _dot(abc, ao) > 0:
-                    d = abc
-                else:
-                    simplex[1], simplex[2] = c, b
-                    d = -abc
-        else:  # tetrahedron a, b, c, d
+            n, d = _triangle(simplex, ao)
+        else:  # tetrahedron a, b, c, d: origin inside, or continue from the face it lies beyond
             b, c, dd = simplex[1].copy(), simplex[2].copy(), simplex[3].copy()
             ab, ac, ad = b - a, c - a, dd - a
-            abc, acd, adb = _cross(ab, ac), _cross(ac, ad), _cross(ad, ab)
-            if _dot(abc, ao) > 0:
+            if _dot(_cross(ab, ac), ao) > 0:
                 simplex[1], simplex[2] = b, c
-            elif _dot(acd, ao) > 0:
+            elif _dot(_cross(ac, ad), ao) > 0:
                 simplex[1], simplex[2] = c, dd
-            elif _dot(adb, ao) > 0:
+            elif _dot(_cross(ad, ab), ao) > 0:
                 simplex[1], simplex[2] = dd, b
             else:
                 return True
-            n = 3
-            b, c = simplex[1].copy(), simplex[2].copy()
-            ab, ac = b - a, c - a
-            abc = _cross(ab, ac)
-            if _dot(_cross(abc, ac), ao) > 0:
-                if _dot(ac, ao) > 0:
-                    simplex[1] = c
-                    n = 2
-                    d = _cross(_cross(ac, ao), ac)
-                else:
-                    n = 2
-                    if _dot(ab, ao) > 0:
-                        d = _cross(_cross(ab, ao), ab)
-                    else:
-                        n = 1
-                        d = ao
-            elif _dot(_cross(ab, abc), ao) > 0:
-                n = 2
-                if _dot(ab, ao) > 0:
-                    d = _cross(_cross(ab, ao), ab)
-                else:
-                    n = 1
-                    d = ao
-            else:
-                if _dot(abc, ao) > 0:
-                    d = abc
-                else:
-                    simplex[1], simplex[2] = c, b
-                    d = -abc
+            n, d = _triangle(simplex, ao)
     return True  # no decision after many iterations: treat as touching (conservative)
 
 
