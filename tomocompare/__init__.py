@@ -6,9 +6,17 @@ The shared types and measurements live in :mod:`analysis`, the LAMMPS side in :m
 
 from analysis import CalibrationError, InputError, ParticleTable, Volume, read_particles, write_particles
 
+from .imaging import synthetic_tomogram
 from .io import read_volume, write_volume, write_vti
+from .segment import SegmentResult, segment
+from .voxelize import voxelize
+from .report import build_report
+from .demo import run_demo
 
 __version__ = "0.1.0"
 
 __all__ = ["CalibrationError", "InputError", "ParticleTable", "Volume", "read_particles", "write_particles",
-           "read_volume", "write_volume", "write_vti", "__version__"]
+           "read_volume", "write_volume", "write_vti", "__version__",
+           "voxelize", "synthetic_tomogram",
+           "segment", "SegmentResult",
+           "build_report", "run_demo"]

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from analysis import InputError, atomic_path, progress
 
-STAGES = ("voxelize", "segment", "profile", "simulate")
+STAGES = ("voxelize", "segment", "profile", "simulate", "render")
 
 
 def _bench_dir() -> Path:
@@ -63,8 +63,22 @@ def pareto_plot(rows: list[dict], path: Path, title: str) -> None:
     plt.close(fig)
 
 
-def run_benchmarks(stages=STAGES, *, quick: bool = True, out: Path | None = None) -> Path:
-    """Run the stage benchmarks in turn and write BENCHMARKS.md; returns its path."""
+def _rows(path: Path) -> list[dict]:
+    """Result rows of a benchmark's JSON that carry a time and an error (others are not plotted)."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return []
+    rows = data.get("rows", []) if isinstance(data, dict) else data
+    return [r for r in rows if isinstance(r, dict) and "time_s" in r and "error" in r] if isinstance(rows, list) else []
+
+
+def run_benchmarks(stages=STAGES, *, quick: bool = True, out: Path | None = None, execute: bool = True) -> Path:
+    """Run the stage benchmarks in turn and write BENCHMARKS.md; returns its path.
+
+    With ``execute=False`` nothing is run: BENCHMARKS.md is assembled from the results pages the
+    scripts wrote last (each page names the command that produced it).
+    """
     sys.path.insert(0, str(_bench_dir()))
     from _common import machine  # benchmarks/_common.py
 
@@ -78,19 +92,24 @@ def run_benchmarks(stages=STAGES, *, quick: bool = True, out: Path | None = None
             sections.append(f"## {stage}\n\nNo benchmark script ({script.name} missing).\n")
             continue
         rows_path = bench / f"results_{stage}.json"
-        cmd = [sys.executable, str(script), "--json", str(rows_path)] + (["--quick"] if quick else [])
-        t0 = time.perf_counter()
-        proc = subprocess.run(cmd, cwd=bench.parent, capture_output=True, text=True)
-        wall = time.perf_counter() - t0
-        status = "ok" if proc.returncode == 0 else f"FAILED (exit {proc.returncode})"
-        summary.append((stage, " ".join(["python", f"benchmarks/{script.name}"] + cmd[4:] if quick else
-                                        ["python", f"benchmarks/{script.name}"]), f"{wall:.0f} s", status))
+        shown = f"python benchmarks/{script.name} --json benchmarks/{rows_path.name}" + (" --quick" if quick else "")
         page = bench / f"results_{stage}.md"
+        err = ""
+        if execute:
+            cmd = [sys.executable, str(script), "--json", str(rows_path)] + (["--quick"] if quick else [])
+            t0 = time.perf_counter()
+            proc = subprocess.run(cmd, cwd=bench.parent, capture_output=True, text=True)
+            wall, status = f"{time.perf_counter() - t0:.0f} s", "ok" if proc.returncode == 0 else \
+                f"FAILED (exit {proc.returncode})"
+            err = proc.stderr[-2000:] if proc.returncode else ""
+        else:
+            shown, wall, status = "see its page", "—", "assembled from the last run" if page.exists() else "never run"
+        summary.append((stage, shown, wall, status))
         text = page.read_text() if page.exists() else "(the script wrote no results page)\n"
-        if proc.returncode != 0:
-            text += f"\n```\n{proc.stderr[-2000:]}\n```\n"
-        if rows_path.exists():
-            rows = json.loads(rows_path.read_text())["rows"]
+        if err:
+            text += f"\n```\n{err}\n```\n"
+        rows = _rows(rows_path) if rows_path.exists() else []
+        if rows:
             pareto_plot(rows, bench / "plots" / f"pareto_{stage}.png", f"{stage}: time against error")
             text += f"\n![{stage} Pareto plot](benchmarks/plots/pareto_{stage}.png)\n"
         sections.append(text.replace("\n# ", "\n## ", 1) if text.startswith("#") else text)
@@ -99,9 +118,10 @@ def run_benchmarks(stages=STAGES, *, quick: bool = True, out: Path | None = None
         "# Benchmarks",
         "",
         f"Machine: {m['cores']} cores, {m['cpu']}, Python {m['python']}, commit {m['commit']}.",
-        f"Produced by `tomocompare bench{' --quick' if quick else ''}` (= `make bench`), which runs each "
-        "script below in turn; every row states its own command. Times are medians of repeats; ratios compare "
-        "against a baseline measured in the same run.",
+        f"Produced by `tomocompare bench{' --quick' if quick else ''}{'' if execute else ' --no-run'}` "
+        "(`make bench` runs `tomocompare bench --quick`), which runs each stage's script in turn, one at a time; "
+        "each stage's page below states the commands behind its numbers. Times are medians of repeats; ratios "
+        "compare against a baseline measured in the same run.",
         "",
         "| stage | command | wall | status |",
         "| --- | --- | --- | --- |",
@@ -117,10 +137,12 @@ def register(subparsers) -> None:
     p.add_argument("--quick", action="store_true", help="reduced sizes (minutes, not hours)")
     p.add_argument("--stage", action="append", choices=STAGES, help="only these stages (repeatable)")
     p.add_argument("-o", "--output", type=Path, default=None, help="BENCHMARKS.md path (default: repo root)")
+    p.add_argument("--no-run", action="store_true",
+                   help="run nothing: assemble BENCHMARKS.md from the results pages the scripts wrote last")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    path = run_benchmarks(args.stage or STAGES, quick=args.quick, out=args.output)
+    path = run_benchmarks(args.stage or STAGES, quick=args.quick, out=args.output, execute=not args.no_run)
     print(f"wrote {path}")
     return 0

@@ -1,0 +1,246 @@
+"""segment(): thresholds against hand computations, moments against the analytic cylinder/cube,
+separation of face-to-face platelets, chunked == whole volume, bad input.
+
+Ground truth: particle tables voxelized in fraction mode (tomocompare.voxelize) and rendered by
+the synthetic imaging model (tomocompare.imaging), so every reference is the table itself.
+"""
+
+import numpy as np
+import pytest
+
+from analysis import InputError, ParticleTable, Volume, normal_to_quaternion
+from tomocompare._intensity import compute_threshold, histogram_stats
+from tomocompare.imaging import synthetic_tomogram
+from tomocompare.segment import segment
+from tomocompare.voxelize import voxelize
+
+
+def _platelets(rows, thickness=1.0):
+    a = np.asarray(rows, float)
+    n = a[:, 4:7] / np.linalg.norm(a[:, 4:7], axis=1, keepdims=True)
+    return ParticleTable({"shape": "platelet", "x": a[:, 0], "y": a[:, 1], "z": a[:, 2], "radius": a[:, 3],
+                          "thickness": np.full(len(a), thickness), "nx": n[:, 0], "ny": n[:, 1], "nz": n[:, 2]})
+
+
+def _image(table, box, *, voxel=0.1, psf=0.1, snr=5.0, seed=3):
+    frac = voxelize(table, voxel_size=voxel, box_um=box, mode="fraction")
+    img = synthetic_tomogram(frac, psf_sigma_um=psf, noise_sigma=0.6 / snr if snr else 0.0, bit_depth=16, seed=seed)
+    return frac, img
+
+
+def _angle_deg(a, b):
+    return np.degrees(np.arccos(np.clip(np.abs(np.sum(a * b, axis=-1)), 0, 1)))
+
+
+def _nearest(table, centers):
+    d = np.linalg.norm(table.centers_um[:, None, :] - np.asarray(centers)[None], axis=2)
+    return np.argmin(d, axis=0), d.min(axis=0)
+
+
+# ---------------------------------------------------------------- thresholds
+def test_otsu_is_the_between_class_variance_maximum_of_the_256_bin_histogram(rng):
+    # 8-bit data spanning 0..255 exactly: the 256 bins are the grey values, as in ImageJ
+    data = np.concatenate([rng.normal(70, 18, 30000), rng.normal(170, 25, 12000)]).clip(0, 255)
+    data = np.concatenate([data, [0, 255]]).astype(np.uint8)
+    vol = data[: 42000].reshape(42, 40, 25)
+    vol.flat[0], vol.flat[1] = 0, 255
+    stats = histogram_stats(vol)
+    h = np.bincount(vol.ravel(), minlength=256).astype(float)
+    assert np.array_equal(stats["hist"], h)
+    p = h / h.sum()
+    g = np.arange(256)
+    best, k_hand = -1, None
+    for k in range(255):  # lower class 0..k, as ImageJ's Otsu
+        w0, w1 = p[: k + 1].sum(), p[k + 1:].sum()
+        if w0 == 0 or w1 == 0:
+            continue
+        m0, m1 = (p[: k + 1] * g[: k + 1]).sum() / w0, (p[k + 1:] * g[k + 1:]).sum() / w1
+        var = w0 * w1 * (m0 - m1) ** 2
+        if var > best:
+            best, k_hand = var, k
+    t = compute_threshold("otsu", stats)
+    centres = 0.5 * (stats["edges"][:-1] + stats["edges"][1:])
+    assert int(np.argmin(np.abs(centres - t))) == k_hand
+    # foreground = value > threshold = bins above k
+    assert ((vol > t) == (vol > k_hand)).all()
+
+
+def test_numeric_threshold_outside_range_and_constant_stack_are_errors():
+    vol = Volume(np.full((5, 6, 7), 3, np.uint16), 0.5, meta={"source": "const.tif"})
+    with pytest.raises(InputError, match=r"const\.tif.*constant image"):
+        segment(vol, progress=False)
+    vol = Volume(np.arange(5 * 6 * 7, dtype=np.float32).reshape(5, 6, 7), 0.5)
+    with pytest.raises(InputError, match="outside the data range"):
+        segment(vol, threshold=1e6, progress=False)
+
+
+def test_nan_in_a_float_stack_names_the_slice():
+    data = np.zeros((6, 8, 8), np.float32)
+    data[2:4, 2:6, 2:6] = 1
+    data[4, 1, 1] = np.nan
+    with pytest.raises(InputError, match=r"f\.h5.*slice 4.*not finite"):
+        segment(Volume(data, 1.0, meta={"source": "f.h5"}), progress=False)
+
+
+# ---------------------------------------------------------------- measurements
+def test_isolated_platelets_normals_sizes_and_volume():
+    table = _platelets([(3.0, 3.0, 3.0, 2.0, 1, 0, 0), (7.5, 3.2, 6.5, 1.8, 0.3, 0.5, 0.8),
+                        (3.5, 7.0, 7.2, 2.2, 0, 1, 0.2)])
+    frac, img = _image(table, (0, 10.5, 0, 10.5, 0, 10.5))
+    res = segment(img, threshold="midpoint", progress=False)
+    t = res.table
+    assert len(t) == 3
+    idx, dist = _nearest(table, t.centers_um)
+    assert sorted(idx) == [0, 1, 2] and dist.max() < 0.05
+    assert _angle_deg(t.normals, table.normals[idx]).max() < 2.0
+    np.testing.assert_allclose(t["radius"], table["radius"][idx], rtol=0.03)
+    np.testing.assert_allclose(t["thickness"], 1.0, rtol=0.08)
+    np.testing.assert_allclose(t["volume_um3"], table.volumes_um3[idx], rtol=0.05)
+    assert (t["touches_edge"] == 0).all()
+    assert res.labels.kind == "labels" and res.labels.data.dtype == np.uint16
+    assert res.labels.voxel_size_um == img.voxel_size_um
+    # blurred 90° rims lose volume at a 50 % threshold: ~4 % for these small (R ≈ 2 µm) platelets,
+    # < 1 % at R = 4 µm (benchmarks/results_segment.md)
+    solid = (np.asarray(res.labels.data) > 0).mean()
+    assert abs(solid / float(frac.data.mean()) - 1) < 0.05
+
+
+def test_cylinder_moments_invert_to_radius_and_thickness():
+    # noise-free binary cylinder, 0.05 µm voxels: I_axis = m R²/2, I_perp = m (3R² + t²)/12
+    table = _platelets([(2.0, 2.0, 2.0, 1.5, 0.2, 0.3, 1.0)], thickness=0.6)
+    frac = voxelize(table, voxel_size=0.05, box_um=(0, 4, 0, 4, 0, 4), mode="binary")
+    res = segment(frac.with_data(frac.data * np.uint8(200), kind="grayscale"), denoise="none", progress=False)
+    t = res.table
+    assert len(t) == 1
+    assert t["radius"][0] == pytest.approx(1.5, rel=0.01)
+    assert t["thickness"][0] == pytest.approx(0.6, rel=0.02)
+    assert _angle_deg(t.normals[0], table.normals[0]) < 0.5
+
+
+def test_cube_orientation_from_fourth_moments():
+    q = np.array([[0.9, 0.2, -0.3, 0.25]])
+    q /= np.linalg.norm(q)
+    table = ParticleTable({"shape": "cube", "x": [2.5], "y": [2.5], "z": [2.5], "radius": [1.0],
+                           "nx": [0], "ny": [0], "nz": [1], "qw": q[:, 0], "qx": q[:, 1], "qy": q[:, 2],
+                           "qz": q[:, 3]})
+    frac, img = _image(table, (0, 5, 0, 5, 0, 5), voxel=0.1, psf=0.05, snr=10)
+    t = segment(img, shape="cube", threshold="midpoint", progress=False).table
+    assert len(t) == 1
+    true_axes, found = table.rotation_matrices[0], t.rotation_matrices[0]
+    for k in range(3):  # cube symmetry: each true face normal matches one found axis
+        assert np.degrees(np.arccos(np.abs(found.T @ true_axes[:, k]).max())) < 2.0
+    assert t["radius"][0] == pytest.approx(1.0, rel=0.03)
+
+
+def test_touches_edge_flags_particles_cut_by_the_stack_face():
+    table = _platelets([(0.5, 3.0, 3.0, 2.0, 1, 0, 0), (5.0, 3.0, 3.0, 2.0, 1, 0, 0)])
+    frac, img = _image(table, (0, 8, 0.4, 5.6, 0.4, 5.6), snr=10)
+    t = segment(img, threshold="midpoint", progress=False).table
+    assert len(t) == 2
+    order = np.argsort(t["x"])
+    assert t["touches_edge"][order].tolist() == [1, 0]
+
+
+# ---------------------------------------------------------------- separation
+def _stack_scene():
+    # three platelets face to face along x (gaps 0.0 and 0.06 µm, radii 2.8–3.4 µm, offsets ≤ 0.5 µm)
+    # + one lone tilted platelet.
+    # Disk-like stack (k t < R): its inertia axis is the stacking axis (see _separation: stacks with
+    # R ≲ k t ≲ 2.7 R have an ambiguous axis and are left uncut — a known limitation).
+    # In-plane offsets tilt the merged stack's inertia axis; the face tensor does not tilt.
+    rows = [(1.0, 4.2, 4.2, 3.2, 1, 0, 0), (2.0, 4.6, 3.9, 2.8, 1, 0, 0), (3.06, 3.9, 4.5, 3.4, 1, 0, 0),
+            (7.0, 4.2, 4.2, 2.4, 0, 0.3, 1)]
+    return _platelets(rows), (0, 9.5, 0, 8.5, 0, 8.5)
+
+
+def test_oriented_separation_splits_a_face_to_face_stack_that_the_watershed_cannot():
+    table, box = _stack_scene()
+    frac, img = _image(table, box, snr=5)
+    res = segment(img, threshold="midpoint", thickness_um=1.0, progress=False)
+    t = res.table
+    idx, dist = _nearest(table, t.centers_um)
+    assert len(t) == len(table) and sorted(idx) == list(range(len(table)))
+    assert dist.max() < 0.25
+    assert _angle_deg(t.normals, table.normals[idx]).max() < 3.0
+    np.testing.assert_allclose(t["volume_um3"], table.volumes_um3[idx], rtol=0.15)
+    plain = segment(img, threshold="midpoint", separation="watershed", thickness_um=1.0, progress=False).table
+    pidx, pdist = _nearest(table, plain.centers_um)
+    good = (pdist < 0.25) & (np.abs(plain["volume_um3"] / table.volumes_um3[pidx] - 1) < 0.3)
+    assert good.sum() < len(table)  # the plain watershed misses or breaks at least one platelet
+
+
+def test_thickness_estimated_from_isolated_platelets():
+    rows = [(2.0 + 3.2 * i, 3.0, 3.0, 1.5, 1, 0.1 * i, 0) for i in range(4)]
+    table = _platelets(rows, thickness=0.8)
+    frac, img = _image(table, (0, 14, 0, 6, 0, 6), snr=10)
+    res = segment(img, threshold="midpoint", progress=False)
+    assert len(res.table) == 4
+    assert res.meta["thickness_um_used"] == pytest.approx(0.8, rel=0.08)
+
+
+# ---------------------------------------------------------------- chunks
+@pytest.mark.parametrize("chunks", [(24, 40, 33)])
+def test_chunked_equals_whole_volume(chunks):
+    table, box = _stack_scene()
+    frac, img = _image(table, box, voxel=0.125, snr=5, seed=11)
+    whole = segment(img, threshold="midpoint", thickness_um=1.0, progress=False)
+    parts = segment(img, threshold="midpoint", thickness_um=1.0, chunks=chunks, progress=False)
+    assert parts.meta["chunks"] == chunks
+    assert len(whole.table) == 4
+    assert np.array_equal(np.asarray(whole.labels.data), np.asarray(parts.labels.data))
+    for c in whole.table.columns:
+        if c != "shape":
+            np.testing.assert_array_equal(whole.table[c], parts.table[c], err_msg=c)
+
+
+def test_chunked_lazy_source_uses_disk_scratch():
+    da = pytest.importorskip("dask.array")
+    table = _platelets([(2.0, 2.5, 2.5, 1.6, 1, 0.2, 0), (4.6, 2.5, 2.5, 1.6, 0, 1, 0.1)])
+    frac, img = _image(table, (0, 6.5, 0, 5, 0, 5), voxel=0.125, snr=8)
+    lazy = img.with_data(da.from_array(img.data, chunks=20))
+    res = segment(lazy, threshold="midpoint", chunks=20, progress=False)
+    assert isinstance(res.labels.data, np.memmap)
+    ref = segment(img, threshold="midpoint", progress=False)
+    assert np.array_equal(np.asarray(res.labels.data), np.asarray(ref.labels.data))
+    assert len(ref.table) == 2
+
+
+def test_separation_none_labels_connected_components():
+    table, box = _stack_scene()
+    frac, img = _image(table, box, voxel=0.125, snr=8)
+    t = segment(img, threshold="midpoint", separation="none", progress=False).table
+    assert len(t) == 2  # the stack is one component, the lone platelet another
+
+
+def test_thickness_from_gap_dips_when_no_platelet_stands_alone():
+    # a coaxial stack only (no single platelet to measure t on): t from the spacing of the
+    # profile dips along the stack axis = thickness + mean gap (0.8 µm + 0.06 µm here)
+    gaps = [0.05, 0.07, 0.06, 0.06]
+    x = np.concatenate([[1.0], 1.0 + np.cumsum(0.8 + np.asarray(gaps))])
+    rows = [(xi, 3.0, 3.0, 2.2, 1, 0, 0) for xi in x]
+    table = _platelets(rows, thickness=0.8)
+    frac, img = _image(table, (0, 6.0, 0, 6, 0, 6), snr=5)
+    res = segment(img, threshold="midpoint", progress=False)
+    assert res.meta["thickness_um_used"] == pytest.approx(0.86, abs=0.06)
+    t = res.table
+    assert len(t) == len(table)
+    idx, dist = _nearest(table, t.centers_um)
+    assert sorted(idx) == list(range(len(table))) and dist.max() < 0.15
+
+
+@pytest.mark.parametrize("denoise,threshold", [("median", "isodata"), ("nl-means", "li"), ("gaussian", "triangle"),
+                                               ("none", "midpoint")])
+def test_every_denoising_and_threshold_finds_two_platelets(denoise, threshold):
+    table = _platelets([(1.6, 2.0, 2.0, 1.3, 1, 0.2, 0), (4.0, 2.0, 2.0, 1.3, 0, 1, 0.3)])
+    frac, img = _image(table, (0, 5.6, 0, 4, 0, 4), voxel=0.1, snr=8 if denoise != "none" else 30)
+    res = segment(img, denoise=denoise, threshold=threshold, progress=False)
+    assert res.meta["denoise"] == denoise
+    t = res.table
+    assert len(t) == 2
+    idx, dist = _nearest(table, t.centers_um)
+    assert sorted(idx) == [0, 1] and dist.max() < 0.1
+    assert _angle_deg(t.normals, table.normals[idx]).max() < 3.0
+    if threshold in ("isodata", "midpoint"):
+        # Li and triangle are meant for skewed histograms and put the threshold low here (+14 %, +44 %
+        # volume): only detection and orientation are checked for them
+        np.testing.assert_allclose(t["volume_um3"], table.volumes_um3[idx], rtol=0.1)

@@ -1,0 +1,248 @@
+"""Block processing with halos, and connected-component labels merged across block borders.
+
+A stack larger than memory is cut into blocks of ``chunks`` voxels per axis. A local
+operation (filter, Hessian, label growth) runs on each block padded by a halo at least as
+wide as its support and keeps the core, so its result equals the whole-volume result
+voxel for voxel (at the stack's own borders both see the same reflected data). Labels are
+made per block, joined across each block face with a union–find over the face pairs
+(``scipy.sparse.csgraph.connected_components``) and renumbered by the raster position of
+each component's first voxel — the numbering ``scipy.ndimage.label`` gives the whole
+volume, so chunked and whole-volume labels are identical, not merely equivalent.
+
+The source may be any array that slices to numpy (numpy, dask, zarr, h5py);
+intermediates are numpy arrays, or ``numpy.memmap`` files in a temporary folder when
+``on_disk`` (out-of-core). This plays the part of ``dask.array.map_overlap`` with a
+deterministic block order and exact label merging, which map_overlap does not provide.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import tempfile
+
+import numba
+import numpy as np
+from scipy import ndimage as ndi
+
+from analysis import progress
+
+__all__ = ["BlockGrid", "Scratch", "label_blocks", "grow_labels_blocks", "apply_lut_blocks"]
+
+_STRUCT6 = ndi.generate_binary_structure(3, 1)
+
+
+class BlockGrid:
+    """Cores of a block decomposition of ``shape`` and their halo-padded read windows.
+
+    Parameters
+    ----------
+    shape : tuple of 3 int
+    chunks : int, tuple of 3 int or None
+        Block edge in voxels; None = one block (the whole volume).
+    """
+
+    def __init__(self, shape, chunks=None):
+        self.shape = tuple(int(s) for s in shape)
+        if chunks is None:
+            c = self.shape
+        else:
+            c = tuple(int(v) for v in np.broadcast_to(np.asarray(chunks, int), (3,)))
+            if min(c) < 1:
+                raise ValueError(f"chunks must be positive, got {chunks!r}")
+        self.chunks = tuple(min(ci, si) for ci, si in zip(c, self.shape))
+        self.starts = [list(range(0, s, ci)) for s, ci in zip(self.shape, self.chunks)]
+
+    @property
+    def n_blocks(self) -> int:
+        return int(np.prod([len(s) for s in self.starts]))
+
+    def cores(self):
+        """Yield core windows as tuples of 3 slices, in raster order of blocks."""
+        for z0, y0, x0 in itertools.product(*self.starts):
+            yield tuple(slice(a, min(a + c, s)) for a, c, s in zip((z0, y0, x0), self.chunks, self.shape))
+
+    def padded(self, core, halo: int):
+        """(outer window, core window relative to the outer array) for a halo of ``halo`` voxels."""
+        outer = tuple(slice(max(0, s.start - halo), min(n, s.stop + halo)) for s, n in zip(core, self.shape))
+        inner = tuple(slice(s.start - o.start, s.stop - o.start) for s, o in zip(core, outer))
+        return outer, inner
+
+    def min_chunk(self, halo: int) -> None:
+        """Reflecting filters need each block's core ≥ its halo for exactness at the stack border."""
+        if self.n_blocks > 1 and min(self.chunks) < halo:
+            raise ValueError(f"chunks {self.chunks} must be at least the halo ({halo} voxels)")
+
+
+class Scratch:
+    """Allocates intermediate arrays in memory or as memmaps in one temporary folder."""
+
+    def __init__(self, on_disk: bool = False):
+        self.on_disk = on_disk
+        self._dir = tempfile.TemporaryDirectory(prefix="tomocompare-segment-") if on_disk else None
+        self._n = 0
+
+    def empty(self, shape, dtype):
+        if not self.on_disk:
+            return np.zeros(shape, dtype)
+        self._n += 1
+        return np.lib.format.open_memmap(os.path.join(self._dir.name, f"a{self._n}.npy"), mode="w+",
+                                         dtype=dtype, shape=tuple(shape))
+
+    def close(self):
+        if self._dir is not None:
+            self._dir.cleanup()
+
+
+@numba.njit(cache=True, nogil=True)
+def _first_occurrence(flat, n):
+    out = np.full(n, -1, np.int64)
+    for i in range(flat.size):
+        v = flat[i]
+        if v > 0 and out[v - 1] < 0:
+            out[v - 1] = i
+    return out
+
+
+def _first_index(lab_block, n, core, shape):
+    """Global raster index of the first voxel of each local label 1..n (int64, n)."""
+    local = np.unravel_index(_first_occurrence(lab_block.ravel(), n), lab_block.shape)
+    glob = [local[a] + core[a].start for a in range(3)]
+    return np.ravel_multi_index(glob, shape)
+
+
+def label_blocks(get_mask, grid: BlockGrid, out, *, desc="labelling", disable=None) -> int:
+    """Label 6-connected components of a mask block by block, merged across borders.
+
+    Parameters
+    ----------
+    get_mask : callable
+        ``get_mask(core_slices) -> bool ndarray`` of the block.
+    grid : BlockGrid
+    out : ndarray (uint32), shape ``grid.shape``
+        Receives labels 1..N numbered as ``scipy.ndimage.label`` numbers the whole volume.
+
+    Returns
+    -------
+    int
+        N, the number of components.
+    """
+    total = 0
+    firsts = []
+    for core in progress(list(grid.cores()), desc=desc, unit="block", disable=disable):
+        lab, n = ndi.label(get_mask(core), structure=_STRUCT6, output=np.uint32)
+        if n and grid.n_blocks > 1:
+            firsts.append(_first_index(lab, n, core, grid.shape))
+            lab[lab > 0] += np.uint32(total)
+        out[core] = lab
+        total += n
+    if total == 0:
+        return 0
+    if grid.n_blocks == 1:  # scipy already numbers by first voxel in raster order
+        return total
+    first = np.concatenate(firsts)
+    # union across block faces
+    pairs = []
+    for axis in range(3):
+        for s in grid.starts[axis][1:]:
+            idx_a = [slice(None)] * 3
+            idx_b = [slice(None)] * 3
+            idx_a[axis], idx_b[axis] = s - 1, s
+            a = np.asarray(out[tuple(idx_a)]).ravel()
+            b = np.asarray(out[tuple(idx_b)]).ravel()
+            both = (a > 0) & (b > 0)
+            if both.any():
+                pairs.append(np.unique(np.stack([a[both], b[both]], axis=1), axis=0))
+    if pairs:
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        p = np.concatenate(pairs).astype(np.int64) - 1
+        g = coo_matrix((np.ones(len(p), np.int8), (p[:, 0], p[:, 1])), shape=(total, total))
+        _, comp = connected_components(g, directed=False)
+    else:
+        comp = np.arange(total)
+    n_comp = int(comp.max()) + 1
+    comp_first = np.full(n_comp, np.iinfo(np.int64).max)
+    np.minimum.at(comp_first, comp, first)
+    rank = np.empty(n_comp, np.int64)
+    rank[np.argsort(comp_first, kind="stable")] = np.arange(1, n_comp + 1)
+    lut = np.zeros(total + 1, np.uint32)
+    lut[1:] = rank[comp]
+    apply_lut_blocks(out, lut, grid, out)
+    return n_comp
+
+
+def apply_lut_blocks(src, lut, grid: BlockGrid, out):
+    """``out[...] = lut[src]`` block by block."""
+    for core in grid.cores():
+        out[core] = lut[np.asarray(src[core])]
+
+
+@numba.njit(cache=True, nogil=True)
+def _grow(labels, cls, n_iter):
+    """Synchronous growth of labels into voxels with ``cls == 2`` (6-neighbours, smallest label wins).
+
+    Each round, every still-unlabelled candidate adjacent to labelled voxels takes the
+    smallest neighbouring label of the previous round: a geodesic Voronoi split of the
+    removed boundary layers, independent of scan order. Modifies ``labels`` in place.
+    """
+    nz, ny, nx = labels.shape
+    cand = np.flatnonzero((cls.ravel() == 2) & (labels.ravel() == 0))
+    flat = labels.ravel()
+    new = np.zeros(cand.size, np.uint32)
+    sxy = ny * nx
+    for _ in range(n_iter):
+        changed = 0
+        for c in range(cand.size):
+            i = cand[c]
+            new[c] = 0
+            if i < 0:
+                continue
+            z = i // sxy
+            y = (i // nx) % ny
+            x = i % nx
+            best = np.uint32(0)
+            if z > 0:
+                v = flat[i - sxy]
+                if v > 0 and (best == 0 or v < best):
+                    best = v
+            if z < nz - 1:
+                v = flat[i + sxy]
+                if v > 0 and (best == 0 or v < best):
+                    best = v
+            if y > 0:
+                v = flat[i - nx]
+                if v > 0 and (best == 0 or v < best):
+                    best = v
+            if y < ny - 1:
+                v = flat[i + nx]
+                if v > 0 and (best == 0 or v < best):
+                    best = v
+            if x > 0:
+                v = flat[i - 1]
+                if v > 0 and (best == 0 or v < best):
+                    best = v
+            if x < nx - 1:
+                v = flat[i + 1]
+                if v > 0 and (best == 0 or v < best):
+                    best = v
+            new[c] = best
+        for c in range(cand.size):
+            if new[c] > 0:
+                flat[cand[c]] = new[c]
+                cand[c] = -1
+                changed += 1
+        if changed == 0:
+            break
+    return labels
+
+
+def grow_labels_blocks(labels, cls, grid: BlockGrid, out, n_iter: int, *, disable=None):
+    """Grow labels over the removed boundary voxels (``cls == 2``), block by block with an ``n_iter`` halo."""
+    for core in progress(list(grid.cores()), desc="growing", unit="block", disable=disable):
+        outer, inner = grid.padded(core, n_iter)
+        lab = np.array(labels[outer], dtype=np.uint32, copy=True)
+        c = np.asarray(cls[outer])
+        _grow(lab, c, n_iter)
+        out[core] = lab[inner]

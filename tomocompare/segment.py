@@ -1,0 +1,427 @@
+"""Segmentation of tomograms: grey values → particle labels → the particle table.
+
+``segment(volume)`` turns a calibrated grey-value stack (8/16-bit integers or finite
+floats) into a label volume and the particle table of DESIGN.md (plus ``volume_um3`` and
+``touches_edge``), so that ``profile`` and ``report`` treat an experiment like a
+simulation.
+
+Pipeline (each step a private module, run block by block with halos):
+
+1. one pass over the raw values: 256-bin histogram, noise σ (:mod:`tomocompare._intensity`);
+2. denoising (``"auto"``: a Gaussian whose σ follows the measured SNR);
+3. global threshold on the 256-bin histogram of the denoised values (Otsu by default; see
+   :mod:`tomocompare._intensity` for how it relates to ImageJ's Otsu);
+4. separation of touching particles (:mod:`tomocompare._separation`): ``"oriented"`` (grey-
+   value dips along the local normal + thickness cuts along the particle normal, then
+   growth back over the cuts), ``"watershed"`` (plain distance-map watershed, whole volume
+   only) or ``"none"`` (connected components);
+5. clean-up: enclosed holes filled, components below ``min_size_voxels`` dropped;
+6. per-label moments in one pass (:mod:`tomocompare._regions`) → table.
+
+With ``chunks`` the stack is processed in blocks (:mod:`tomocompare._chunked`): the labels
+and the table are identical to the whole-volume result (tested), and a lazy (dask/zarr/
+HDF5) source is never loaded whole; intermediates then live in temporary memmaps.
+
+Peak memory, whole volume: input + 1 B/voxel classes + 2 × 4 B/voxel labels + 3 × 4 B/voxel
+float32 filter buffers (≈ 21 B/voxel: 2.8 GB for 512³); chunked: the same per block plus
+9 B/voxel on disk.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from analysis import SHAPES, InputError, ParticleTable, Volume, progress as _progress
+
+from . import _intensity as _int
+from ._chunked import BlockGrid, Scratch, apply_lut_blocks, grow_labels_blocks, label_blocks
+from ._regions import MomentAccumulator, QuarticAccumulator, moments_table
+from ._separation import (DIP_KAPPA, DIP_Z, FaceTensorAccumulator, curvature_noise, dip_classes, distance_watershed,
+                          parent_labels, plan_thickness_split)
+
+__all__ = ["segment", "SegmentResult", "SEPARATIONS", "THRESHOLD_METHODS", "DENOISE_METHODS"]
+
+SEPARATIONS = ("oriented", "watershed", "none")
+THRESHOLD_METHODS = _int.THRESHOLD_METHODS
+DENOISE_METHODS = _int.DENOISE_METHODS
+#: Growth rounds over removed boundary voxels (voxels); also the halo of the growth step.
+GROW_ITERATIONS = 8
+#: Hessian smoothing: grey values reach the Hessian smoothed by at least this σ (voxels).
+HESSIAN_SIGMA = 0.7
+#: A dip in a component's mean grey profile along its axis counts when deeper than this × contrast.
+PROFILE_DIP = 0.02
+#: Enclosed background cavities up to this many × min_size_voxels are filled (larger ones are real
+#: gaps, e.g. between the faces of stacked platelets).
+MAX_HOLE_FACTOR = 10
+
+
+@dataclass
+class SegmentResult:
+    """What :func:`segment` returns.
+
+    Attributes
+    ----------
+    labels : Volume
+        ``kind="labels"``, uint16 (uint32 above 65 534 particles), 0 = background; label
+        value = ``table["id"]``. Same calibration as the input.
+    table : ParticleTable
+        One row per particle: ``id, shape, x, y, z`` (µm, centroid), ``radius``,
+        ``thickness`` (µm, equivalent cylinder / cube half-edge / sphere radius), ``nx, ny,
+        nz`` (normal: inertia axis of largest moment), ``qw..qz`` for cubes,
+        ``volume_um3``, ``touches_edge`` (0/1).
+    threshold : float
+        Global threshold in raw grey units (foreground ``>``).
+    meta : dict
+        Parameters used and measured: noise σ, SNR, denoising, τ, thickness used, timings.
+    """
+
+    labels: Volume
+    table: ParticleTable
+    threshold: float
+    meta: dict = field(default_factory=dict)
+    _scratch: object = field(default=None, repr=False)
+
+    def __repr__(self) -> str:
+        return (f"SegmentResult(n_particles={len(self.table)}, threshold={self.threshold:g}, "
+                f"separation={self.meta.get('separation')!r})")
+
+
+def _validate(volume, threshold, denoise, denoise_strength, separation, shape, min_size_voxels, chunks):
+    if not isinstance(volume, Volume):
+        raise TypeError(f"segment() takes an analysis.Volume (data + voxel size), got {type(volume).__name__}")
+    source = volume.meta.get("source")
+    data = volume.data
+    dtype = np.dtype(getattr(data, "dtype", np.float64))
+    if dtype.kind not in "buif":
+        raise InputError(f"unsupported voxel type {dtype}", file=source)
+    if min(volume.shape) < 3:
+        raise InputError(f"stack of shape {volume.shape} is too thin: every axis needs at least 3 voxels",
+                         file=source)
+    if separation not in SEPARATIONS:
+        raise InputError(f"unknown separation {separation!r}; valid: {list(SEPARATIONS)}", file=source)
+    if shape not in SHAPES:
+        raise InputError(f"unknown shape {shape!r}; valid: {list(SHAPES)}", file=source)
+    if denoise not in DENOISE_METHODS:
+        raise InputError(f"unknown denoising {denoise!r}; valid: {list(DENOISE_METHODS)}", file=source)
+    if denoise_strength is not None and not (np.isfinite(denoise_strength) and denoise_strength >= 0):
+        raise InputError(f"denoise strength must be a finite number ≥ 0, got {denoise_strength!r}", file=source)
+    if min_size_voxels is not None and (int(min_size_voxels) != min_size_voxels or min_size_voxels < 1):
+        raise InputError(f"minimum size must be a positive integer (voxels), got {min_size_voxels!r}", file=source)
+    if chunks is not None and separation == "watershed":
+        raise InputError("the plain watershed needs the whole volume: use separation='oriented' with chunks",
+                         file=source)
+    if chunks is not None and int(np.min(chunks)) < 8:
+        raise InputError(f"chunks must be at least 8 voxels per axis, got {chunks!r}", file=source)
+    return source
+
+
+def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_strength: float | None = None,
+            separation: str = "oriented", shape: str = "platelet", min_size_voxels: int | None = None,
+            fill_holes: bool = True, thickness_um: float | None = None, chunks=None, on_disk: bool | None = None,
+            progress: bool = True) -> SegmentResult:
+    """Segment a grey-value stack into particles.
+
+    Parameters
+    ----------
+    volume : Volume
+        Grey values (z, y, x), 8/16-bit integers or finite floats, voxel size in µm; the
+        data may be numpy or lazy (dask, zarr, h5py).
+    threshold : {"otsu", "midpoint", "isodata", "li", "triangle"} or float
+        Global threshold on the 256-bin histogram of the *denoised* stack (range = raw min..max),
+        or a grey value (raw units). ``"otsu"`` (default, ImageJ's Otsu on the same histogram)
+        sits between the class means and, for a few % solid, overestimates the solid volume by
+        ~4–5 % at SNR 5; ``"midpoint"`` (half-way between the class modes) preserves volume
+        within 1 % (benchmarks/results_segment.md).
+    denoise : {"auto", "none", "gaussian", "median", "nl-means"}
+        ``"auto"``: Gaussian of σ = :func:`tomocompare._intensity.auto_gaussian_sigma`
+        (SNR) — none above SNR 30, ≈0.7 voxel at SNR 5.
+    denoise_strength : float, optional
+        Gaussian σ (voxels), median half-width (voxels), or nl-means ``h`` in noise σ.
+        Default: from the SNR (auto/gaussian), 1 (median), 0.8 (nl-means).
+    separation : {"oriented", "watershed", "none"}
+        See :mod:`tomocompare._separation`.
+    shape : {"platelet", "cube", "sphere"}
+        How sizes and orientation are derived from the moments.
+    min_size_voxels : int, optional
+        Smaller components are merged into a touching neighbour when one is within reach,
+        else dropped. Default 64 voxels.
+    fill_holes : bool
+        Fill background cavities that do not reach the stack's faces, up to 10 × the minimum
+        size (larger enclosed cavities are real gaps, e.g. between stacked platelets).
+    thickness_um : float, optional
+        Platelet thickness for the thickness cuts; default estimated from the data.
+    chunks : int or (z, y, x) ints, optional
+        Block edge in voxels for out-of-core processing; None = one block.
+    on_disk : bool, optional
+        Keep intermediates in temporary memmaps (default: when chunked and the data are
+        not a numpy array).
+    progress : bool
+        Progress bars on stderr.
+
+    Returns
+    -------
+    SegmentResult
+
+    Raises
+    ------
+    InputError
+        NaN/inf values, a constant stack (no threshold), unknown options, a threshold
+        outside the data range — naming the source file.
+    """
+    t_start = time.perf_counter()
+    source = _validate(volume, threshold, denoise, denoise_strength, separation, shape, min_size_voxels, chunks)
+    disable = (not progress) or None
+    data = volume.data
+    if np.dtype(data.dtype).kind == "b":
+        data = data.astype(np.uint8) if isinstance(data, np.ndarray) else data
+    shape_zyx = tuple(int(s) for s in volume.shape)
+    vs = volume.voxel_size_um
+    min_size = 64 if min_size_voxels is None else int(min_size_voxels)
+    timings = {}
+
+    # 1: raw histogram (NaN/inf and constant checks), noise, SNR ------------------------------
+    stats = _int.histogram_stats(data, source=source)
+    raw_thr = _int.compute_threshold("otsu", stats, source=source) if isinstance(threshold, str) else None
+    r0, r1 = _int.class_means(stats, raw_thr if raw_thr is not None else float(threshold))
+    noise = stats["noise_sigma"]
+    snr = (r1 - r0) / noise if noise > 0 else np.inf
+    timings["histogram_s"] = time.perf_counter() - t_start
+
+    # 2: denoising parameters -------------------------------------------------------------
+    method = denoise
+    if denoise == "auto":
+        strength = _int.auto_gaussian_sigma(snr) if denoise_strength is None else float(denoise_strength)
+        method = "gaussian" if strength > 0 else "none"
+    elif denoise == "gaussian":
+        strength = (_int.auto_gaussian_sigma(snr) or 1.0) if denoise_strength is None else float(denoise_strength)
+    elif denoise == "median":
+        strength = 1.0 if denoise_strength is None else float(denoise_strength)
+    elif denoise == "nl-means":
+        strength = 0.8 if denoise_strength is None else float(denoise_strength)
+    else:
+        strength = 0.0
+    extra = float(np.sqrt(max(0.0, HESSIAN_SIGMA ** 2 - strength ** 2))) if method == "gaussian" else HESSIAN_SIGMA
+    oriented = separation == "oriented"
+
+    def den_block(raw):
+        return _int.denoise_block(raw, method, strength, noise)
+
+    def smooth_block(den):
+        return _int.gaussian3d(den, extra) if extra > 0 else den
+
+    halo_d = _int.denoise_radius(method, strength)
+    halo_h = _int.gaussian_radius(extra) + 1 if oriented else 0
+    grid = BlockGrid(shape_zyx, chunks)
+    try:
+        grid.min_chunk(max(halo_d, halo_h, GROW_ITERATIONS))
+    except ValueError as exc:
+        raise InputError(str(exc), file=source) from None
+    if on_disk is None:
+        on_disk = chunks is not None and not isinstance(data, np.ndarray)
+    scratch = Scratch(on_disk=on_disk)
+
+    # 3: denoise, and the threshold on the denoised histogram (as one thresholds a filtered image in Fiji)
+    t0 = time.perf_counter()
+    den_all = scratch.empty(shape_zyx, np.float32)
+    dstats = {"min": stats["min"], "max": stats["max"], "hist": np.zeros(_int.NBINS, np.int64),
+              "edges": stats["edges"]}
+    samples = []
+    step = max(1, int(round((np.prod(shape_zyx) / 2**22) ** (1 / 3))))
+    for core in _progress(list(grid.cores()), desc="denoising", unit="block", disable=disable):
+        outer, inner = grid.padded(core, halo_d)
+        d = den_block(np.asarray(data[outer]))[inner]
+        den_all[core] = d
+        dstats["hist"] += _int.hist_block(d, stats["min"], stats["max"])
+        first = [(-s.start) % step for s in core]
+        samples.append(d[first[0]::step, first[1]::step, first[2]::step].ravel())
+    dstats["sample"] = np.concatenate(samples)
+    thr = _int.compute_threshold(threshold, dstats, source=source)
+    m0, m1 = _int.class_means(dstats, thr)
+    contrast = m1 - m0
+    timings["denoise_s"] = time.perf_counter() - t0
+
+    tau = np.inf
+    if oriented:
+        sigma_lambda = curvature_noise(lambda b: smooth_block(den_block(b)), noise)
+        tau = max(DIP_KAPPA * contrast, DIP_Z * sigma_lambda)
+
+    # 4a: classes (0 background, 1 solid, 2 contact) --------------------------------------
+    t0 = time.perf_counter()
+    cls = scratch.empty(shape_zyx, np.uint8)
+    for core in _progress(list(grid.cores()), desc="classes", unit="block", disable=disable):
+        if oriented:
+            outer, inner = grid.padded(core, halo_h)
+            den = np.asarray(den_all[outer])
+            c = dip_classes(den, smooth_block(den), threshold=thr, tau=tau, level=m1)[inner]
+        else:
+            c = (np.asarray(den_all[core]) > np.float32(thr)).view(np.uint8)
+        cls[core] = c
+        del c
+    timings["classes_s"] = time.perf_counter() - t0
+
+    # 5a: fill enclosed holes -------------------------------------------------------------
+    t0 = time.perf_counter()
+    lab = scratch.empty(shape_zyx, np.uint32)
+    n_holes = 0
+    if fill_holes:
+        n_bg = label_blocks(lambda core: np.asarray(cls[core]) == 0, grid, lab, desc="holes", disable=disable)
+        if n_bg:
+            acc_bg = MomentAccumulator(n_bg)
+            for core in grid.cores():
+                acc_bg.add(lab[core], [s.start for s in core])
+            top = np.asarray(shape_zyx) - 1
+            inside = ~((acc_bg.bbmin <= 0) | (acc_bg.bbmax >= top)).any(axis=1)
+            inside &= acc_bg.count <= MAX_HOLE_FACTOR * min_size
+            inside[0] = False
+            n_holes = int(inside.sum())
+            if n_holes:
+                for core in grid.cores():
+                    c = np.asarray(cls[core]).copy()
+                    c[inside[np.asarray(lab[core])]] = 1
+                    cls[core] = c
+    timings["holes_s"] = time.perf_counter() - t0
+
+    # 4b: separation --------------------------------------------------------------------
+    t0 = time.perf_counter()
+    t_used = thickness_um
+    n_cut_components = 0
+    n_reverted = 0
+    if separation == "watershed":
+        mask = np.asarray(cls) > 0
+        t_vox = (thickness_um / min(vs)) if thickness_um else 10.0
+        final_src = distance_watershed(mask, voxel_size_um=vs, min_distance_vox=max(1, int(round(t_vox / 2))))
+        n = int(final_src.max())
+        del mask
+    elif separation == "none":
+        n = label_blocks(lambda core: np.asarray(cls[core]) > 0, grid, lab, disable=disable)
+        final_src = lab
+    else:
+        n1 = label_blocks(lambda core: np.asarray(cls[core]) == 1, grid, lab, disable=disable)
+        acc1 = MomentAccumulator(n1)
+        for core in grid.cores():
+            acc1.add(lab[core], [s.start for s in core])
+        faces = FaceTensorAccumulator(n1, vs)
+        for core in grid.cores():
+            outer, inner = grid.padded(core, 1)
+            faces.add(lab[core], den_all[outer], [s.start for s in inner])
+        plan, t_used = plan_thickness_split(acc1, vs, faces=faces, thickness_um=thickness_um, min_voxels=min_size)
+        small = acc1.count < min_size
+        small[0] = False
+        if plan is not None:
+            for core in grid.cores():
+                plan.add_columns(lab[core], den_all[core], [s.start for s in core])
+            if not np.isfinite(plan.t):
+                t_used = plan.estimate_thickness(PROFILE_DIP * contrast)
+            if plan.active.any():
+                plan.find_cuts(PROFILE_DIP * contrast)
+                n_cut_components = int(plan.active.sum())
+            else:
+                plan = None
+        grown = scratch.empty(shape_zyx, np.uint32)
+        core_lab, free = lab, grown
+        if plan is not None or small.any():
+            cls0 = None
+            if plan is not None:
+                cls0 = scratch.empty(shape_zyx, np.uint8)
+                for core in grid.cores():
+                    cls0[core] = cls[core]
+
+            def mark(only=None):
+                """Cuts and released fragments into ``cls`` (from ``cls0``); ``only``: labels to redo."""
+                if plan is not None:
+                    plan.reset_counts()
+                for core in grid.cores():
+                    lb = np.asarray(lab[core])
+                    sel = None if only is None else only[lb]
+                    if sel is not None and not sel.any():
+                        continue
+                    c = np.asarray(cls0[core] if cls0 is not None else cls[core]).copy()
+                    if plan is not None:
+                        plan.mark_cuts(lb, [s.start for s in core], c)
+                    c[small[lb] & (c == 1)] = 2
+                    if sel is not None:
+                        c = np.where(sel, c, np.asarray(cls[core]))
+                    cls[core] = c
+
+            mark()
+            bad = plan.slicing() if plan is not None else np.zeros(0, np.int64)
+            if bad.size:  # no stack after all: put the cuts back before labelling
+                n_reverted = int(bad.size)
+                plan.disable(bad)
+                redo = np.zeros(n1 + 1, bool)
+                redo[np.nonzero(np.isin(plan.slot_of, bad))[0]] = True
+                mark(redo)
+            n_new = label_blocks(lambda core: np.asarray(cls[core]) == 1, grid, grown, disable=disable)
+            if plan is not None:
+                parent = np.zeros(n_new + 1, np.int64)
+                acc2 = MomentAccumulator(n_new)
+                for core in grid.cores():
+                    parent_labels(grown[core], lab[core], parent)
+                    acc2.add(grown[core], [s.start for s in core])
+                bad = plan.check_pieces(acc2, parent, min_voxels=min_size)
+                if bad.size:
+                    # pieces that are no platelets: the component is restored uncut, under one new label
+                    n_reverted += int(bad.size)
+                    plan.disable(bad)
+                    bad_labels = np.nonzero(np.isin(plan.slot_of, bad))[0]
+                    redo = np.zeros(n1 + 1, bool)
+                    redo[bad_labels] = True
+                    mark(redo)
+                    new_id = np.zeros(n1 + 1, np.uint32)
+                    new_id[bad_labels] = n_new + 1 + np.arange(bad_labels.size, dtype=np.uint32)
+                    for core in grid.cores():
+                        lb = np.asarray(lab[core])
+                        sel = redo[lb]
+                        if sel.any():
+                            g = np.asarray(grown[core]).copy()
+                            g[sel] = np.where(np.asarray(cls[core])[sel] == 1, new_id[lb[sel]], 0)
+                            grown[core] = g
+                    n_new += int(bad_labels.size)
+                del cls0
+            core_lab, free, n1 = grown, lab, n_new
+        grow_labels_blocks(core_lab, cls, grid, free, GROW_ITERATIONS, disable=disable)
+        grown = free
+        final_src, n = grown, n1
+    timings["separation_s"] = time.perf_counter() - t0
+    del den_all
+
+    # 5b–6: drop small, renumber, measure -------------------------------------------------
+    t0 = time.perf_counter()
+    acc = MomentAccumulator(n)
+    fgrid = grid if separation != "watershed" else BlockGrid(shape_zyx, None)
+    for core in fgrid.cores():
+        acc.add(final_src[core], [s.start for s in core])
+    keep = np.nonzero(acc.count >= min_size)[0]
+    keep = keep[keep > 0]
+    n_final = int(keep.size)
+    out_dtype = np.uint16 if n_final < 65535 else np.uint32
+    lut = np.zeros(n + 1, out_dtype)
+    lut[keep] = np.arange(1, n_final + 1, dtype=out_dtype)
+    labels = scratch.empty(shape_zyx, out_dtype) if on_disk else np.empty(shape_zyx, out_dtype)
+    apply_lut_blocks(final_src, lut, fgrid, labels)
+    facc = MomentAccumulator(n_final)
+    for name in ("count", "s1", "s2", "bbmin", "bbmax"):
+        getattr(facc, name)[1:] = getattr(acc, name)[keep]
+    quartic = None
+    if shape == "cube":
+        quartic = QuarticAccumulator(facc.centroid_index(), vs)
+        for core in fgrid.cores():
+            quartic.add(labels[core], [s.start for s in core])
+    table = moments_table(facc, voxel_size_um=vs, origin_um=volume.origin_um, shape_zyx=shape_zyx,
+                          particle_shape=shape, quartic=quartic)
+    timings["measure_s"] = time.perf_counter() - t0
+    timings["total_s"] = time.perf_counter() - t_start
+    del lab
+    meta = {"source": source, "threshold_method": threshold if isinstance(threshold, str) else "value",
+            "threshold": thr, "background_mean": m0, "foreground_mean": m1, "noise_sigma": noise,
+            "snr": float(snr), "denoise": method, "denoise_strength": strength, "separation": separation,
+            "dip_tau": float(tau), "thickness_um_used": t_used,
+            "n_thickness_cut_components": n_cut_components - n_reverted, "n_cuts_reverted": n_reverted,
+            "holes_filled": n_holes, "min_size_voxels": min_size, "chunks": grid.chunks, "timings_s": timings}
+    table.meta.update({k: v for k, v in meta.items() if k != "timings_s"})
+    table.meta["voxel_size_um"] = list(vs)
+    lab_vol = Volume(labels, vs, volume.origin_um, "labels", {"source": source, "segment": meta})
+    return SegmentResult(lab_vol, table, thr, meta, scratch if on_disk else None)
