@@ -14,11 +14,15 @@ Each particle's volume between two planes ``s = a`` and ``s = b`` perpendicular 
   of a plane cut ``A(u)`` (``u`` the plane's offset from the centre) is analytic, an ellipse of
   semi-axes ``R/cosθ`` and ``R`` clipped by the two end caps:
   ``A(u) = [G(w₂) − G(w₁)] / cosθ`` with ``w₁,₂ = (∓h cosθ − u)/sinθ`` and
-  ``G(w) = ∫_{−R}^{w} 2√(R² − t²) dt``; ``V(s) = ∫ A`` is integrated by 8-point Gauss–Legendre
-  on the three pieces between the kinks of ``A`` at ``u = ±|h cosθ − R sinθ|`` and the ends
-  ``±(h cosθ + R sinθ)``. ``A`` is smooth inside each piece and has only ``(·)^{3/2}`` kinks at
-  the piece ends, so the relative error of a slab volume is below 1e-5 (tests check the sum of
-  all slabs against ``πR²t`` and single slabs against adaptive quadrature).
+  ``G(w) = ∫_{−R}^{w} 2√(R² − t²) dt``; each slab volume ``∫_a^b A`` is integrated directly
+  between the slab's own edges (not as a difference of cumulative integrals, whose error is a
+  fraction of the whole particle), by 10-point Gauss–Legendre after the substitution
+  ``u = a + (b − a)(1 − cos φ)/2`` on each part of the slab between the kinks of ``A`` at
+  ``u = ±|h cosθ − R sinθ|`` and the ends ``±(h cosθ + R sinθ)``. ``A`` is smooth inside each
+  part and has only ``(·)^{1/2}`` or ``(·)^{3/2}`` kinks at the part ends, which the substitution
+  smooths, so the relative error of a slab volume is below 1e-5, tip slabs of nearly edge-on
+  platelets included (tests check the sum of all slabs against ``πR²t`` and single slabs against
+  adaptive quadrature).
 
 Lateral directions: the full particle volume is counted (periodic boundaries, or particles kept
 inside the box laterally); along the axis only the part inside the binned range counts.
@@ -79,19 +83,19 @@ def _cylinder_area(u, r, h, cos_t, sin_t):
     return np.where(small, flat, np.where(perp, edge_on, general))
 
 
-def _cumulative_cylinder(s, c, r, h, cos_t, sin_t):
-    """Volume (µm³) of each cylinder below the plane ``s`` (arrays of equal shape)."""
+def _slab_cylinder(lo, hi, c, r, h, cos_t, sin_t):
+    """Volume (µm³) of each cylinder between the planes ``lo`` < ``hi`` (arrays of equal shape)."""
     ext = h * cos_t + r * sin_t
     k = np.abs(h * cos_t - r * sin_t)
-    u = s - c
+    u0, u1 = lo - c, hi - c
     breaks = (-ext, -k, k, ext)
-    total = np.zeros_like(u)
+    total = np.zeros_like(u0)
     for a, b in zip(breaks[:-1], breaks[1:]):
-        hi = np.clip(u, a, b)
-        half = 0.5 * (hi - a)
-        acc = np.zeros_like(u)
-        for phi, wg in zip(_PHI, _PHI_W):  # u = a + (hi − a)(1 − cos φ)/2 smooths √ end points
-            acc += wg * np.sin(phi) * _cylinder_area(a + half * (1 - np.cos(phi)), r, h, cos_t, sin_t)
+        x0 = np.clip(u0, a, b)
+        half = 0.5 * (np.clip(u1, a, b) - x0)
+        acc = np.zeros_like(u0)
+        for phi, wg in zip(_PHI, _PHI_W):  # clusters the nodes at both part ends (kinks)
+            acc += wg * np.sin(phi) * _cylinder_area(x0 + half * (1 - np.cos(phi)), r, h, cos_t, sin_t)
         total += half * acc
     return total
 
@@ -186,11 +190,6 @@ def slab_volumes(table, edges_um, *, axis="x") -> tuple[np.ndarray, np.ndarray, 
     if sph.any():
         cum[sph] = _cumulative_sphere(s[sph], c[rows[sph]], r[rows[sph]])
     pl = shape[rows] == "platelet"
-    if pl.any():
-        ip = rows[pl]
-        cos_t = np.abs(table.normals[ip, ax])
-        sin_t = np.sqrt(np.clip(1 - cos_t**2, 0, None))
-        cum[pl] = _cumulative_cylinder(s[pl], c[ip], r[ip], h[ip], cos_t, sin_t)
     cu = shape[rows] == "cube"
     if cu.any():
         ic = rows[cu]
@@ -201,6 +200,13 @@ def slab_volumes(table, edges_um, *, axis="x") -> tuple[np.ndarray, np.ndarray, 
     same = np.zeros(rows.size, dtype=bool)
     same[1:] = rows[1:] == rows[:-1]
     vol = np.where(same, cum - np.roll(cum, 1), 0.0)
+    # platelets: each slab integrated directly between its edges (accurate relative to the slab)
+    ps = pl & same
+    if ps.any():
+        ip = rows[ps]
+        cos_t = np.abs(table.normals[ip, ax])
+        sin_t = np.sqrt(np.clip(1 - cos_t**2, 0, None))
+        vol[ps] = _slab_cylinder(edges[eidx[ps] - 1], s[ps], c[ip], r[ip], h[ip], cos_t, sin_t)
     keep = same & (vol > 0)
     return rows[keep], eidx[keep] - 1, vol[keep]
 

@@ -38,6 +38,9 @@ _STEP_DEG = 0.1
 
 @numba.njit(cache=True, parallel=True)
 def _largest_eigvec(t):  # t: (M, 6) float32 as (zz, zy, zx, yy, yx, xx) → (M, 3) float32 (z, y, x)
+    """Unit eigenvector of the largest eigenvalue; NaN where it is undefined: a zero tensor (no
+    gradient within the window: inside a uniform region), an isotropic one, or a repeated largest
+    eigenvalue."""
     m = t.shape[0]
     out = np.empty((m, 3), dtype=np.float32)
     for i in numba.prange(m):
@@ -47,10 +50,10 @@ def _largest_eigvec(t):  # t: (M, 6) float32 as (zz, zy, zx, yy, yx, xx) → (M,
         q = (a00 + a11 + a22) / 3.0
         b00, b11, b22 = a00 - q, a11 - q, a22 - q
         p2 = b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * p1
-        if p2 <= 1e-30 * (q * q + 1e-300):
-            out[i, 0] = 1.0
-            out[i, 1] = 0.0
-            out[i, 2] = 0.0
+        if not q > 0.0 or p2 <= 1e-30 * (q * q + 1e-300):
+            out[i, 0] = np.nan
+            out[i, 1] = np.nan
+            out[i, 2] = np.nan
             continue
         p = np.sqrt(p2 / 6.0)
         det = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02))
@@ -72,10 +75,10 @@ def _largest_eigvec(t):  # t: (M, 6) float32 as (zz, zy, zx, yy, yx, xx) → (M,
             v, d = c02, d02
         else:
             v, d = c12, d12
-        if d <= 0.0:
-            out[i, 0] = 1.0
-            out[i, 1] = 0.0
-            out[i, 2] = 0.0
+        if not d > 0.0:
+            out[i, 0] = np.nan
+            out[i, 1] = np.nan
+            out[i, 2] = np.nan
             continue
         s = 1.0 / np.sqrt(d)
         out[i, 0] = v[0] * s
@@ -245,13 +248,18 @@ def _tensor_block(block, sg, sw, stride: int = 1, core: slice | None = None):
 
 @numba.njit(cache=True, parallel=True)
 def _orient_kernel(t, ax_zyx, other_zyx):
-    """Tilt (deg, to array axis ``ax_zyx``) and folded section angle (deg) of each tensor (M, 6)."""
+    """Tilt (deg, to array axis ``ax_zyx``) and folded section angle (deg) of each tensor (M, 6);
+    NaN where the normal is undefined (see :func:`_largest_eigvec`)."""
     v = _largest_eigvec(t)
     m = v.shape[0]
     tilt = np.empty(m, dtype=np.float32)
     sec = np.empty(m, dtype=np.float32)
     for i in numba.prange(m):
         na, nb = float(v[i, ax_zyx]), float(v[i, other_zyx])
+        if np.isnan(na):
+            tilt[i] = np.nan
+            sec[i] = np.nan
+            continue
         c = min(1.0, abs(na))
         tilt[i] = np.degrees(np.arccos(c))
         a = np.degrees(np.arctan2(nb, na))
@@ -267,7 +275,8 @@ def structure_tensor_normals(data, *, voxel_size, sigma_window_um: float, sigma_
     """Per-voxel normals (x, y, z components), shape (M, 3), of the voxels where ``mask`` is set.
 
     Whole-array version (for tests and small stacks); see :func:`structure_tensor_orientation`
-    for the chunked statistics.
+    for the chunked statistics. Rows are NaN where the normal is undefined (no gradient within the
+    window, e.g. inside a uniform region, or an isotropic tensor).
     """
     from ._volume import validate_voxel_size
 
@@ -314,7 +323,9 @@ def structure_tensor_orientation(volume, *, axis="x", edges_um, sigma_window_um:
         ``weight`` (B,), ``mean_deg`` (B,), ``fwhm_deg`` (B,) (NaN where undefined), ``hist`` (B, 1800)
         weighted histograms of the section angle on (−90, 90], global ``tilt_mean_deg``,
         ``cos2_mean``, ``order_parameter_S``, ``section_mean_deg``, ``section_fwhm_deg``,
-        ``fwhm_reason``, and ``tilt_deg`` / ``section_angle_deg`` samples.
+        ``fwhm_reason``, and ``tilt_deg`` / ``section_angle_deg`` samples. Only samples with an
+        interface within the window count (a zero or isotropic tensor has no normal); with none
+        the global values are None and ``fwhm_reason`` starts with "no interfaces".
     """
     ax = axis_index(axis)
     arr_axis = 2 - ax
@@ -341,6 +352,7 @@ def structure_tensor_orientation(volume, *, axis="x", edges_um, sigma_window_um:
     wsum = np.zeros(nb)
     asum = np.zeros(nb)
     tot_w = tot_cos2 = tot_tilt = 0.0
+    n_solid = 0
     samples_tilt, samples_sec = [], []
     rng = np.random.default_rng(0)
     centres_axis = volume.axis_centers_um(arr_axis)
@@ -367,8 +379,13 @@ def structure_tensor_orientation(volume, *, axis="x", edges_um, sigma_window_um:
         del comps
         tilt, sec = _orient_kernel(t, arr_axis, 2 - other)
         del t
-        ww = w[sel].astype(np.float64)
-        index_along = np.nonzero(sel)[arr_axis] * stride + (z0 if arr_axis == 0 else 0)
+        ok = np.isfinite(tilt)  # samples with an interface within the window
+        n_solid += int(ok.size)
+        ww = w[sel].astype(np.float64)[ok]
+        index_along = (np.nonzero(sel)[arr_axis] * stride + (z0 if arr_axis == 0 else 0))[ok]
+        tilt, sec = tilt[ok], sec[ok]
+        if tilt.size == 0:
+            continue
         b = bin_of[index_along]
         inside = b >= 0
         ai = np.minimum(((sec + 90.0) / _STEP_DEG).astype(np.int64), nang - 1)
@@ -391,6 +408,8 @@ def structure_tensor_orientation(volume, *, axis="x", edges_um, sigma_window_um:
             fwhm[i] = f
     total_hist = hist.sum(axis=0)
     sec_fwhm, reason, _ = fwhm_from_histogram(total_hist, step_deg=_STEP_DEG, bandwidth_deg=0.5)
+    if not tot_w > 0 and n_solid > 0:
+        reason = "no interfaces: the structure tensor is zero at every solid sample (uniform stack), no orientation"
     centres = -90 + (np.arange(nang) + 0.5) * _STEP_DEG
     has = tot_w > 0
     cos2 = tot_cos2 / tot_w if has else None

@@ -14,8 +14,11 @@ Wavelength (``auto``)
 ---------------------
 λ is the lag of the first peak (within 80 % of the highest, so not a harmonic) of the unbiased
 autocorrelation of the mean-removed profile after its first zero crossing, refined by a parabola
-through the peak and its neighbours, accepted when the peak correlation exceeds 0.3. A box
-holding one wall has no such peak: λ falls back to the box extent along the axis and a warning
+through the peak and its neighbours, accepted when the peak's *biased* correlation (the overlap
+of the profile with its shifted copy, before the 1/(1 − k/n) normalisation, which would amplify
+the baseline overlap of a single wall at long lags) is at least 0.3; so a period must repeat
+about 1.4 times in the box. A profile flat up to rounding (peak-to-peak ≤ 1e-9 of its largest
+value) and a box holding one wall have no such peak: λ falls back to the box extent along the axis and a warning
 says so.
 """
 
@@ -119,23 +122,30 @@ def estimate_wavelength(values, edges_um, *, min_correlation: float = 0.3) -> tu
     extent = float(e[-1] - e[0])
     width = extent / v.size
     x = v - v.mean()
-    if v.size < 8 or not np.any(x):
+    # flat up to rounding (a uniform profile summed in floating point has a ptp of ~1e-16)
+    if v.size < 8 or np.ptp(v) <= 1e-9 * max(float(np.abs(v).max()), 1e-300):
         return extent, "no period in a flat or too short profile: λ set to the box extent along the axis"
     n = v.size
     f = np.fft.rfft(x, 2 * n)
     ac = np.fft.irfft(f * np.conj(f))[:n]
-    ac = ac / ac[0]
-    ac = ac / (1 - np.arange(n) / n)  # unbiased: fewer overlapping samples at long lags
+    biased = ac / ac[0]
+    ac = biased / (1 - np.arange(n) / n)  # unbiased: fewer overlapping samples at long lags
     neg = np.flatnonzero(ac < 0)
     limit = int(0.75 * n)  # lags beyond 3/4 of the range have too few samples
     if neg.size == 0 or neg[0] >= limit:
         return extent, "one wall and no period in the box: λ set to the box extent along the axis"
     seg = ac[neg[0]:limit]
-    best = float(seg.max())
-    # the first local maximum within 80 % of the highest one (later peaks are its harmonics)
-    interior = np.flatnonzero((seg[1:-1] >= seg[:-2]) & (seg[1:-1] >= seg[2:]) & (seg[1:-1] >= 0.8 * best)) + 1
-    lag = neg[0] + (int(interior[0]) if interior.size else int(np.argmax(seg)))
-    if best < min_correlation or lag <= 0 or lag >= limit - 1:
+    # candidate peaks: local maxima of the unbiased ACF whose biased ACF (the overlap of the profile
+    # with its shifted copy, not amplified by 1/(1 - k/n)) reaches min_correlation: the long-lag
+    # baseline overlap of a single wall is no period
+    peak = (seg[1:-1] >= seg[:-2]) & (seg[1:-1] >= seg[2:]) & (biased[neg[0] + 1:limit - 1] >= min_correlation)
+    cand = np.flatnonzero(peak) + 1
+    if cand.size == 0:
+        return extent, "one wall and no period in the box: λ set to the box extent along the axis"
+    best = float(seg[cand].max())
+    # the first candidate within 80 % of the highest one (later peaks are its harmonics)
+    lag = neg[0] + int(cand[np.flatnonzero(seg[cand] >= 0.8 * best)[0]])
+    if lag <= 0 or lag >= limit - 1:
         return extent, "one wall and no period in the box: λ set to the box extent along the axis"
     y0, y1, y2 = ac[lag - 1], ac[lag], ac[lag + 1]
     denom = y0 - 2 * y1 + y2

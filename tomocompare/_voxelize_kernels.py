@@ -16,8 +16,15 @@ J. Comput. Phys. 164, 228, eq. for 3D cuboids; curved faces use their tangent pl
 order ``voxel / (24 · radius of curvature)`` of that voxel; spheres smaller than 32 voxel
 half-diagonals are subdivided instead). A voxel cut by two or more faces (near edges and corners)
 is split adaptively: 2×2×2 sub-voxels, each treated the same way, and only those still cut by
-several faces are split again, down to ``nsub`` sub-voxels per axis, where the remaining ones are
-point-sampled at their centre. The work per edge voxel grows about linearly with ``nsub``.
+several faces are split again, down to ``nsub`` sub-voxels per axis, where the remaining ones get
+the product, over the orthogonal face directions, of the exact fraction between each pair of
+parallel faces (platelet caps × rim tangent plane; the three face pairs of a cube): exact for
+voxel-aligned faces, and, unlike a centre point test, continuous in the particle's position and
+orientation (spheres: centre point test). The work per edge voxel grows about linearly with ``nsub``.
+``nsub`` is per particle (the wrapper raises it for bodies thinner than the voxel, so that the
+last-level sub-voxels are at most half the body's smallest dimension). A face closer than 1e-6 of
+the voxel half-extent to a voxel side counts as lying on it (the sliver it would cut off is below
+1e-6 of the voxel): faces on grid planes up to rounding do not make the result jump.
 
 Rows along x are clipped analytically to the interval where the (dilated) particle can be, and
 the (eroded) interval where voxels are surely inside is filled without evaluating coverage, so
@@ -37,6 +44,8 @@ KIND_CODES = {"platelet": 0, "cube": 1, "sphere": 2}
 MODE_CODES = {"binary": 0, "fraction": 1, "labels": 2}
 
 _INF = 1e300
+#: Faces closer than (1 - _SLIVER) of the voxel half-extent to a voxel side are treated as on it.
+_SLIVER = 1.0 - 1e-6
 
 
 @njit(cache=True, nogil=True)
@@ -153,17 +162,22 @@ def _cell(kind, px, py, pz, rot, r, h, ax, ay, az, hd, fm):
         qx, qy, qz = px - zb * nx, py - zb * ny, pz - zb * nz
         rho = math.sqrt(qx * qx + qy * qy + qz * qz)
         dr = rho - r
-        if dt >= kn or db >= kn or dr >= hd:
+        # a face within 1e-6 of the half-extent from a voxel's far side cuts off a sliver of less
+        # than 1e-6 of the voxel: ignore it, so that faces lying on grid planes (up to rounding)
+        # do not flip a voxel between 'one face' (closed form) and 'several faces' (subdivided)
+        tk = kn * _SLIVER
+        th = hd * _SLIVER
+        if dt >= tk or db >= tk or dr >= th:
             return 0.0
         act = 0
         face = -1
-        if dt > -kn:
+        if dt > -tk:
             act += 1
             face = 0
-        if db > -kn:
+        if db > -tk:
             act += 1
             face = 1
-        if dr > -hd:
+        if dr > -th:
             act += 1
             face = 2
         if act == 0:
@@ -188,12 +202,13 @@ def _cell(kind, px, py, pz, rot, r, h, ax, ay, az, hd, fm):
             kc = 0.5 * (abs(ux) * ax + abs(uy) * ay + abs(uz) * az)
             dp = b - r
             dm = -b - r
-            if dp >= kc or dm >= kc:
+            tc = kc * _SLIVER  # see the platelet branch
+            if dp >= tc or dm >= tc:
                 return 0.0
-            if dp > -kc:
+            if dp > -tc:
                 act += 1
                 fc, fd, fk = c, dp, kc
-            if dm > -kc:
+            if dm > -tc:
                 act += 1
                 fc, fd, fk = c, dm, kc
         if act == 0:
@@ -213,12 +228,54 @@ def _cell(kind, px, py, pz, rot, r, h, ax, ay, az, hd, fm):
 
 
 @njit(cache=True, nogil=True)
+def _several_faces(kind, px, py, pz, rot, r, h, ax, ay, az, hd, fm):
+    """Estimate of the coverage of a last-level (sub-)voxel cut by several faces, continuous in
+    the particle's position and orientation: the faces of platelets and cubes are pairwise parallel
+    or orthogonal, so the coverage is the product over the orthogonal directions of the exact
+    fraction between each pair of parallel faces, ``max(0, f₊ + f₋ − 1)`` (exact for one pair;
+    the product is exact for voxel-aligned faces). Spheres: centre point test."""
+    if kind == 0:
+        nx, ny, nz = rot[0, 2], rot[1, 2], rot[2, 2]
+        zb = nx * px + ny * py + nz * pz
+        kn = 0.5 * (abs(nx) * ax + abs(ny) * ay + abs(nz) * az)
+        ft = _alpha_fraction(fm[0, 0], fm[0, 1], fm[0, 2], 0.5 - 0.5 * (zb - h) / kn)
+        fb = _alpha_fraction(fm[0, 0], fm[0, 1], fm[0, 2], 0.5 - 0.5 * (-zb - h) / kn)
+        fz = ft + fb - 1.0
+        if fz <= 0.0:
+            return 0.0
+        qx, qy, qz = px - zb * nx, py - zb * ny, pz - zb * nz
+        rho = math.sqrt(qx * qx + qy * qy + qz * qz)
+        dr = rho - r
+        if dr <= -hd:
+            return fz
+        if dr >= hd:
+            return 0.0
+        if rho < 1e-12 * (r + hd):
+            return fz * _inside(kind, px, py, pz, rot, r, h)
+        return fz * plane_fraction(qx / rho, qy / rho, qz / rho, dr, ax, ay, az)
+    if kind == 1:
+        acc = 1.0
+        for c in range(3):
+            ux, uy, uz = rot[0, c], rot[1, c], rot[2, c]
+            b = ux * px + uy * py + uz * pz
+            kc = 0.5 * (abs(ux) * ax + abs(uy) * ay + abs(uz) * az)
+            fp = _alpha_fraction(fm[c, 0], fm[c, 1], fm[c, 2], 0.5 - 0.5 * (b - r) / kc)
+            fq = _alpha_fraction(fm[c, 0], fm[c, 1], fm[c, 2], 0.5 - 0.5 * (-b - r) / kc)
+            g = fp + fq - 1.0
+            if g <= 0.0:
+                return 0.0
+            acc *= g
+        return acc
+    return _inside(kind, px, py, pz, rot, r, h)
+
+
+@njit(cache=True, nogil=True)
 def coverage(kind, px, py, pz, rot, r, h, ax, ay, az, hd, fm, levels, stack):
     """Partial-volume coverage of one voxel in [0, 1] (see the module notes).
 
     ``levels`` halvings at most (supersample = 2**levels sub-voxels per axis): a voxel cut by
     several faces is split into 2×2×2, and only the sub-voxels still cut by several faces are split
-    again; those left at the last level are point-sampled. ``hd``: half-diagonal of the voxel;
+    again; those left at the last level get :func:`_several_faces`. ``hd``: half-diagonal of the voxel;
     ``fm``: sorted face coefficients (see :func:`face_coefficients`); ``stack``: scratch space of
     shape (8 * levels + 8, 4).
     """
@@ -226,7 +283,7 @@ def coverage(kind, px, py, pz, rot, r, h, ax, ay, az, hd, fm, levels, stack):
     if f >= 0.0:
         return f
     if levels <= 0:
-        return _inside(kind, px, py, pz, rot, r, h)
+        return _several_faces(kind, px, py, pz, rot, r, h, ax, ay, az, hd, fm)
     acc = 0.0
     top = 0
     stack[0, 0], stack[0, 1], stack[0, 2], stack[0, 3] = px, py, pz, 0.0
@@ -248,7 +305,7 @@ def coverage(kind, px, py, pz, rot, r, h, ax, ay, az, hd, fm, levels, stack):
                     stack[top, 0], stack[top, 1], stack[top, 2], stack[top, 3] = cx, cy, cz, float(level)
                     top += 1
                     continue
-                g = _inside(kind, cx, cy, cz, rot, r, h)
+                g = _several_faces(kind, cx, cy, cz, rot, r, h, sx, sy, sz, hd * scale, fm)
             acc += w * g
     return acc
 
@@ -333,7 +390,7 @@ def _index_range(lo, hi, gx, ax, i0, i1, inner):
 
 @njit(cache=True, parallel=True)
 def voxelize_slab(out, best, z_first, kinds, centers, rots, radii, halves, labels, bbox,
-                  origin, vsize, mode, nsub):
+                  origin, vsize, mode, levels_p):
     """Voxelize particles into one slab of z-planes ``z_first .. z_first + out.shape[0] - 1``.
 
     Parameters
@@ -351,19 +408,20 @@ def voxelize_slab(out, best, z_first, kinds, centers, rots, radii, halves, label
         Lower grid corner and voxel edges, µm.
     mode : int
         0 binary (centre inside), 1 fraction, 2 labels (largest coverage wins, then < 0.5 → 0).
-    nsub : int
-        Sub-voxels per axis (a power of two) at most in voxels cut by several faces.
+    levels_p : ndarray (N,) int64
+        Per particle, the number of octree halvings at most (2**levels sub-voxels per axis) in
+        voxels cut by several faces.
     """
     nzs, ny, nx = out.shape
     ox, oy, oz = origin[0], origin[1], origin[2]
     ax, ay, az = vsize[0], vsize[1], vsize[2]
     n = kinds.shape[0]
-    levels = 0
-    while (1 << levels) < nsub:
-        levels += 1
+    max_levels = 0
+    for p in range(n):
+        max_levels = max(max_levels, levels_p[p])
     hd = 0.5 * math.sqrt(ax * ax + ay * ay + az * az)
     for kk in prange(nzs):
-        stack = np.empty((8 * levels + 8, 4))
+        stack = np.empty((8 * max_levels + 8, 4))
         fm = np.empty((3, 3))
         k = z_first + kk
         pz_abs = oz + (k + 0.5) * az
@@ -375,6 +433,7 @@ def voxelize_slab(out, best, z_first, kinds, centers, rots, radii, halves, label
             r = radii[p]
             h = halves[p]
             lab = labels[p]
+            levels = levels_p[p]
             cx, cy, cz = centers[p, 0], centers[p, 1], centers[p, 2]
             if mode != 0:
                 face_coefficients(kind, rot, ax, ay, az, fm)

@@ -12,6 +12,8 @@ normalised scale where 0 and 1 are the ends of the output range):
    interfaces, proportional to the Laplacian of the projected phase (transport-of-intensity
    equation). Modelled as ``I = B − halo · s² · ∇²(G_s * C)`` with ``s = max(psf_sigma_um,
    one voxel)`` µm: the scale-normalised Laplacian of Gaussian, so that ``halo`` is dimensionless.
+   The second-derivative kernels are made exactly zero-sum (a truncated sampled Gaussian's is
+   not), so a uniform stack has no halo.
    At a step of height Δ = foreground − background the fringes reach ±halo·Δ/√(2πe) ≈ ±0.242·halo·Δ
    at ±s from the interface (bright on the dense side, dark on the light side for halo > 0).
 4. **Noise.** Poisson photon noise first, when ``poisson_photons`` = N is given: ``I ← Poisson(N·I)/N``
@@ -56,6 +58,19 @@ def _check(name, value, *, low=0.0, allow_none=False):
     return v
 
 
+def _log_kernel_1d(sigma_vox: float, truncate: float = 4.0) -> np.ndarray:
+    """Second derivative of a sampled Gaussian (per voxel², radius ``int(truncate·σ + 0.5)``),
+    made exactly zero-sum: the truncated kernel's sum (−3.6e-5/σ² at σ = 1 voxel, growing with σ)
+    is removed as that multiple of the normalised Gaussian, so that ∇² of a constant is 0."""
+    radius = int(truncate * float(sigma_vox) + 0.5)
+    x = np.arange(-radius, radius + 1, dtype=np.float64)
+    phi = np.exp(-0.5 * (x / sigma_vox) ** 2)
+    phi /= phi.sum()
+    k = phi * (x * x / sigma_vox**4 - 1.0 / sigma_vox**2)
+    k -= k.sum() * phi
+    return k
+
+
 def _blur_and_halo(block, sigma_vox, halo, halo_vox, vs, halo_scale_um, background, foreground):
     """Contrast, Gaussian PSF and LoG halo of one float block (numpy, float32 in, float32 out)."""
     from scipy import ndimage as ndi
@@ -65,9 +80,12 @@ def _blur_and_halo(block, sigma_vox, halo, halo_vox, vs, halo_scale_um, backgrou
     if halo != 0.0:
         lap = np.zeros_like(c)
         for axis in range(3):
-            order = [0, 0, 0]
-            order[axis] = 2
-            lap += ndi.gaussian_filter(c, halo_vox, order=order, mode="nearest") / np.float32(vs[axis] ** 2)
+            # G_s'' along `axis` (zero-sum kernel), G_s along the others
+            part = ndi.correlate1d(c, _log_kernel_1d(halo_vox[axis]), axis=axis, mode="nearest")
+            for other in range(3):
+                if other != axis:
+                    part = ndi.gaussian_filter1d(part, halo_vox[other], axis=other, mode="nearest")
+            lap += part / np.float32(vs[axis] ** 2)
         img -= np.float32(halo * halo_scale_um ** 2) * lap
     return img
 

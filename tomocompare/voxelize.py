@@ -27,6 +27,8 @@ MODES = {"binary": "uint8, 1 where the voxel centre is inside a particle",
 #: Sub-voxels per axis in voxels cut by two or more faces, when ``supersample`` is not given.
 DEFAULT_SUPERSAMPLE = 4
 _SUPERSAMPLE_LEVELS = (1, 2, 4, 8, 16, 32)
+#: Most octree halvings for bodies much thinner than the voxel (2**20 sub-voxels per axis).
+_MAX_LEVELS = 20
 #: Target size of one out-of-core slab (bytes of output per slab).
 _SLAB_BYTES = 256 * 2**20
 
@@ -90,6 +92,18 @@ def _bbox(centers, ext, origin_zyx, shape_zyx, vs_zyx):
     return np.ascontiguousarray(bbox), inside
 
 
+def _levels(nsub: int, kinds, radii, halves, voxel_max_um: float):
+    """Octree halvings per particle: those of ``nsub``, raised for bodies thinner than the voxel so
+    that the last-level sub-voxels are at most half the smallest body dimension (a body smaller
+    than a sub-voxel would otherwise be lost or counted as whole sub-voxels at the last level)."""
+    base = int(round(np.log2(nsub)))
+    smallest = np.where(kinds == 0, np.minimum(2.0 * halves, 2.0 * radii), 2.0 * radii)
+    with np.errstate(divide="ignore"):
+        need = np.ceil(np.log2(2.0 * voxel_max_um / smallest))
+    need = np.nan_to_num(need, nan=0.0, posinf=_MAX_LEVELS)
+    return np.ascontiguousarray(np.clip(need, base, max(base, _MAX_LEVELS)).astype(np.int64))
+
+
 def _labels_of(table: ParticleTable):
     ids = np.asarray(table["id"], dtype=np.int64)
     offset = int(1 - ids.min()) if ids.min() < 1 else 0
@@ -140,16 +154,24 @@ def voxelize(table: ParticleTable, *, voxel_size, box_um=None, margin_um=None, m
         ``"fraction"``: float32 partial-volume occupancy in [0, 1]; exact for voxels cut by one flat
         face (closed-form cuboid/plane volume), tangent-plane for voxels cut by one curved face,
         adaptive octree subdivision down to ``supersample`` per axis for voxels cut by several
-        faces (edges, corners); overlapping particles add up, clipped at 1.
+        faces (edges, corners); overlapping particles add up, clipped at 1. A face within 1e-6
+        of a voxel half-extent from a voxel side counts as lying on it (slivers below 1e-6 of a
+        voxel are ignored), so faces on grid planes give the same values as faces 1e-12 µm off.
         ``"labels"``: the label of the particle with the largest coverage of the voxel, when that
         coverage is at least 0.5, else 0 (background); ties go to the earlier row. The label is
         ``id + label_offset``, with ``label_offset = 1 - min(id)`` when some id is below 1 (so
         that 0 stays background), else 0; uint16 when the largest label is below 65535, else uint32.
     supersample : {1, 2, 4, 8, 16, 32}, optional
         Finest subdivision (sub-voxels per axis) of voxels cut by two or more faces, in fraction
-        and labels modes (default 4; 1 = centre point test there). The subdivision is adaptive
+        and labels modes (default 4; 1 = no subdivision). The sub-voxels left at the finest level
+        get the product of the exact fractions between each pair of parallel faces (platelet caps
+        × rim tangent plane, the three face pairs of a cube; spheres: centre point test), which
+        is continuous in position and orientation. The subdivision is adaptive
         (octree): only sub-voxels still cut by several faces are split again, so the cost grows
-        about linearly with it. Ignored in binary mode.
+        about linearly with it. For a body thinner than the voxel it is raised, for that body
+        only, until the finest sub-voxel is at most half the body's smallest dimension (thickness
+        or diameter), so that bodies smaller than a voxel keep their volume (up to 2**20).
+        Ignored in binary mode.
     out : str or Path, optional
         ``file.h5[:/dataset]`` or ``store.zarr``: voxelize out-of-core, slab by slab along z
         (only the particles meeting each slab are visited), written chunk-aligned with the
@@ -209,6 +231,7 @@ def voxelize(table: ParticleTable, *, voxel_size, box_um=None, margin_um=None, m
         labels, offset = np.zeros(len(table), np.int64), None
         dtype = np.uint8 if mode == "binary" else np.float32
     sel = np.nonzero(inside)[0]
+    levels_p = _levels(nsub, kinds[sel], radii[sel], halves[sel], max(vs))
     parts = (kinds[sel], centers[sel], rots[sel], radii[sel], halves[sel], labels[sel], bbox[sel])
     origin_xyz = np.asarray(origin[::-1], dtype=np.float64)
     vs_xyz = np.asarray(vs[::-1], dtype=np.float64)
@@ -222,7 +245,8 @@ def voxelize(table: ParticleTable, *, voxel_size, box_um=None, margin_um=None, m
 
     def run(buf, best, z0, part_mask=None):
         k_, c_, r_, ra_, h_, l_, b_ = parts if part_mask is None else (p[part_mask] for p in parts)
-        _k.voxelize_slab(buf, best, z0, k_, c_, r_, ra_, h_, l_, b_, origin_xyz, vs_xyz, mode_code, nsub)
+        lv_ = levels_p if part_mask is None else levels_p[part_mask]
+        _k.voxelize_slab(buf, best, z0, k_, c_, r_, ra_, h_, l_, b_, origin_xyz, vs_xyz, mode_code, lv_)
 
     if out is None:
         nbytes = int(np.prod(shape)) * (np.dtype(dtype).itemsize + (4 if mode == "labels" else 0))

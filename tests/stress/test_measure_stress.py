@@ -63,11 +63,6 @@ def test_all_solid_volume(kind):
     assert any("all-solid" in w for w in s["warnings"])
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "an all-solid (or any uniform) volume has no interface, but the structure tensor there is 0 and "
-    "analysis._structure_tensor._largest_eigvec returns the z axis for a zero tensor, so every voxel "
-    "votes for normal = z: measure() reports orientation_fwhm_deg 0.03°, tilt_mean_deg 90°, "
-    "order_parameter_S -0.5 instead of None with a reason"))
 def test_all_solid_volume_has_no_orientation():
     r = measure(vol(np.ones((N, N, N), np.uint8), "binary"), bins=4, percolation=False)
     s = json_clean(r.summary)
@@ -133,12 +128,6 @@ def test_single_particle_table_in_a_box():
     assert s["orientation_fwhm_deg"] is None and any("too few" in w for w in s["warnings"])
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "analysis._wall.estimate_wavelength finds a period in a box holding ONE wall: the unbiased "
-    "autocorrelation ac[k]/(1 - k/n) of a single bump is the baseline-baseline overlap at long lags, "
-    "amplified 3-4x (biased ACF 0.13-0.18 -> 0.44-0.59 > 0.3 at lag 0.71 L), so one platelet with "
-    "normal z (or tilted 53 deg to x) centred in a 10 um box gives wavelength_um 7.125 um and no "
-    "warning instead of the documented fallback to the box extent 10 um"))
 @pytest.mark.parametrize("normal", [(0.0, 0.0, 1.0), (0.6, 0.48, 0.64)])
 def test_one_wall_centred_in_the_box_has_no_period(normal):
     s = json_clean(measure(single_platelet(normal=normal), bins=10, box_um=(0, 10, 0, 10, 0, 10),
@@ -156,11 +145,6 @@ def test_single_sphere_table_has_no_orientation():
     assert any("no platelets" in w for w in s["warnings"])
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "analysis._wall.estimate_wavelength treats a profile as periodic when it is flat only up to "
-    "rounding (np.any(v - v.mean()) is True for a ptp of 8e-16): a single platelet with normal x and "
-    "no box (box = its bounds, a uniform 0.785 profile) gets wavelength_um 0.206 µm and no warning "
-    "instead of the box extent 1.0 µm with the 'no period' warning"))
 def test_single_particle_table_without_box_falls_back_to_the_extent():
     r = measure(single_platelet(), bins=10)
     s = json_clean(r.summary)
@@ -235,11 +219,6 @@ def test_flat_orientation_distribution_has_no_fwhm():
     assert s["orientation_fwhm_deg"] is None and any("flat" in w for w in s["warnings"])
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "analysis._density.slab_volumes: the module notes promise a relative error below 1e-5 per slab, "
-    "but a slab at the tip of a nearly edge-on platelet (normal 88.6 deg from the axis) is the "
-    "difference V(b) - V(a) of two cumulative Gauss-Legendre integrals from the far end and is off "
-    "by up to 4.7e-4 relative (absolute error ~3e-6 of the particle volume, which is the real accuracy)"))
 def test_tip_slab_volume_matches_adaptive_quadrature():
     from scipy.integrate import quad
 

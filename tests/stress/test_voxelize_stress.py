@@ -99,12 +99,6 @@ def test_fraction_and_binary_agree_on_an_extreme_platelet():
     assert np.all(b.data[f.data == 1.0] == 1) and np.all(b.data[f.data == 0.0] == 0)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "voxelize fraction mode is discontinuous at faces lying on a grid plane: _voxelize_kernels._cell "
-    "counts a flat face as cutting a voxel when dt > -kn, so a cap exactly on a voxel face makes the "
-    "voxel 'rim only' (closed-form tangent plane) while the cap moved by 1e-12 µm (or the normal "
-    "tilted by 1e-9) makes it 'cap + rim', split to supersample and point sampled: single voxels "
-    "jump by up to 0.03 (3 % of a voxel) for a 1e-12 µm move"))
 def test_voxel_values_continuous_in_position_and_normal():
     R, t, a = 2.5, 1.0, 0.1
     box = (-3.0, 3.0, -3.0, 3.0, -1.0, 1.0)  # caps at z = ±0.5: on grid planes
@@ -117,11 +111,6 @@ def test_voxel_values_continuous_in_position_and_normal():
     assert np.abs(tilted.data - ref.data).max() < 1e-6
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "voxelize fraction mode loses bodies smaller than a last-level sub-voxel: coverage() point-samples "
-    "the sub-voxels (voxel/supersample) still cut by several faces at their centres, so a platelet "
-    "R = 0.1, t = 0.05 µm in a 1 µm voxel (supersample 4: 0.25 µm sub-voxels) gets total 0 instead "
-    "of πR²t = 1.6e-3 µm³, silently (or 636× too much when its centre hits a sample point)"))
 def test_sub_voxel_platelet_keeps_its_volume():
     R, t, a = 0.1, 0.05, 1.0
     ref = np.pi * R**2 * t
@@ -167,11 +156,6 @@ def test_imaging_of_extreme_grids_is_finite(shape_zyx, vs):
     np.testing.assert_allclose(out.data, 0.2 + 0.6 * 0.5, atol=1e-6)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "imaging._blur_and_halo: the Laplacian of Gaussian of a uniform stack is not 0: "
-    "ndi.gaussian_filter(order=2) with the default truncate=4 has weights summing to "
-    "-3.6e-5/σ² (σ = 1 voxel) … -4.4e-4/σ² (σ = 10 voxels), so halo·s²·∇² shifts a uniform stack by "
-    "~5e-5 (about 3.5 grey levels at 16 bit) although it has no interface"))
 @pytest.mark.parametrize("shape_zyx,vs", GRIDS)
 def test_halo_leaves_a_uniform_stack_unchanged(shape_zyx, vs):
     from analysis import Volume
