@@ -5,6 +5,9 @@ Criteria, applied in this order:
 1. **engulfed** — more than 30 % of the particles initially present were engulfed by the ice
    (study Fig. 4 caption): ``sum(engulfed) / n_initial > 0.3``; ``n_initial`` from the table's
    meta, else the table length. Needs the ``engulfed`` column; without it this step is skipped.
+   For a simulation the table is the frame at which the suspension jammed (run.json ``jam_frame``;
+   :func:`tomocompare.profile.measure` of a run directory picks it), so this is the fraction engulfed
+   by jamming — the kinematic fronts of the model engulf everything afterwards.
 2. **sandwich** — the density drops in the inner region of the wall (study Fig. 3g): the wall
    (half-maximum limits) is cut in thirds; ``mean density of the inner third / mean density of
    the two outer thirds < 0.8``.

@@ -129,8 +129,9 @@ def settings(tmp: Path) -> list[dict]:
     return rows
 
 
-def cases(tmp: Path, scale: float, names=None, engulfment: str = "sphere") -> list[dict]:
-    """The study's cases (presets) in a box scaled by ``scale`` per axis, run to the end; measured by profile."""
+def cases(tmp: Path, scale: float, names=None, engulfment: str = "body", at_jam: bool = True) -> list[dict]:
+    """The study's cases (presets) in a box scaled by ``scale`` per axis, run until jammed (``at_jam``) or to the
+    end; the final frame and the jam frame (``profile.measure`` of the run directory) measured by profile."""
     import tomocompare.profile as P
 
     rows = []
@@ -139,8 +140,8 @@ def cases(tmp: Path, scale: float, names=None, engulfment: str = "sphere") -> li
         size = [v * scale for v in base.box_size_um]
         t = time.perf_counter()
         try:
-            res = sim.run(base.replace(box={"size_um": size}, model={"engulfment": engulfment}),
-                          tmp / f"case-{name}-{engulfment}")
+            res = sim.run(base.replace(box={"size_um": size}, model={"engulfment": engulfment},
+                                       stop={"at_jam": at_jam}), tmp / f"case-{name}-{engulfment}")
         except sim.SimulationError as exc:
             print(f"case {name}: FAILED {exc}", flush=True)
             rows.append({"case": name, "failed": str(exc)})
@@ -149,13 +150,17 @@ def cases(tmp: Path, scale: float, names=None, engulfment: str = "sphere") -> li
         tr = sim.open_trajectory(res.run_dir)
         first = P.measure(tr.frame(0)).summary
         summ = P.measure(tr.frame(-1)).summary
+        at = P.measure(res.run_dir).summary  # the jam frame when there is one
         row = {"case": name, "engulfment": engulfment, "box_um": size, "n_bodies": res.meta["n_bodies"], "n_spheres": res.meta["n_spheres"],
                "volume_fraction": res.meta["volume_fraction"], "stop_reason": res.stop_reason, "wall_s": wall,
                "max_density": summ["max_density"], "mean_density": summ["mean_density"],
                "inner_border_ratio": summ["inner_border_ratio"], "fwhm_deg": summ["orientation_fwhm_deg"],
                "S_initial": first["order_parameter_S"], "S_final": summ["order_parameter_S"],
                "engulfed_fraction": res.engulfed_fraction, "structure": summ["structure"],
-               "engulfed_half_time_s": _half_time(tr)}
+               "engulfed_half_time_s": _half_time(tr), "steps": res.steps, "jam_frame": res.jam_frame,
+               "jam_time_s": res.meta.get("jam_time_s"), "engulfed_fraction_at_jam": res.meta.get("engulfed_fraction_at_jam"),
+               "max_density_at_jam": at["max_density"], "S_at_jam": at["order_parameter_S"],
+               "fwhm_deg_at_jam": at["orientation_fwhm_deg"], "structure_at_jam": at["structure"]}
         rows.append(row)
         print(f"case {name} (box {size}): " + ", ".join(f"{k}={_fmt(v)}" for k, v in row.items()
                                                         if k not in ("case", "box_um")), flush=True)
@@ -201,7 +206,8 @@ def main(argv=None) -> int:
     ap.add_argument("--cases", action="store_true", help="the study's cases at a reduced scale (--scale)")
     ap.add_argument("--only-cases", action="store_true", help="only the cases")
     ap.add_argument("--scale", type=float, default=0.5, help="box scale of --cases")
-    ap.add_argument("--engulfment", default="sphere", choices=["sphere", "body"], help="criterion for --cases")
+    ap.add_argument("--engulfment", default="body", choices=["sphere", "body"], help="rule for --cases")
+    ap.add_argument("--run-on", action="store_true", help="--cases: do not stop at jamming ([stop] at_jam = false)")
     ap.add_argument("--case", action="append", help="only these presets (repeatable)")
     ap.add_argument("--study-steps", type=int, default=2000)
     ap.add_argument("--np", type=int, default=1)
@@ -211,14 +217,14 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         if a.only_cases:
-            results["cases"] = cases(tmp, a.scale, a.case, a.engulfment)
+            results["cases"] = cases(tmp, a.scale, a.case, a.engulfment, not a.run_on)
             if a.json:
                 Path(a.json).write_text(json.dumps(results, indent=1, default=str))
             return 0
         results["overhead"] = overhead(tmp, 3000 if a.quick else 5000)
         results["mpi"] = mpi_vs_serial(tmp, 500 if a.quick else 2000)
         if a.cases:
-            results["cases"] = cases(tmp, a.scale, a.case, a.engulfment)
+            results["cases"] = cases(tmp, a.scale, a.case, a.engulfment, not a.run_on)
         if not a.quick:
             results["settings"] = settings(tmp)
         if a.study:

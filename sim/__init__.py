@@ -7,6 +7,7 @@
 >>> traj.frame(-1).meta["front_lo_um"]                  # doctest: +SKIP
 """
 
+from ._jam import free_fraction_between_fronts, jam_state
 from ._lammps import SimulationError
 from ._presets import list_presets, preset
 from ._run import RunResult, run
@@ -15,4 +16,4 @@ from .scene import Scene, load_scene
 from .trajectory import Trajectory, open_trajectory
 
 __all__ = ["Scene", "load_scene", "preset", "list_presets", "run", "RunResult", "SimulationError",
-           "open_trajectory", "Trajectory", "critical_distance_um"]
+           "open_trajectory", "Trajectory", "critical_distance_um", "jam_state", "free_fraction_between_fronts"]

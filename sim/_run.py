@@ -15,16 +15,38 @@ Model (study section 2.4, DESIGN.md), in LAMMPS ``units micro`` (converted in :m
 * inertia: masses scaled by ``mass_scale`` (drag unchanged), legitimate at Stokes number ~1e-5
   (benchmarks/results_simulate.md shows the results do not move with the scaling).
 
-Engulfment: the run goes in chunks of ``chunk_steps``; after each, a body with any sphere closer than δ
-to a front (δ = √(|A|/(36πη v_c)); ``[model] engulfment = "sphere"``, the study's rule) — or, with
-``engulfment = "body"``, a body on which the fronts' total force exceeds N·γ·v_c — is captured: put in group ``frozen`` (``fix setforce 0 0 0``), its
-velocity zeroed, taken out of group ``mobile`` (the fronts, drag and side walls act on ``mobile`` only),
-frozen–frozen pairs are excluded from the neighbour lists: it stays where the ice caught it and costs
-no integration work beyond its rigid-body bookkeeping; free bodies still collide with it.
+Engulfment: the run goes in chunks of ``chunk_steps``; after each, the free bodies the fronts engulf are
+captured: put in group ``frozen`` (``fix setforce 0 0 0``), velocity zeroed, taken out of group ``mobile``
+(the fronts, drag and side walls act on ``mobile`` only), frozen–frozen pairs excluded from the neighbour
+lists: a body stays where the ice caught it and costs no integration work beyond its rigid-body bookkeeping;
+free bodies still collide with it. The rule is ``[model] engulfment`` (recorded in run.json ``engulfment``):
 
-Stop: the fronts advance until (a) their gap is below ``min_front_gap_um`` (the fronts met), or (b) no free
-body is left: the jammed suspension can no longer be pushed (the front force on it is bounded by the
-engulfment force), so the fronts engulf it — or (c) ``max_time_s``. ``max_steps`` interrupts (resumable).
+* ``"body"`` (the default, every preset): a body is engulfed when the fronts' total force on it,
+  Σ|A|R/(6h²) over its spheres, exceeds N·γ·v_c (N spheres, γ = 6πη(σ/2)) — the study's force balance
+  (eq. 3, |A|R/(6δ²) = 6πηR v_c) applied to the rigid body, which is what moves; or when a sphere is inside
+  the force cap (h < δ/20). For one sphere, and for a flat platelet facing the front (N spheres at the same
+  gap), it is the sphere rule exactly (test_physics: crossover at v_c for both rules).
+* ``"sphere"``: a body is engulfed when any of its spheres is within δ = √(|A|/(36πη v_c)) of a front, the
+  study's literal per-sphere rule. With free-draining drag (N spheres → drag Nγ) a tilted platelet touching
+  a front at its rim sphere must have that one sphere carry ≈ Nγv/(1 + 4cos²θ) ≥ Nγv/5, more than the γv_c
+  one sphere can take whenever v > 5v_c/N ≈ 3.6 µm/s: measured, a platelet tilted by only 2° is engulfed at
+  first touch at 15 µm/s, so every tilted platelet is frozen where the fronts meet it — no compaction, no
+  alignment (benchmarks/results_simulate.md §5a; test_tilted_platelet_sphere_vs_body_criterion).
+
+Jamming (:mod:`sim._jam`): per frame, φ_free = volume of the free bodies whose centre lies between the fronts /
+(front gap × cross-section). A jam needs compaction first: max φ_free > (1 + ``[stop] jam_tolerance``)·φ_free
+at frame 0, reached no earlier than one confirmation window after frame 0 (otherwise the fronts engulf the suspension as they sweep it, the engulfed regime: no jam, the run
+goes on). The jam frame is the first frame of φ_free's maximum; it is confirmed once φ_free has stayed below (1 − ``[stop] jam_tolerance``)·max for the frames each front needs to advance
+``[stop] jam_window_um``, or when the fronts met / no free body is left. run.json and trajectory.h5's top-level
+attributes record ``jam_frame``, ``jam_time_s``, ``engulfed_fraction_at_jam`` (null / absent when the run did
+not jam: max_time, or fronts at rest); ``jammed.csv`` is the particle table of the jam frame. The fronts
+are kinematic: after jamming they only engulf the packing (the engulfed fraction always ends at 1), so the
+structure is measured at the jam frame (:func:`tomocompare.profile.measure` of a run directory).
+
+Stop: (a) jamming confirmed, with ``[stop] at_jam = true`` (default; stop_reason ``jammed``: the work after
+jamming is skipped), (b) the fronts' gap below ``min_front_gap_um`` (``fronts_met``), (c) no free body left
+(``all_engulfed``), or (d) ``max_time_s``. ``max_steps`` interrupts (resumable; the φ_free series is in the
+checkpoint).
 
 Initial state: random sequential addition in a dilute box (:func:`sim._bodies.place_bodies`), compressed
 isotropically to the final box by six harmonic walls moving at ``compress_speed_um_s``; frame 0 is the
@@ -48,6 +70,7 @@ import numpy as np
 from analysis import InputError, ParticleTable, atomic_path, matrix_to_quaternion, progress, write_particles
 
 from . import _units as U
+from ._jam import free_fraction_between_fronts, jam_state
 from ._bodies import body_offsets_um, body_poses, min_interbody_distance_um, place_bodies, sphere_positions_um
 from ._lammps import SimulationError, lammps_version, mpiexec_path, new_lammps
 from .scene import Scene, load_scene, scene_to_toml
@@ -66,13 +89,14 @@ class RunResult:
 
     run_dir: Path
     status: str                 # "complete" | "interrupted"
-    stop_reason: str            # fronts_met | all_engulfed | max_time | max_steps
+    stop_reason: str            # jammed | fronts_met | all_engulfed | max_time | max_steps
     n_frames: int
     steps: int
     time_s: float
     engulfed_fraction: float
     wall_time_s: float
     meta: dict = field(default_factory=dict, repr=False)
+    jam_frame: int | None = None
 
     @property
     def trajectory_path(self) -> Path:
@@ -208,7 +232,13 @@ def prepare_run(scene: Scene, run_dir) -> dict:
         "lammps": lammps_version(),
         "model": ("rigid bodies of spheres; eps (sigma/r)^12 pair table; W(h) = -A R/(6h) fronts (wall/table, "
                   "force capped below delta/2); harmonic side walls; per-sphere Stokes drag (free draining) + "
-                  "Langevin noise at T; mass scaling; engulfment between chunks (criterion: scene [model] engulfment)"),
+                  "Langevin noise at T; mass scaling; engulfment between chunks (rule: run.json engulfment); stop at "
+                  "jamming (jam_definition)"),
+        "engulfment": scene.params["model"]["engulfment"],
+        "jam_definition": ("phi_free = volume of free bodies with centre between the fronts / (front gap x "
+                           "cross-section); needs max phi_free > (1 + jam_tolerance) x phi_free[0], reached >= one window after frame 0; jam frame = first frame of its maximum, confirmed once it stayed below "
+                           "(1 - [stop] jam_tolerance) x max for the frames each front needs to advance "
+                           "[stop] jam_window_um, or when the fronts met / no free body was left"),
         "status": "prepared",
     }
     _write_json(run_dir / "run.json", info)
@@ -251,6 +281,11 @@ class Model:
         self.n_bodies, self.n_atoms = len(self.counts), int(self.counts.sum())
         self.body_of_atom = np.repeat(np.arange(self.n_bodies), self.counts)
         self.frozen = np.zeros(self.n_bodies, dtype=bool)
+        from analysis import read_particles
+
+        self.volumes_um3 = read_particles(self.run_dir / "initial_bodies.csv").volumes_um3
+        _, _, y0, y1, z0, z1 = self.info["box_um"]
+        self.cross_section_um2 = (y1 - y0) * (z1 - z0)
         self.lmp = new_lammps(self.run_dir / "log.lammps" if log else None, append=append_log)
         self.rank = int(self.lmp.extract_setting("world_rank"))
         self.nprocs = int(self.lmp.extract_setting("world_size"))
@@ -437,6 +472,13 @@ thermo_modify lost error
         self._freeze(bodies)
         return bodies
 
+    def free_fraction(self, x_um: np.ndarray) -> float:
+        """φ_free now (:func:`sim.free_fraction_between_fronts`) from sphere positions ``x_um`` (N, 3)."""
+        centres, _ = body_poses(x_um, self.starts, self.counts, self.offsets)
+        f_lo, f_hi = self.fronts_um()
+        return free_fraction_between_fronts(centres[:, 0], self.volumes_um3, self.frozen, front_lo_um=f_lo,
+                                            front_hi_um=f_hi, cross_section_um2=self.cross_section_um2)
+
     def frame_table(self, x_um: np.ndarray, *, engulfed_time_s: np.ndarray) -> ParticleTable:
         centres, rot = body_poses(x_um, self.starts, self.counts, self.offsets)
         q = matrix_to_quaternion(rot)
@@ -485,6 +527,18 @@ def _h5_append_frame(path: Path, index: int, table: ParticleTable, fronts: tuple
         h.attrs["n_frames"] = index + 1
 
 
+def _h5_set_jam(path: Path, jam: dict) -> None:
+    """The jam frame, its time and engulfed fraction as top-level attributes (absent when there is none)."""
+    import h5py
+
+    with h5py.File(path, "a") as h:
+        for k, v in jam.items():
+            if v is None:
+                h.attrs.pop(k, None)
+            else:
+                h.attrs[k] = v
+
+
 def _h5_truncate(path: Path, n_frames: int) -> None:
     import h5py
 
@@ -529,6 +583,10 @@ def execute(run_dir, *, resume: bool = False, max_steps: int | None = None, show
             engulfed_time = np.asarray(ck["engulfed_time_s"], dtype=float)
             model.restore(run_dir / ck["restart"], np.nonzero(np.isfinite(engulfed_time))[0], ck["step"], ck["s0"])
             frame = ck["frame"]
+            phi_free = [float(v) for v in ck.get("phi_free", [])][:frame + 1]
+            if len(phi_free) != frame + 1:
+                raise InputError("the checkpoint has no φ_free series (written before jam detection): "
+                                 "rerun without --resume", file=ckpt_path)
             if root:
                 _h5_truncate(traj, frame + 1)
             x_prev = model.positions_um()
@@ -536,7 +594,7 @@ def execute(run_dir, *, resume: bool = False, max_steps: int | None = None, show
             pending_pre = True
         else:
             if root:
-                for p in (traj, ckpt_path, run_dir / "final.csv"):
+                for p in (traj, ckpt_path, run_dir / "final.csv", run_dir / "jammed.csv"):
                     if p.exists():
                         p.unlink()
                 shutil.rmtree(restart_dir, ignore_errors=True)
@@ -552,7 +610,9 @@ def execute(run_dir, *, resume: bool = False, max_steps: int | None = None, show
                                       "lower [initial] compress_speed_um_s")
             engulfed_time = np.full(model.n_bodies, np.nan)
             frame = 0
-            _emit_frame(model, x_prev, engulfed_time, frame, traj, restart_dir, ckpt_path, compress_info, root)
+            phi_free = [model.free_fraction(x_prev)]
+            _emit_frame(model, x_prev, engulfed_time, frame, traj, restart_dir, ckpt_path, compress_info, root,
+                        phi_free=phi_free)
             pending_pre = True
         info["compression"] = compress_info
         if root:
@@ -561,6 +621,9 @@ def execute(run_dir, *, resume: bool = False, max_steps: int | None = None, show
         stop = scene.params["stop"]
         f_lo, f_hi = model.fronts_um()
         v_um_s = scene.front_speed_um_s
+        frame_dt_s = frame_every * chunk_time_s
+        jam_window = (max(1, int(math.ceil(stop["jam_window_um"] / (v_um_s * frame_dt_s) - 1e-9)))
+                      if v_um_s > 0 else None)  # frames; fronts at rest: no jamming
         t_meet = (f_hi - f_lo - stop["min_front_gap_um"]) / (2 * v_um_s) if v_um_s > 0 else math.inf
         t_end = min(stop["max_time_s"], model.time_s() + max(t_meet, 0.0))
         total = max(1, int(math.ceil((t_end - model.time_s()) / chunk_time_s)))
@@ -600,20 +663,38 @@ def execute(run_dir, *, resume: bool = False, max_steps: int | None = None, show
                 bar.update(1)
                 if chunk_index % frame_every == 0 or stop_reason is not None:
                     frame += 1
+                    phi_free.append(model.free_fraction(x))
+                    if stop_reason is None and stop["at_jam"] and jam_window is not None and jam_state(
+                            phi_free, tolerance=stop["jam_tolerance"], window_frames=jam_window)[1]:
+                        stop_reason = "jammed"
                     _emit_frame(model, x, engulfed_time, frame, traj, restart_dir, ckpt_path, compress_info, root,
-                                status="complete" if stop_reason else "running")
+                                status="complete" if stop_reason else "running", phi_free=phi_free)
                 if stop_reason is None and max_steps is not None and steps_this_call >= max_steps:
                     stop_reason = "max_steps"
         finally:
             bar.close()
         status = "interrupted" if stop_reason == "max_steps" else "complete"
+        jam = {"jam_frame": None, "jam_time_s": None, "engulfed_fraction_at_jam": None}
+        if status == "complete" and jam_window is not None:
+            jf, confirmed = jam_state(phi_free, tolerance=stop["jam_tolerance"], window_frames=jam_window,
+                                      final=stop_reason in ("fronts_met", "all_engulfed"))
+            if confirmed:
+                jam["jam_frame"] = jf
         ck = json.loads(ckpt_path.read_text()) if root else {}
         if root:
             last = _last_frame_table(traj, frame)
             if status == "complete":
                 write_particles(last, run_dir / "final.csv")
+                if jam["jam_frame"] is not None:
+                    jammed = _last_frame_table(traj, jam["jam_frame"])
+                    jam.update(jam_time_s=float(jammed.meta["time_s"]),
+                               engulfed_fraction_at_jam=float(np.mean(jammed["engulfed"])))
+                    write_particles(jammed, run_dir / "jammed.csv")
+                _h5_set_jam(traj, jam)
             ck.update(status=status, stop_reason=stop_reason)
             _write_json(ckpt_path, ck)
+            info.update(jam)
+            info.update(free_fraction_between_fronts=[float(v) for v in phi_free], jam_window_frames=jam_window)
             info.update(status=status, stop_reason=stop_reason, n_frames=frame + 1, steps=model.step - model.s0,
                         time_s=model.time_s(), engulfed_fraction=float(model.frozen.mean()),
                         frame_every_chunks=frame_every,
@@ -625,7 +706,7 @@ def execute(run_dir, *, resume: bool = False, max_steps: int | None = None, show
         return RunResult(run_dir=run_dir, status=status, stop_reason=stop_reason, n_frames=frame + 1,
                          steps=model.step - model.s0, time_s=model.time_s(),
                          engulfed_fraction=float(model.frozen.mean()), wall_time_s=time.perf_counter() - wall0,
-                         meta=info)
+                         meta=info, jam_frame=jam["jam_frame"])
     except SimulationError as exc:
         if root:
             info.update(status="failed", error=str(exc))
@@ -642,7 +723,7 @@ def _last_frame_table(traj: Path, frame: int) -> ParticleTable:
 
 
 def _emit_frame(model: Model, x, engulfed_time, frame, traj, restart_dir, ckpt_path, compress_info, root,
-                status="running") -> None:
+                status="running", *, phi_free) -> None:
     """Frame ``frame``: overlap guard, restart file, trajectory append, then the checkpoint that makes it count."""
     sigma = model.d["sigma_um"]
     dmin, pairs = min_interbody_distance_um(x, model.body_of_atom, OVERLAP_TOLERANCE_SIGMA * sigma)
@@ -656,10 +737,11 @@ def _emit_frame(model: Model, x, engulfed_time, frame, traj, restart_dir, ckpt_p
     table = model.frame_table(x, engulfed_time_s=np.where(np.isfinite(engulfed_time), engulfed_time, -1.0))
     table.meta["min_sphere_distance_um"] = dmin if math.isfinite(dmin) else None
     table.meta["n_close_pairs"] = int(len(pairs))
+    table.meta["free_fraction_between_fronts"] = float(phi_free[frame])
     _h5_append_frame(traj, frame, table, model.fronts_um())
     ck = {"frame": frame, "step": model.step, "s0": model.s0, "restart": str(restart.relative_to(model.run_dir)),
           "engulfed_time_s": [None if not math.isfinite(v) else float(v) for v in engulfed_time],
-          "compression": compress_info, "status": status}
+          "compression": compress_info, "status": status, "phi_free": [float(v) for v in phi_free[:frame + 1]]}
     _write_json(ckpt_path, {k: v for k, v in ck.items()})
     for old in restart_dir.glob("frame_*.restart"):
         if old != restart:
@@ -671,7 +753,7 @@ def _result(run_dir: Path, ck: dict, wall: float) -> RunResult:
     return RunResult(run_dir=run_dir, status=info.get("status", "complete"), stop_reason=info.get("stop_reason"),
                      n_frames=info.get("n_frames", ck["frame"] + 1), steps=info.get("steps", 0),
                      time_s=info.get("time_s", 0.0), engulfed_fraction=info.get("engulfed_fraction", 0.0),
-                     wall_time_s=wall, meta=info)
+                     wall_time_s=wall, meta=info, jam_frame=info.get("jam_frame"))
 
 
 # ----------------------------------------------------------------------------- public entry
@@ -745,4 +827,4 @@ def _run_mpi(run_dir: Path, n_procs: int, *, resume: bool, max_steps) -> RunResu
     return RunResult(run_dir=run_dir, status=info["status"], stop_reason=info["stop_reason"],
                      n_frames=info["n_frames"], steps=info["steps"], time_s=info["time_s"],
                      engulfed_fraction=info["engulfed_fraction"], wall_time_s=info["wall_time_s_last_call"],
-                     meta=info)
+                     meta=info, jam_frame=info.get("jam_frame"))

@@ -34,9 +34,13 @@ defaults are the study's model, DESIGN.md):
     temperature_K = 273.0       # 0 → pure viscous drag (no thermal noise)
     density_g_cm3 = 2.26
     critical_velocity_um_s = 35.0   # → δ = √(|A|/(36πη v_c))
-    engulfment = "sphere"       # "sphere": a body is captured when any of its spheres is within δ of a front
-                                # (the study's criterion, DESIGN.md); "body": when the fronts' total force on it
-                                # exceeds the drag N·6πη(σ/2)·v_c it would feel at v_c (Barr's balance for the body)
+    engulfment = "body"         # "body" (default): a body is captured when the fronts' total force on it exceeds
+                                # the drag N·6πη(σ/2)·v_c it would feel at v_c: eq. 3's force balance applied to the
+                                # rigid body (identical to "sphere" for one sphere or a flat platelet).
+                                # "sphere": when any of its spheres is within δ of a front (the study's literal
+                                # rule). With free-draining drag a tilted platelet's rim sphere must carry the
+                                # body's N·γ·v, so "sphere" engulfs a platelet tilted by only 2° at 15 µm/s at
+                                # first touch (measured, benchmarks/results_simulate.md §5a): no compaction.
     side_wall_stiffness_N_m = 1.2e-4
 
     [integration]
@@ -54,6 +58,17 @@ defaults are the study's model, DESIGN.md):
     [stop]
     max_time_s = 10.0           # safety limit of simulated time
     min_front_gap_um = 1.0
+    at_jam = true               # stop once jamming is confirmed (stop_reason "jammed"); false: run on, still record it
+    jam_tolerance = 0.02        # φ_free below (1 − this)·max counts as "not rising"
+    jam_window_um = 2.5         # ... for as many frames as each front needs to advance this far
+
+Jamming (``[stop]``): per frame, φ_free = volume of the free (not engulfed) bodies whose centre lies between
+the fronts / (front gap × cross-section area). The suspension jams only if it was compacted first (max φ_free
+> (1 + ``jam_tolerance``)·φ_free at frame 0, reached no earlier than one window after frame 0; else the fronts
+engulf it without pushing it denser: no jam).
+The jam frame is the first frame where φ_free reaches its maximum; it is confirmed once φ_free has stayed below (1 − ``jam_tolerance``)·max for the last
+⌈``jam_window_um`` / (v · frame interval)⌉ frames, or when the fronts met or no free body is left
+(:func:`sim.jam_state`). With fronts at rest (v = 0) jamming is not detected.
 
     [[bodies]]                  # optional explicit bodies instead of a random packing
     shape = "sphere"
@@ -86,11 +101,12 @@ DEFAULTS: dict = {
     "model": {"sphere_diameter_um": 1.0, "epsilon_J": 4e-20, "pair_cutoff_um": 1.5, "hamaker_front_J": -3e-21,
               "front_cutoff_um": 0.5, "viscosity_Pa_s": 1.8e-3, "temperature_K": 273.0, "density_g_cm3": 2.26,
               "critical_velocity_um_s": 35.0, "side_wall_stiffness_N_m": 1.2e-4,
-              "engulfment": "sphere"},
+              "engulfment": "body"},
     "integration": {"mass_scale": 1000.0, "timestep_s": 2e-5, "chunk_steps": 20},
     "initial": {"dilute_fraction": 0.11, "compress_speed_um_s": 40.0},
     "output": {"frame_interval_s": 0.05},
-    "stop": {"max_time_s": 10.0, "min_front_gap_um": 1.0},
+    "stop": {"max_time_s": 10.0, "min_front_gap_um": 1.0, "at_jam": True, "jam_tolerance": 0.02,
+             "jam_window_um": 2.5},
     "bodies": None,
 }
 
@@ -251,6 +267,10 @@ def _validate(source, p: dict) -> dict:
     st = p["stop"]
     st["max_time_s"] = _number(source, "[stop] max_time_s", st["max_time_s"], positive=True)
     st["min_front_gap_um"] = _number(source, "[stop] min_front_gap_um", st["min_front_gap_um"], nonneg=True)
+    if not isinstance(st["at_jam"], bool):
+        raise _err(source, "[stop] at_jam", f"must be true or false, got {st['at_jam']!r}")
+    st["jam_tolerance"] = _number(source, "[stop] jam_tolerance", st["jam_tolerance"], nonneg=True, hi=0.5)
+    st["jam_window_um"] = _number(source, "[stop] jam_window_um", st["jam_window_um"], positive=True)
     if p["bodies"] is not None:
         if not isinstance(p["bodies"], list):
             raise _err(source, "[[bodies]]", "must be an array of tables")

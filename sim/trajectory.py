@@ -18,9 +18,11 @@ class Trajectory:
     Layout: ``/frames/NNNNNN`` groups, each a particle table exactly as :func:`analysis.write_particles`
     writes one (a dataset per column, ``shape`` as bytes, attribute ``meta`` JSON with ``time_s``,
     ``front_lo_um``, ``front_hi_um``, ``wavelength_um``, ``wall_axis``, ``box_um``, ``n_initial``, ``step``,
-    ``engulfed_fraction``, ``min_sphere_distance_um``); columns id, shape, x, y, z, radius, thickness,
+    ``engulfed_fraction``, ``min_sphere_distance_um``, ``free_fraction_between_fronts`` (φ_free, see
+    :mod:`sim._jam`)); columns id, shape, x, y, z, radius, thickness,
     nx, ny, nz, qw, qx, qy, qz, engulfed (0/1), time (s), engulfed_time_s (s, −1 while free). Top-level
-    ``/times_s`` (n_frames,) and ``/fronts_um`` (n_frames, 2).
+    ``/times_s`` (n_frames,) and ``/fronts_um`` (n_frames, 2); top-level attributes ``n_frames`` and, for a run
+    that jammed, ``jam_frame``, ``jam_time_s``, ``engulfed_fraction_at_jam``.
 
     Attributes
     ----------
@@ -32,6 +34,8 @@ class Trajectory:
         λ, the initial front separation, µm.
     run_meta : dict
         run.json of the run (empty when the file is not in a run directory).
+    jam_frame : int or None
+        Frame index at which the suspension jammed (None: not jammed, or not recorded).
     """
 
     def __init__(self, path):
@@ -47,6 +51,7 @@ class Trajectory:
                 self.times_s = h["times_s"][()]
                 self.fronts_um = h["fronts_um"][()]
                 self._keys = sorted(h["frames"].keys())
+                self.jam_frame = int(h.attrs["jam_frame"]) if "jam_frame" in h.attrs else None
         except OSError as exc:
             raise InputError(f"cannot read HDF5: {exc}", file=self.path) from None
         self.n_frames = len(self._keys)

@@ -411,17 +411,23 @@ def _load(source, voxel_size):
     if kind == "run":
         run = Path(source)
         final = run / "final.csv"
-        last = None
+        meta = _read_run_meta(run)
+        jam = meta.get("jam_frame")
+        last = at_jam = None
         if (run / "trajectory.h5").exists():
             traj = open_frames(run)
-            last = _frame_with_meta(traj, traj.n_frames - 1) if traj.n_frames else None
-        if final.exists():
+            if jam is not None and 0 <= int(jam) < traj.n_frames:  # the wall as the fronts left it at jamming
+                last = at_jam = _frame_with_meta(traj, int(jam))
+            elif traj.n_frames:
+                last = _frame_with_meta(traj, traj.n_frames - 1)
+        if at_jam is not None:
+            t = at_jam
+        elif final.exists():
             t = an.read_particles(final)
         elif last is not None:
             t = last
         else:
             raise InputError("run directory has neither final.csv nor trajectory frames", file=run)
-        meta = _read_run_meta(run)
         frame_meta = last.meta if last is not None else {}
         t.meta = {**{k: meta[k] for k in ("wavelength_um", "box_um", "n_initial", "wall_axis") if k in meta},
                   **frame_meta, **t.meta}
@@ -442,8 +448,10 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
     Parameters
     ----------
     source : path, ParticleTable or Volume
-        Particle table (csv/h5/npz), stack (tiff/folder/h5/zarr), or a run directory (its
-        ``final.csv``, else its last frame, with run.json's λ and box and the last frame's fronts).
+        Particle table (csv/h5/npz), stack (tiff/folder/h5/zarr), or a run directory: its jam frame
+        when run.json has one (``jam_frame``: the wall as the fronts left it when the suspension jammed,
+        so the engulfed criterion uses the fraction engulfed by then), else its ``final.csv``, else its
+        last frame; with run.json's λ and box and that frame's fronts.
     axis : {"x", "y", "z"}
         Wall-normal axis.
     wavelength : float (µm), "auto" or None
@@ -540,7 +548,8 @@ def measure_trajectory(path, *, axis=None, wavelength=None, bins: int = 40,
         Arrays of shape (F,): ``frame``, ``time_s``, ``interface_position_um`` (Δ),
         ``engulfed_fraction``, ``largest_network_fraction``, ``max_density``, ``n_clusters``,
         ``wall_thickness_um``; lists ``structure``, ``summaries`` and ``profiles`` (ProfileResult.profile
-        dicts), and ``results`` (ProfileResult objects).
+        dicts), and ``results`` (ProfileResult objects); ``jam_frame``: the trajectory frame index at which
+        the run jammed (int, or None when it did not or the run does not record it).
     """
     traj = open_frames(path)
     idx = list(range(traj.n_frames)) if frames is None else [int(i) for i in frames]
@@ -571,7 +580,15 @@ def measure_trajectory(path, *, axis=None, wavelength=None, bins: int = 40,
         summaries=[r[3].summary for r in rows],
         profiles=[r[3].profile for r in rows],
         results=[r[3] for r in rows],
+        jam_frame=_jam_frame(traj),
     )
+
+
+def _jam_frame(traj):
+    jam = getattr(traj, "jam_frame", None)
+    if jam is None:
+        jam = (getattr(traj, "run_meta", {}) or {}).get("jam_frame")
+    return None if jam is None else int(jam)
 
 
 # ----------------------------------------------------------------------------- writing

@@ -25,14 +25,16 @@ def _one_body_scene_fixture():
 
 @pytest.fixture(scope="session")
 def small_run(tmp_path_factory):
-    """The `small` preset, run once for the session (≈ 20–60 s on one shared core)."""
+    """The `small` preset (default: body engulfment rule), run once for the session (≈ 20–70 s on one
+    shared core)."""
     out = tmp_path_factory.mktemp("small") / "run"
-    result = sim.run(sim.preset("small"), out)
-    return result
+    return sim.run(sim.preset("small"), out)
 
 
 @pytest.fixture(scope="session")
-def small_body_run(tmp_path_factory):
-    """The `small` preset with the body-level engulfment criterion (≈ 30–80 s on one shared core)."""
-    out = tmp_path_factory.mktemp("small-body") / "run"
-    return sim.run(sim.preset("small").replace(model={"engulfment": "body"}), out)
+def small_jam_run(tmp_path_factory):
+    """The `small` preset with the fronts at 15 µm/s, where the fronts compact the suspension until it jams
+    (the run stops there; ≈ 15–50 s on one shared core). At the preset's 25 µm/s the fronts engulf the
+    suspension without compacting it: no jam (tests/sim/test_run.py::test_small_preset)."""
+    out = tmp_path_factory.mktemp("small-jam") / "run"
+    return sim.run(sim.preset("small").replace(fronts={"speed_um_s": 15.0}), out)

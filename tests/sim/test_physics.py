@@ -102,6 +102,8 @@ def test_run_json_records_the_model(one_body_scene, tmp_path):
     info = json.loads((tmp_path / "r" / "run.json").read_text())
     assert info["wavelength_um"] == 10.0 and info["seed"] == 1 and info["lammps"]["lammps"] >= 20240829
     assert info["units"]["lammps"] == "micro"
+    assert info["engulfment"] == info["scene"]["model"]["engulfment"] == "sphere"  # the scene's rule, recorded
+    assert sim.load_scene({"name": "d"}).params["model"]["engulfment"] == "body"  # the default rule
     assert info["derived"]["delta_um"] == pytest.approx(sim.critical_distance_um(35.0))
     assert info["status"] == "complete" and res.n_frames == info["n_frames"]
 

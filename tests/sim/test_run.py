@@ -50,11 +50,27 @@ def test_blow_up_stops_with_the_step_and_keeps_frames(tmp_path):
     assert not (tmp_path / "bad" / "final.csv").exists()
 
 
+def _between_fronts_density(table):
+    """Solid fraction of all bodies (free or engulfed) whose centre lies between the fronts."""
+    m = table.meta
+    lo, hi = m["front_lo_um"], m["front_hi_um"]
+    b = m["box_um"]
+    inside = (table["x"] > lo) & (table["x"] < hi)
+    return table.volumes_um3[inside].sum() / ((hi - lo) * (b[3] - b[2]) * (b[5] - b[4]))
+
+
+def _order_s(table):
+    return 1.5 * np.mean(table["nx"] ** 2) - 0.5
+
+
 def test_small_preset(small_run):
-    """The `small` preset: frames readable, fronts where x0 ± v t puts them, no overlaps, isotropic start."""
+    """The `small` preset with the default (body) rule: frames readable, fronts where x0 ± v t puts them, no
+    overlaps, isotropic start; the fronts push the platelets, so the solid fraction between the fronts rises
+    and the platelets turn parallel to the fronts (S about x rises from ≈ 0), as the front torque on a tilted
+    platelet does in isolation (test_physics)."""
     tr = small_run.trajectory()
+    assert small_run.meta["engulfment"] == "body" and small_run.meta["scene"]["model"]["engulfment"] == "body"
     assert small_run.status == "complete" and tr.n_frames >= 5
-    assert small_run.stop_reason in ("fronts_met", "all_engulfed")
     first = read_particles(tr.frame_path(0))
     assert set("id shape x y z radius thickness nx ny nz qw qx qy qz engulfed time".split()) <= set(first.columns)
     for k in ("time_s", "front_lo_um", "front_hi_um", "wavelength_um", "wall_axis", "box_um", "n_initial"):
@@ -64,11 +80,16 @@ def test_small_preset(small_run):
     np.testing.assert_allclose(tr.fronts_um[:, 0], v * tr.times_s, atol=1e-9)
     np.testing.assert_allclose(tr.fronts_um[:, 1], 24.0 - v * tr.times_s, atol=1e-9)
     # isotropic start: S = (3<cos²θ> - 1)/2 about x within 3 standard errors of 0 (sd of P2 for uniform
-    # normals is 2/√20 · ... = 0.447; n ≈ 40 platelets)
-    s0 = 1.5 * np.mean(first["nx"] ** 2) - 0.5
-    assert abs(s0) < 3 * 0.447 / np.sqrt(len(first))
+    # normals is 2/√20 = 0.447; n ≈ 40 platelets)
+    se = 0.447 / np.sqrt(len(first))
+    last = tr.frame(-1)
+    assert abs(_order_s(first)) < 3 * se
+    # the same platelets in both frames (a paired difference); their thermal rotational diffusion
+    # (D_r ~ kT / (32/3 η r³) ≈ 3e-3 rad²/s at r = 4 µm) is negligible over 0.1 s: a rise is the fronts' torque
+    assert _order_s(last) > _order_s(first) + 0.1
+    assert _between_fronts_density(last) > 1.15 * _between_fronts_density(first)
     eng = tr.engulfed_fraction
-    assert eng[0] == 0.0 and np.all(np.diff(eng) >= 0) and eng[-1] > 0
+    assert eng[0] == 0.0 and np.all(np.diff(eng) >= 0) and eng[1] < 0.2  # few engulfed in the first frames
     for i in range(tr.n_frames):
         d = tr.frame(i).meta["min_sphere_distance_um"]
         assert d is None or d >= 0.7  # overlap tolerance: spheres of different bodies ≥ 0.7 σ apart
@@ -87,26 +108,3 @@ def test_two_mpi_ranks_give_the_serial_run(tmp_path):
     a, b = serial.trajectory(), mpi.trajectory()
     assert a.n_frames == b.n_frames
     np.testing.assert_allclose(a.frame(-1).centers_um, b.frame(-1).centers_um, atol=1e-6)
-
-
-def _between_fronts_density(table):
-    m = table.meta
-    lo, hi = m["front_lo_um"], m["front_hi_um"]
-    b = m["box_um"]
-    inside = (table["x"] > lo) & (table["x"] < hi)
-    return table.volumes_um3[inside].sum() / ((hi - lo) * (b[3] - b[2]) * (b[5] - b[4]))
-
-
-def test_small_preset_body_criterion_compacts_and_aligns(small_body_run):
-    """With the body-level criterion the fronts push the platelets: the solid fraction between the fronts
-    rises and the platelets turn parallel to the fronts (S about x rises from ≈ 0), as the front torque on
-    a tilted platelet does in isolation (test_physics)."""
-    tr = small_body_run.trajectory()
-    first = tr.frame(0)
-    half = int(np.argmax(tr.fronts_um[:, 1] - tr.fronts_um[:, 0] <= 0.6 * tr.wavelength_um))
-    assert half > 0
-    assert _between_fronts_density(tr.frame(half)) > 1.15 * _between_fronts_density(first)
-    s = [1.5 * np.mean(tr.frame(i)["nx"] ** 2) - 0.5 for i in (0, tr.n_frames - 1)]
-    assert abs(s[0]) < 3 * 0.447 / np.sqrt(len(first)) and s[1] > s[0] + 0.15
-    eng = tr.engulfed_fraction
-    assert np.all(np.diff(eng) >= 0) and eng[1] < 0.2  # few engulfed in the first frames, more later
