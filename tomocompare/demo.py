@@ -97,10 +97,11 @@ def _model_from_sim(out_dir: Path, quick: bool, n_procs: int, log):
     resume = run_dir.exists() and (run_dir / "run.json").exists()
     log(f"[1/4] simulating {scene!r} with LAMMPS → {run_dir}")
     sim.run(scene, run_dir, n_procs=n_procs, resume=resume)
-    table = read_particles(run_dir / "final.csv")
     meta = json.loads((run_dir / "run.json").read_text())
+    jam = meta.get("jam_frame")  # the wall as the fronts left it when the suspension jammed
+    table = read_particles(run_dir / ("final.csv" if jam is None else "jammed.csv"))
     traj = sim.open_trajectory(run_dir)
-    last = traj.frame(traj.n_frames - 1).meta
+    last = traj.frame(traj.n_frames - 1 if jam is None else int(jam)).meta
     fronts = (last.get("front_lo_um"), last.get("front_hi_um"))
     lam = float(meta.get("wavelength_um") or scene.wavelength_um)
     box = tuple(meta.get("box_um") or scene.box_um)

@@ -57,7 +57,7 @@ class PhaseDiagram:
     points : list of dict
         One per sweep point: the parameters, ``status`` (``ok``, ``cached``, ``failed``),
         ``structure`` (the profile summary's, drawn in the figure), ``max_density``,
-        ``wall_thickness_um``, ``engulfed_fraction`` (of the final frame), ``wall_structure``
+        ``wall_thickness_um``, ``engulfed_fraction`` (of the jam frame (the last frame when the run did not jam)), ``wall_structure``
         (compact / sandwich from the density shape alone, ignoring engulfment), ``stop_reason``
         of the run, ``run_dir``, ``error`` (failed points).
     out_dir : Path

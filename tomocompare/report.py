@@ -150,14 +150,35 @@ class Side:
         return out
 
     @property
+    def comparison_centre_um(self) -> float | None:
+        """The centre both sides are compared about: the midpoint of the detected wall limits, µm.
+
+        A run's own profile is centred on its fronts, a stack's on its wall (it has no fronts);
+        comparing a run with a stack on those two definitions shifts one profile against the other
+        (by 0.27 µm in the demo). The report therefore re-centres both sides on the same
+        definition, the half-maximum wall limits of their density profiles.
+        """
+        s = self.summary
+        lo, hi = s.get("wall_lo_um"), s.get("wall_hi_um")
+        return None if lo is None or hi is None else 0.5 * (float(lo) + float(hi))
+
+    def _recentred(self, prof: dict) -> dict:
+        prof = {k: np.asarray(v) for k, v in prof.items()}
+        c, lam = self.comparison_centre_um, self.wavelength_um
+        if c is not None and lam and "position_um" in prof:
+            prof["reduced_position"] = (np.asarray(prof["position_um"], float) - c) / lam
+        return prof
+
+    @property
     def profile(self) -> dict:
-        """The density profile (the DESIGN.md profile columns) of :attr:`density_result`."""
-        return {k: np.asarray(v) for k, v in self.density_result.profile.items()}
+        """The density profile (the DESIGN.md profile columns) of :attr:`density_result`, ξ about
+        :attr:`comparison_centre_um`."""
+        return self._recentred(self.density_result.profile)
 
     @property
     def particle_profile(self) -> dict:
-        """The profile of the particles (for stacks: of the segmented particles)."""
-        return {k: np.asarray(v) for k, v in self.result.profile.items()}
+        """The profile of the particles (for stacks: of the segmented particles), ξ as :attr:`profile`."""
+        return self._recentred(self.result.profile)
 
     @property
     def wavelength_um(self) -> float | None:
@@ -340,7 +361,8 @@ def load_side(source, *, name: str = "model", label: str | None = None, axis: st
         fronts = None
         if (path / "trajectory.h5").exists():
             frames = profile.open_frames(path)
-            last = frames.frame(frames.n_frames - 1).meta
+            jam = run_meta.get("jam_frame")
+            last = frames.frame(frames.n_frames - 1 if jam is None else int(jam)).meta
             if last.get("front_lo_um") is not None and last.get("front_hi_um") is not None:
                 fronts = (float(last["front_lo_um"]), float(last["front_hi_um"]))
         return Side(name, label, "run", str(path), table, result, trajectory=traj, run_meta=run_meta,
@@ -359,7 +381,8 @@ def load_side(source, *, name: str = "model", label: str | None = None, axis: st
 
 
 def _run_table(run_dir: Path) -> ParticleTable:
-    final = run_dir / "final.csv"
+    """The run's wall: the jam frame when the run jammed (``jammed.csv``), else the last frame."""
+    final = run_dir / "jammed.csv" if (run_dir / "jammed.csv").exists() else run_dir / "final.csv"
     if final.exists():
         table = read_particles(final)
     else:
