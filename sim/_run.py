@@ -165,6 +165,33 @@ def _write_tables(run_dir: Path, scene: Scene, d: dict) -> None:
     (run_dir / "front.table").write_text("\n".join(lines) + "\n")
 
 
+#: Stability limits (benchmarks/results_sim_stability.md): the explicit drag is accurate for dt ≤ m/γ and
+#: silently wrong from ~1.4 m/γ (blows up from ~2.3); engulfment checks between chunks miss a body when the
+#: front travels more than ~2δ per chunk (it is kicked ahead by the capped front force instead).
+MAX_TIMESTEP_OVER_RELAXATION = 1.0
+MAX_FRONT_TRAVEL_PER_CHUNK_DELTA = 2.0
+
+
+def _check_stability(scene: Scene, d: dict) -> None:
+    """Refuse integration settings outside the measured stability limits (``[integration] stability_check``)."""
+    it = scene.params["integration"]
+    if not it.get("stability_check", True):
+        return
+    ratio = d["timestep_over_relaxation"]
+    if ratio > MAX_TIMESTEP_OVER_RELAXATION:
+        limit_s = it["timestep_s"] * MAX_TIMESTEP_OVER_RELAXATION / ratio
+        raise InputError(f"[integration] timestep_s = {it['timestep_s']:.3g} s is {ratio:.2f} × the momentum "
+                         f"relaxation time m·mass_scale/γ; above 1 the drag integration is inaccurate: use "
+                         f"timestep_s ≤ {limit_s:.3g} s (or stability_check = false)", file=scene.source)
+    travel_um = scene.front_speed_um_s * it["timestep_s"] * it["chunk_steps"]
+    if travel_um > MAX_FRONT_TRAVEL_PER_CHUNK_DELTA * d["delta_um"]:
+        steps = max(1, int(MAX_FRONT_TRAVEL_PER_CHUNK_DELTA * d["delta_um"] / (scene.front_speed_um_s * it["timestep_s"])))
+        raise InputError(f"[integration] chunk_steps = {it['chunk_steps']}: the fronts travel {travel_um * 1e3:.3g} nm "
+                         f"between engulfment checks, more than {MAX_FRONT_TRAVEL_PER_CHUNK_DELTA:g} δ = "
+                         f"{MAX_FRONT_TRAVEL_PER_CHUNK_DELTA * d['delta_um'] * 1e3:.3g} nm, so engulfment would be "
+                         f"missed: use chunk_steps ≤ {steps} or a smaller timestep_s", file=scene.source)
+
+
 # ----------------------------------------------------------------------------- preparation (one process)
 def prepare_run(scene: Scene, run_dir) -> dict:
     """Place the bodies and write the run's inputs (scene.toml, bodies.npz, initial.data, tables, run.json).
@@ -174,6 +201,7 @@ def prepare_run(scene: Scene, run_dir) -> dict:
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     d = derived(scene)
+    _check_stability(scene, d)
     sigma = d["sigma_um"]
     table, dilute = place_bodies(scene)
     if len(table) == 0:
@@ -185,9 +213,12 @@ def prepare_run(scene: Scene, run_dir) -> dict:
     body_of_atom = np.repeat(np.arange(len(table)), counts)
     lo = np.array(dilute[0::2]) - 2 * sigma
     hi = np.array(dilute[1::2]) + 2 * sigma
-    dmin, _ = min_interbody_distance_um(x, body_of_atom, sigma * (1 - 1e-9))
+    dmin, close = min_interbody_distance_um(x, body_of_atom, sigma * (1 - 1e-9))
     if dmin < sigma * (1 - 1e-9):
-        raise SimulationError(f"initial placement has overlapping spheres (closest {dmin:.4g} µm < σ)")
+        i, j = sorted(body_of_atom[close[0]].tolist())
+        which = f"[[bodies]] #{i + 1} and #{j + 1}" if scene.params.get("bodies") else f"bodies {i} and {j}"
+        raise InputError(f"initial placement has overlapping spheres: {which} overlap (closest {dmin:.4g} µm < σ)",
+                         file=scene.source)
     outside = (x < np.array(dilute[0::2])[None] - 1e-9) | (x > np.array(dilute[1::2])[None] + 1e-9)
     if outside.any():
         raise InputError("an explicit body lies outside the box", file=scene.source)
@@ -297,7 +328,8 @@ class Model:
         try:
             self.lmp.commands_string(text)
         except Exception as exc:  # the lammps module raises a bare Exception carrying LAMMPS's message
-            raise SimulationError(f"LAMMPS error near step {self.step}: {str(exc).strip()}") from None
+            message = " ".join(str(exc).split())  # one line: LAMMPS appends a "For more information" line
+            raise SimulationError(f"LAMMPS error near step {self.step}: {message}") from None
 
     def _settings(self) -> str:
         d, m = self.d, self.scene.params["model"]

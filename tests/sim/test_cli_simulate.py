@@ -48,8 +48,17 @@ def test_simulate_cli_list_presets(capsys):
 
 def test_simulate_cli_failed_run_exit_1(tmp_path, capsys):
     scene = tmp_path / "blow.toml"
-    scene.write_text(TINY.replace("[model]", "[integration]\nmass_scale = 1.0\ntimestep_s = 5e-5\n[model]")
+    scene.write_text(TINY.replace("[model]", "[integration]\nmass_scale = 1.0\ntimestep_s = 5e-5\nstability_check = false\n[model]")
                      .replace("n = 20", "n = 60"))
     code = main(["simulate", str(scene), "-o", str(tmp_path / "r")])
     err = capsys.readouterr().err
     assert code == 1 and "step" in err, err
+
+
+def test_simulate_cli_refuses_unstable_timestep_exit_2(tmp_path, capsys):
+    """dt above the momentum relaxation time m·f/γ is refused before LAMMPS starts (one line, exit 2)."""
+    scene = tmp_path / "unstable.toml"
+    scene.write_text(TINY.replace("[model]", "[integration]\nmass_scale = 1.0\ntimestep_s = 5e-5\n[model]"))
+    code = main(["simulate", str(scene), "-o", str(tmp_path / "r")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "timestep_s" in err and "\n" not in err, err

@@ -42,7 +42,8 @@ def test_resume_with_other_scene_is_refused(tmp_path):
 
 def test_blow_up_stops_with_the_step_and_keeps_frames(tmp_path):
     # a time step far beyond m/γ makes the explicit integrator explode: the guard names the step
-    bad = _tiny_scene(integration={"mass_scale": 1.0, "timestep_s": 5e-5, "chunk_steps": 20})
+    bad = _tiny_scene(integration={"mass_scale": 1.0, "timestep_s": 5e-5, "chunk_steps": 20,
+                                         "stability_check": False})  # past the refusal, to test the guard
     with pytest.raises(sim.SimulationError, match=r"step \d+"):
         sim.run(bad, tmp_path / "bad")
     info = json.loads((tmp_path / "bad" / "run.json").read_text())
