@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _common import median_time, write_rows  # noqa: E402
+from _common import machine, median_time, write_rows  # noqa: E402
 
 os.environ.setdefault("TOMOCOMPARE_PROGRESS", "0")
 os.environ.setdefault("PYVISTA_OFF_SCREEN", "true")
@@ -69,7 +69,7 @@ def main(argv=None):
 
     res = 24
     cases = [("platelet", 200)] if args.quick else [("platelet", 800), ("platelet", 4000), ("cube", 1000)]
-    rows = []
+    rows, lines = [], []
     for shape, n in cases:
         t = table(shape, n)
         exact = exact_polygonal(t, res)
@@ -79,9 +79,20 @@ def main(argv=None):
         eb = abs(base.volume - exact) / exact
         print(f"{shape:8s} n={n:5d}  vectorised {tv:7.3f} s (volume error {ev:.1e})   per-particle + merge "
               f"{tb:7.3f} s (volume error {eb:.1e})   ratio {tb / tv:6.1f}x")
+        lines.append(f"| {shape} | {n} | {tv:.3f} | {ev:.1e} | {tb:.3f} | {tb / tv:.1f}× |")
         rows.append({"stage": "render", "case": f"{shape} mesh", "setting": f"n={n}", "time_s": tv, "error": ev,
                      "error_metric": "relative mesh volume error", "baseline_time_s": tb, "ratio": tb / tv})
     write_rows(rows, args.json)
+    m = machine()
+    cmd = "python benchmarks/bench_render.py" + (" --quick" if args.quick else "")
+    page = [f"# render — particle meshes for the 3D renderings", "",
+            f"Command: `{cmd}`. Machine: {m['cores']} cores, {m['cpu']}, commit {m['commit']}. "
+            "Vectorised mesh builder against one pyvista shape per particle merged (the baseline), same run; "
+            "volume error against the exact polygonal volume.", "",
+            "| shape | n | vectorised s | volume error | per-particle s | ratio |", "| --- | ---: | ---: | ---: | ---: | ---: |"]
+    out = Path(__file__).parent / "results_render.md"
+    out.with_suffix(".tmp").write_text("\n".join(page + lines) + "\n")
+    out.with_suffix(".tmp").replace(out)
 
 
 if __name__ == "__main__":

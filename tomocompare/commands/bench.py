@@ -17,7 +17,7 @@ from pathlib import Path
 
 from analysis import InputError, atomic_path, progress
 
-STAGES = ("voxelize", "segment", "profile", "simulate", "render")
+STAGES = ("voxelize", "segment", "profile", "simulate", "sim_stability", "render", "pipeline")
 
 
 def _bench_dir() -> Path:
@@ -112,7 +112,7 @@ def run_benchmarks(stages=STAGES, *, quick: bool = True, out: Path | None = None
         if rows:
             pareto_plot(rows, bench / "plots" / f"pareto_{stage}.png", f"{stage}: time against error")
             text += f"\n![{stage} Pareto plot](benchmarks/plots/pareto_{stage}.png)\n"
-        sections.append(text.replace("\n# ", "\n## ", 1) if text.startswith("#") else text)
+        sections.append("#" + text if text.startswith("# ") else text)  # each page one level below the title
     m = machine()
     head = [
         "# Benchmarks",
