@@ -29,6 +29,8 @@ N_NETWORK_COLOURS = 20
 
 def _pv():
     os.environ.setdefault("PYVISTA_OFF_SCREEN", "true")
+    if not os.environ.get("DISPLAY"):  # no X server: go straight to EGL instead of warning about X first
+        os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
     import pyvista as pv
 
     pv.OFF_SCREEN = True
