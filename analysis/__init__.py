@@ -21,7 +21,7 @@ from ._orientation import (FWHM_GAUSSIAN, binned_orientation, fold_angle_deg, fw
 from ._percolation import (CONNECTIVITY, DEFAULT_CONTACT_TOLERANCE_UM, contact_pairs, table_networks,
                            volume_networks)
 from ._structure import (ENGULFED_THRESHOLD, SANDWICH_RATIO, classify_structure, engulfed_fraction,
-                         inner_border_ratio)
+                         inner_border_ratio, wall_structure)
 from ._structure_tensor import structure_tensor_normals, structure_tensor_orientation
 from ._wall import estimate_wavelength, wall_limits
 
@@ -36,6 +36,6 @@ __all__ = [
     "solid_mask", "FWHM_GAUSSIAN", "tilt_deg", "section_angle_deg", "fold_angle_deg", "fwhm_deg",
     "fwhm_from_histogram", "order_parameter", "percolation_threshold_estimate", "binned_orientation",
     "CONNECTIVITY", "DEFAULT_CONTACT_TOLERANCE_UM", "contact_pairs", "table_networks", "volume_networks",
-    "ENGULFED_THRESHOLD", "SANDWICH_RATIO", "classify_structure", "engulfed_fraction", "inner_border_ratio",
+    "ENGULFED_THRESHOLD", "SANDWICH_RATIO", "classify_structure", "engulfed_fraction", "inner_border_ratio", "wall_structure",
     "structure_tensor_normals", "structure_tensor_orientation", "estimate_wavelength", "wall_limits",
 ]

@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["classify_structure", "engulfed_fraction", "inner_border_ratio", "ENGULFED_THRESHOLD",
-           "SANDWICH_RATIO"]
+__all__ = ["classify_structure", "engulfed_fraction", "inner_border_ratio", "wall_structure",
+           "ENGULFED_THRESHOLD", "SANDWICH_RATIO"]
 
 ENGULFED_THRESHOLD = 0.30
 SANDWICH_RATIO = 0.8
@@ -69,6 +69,13 @@ def classify_structure(*, engulfed_frac=None, values=None, edges_um=None, lo_um=
     details = dict(engulfed_fraction=engulfed_frac, inner_border_ratio=ratio)
     if engulfed_frac is not None and engulfed_frac > ENGULFED_THRESHOLD:
         return "engulfed", details
+    return wall_structure(ratio), details
+
+
+def wall_structure(ratio) -> str | None:
+    """The wall's own shape, without the engulfment criterion: ``"sandwich"`` when the inner/border
+    density ratio is below :data:`SANDWICH_RATIO`, else ``"compact"``; ``None`` when the ratio is unknown
+    (a stack has no engulfed flags, so this is what compares a model with a tomogram)."""
     if ratio is None:
-        return None, details
-    return ("sandwich" if ratio < SANDWICH_RATIO else "compact"), details
+        return None
+    return "sandwich" if float(ratio) < SANDWICH_RATIO else "compact"

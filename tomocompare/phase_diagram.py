@@ -210,9 +210,9 @@ def _run_meta(run_dir: Path) -> dict:
 
 
 def _wall_structure(summary):
-    from .report import _wall_structure as ws
+    from analysis import wall_structure
 
-    return ws(summary)
+    return wall_structure(summary.get("inner_border_ratio"))
 
 
 def _engulfed_fraction(run_dir: Path, summary: dict):

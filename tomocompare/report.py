@@ -519,13 +519,10 @@ def agreement_metrics(model: Side, experiment: Side) -> dict:
 
 
 def _wall_structure(summary: dict):
-    """compact / sandwich from the summary's inner/outer density ratio alone (None when undecided)."""
-    from analysis import SANDWICH_RATIO
+    """compact / sandwich from the summary's inner/border density ratio alone (None when undecided)."""
+    from analysis import wall_structure
 
-    r = summary.get("inner_border_ratio")
-    if r is None:
-        return None
-    return "sandwich" if float(r) < SANDWICH_RATIO else "compact"
+    return wall_structure(summary.get("inner_border_ratio"))
 
 
 def orientation_profile(side: "Side", *, bins: int = 10) -> dict:

@@ -48,3 +48,11 @@ def test_undeterminable():
     assert classify_structure()[0] is None
     v, e = _profile(0.45, 0.45)
     assert classify_structure(values=v, edges_um=e, lo_um=None, hi_um=None)[0] is None
+
+
+def test_wall_structure_is_classify_structure_without_engulfment():
+    from analysis import SANDWICH_RATIO, wall_structure
+
+    assert wall_structure(None) is None
+    assert wall_structure(SANDWICH_RATIO - 1e-9) == "sandwich"
+    assert wall_structure(SANDWICH_RATIO) == "compact"
