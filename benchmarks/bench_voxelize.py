@@ -308,6 +308,7 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=None, help="repeats per timing (default 3, quick 1)")
     ap.add_argument("--out", default=str(HERE / "results_voxelize.md"), help="markdown report path")
     ap.add_argument("--tmpdir", default=None, help="folder for the out-of-core files (default system temp)")
+    ap.add_argument("--json", default=None, help="also write the sweep rows as JSON (for tomocompare bench)")
     args = ap.parse_args(argv)
     args.repeats = args.repeats or (1 if args.quick else 3)
     args.load_start = os.getloadavg()[0]
@@ -326,6 +327,16 @@ def main(argv=None):
     print(text)
     Path(args.out).write_text(text)
     print(f"wrote {args.out}", file=sys.stderr)
+    if args.json:
+        sys.path.insert(0, str(HERE))
+        from _common import write_rows
+
+        base = {r["voxel_um"]: r["seconds"] for r in sw["rows"] if r["method"] == "numpy binary"}
+        write_rows([{"stage": "voxelize", "case": r["method"], "setting": f"{r['method']} @ {r['voxel_um']} µm",
+                     "time_s": r["seconds"], "error": r["rel_error"], "error_metric": "relative volume error",
+                     "baseline_time_s": base.get(r["voxel_um"]),
+                     "ratio": base[r["voxel_um"]] / r["seconds"] if r["voxel_um"] in base else None}
+                    for r in sw["rows"]], args.json)
 
 
 if __name__ == "__main__":

@@ -36,14 +36,14 @@ def pareto_plot(rows: list[dict], path: Path, title: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    pts = [(r["time_s"], abs(r["error"]), str(r.get("setting", ""))) for r in rows
+    pts = [(r["time_s"], abs(r["error"]), str(r.get("case", r.get("setting", "")))) for r in rows
            if r.get("time_s") is not None and r.get("error") is not None]
     if not pts:
         return
-    fig, ax = plt.subplots(figsize=(6, 4))
-    ax.scatter([p[0] for p in pts], [max(p[1], 1e-12) for p in pts], s=18)
-    for t, e, label in pts:
-        ax.annotate(label, (t, max(e, 1e-12)), fontsize=6, alpha=0.7)
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for case in dict.fromkeys(p[2] for p in pts):  # one series per method, in first-seen order
+        sel = [p for p in pts if p[2] == case]
+        ax.plot([p[0] for p in sel], [max(p[1], 1e-12) for p in sel], "o", ms=4, label=case)
     front, best = [], float("inf")
     for t, e, _ in sorted(pts):
         if e < best:
@@ -56,7 +56,7 @@ def pareto_plot(rows: list[dict], path: Path, title: str) -> None:
     metric = rows[0].get("error_metric", "error")
     ax.set_ylabel(metric)
     ax.set_title(title)
-    ax.legend()
+    ax.legend(fontsize=6, loc="best")
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=120, format="png")
