@@ -94,7 +94,7 @@ def fwhm_from_histogram(counts, *, step_deg: float = _HIST_STEP_DEG, bandwidth_d
     sm = gaussian_filter1d(counts, bandwidth_deg / step_deg, mode="wrap", truncate=6.0)
     m = sm.size
     ipk = int(np.argmax(sm))
-    peak, half = sm[ipk], 0.5 * sm[ipk]
+    half = 0.5 * sm[ipk]
     if sm.min() > half:
         return None, "flat distribution: it never falls to half its maximum, no FWHM", None
 

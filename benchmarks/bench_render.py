@@ -85,7 +85,7 @@ def main(argv=None):
     write_rows(rows, args.json)
     m = machine()
     cmd = "python benchmarks/bench_render.py" + (" --quick" if args.quick else "")
-    page = [f"# render — particle meshes for the 3D renderings", "",
+    page = ["# render — particle meshes for the 3D renderings", "",
             f"Command: `{cmd}`. Machine: {m['cores']} cores, {m['cpu']}, commit {m['commit']}. "
             "Vectorised mesh builder against one pyvista shape per particle merged (the baseline), same run; "
             "volume error against the exact polygonal volume.", "",

@@ -37,7 +37,7 @@ import numpy as np
 
 os.environ.setdefault("TOMOCOMPARE_PROGRESS", "0")
 
-from analysis import ParticleTable, normal_to_quaternion, random_packing  # noqa: E402
+from analysis import ParticleTable, random_packing  # noqa: E402
 from tomocompare.imaging import synthetic_tomogram  # noqa: E402
 from tomocompare.segment import segment  # noqa: E402
 from tomocompare.voxelize import voxelize  # noqa: E402

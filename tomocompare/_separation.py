@@ -206,6 +206,21 @@ class FaceTensorAccumulator:
         return axis, non_uniaxial
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _column_of(k, j, i, c, cz, cy, cx, nrm, e1, e2, vz, vy, vx, h, umin, vmin, nu, nv, offset):
+    """Voxel (k, j, i) of component ``c``: its position ``s`` along the component's normal (µm) and the
+    index ``q`` of its column on the in-plane grid of spacing ``h`` (-1 outside the grid)."""
+    pz = (k - cz[c]) * vz
+    py = (j - cy[c]) * vy
+    px = (i - cx[c]) * vx
+    s = pz * nrm[c, 0] + py * nrm[c, 1] + px * nrm[c, 2]
+    iu = int(np.floor((pz * e1[c, 0] + py * e1[c, 1] + px * e1[c, 2]) / h + 0.5)) - umin[c]
+    iv = int(np.floor((pz * e2[c, 0] + py * e2[c, 1] + px * e2[c, 2]) / h + 0.5)) - vmin[c]
+    if iu < 0 or iv < 0 or iu >= nu[c] or iv >= nv[c]:
+        return s, -1
+    return s, offset[c] + iu * nv[c] + iv
+
+
 @numba.njit(cache=True, nogil=True)
 def _columns_kernel(labels, den, z0, y0, x0, slot_of, cz, cy, cx, nrm, e1, e2, vz, vy, vx, h,
                     umin, vmin, nu, nv, offset, smin, smax, slo, hb, nb, poff, psum, pcnt):
@@ -219,15 +234,10 @@ def _columns_kernel(labels, den, z0, y0, x0, slot_of, cz, cy, cx, nrm, e1, e2, v
                 c = slot_of[lab]
                 if c < 0:
                     continue
-                pz = (k + z0 - cz[c]) * vz
-                py = (j + y0 - cy[c]) * vy
-                px = (i + x0 - cx[c]) * vx
-                s = pz * nrm[c, 0] + py * nrm[c, 1] + px * nrm[c, 2]
-                iu = int(np.floor((pz * e1[c, 0] + py * e1[c, 1] + px * e1[c, 2]) / h + 0.5)) - umin[c]
-                iv = int(np.floor((pz * e2[c, 0] + py * e2[c, 1] + px * e2[c, 2]) / h + 0.5)) - vmin[c]
-                if iu < 0 or iv < 0 or iu >= nu[c] or iv >= nv[c]:
+                s, q = _column_of(k + z0, j + y0, i + x0, c, cz, cy, cx, nrm, e1, e2, vz, vy, vx, h,
+                                  umin, vmin, nu, nv, offset)
+                if q < 0:
                     continue
-                q = offset[c] + iu * nv[c] + iv
                 if s < smin[q]:
                     smin[q] = s
                 if s > smax[q]:
@@ -251,15 +261,10 @@ def _cut_kernel(labels, z0, y0, x0, slot_of, cz, cy, cx, nrm, e1, e2, vz, vy, vx
                 c = slot_of[lab]
                 if c < 0 or cut_off[c + 1] == cut_off[c]:
                     continue
-                pz = (k + z0 - cz[c]) * vz
-                py = (j + y0 - cy[c]) * vy
-                px = (i + x0 - cx[c]) * vx
-                s = pz * nrm[c, 0] + py * nrm[c, 1] + px * nrm[c, 2]
-                iu = int(np.floor((pz * e1[c, 0] + py * e1[c, 1] + px * e1[c, 2]) / h + 0.5)) - umin[c]
-                iv = int(np.floor((pz * e2[c, 0] + py * e2[c, 1] + px * e2[c, 2]) / h + 0.5)) - vmin[c]
-                if iu < 0 or iv < 0 or iu >= nu[c] or iv >= nv[c]:
+                s, q = _column_of(k + z0, j + y0, i + x0, c, cz, cy, cx, nrm, e1, e2, vz, vy, vx, h,
+                                  umin, vmin, nu, nv, offset)
+                if q < 0:
                     continue
-                q = offset[c] + iu * nv[c] + iv
                 length = smax[q] - smin[q] + h
                 for m in range(cut_off[c], cut_off[c + 1]):
                     sc = cut_pos[m]

@@ -216,18 +216,14 @@ def _wall_structure(summary):
 
 
 def _engulfed_fraction(run_dir: Path, summary: dict):
-    for k in ("engulfed_fraction",):
-        if summary.get(k) is not None:
-            return float(summary[k])
-    final = run_dir / "final.csv"
-    if final.exists():
-        from analysis import read_particles
+    """The summary's (profile measures the jam frame), else :func:`analysis.engulfed_fraction` of the run's wall."""
+    if summary.get("engulfed_fraction") is not None:
+        return float(summary["engulfed_fraction"])
+    from analysis import engulfed_fraction, read_particles
 
-        t = read_particles(final)
-        meta = json.loads((run_dir / "run.json").read_text()) if (run_dir / "run.json").exists() else {}
-        n0 = t.meta.get("n_initial") or meta.get("n_initial") or meta.get("n_particles") or len(t)
-        if "engulfed" in t:
-            return float(np.sum(t["engulfed"]) / n0)
+    for name in ("jammed.csv", "final.csv"):
+        if (run_dir / name).exists():
+            return engulfed_fraction(read_particles(run_dir / name))
     return None
 
 

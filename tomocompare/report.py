@@ -351,16 +351,15 @@ def load_side(source, *, name: str = "model", label: str | None = None, axis: st
         run_meta = json.loads((path / "run.json").read_text())
         table = _run_table(path)
         result = profile.measure(path, **mopts)
-        traj = None
-        if trajectory and (path / "trajectory.h5").exists():
-            n_frames = profile.open_frames(path).n_frames
-            frames = np.unique(np.round(np.linspace(0, n_frames - 1, min(n_frames, max_frames))).astype(int))
-            traj = profile.measure_trajectory(path, frames=frames.tolist(),
-                                              **{k: v for k, v in mopts.items()
-                                                 if k in ("axis", "bins", "wavelength", "contact_tolerance_um")})
-        fronts = None
+        traj = fronts = None
         if (path / "trajectory.h5").exists():
             frames = profile.open_frames(path)
+            if trajectory:
+                n_frames = frames.n_frames
+                picked = np.unique(np.round(np.linspace(0, n_frames - 1, min(n_frames, max_frames))).astype(int))
+                traj = profile.measure_trajectory(path, frames=picked.tolist(),
+                                                  **{k: v for k, v in mopts.items()
+                                                     if k in ("axis", "bins", "wavelength", "contact_tolerance_um")})
             jam = run_meta.get("jam_frame")
             last = frames.frame(frames.n_frames - 1 if jam is None else int(jam)).meta
             if last.get("front_lo_um") is not None and last.get("front_hi_um") is not None:

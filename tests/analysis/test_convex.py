@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from analysis import ParticleTable, normal_to_quaternion, overlaps, pair_overlaps, random_quaternions
+from analysis import ParticleTable, overlaps, pair_overlaps, random_quaternions
 
 
 def _table(rows):

@@ -8,7 +8,7 @@ the synthetic imaging model (tomocompare.imaging), so every reference is the tab
 import numpy as np
 import pytest
 
-from analysis import InputError, ParticleTable, Volume, normal_to_quaternion
+from analysis import InputError, ParticleTable, Volume
 from tomocompare._intensity import compute_threshold, histogram_stats
 from tomocompare.imaging import synthetic_tomogram
 from tomocompare.segment import segment
