@@ -53,7 +53,8 @@ def histogram_stats(data, *, source=None, progress_bar=None) -> dict:
     -------
     dict
         ``min``, ``max`` (raw units), ``hist`` (int64, 256), ``edges`` (257), ``sample``
-        (float32 subsample of ≤ 2**22 values, deterministic), ``noise_sigma`` (raw units).
+        (float32 subsample of ≤ 2**22 values, deterministic), ``mean`` (of every voxel),
+        ``noise_sigma`` (raw units).
 
     Raises
     ------
@@ -78,12 +79,14 @@ def histogram_stats(data, *, source=None, progress_bar=None) -> dict:
         raise InputError(f"constant image (every voxel = {lo:g}): no threshold exists", file=source)
     hist = np.zeros(NBINS, np.int64)
     edges = np.linspace(lo, hi, NBINS + 1)
+    total = 0.0
     for _, slab in _iter_slabs(data):
         hist += _hist256(slab.reshape(-1), lo, hi)
+        total += float(slab.sum(dtype=np.float64))
     zs = np.unique(np.linspace(0, nz - 1, min(nz, 16)).round().astype(int))
     noise = estimate_noise_sigma(np.stack([np.asarray(data[z]) for z in zs]))
     return {"min": lo, "max": hi, "hist": hist, "edges": edges, "sample": np.concatenate(samples),
-            "noise_sigma": noise}
+            "mean": total / float(np.prod(data.shape)), "noise_sigma": noise}
 
 
 @numba.njit(cache=True, nogil=True)

@@ -51,6 +51,8 @@ PROFILE_COLUMNS = ("reduced_position", "position_um", "density", "n_particles", 
 SUMMARY_KEYS = ("n_particles", "volume_fraction", "max_density", "wall_thickness_um", "wavelength_um",
                 "orientation_mean_deg", "orientation_fwhm_deg", "tilt_mean_deg", "order_parameter_S",
                 "percolation_threshold_estimate", "largest_cluster_fraction", "n_clusters", "spans", "structure")
+#: Where a grayscale stack's density profile comes from (``measure(density=...)``).
+DENSITY_SOURCES = ("voxels", "grey")
 _FINE_WIDTH_UM = 0.25
 _MAX_FINE = 4000
 
@@ -275,15 +277,41 @@ def _threshold_value(volume, threshold):
         raise InputError(f"threshold must be 'otsu' or a number, got {threshold!r}") from None
 
 
+def _grey_layers(volume: Volume, axis, warnings):
+    """Solid fraction per layer from the grey values: (layer mean − b)/(f − b), or None when b, f fail.
+
+    The levels b and f are measured where :func:`tomocompare.segment.segment` (its defaults: separated
+    particles, so that unresolved gaps between stacked platelets stay out of the solid level) puts the
+    background and the particles' interiors.
+    """
+    from .segment import segment
+
+    mean_grey = an.volume_layer_profile(volume.with_data(volume.data, kind="fraction"), axis=axis)
+    levels = segment(volume).meta["grey_levels"]
+    warnings.extend(f"grey density: {w}" for w in levels["warnings"])
+    if levels["volume_fraction"] is None:
+        warnings.append("grey density unavailable: voxel counts used")
+        return None, levels
+    return (mean_grey - levels["background"]) / (levels["foreground"] - levels["background"]), levels
+
+
 def _measure_volume(volume: Volume, *, axis, wavelength, bins, connectivity, threshold, percolation, orientation,
-                    sigma_window_um):
+                    sigma_window_um, density="voxels"):
     ax = an.axis_index(axis)
     arr_axis = 2 - ax
     warnings = []
     if connectivity not in an.CONNECTIVITY:
         raise InputError(f"connectivity must be one of {sorted(an.CONNECTIVITY)}, got {connectivity!r}")
+    if density not in DENSITY_SOURCES:
+        raise InputError(f"density must be one of {list(DENSITY_SOURCES)}, got {density!r}")
     thr = _threshold_value(volume, threshold)
-    layers = an.volume_layer_profile(volume, axis=axis, threshold_value=thr)
+    layers = None
+    grey = {}
+    if density == "grey" and volume.kind == "grayscale":
+        layers, grey = _grey_layers(volume, axis, warnings)
+    density_used = "grey" if layers is not None else "voxels"
+    if layers is None:
+        layers = an.volume_layer_profile(volume, axis=axis, threshold_value=thr)
     vs = volume.voxel_size_um[arr_axis]
     a0 = volume.origin_um[arr_axis]
     fine_e = a0 + np.arange(layers.size + 1) * vs
@@ -344,7 +372,9 @@ def _measure_volume(volume: Volume, *, axis, wavelength, bins, connectivity, thr
     s.update(volume_fraction=solid_total, max_density=float(density.max()),
              mean_density=_mean_in(layers, fine_e, wall["lo_um"], wall["hi_um"]),
              wall_thickness_um=wall["thickness_um"], wall_lo_um=wall["lo_um"], wall_hi_um=wall["hi_um"],
-             wall_centre_um=centre, wavelength_um=lam, structure=structure, threshold_value=thr, **details)
+             wall_centre_um=centre, wavelength_um=lam, structure=structure, threshold_value=thr,
+             density_source=density_used, grey_background=grey.get("background"),
+             grey_foreground=grey.get("foreground"), **details)
     profile = dict(reduced_position=(centres - centre) / lam, position_um=centres, density=density,
                    n_particles=counts, orientation_mean_deg=omean, orientation_fwhm_deg=ofwhm)
     return profile, s, warnings, tilt, sec, labels, edges, dict(edges_um=fine_e, density=layers)
@@ -442,7 +472,8 @@ def _load(source, voxel_size):
 
 def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: int = 26, voxel_size=None,
             threshold="otsu", contact_tolerance_um: float = an.DEFAULT_CONTACT_TOLERANCE_UM, box_um=None,
-            percolation: bool = True, orientation: bool = True, sigma_window_um=None) -> ProfileResult:
+            percolation: bool = True, orientation: bool = True, sigma_window_um=None,
+            density: str = "voxels") -> ProfileResult:
     """Density profile, orientation, percolation and structure of one input.
 
     Parameters
@@ -464,6 +495,12 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
         µm; overrides or supplies a stack's calibration.
     threshold : "otsu" or float
         Grey value above which a grayscale voxel is solid.
+    density : {"voxels", "grey"}
+        Grayscale stacks: the density profile from the voxels above the threshold (default), or
+        from the grey values — each layer's mean grey value between the measured background and
+        solid levels (the partial-volume estimate of :mod:`tomocompare._partial_volume`: unbiased
+        by the threshold's position and by sub-voxel gaps). Networks and orientation use the
+        threshold either way; other inputs ignore it.
     contact_tolerance_um : float
         Table networks: bodies closer than this touch (µm).
     box_um : (x0, x1, y0, y1, z0, z1), optional
@@ -494,7 +531,7 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
     else:
         out = _measure_volume(data, axis=axis, wavelength=wavelength, bins=bins, connectivity=connectivity,
                               threshold=threshold, percolation=percolation, orientation=orientation,
-                              sigma_window_um=sigma_window_um)
+                              sigma_window_um=sigma_window_um, density=density)
     profile, summary, warnings, tilt, sec, labels, edges, fine = out
     summary["axis"] = axis
     summary["warnings"] = warnings

@@ -652,6 +652,59 @@ def _render_side(side: Side, tmp: Path, axis: str, made: list):
         made.append(f"{side.name}_volume.png")
 
 
+def _renders(sides, tmp: Path, axis: str):
+    """3D renderings of every side → (file names made, note or None)."""
+    made, note = [], None
+    for s in sides:
+        try:
+            _render_side(s, tmp, axis, made)
+        except (RuntimeError, OSError, ImportError) as exc:  # no OpenGL context (EGL/OSMesa missing)
+            note = (f"3D rendering failed ({type(exc).__name__}: {str(exc).splitlines()[0][:200]}); "
+                    "offscreen VTK needs EGL (Debian: libegl1 libegl-mesa0) or OSMesa")
+            break
+    return made, note
+
+
+def _render_child(sides, tmp: Path, axis: str, conn):
+    try:
+        conn.send(_renders(sides, tmp, axis))
+    except BaseException as exc:  # noqa: BLE001 — whatever happens, the parent gets an answer
+        conn.send(([], f"3D rendering failed ({type(exc).__name__}: {str(exc)[:200]})"))
+    finally:
+        conn.close()
+
+
+def _renders_in_background(sides, tmp: Path, axis: str):
+    """Start the 3D renderings in a forked child, so that VTK overlaps the matplotlib figures.
+
+    The child inherits the sides (nothing is pickled) and sends back the file names it wrote.
+    Returns a function that waits for it and gives ``(made, note)``. Without ``fork`` or with one
+    core, the renderings run in this process when that function is called.
+    """
+    import multiprocessing as mp
+    import os
+
+    if (os.cpu_count() or 1) < 2 or "fork" not in mp.get_all_start_methods():
+        return lambda: _renders(sides, tmp, axis)
+    ctx = mp.get_context("fork")
+    recv, send = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_render_child, args=(sides, tmp, axis, send), daemon=True)
+    proc.start()
+    send.close()
+
+    def wait():
+        try:
+            made, note = recv.recv()
+        except EOFError:  # the child died without answering (a crash inside the OpenGL driver)
+            made, note = [], "3D rendering process died"
+        proc.join()
+        if proc.exitcode not in (0, None) and note is None:
+            note = f"3D rendering process exited with code {proc.exitcode}"
+        return made, note
+
+    return wait
+
+
 def _trajectory_curves(traj: dict):
     def arr(*keys):
         for k in keys:
@@ -792,11 +845,12 @@ def build_report(model, experiment, out_dir, *, axis: str = "x", bins: int = 40,
                       wavelength=wavelength if experiment_wavelength is None else experiment_wavelength,
                       voxel_size=voxel_size if experiment_voxel_size is None else experiment_voxel_size, **common)
         steps.update()
-        metrics = agreement_metrics(m, e)
         sides = [m, e]
         with atomic_path(out_dir, directory=True) as tmp:
             tmp.chmod(0o755)  # mkdtemp makes it private; a report is for sharing
             made: list[str] = []
+            renders = _renders_in_background(sides, tmp, axis) if render else None
+            metrics = agreement_metrics(m, e)
             curves = [_side_curves(s, orientation_bins) for s in sides]
             dens_curves = list(curves)
             for s_ in sides:
@@ -824,16 +878,6 @@ def build_report(model, experiment, out_dir, *, axis: str = "x", bins: int = 40,
             panels = [_cross_section(s, axis, section_voxel_um) for s in sides if s.table is not None or s.volume]
             _figures.cross_section_figure(panels, tmp / "cross_sections.png")
             made.append("cross_sections.png")
-            render_note = None
-            if render:
-                for s in sides:
-                    try:
-                        _render_side(s, tmp, axis, made)
-                    except (RuntimeError, OSError, ImportError) as exc:  # no OpenGL context (EGL/OSMesa missing)
-                        render_note = (f"3D rendering failed ({type(exc).__name__}: {str(exc).splitlines()[0][:200]}); "
-                                       "offscreen VTK needs EGL (Debian: libegl1 libegl-mesa0) or OSMesa")
-                        break
-            steps.update()
             traj_json = None
             for s in sides:
                 if s.trajectory is None:
@@ -853,6 +897,11 @@ def build_report(model, experiment, out_dir, *, axis: str = "x", bins: int = 40,
                                              tmp / "engulfed.png")
                     made.append("engulfed.png")
                 break
+            render_note = None
+            if renders is not None:
+                rendered, render_note = renders()
+                made += rendered
+            steps.update()
             provenance = {
                 "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
                 "command": " ".join(sys.argv) if sys.argv and "tomocompare" in sys.argv[0] else None,

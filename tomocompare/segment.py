@@ -38,6 +38,7 @@ from analysis import SHAPES, InputError, ParticleTable, Volume, progress as _pro
 
 from . import _intensity as _int
 from ._chunked import BlockGrid, Scratch, apply_lut_blocks, grow_labels_blocks, label_blocks
+from ._partial_volume import grey_levels
 from ._regions import MomentAccumulator, QuarticAccumulator, moments_table
 from ._separation import (DIP_KAPPA, DIP_Z, FaceTensorAccumulator, curvature_noise, dip_classes, distance_watershed,
                           parent_labels, plan_thickness_split)
@@ -413,6 +414,12 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
     table = moments_table(facc, voxel_size_um=vs, origin_um=volume.origin_um, shape_zyx=shape_zyx,
                           particle_shape=shape, quartic=quartic)
     timings["measure_s"] = time.perf_counter() - t0
+
+    # 7: solid fraction from the grey values (partial volume), the labels telling where b and f lie
+    t0 = time.perf_counter()
+    levels = grey_levels(data, labels, mean_grey=stats["mean"],
+                         progress_bar=lambda it: _progress(it, desc="grey levels", unit="slab", disable=disable))
+    timings["grey_levels_s"] = time.perf_counter() - t0
     timings["total_s"] = time.perf_counter() - t_start
     del lab
     meta = {"source": source, "threshold_method": threshold if isinstance(threshold, str) else "value",
@@ -420,7 +427,9 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
             "snr": float(snr), "denoise": method, "denoise_strength": strength, "separation": separation,
             "dip_tau": float(tau), "thickness_um_used": t_used,
             "n_thickness_cut_components": n_cut_components - n_reverted, "n_cuts_reverted": n_reverted,
-            "holes_filled": n_holes, "min_size_voxels": min_size, "chunks": grid.chunks, "timings_s": timings}
+            "holes_filled": n_holes, "min_size_voxels": min_size, "chunks": grid.chunks,
+            "volume_fraction_binary": float(facc.count[1:].sum()) / float(np.prod(shape_zyx)),
+            "volume_fraction_grey": levels["volume_fraction"], "grey_levels": levels, "timings_s": timings}
     table.meta.update({k: v for k, v in meta.items() if k != "timings_s"})
     table.meta["voxel_size_um"] = list(vs)
     lab_vol = Volume(labels, vs, volume.origin_um, "labels", {"source": source, "segment": meta})

@@ -30,6 +30,10 @@ def register(subparsers):
                    help="voxel size in µm (one value, or z y x) for stacks without calibration")
     p.add_argument("--threshold", default="otsu", metavar="otsu|VALUE",
                    help="grey value above which a voxel is solid (default otsu)")
+    p.add_argument("--density", default="voxels", choices=("voxels", "grey"),
+                   help="stacks: density from the voxels above the threshold (default) or from the grey values "
+                        "(partial volume: unbiased by the threshold and by sub-voxel gaps; segments the stack "
+                        "to find the background and solid levels)")
     p.add_argument("--contact-tolerance", type=float, default=DEFAULT_CONTACT_TOLERANCE_UM, metavar="UM",
                    help=f"particles closer than this touch, µm (default {DEFAULT_CONTACT_TOLERANCE_UM})")
     p.add_argument("--json", default=None, metavar="SUMMARY.json", help="summary JSON (batch: a list)")
@@ -78,7 +82,8 @@ def run(args) -> int:
                 summaries.append({"input": str(path), "frame": int(tl["frame"][j]), **s})
         else:
             r = pr.measure(path, **common, connectivity=args.connectivity, voxel_size=vs, threshold=args.threshold,
-                           contact_tolerance_um=args.contact_tolerance, percolation=want_summary)
+                           contact_tolerance_um=args.contact_tolerance, percolation=want_summary,
+                           density=args.density)
             jobs.append(("single", name, target, r))
             rows.append(pr.results_row(r.summary, input=str(path)))
             summaries.append(r.summary if not batch else {"input": str(path), **r.summary})

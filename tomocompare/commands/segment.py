@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from analysis import InputError
@@ -88,4 +89,9 @@ def run(args: argparse.Namespace) -> int:
         raise
     print(f"{len(result.table)} particles (threshold {result.threshold:g}, separation {args.separation}) "
           f"→ {table_file}" + (f", labels → {labels_file}" if labels_file else ""))
+    grey = result.meta["volume_fraction_grey"]
+    print(f"solid volume fraction: {result.meta['volume_fraction_binary']:.4f} segmented voxels, "
+          + (f"{grey:.4f} from the grey values (partial volume)" if grey is not None else "grey-value estimate n/a"))
+    for warning in result.meta["grey_levels"]["warnings"]:
+        print(f"warning: {warning}", file=sys.stderr)
     return 0
