@@ -460,6 +460,13 @@ thermo_modify lost error
         return U.from_lammps((step - self.s0) * self.d["dt_micro"], "time_s")
 
     def advance(self, n: int, *, pre: bool) -> None:
+        """Run ``n`` steps; ``pre=False`` skips LAMMPS's setup (nothing changed since the last chunk).
+
+        On several ranks the setup runs every chunk: without it this LAMMPS build lets spheres of
+        neighbouring bodies interpenetrate within ~10⁴ steps at T > 0 ("Pair distance < table inner
+        cutoff"; the `small` preset at 15 µm/s, tests/sim/test_run.py). One rank keeps skipping it.
+        """
+        pre = pre or self.nprocs > 1
         self.cmd(f"run {n} pre {'yes' if pre else 'no'} post no")
         self.step += n
 

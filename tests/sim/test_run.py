@@ -101,6 +101,15 @@ def test_small_preset(small_run):
     assert len(final) == first.meta["n_initial"]
 
 
+def test_two_mpi_ranks_at_temperature_integrate_a_compacting_scene(tmp_path):
+    """Two ranks, T = 273 K, fronts compacting the `small` preset: with LAMMPS's setup skipped between chunks
+    this run crashed at step 10,240 (spheres of two bodies 0.29 σ apart, "Pair distance < table inner cutoff")."""
+    scene = sim.preset("small").replace(fronts={"speed_um_s": 15.0})
+    res = sim.run(scene, tmp_path / "np2", n_procs=2, max_steps=12000, show_progress=False)
+    assert res.meta["np"] == 2 and res.stop_reason in ("max_steps", "jammed")
+    assert res.trajectory().n_frames >= 10
+
+
 def test_two_mpi_ranks_give_the_serial_run(tmp_path):
     """--np 2 relaunches the run under the mpich wheel's mpiexec; at T = 0 it follows the serial path."""
     serial = sim.run(_tiny_scene(), tmp_path / "np1")
