@@ -14,7 +14,6 @@ compacting run); ``--json`` writes them, then one row per other section (no erro
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 import statistics
@@ -111,34 +110,6 @@ SWEEPS = {"timestep_us": [10.0, 40.0, 60.0], "mass_scale": [300.0, 3000.0], "nei
           "frame_interval_x": [0.5, 4.0], "ranks": [2]}
 QUICK_SWEEPS = {"timestep_us": [40.0]}
 ERROR_METRIC = "relative max-density error at the jam frame"
-#: sim._run hard-codes the neighbour skin (``neighbor {0.3 σ} bin``); the skin sweep patches that line.
-HARD_CODED_SKIN_SIGMA = 0.3
-
-
-@contextlib.contextmanager
-def _neighbor_skin(skin_sigma: float):
-    """Benchmark only: serial runs with a neighbour skin of ``skin_sigma`` σ instead of sim's hard-coded 0.3 σ.
-
-    The skin has no scene key; this rewrites the ``neighbor`` line of the LAMMPS settings that
-    :class:`sim._run.Model` issues in this process (so it has no effect on MPI ranks).
-    """
-    original = Model._settings
-
-    def patched(self) -> str:
-        text = original(self)
-        sigma = self.d["sigma_um"]
-        old = f"neighbor {HARD_CODED_SKIN_SIGMA * sigma} bin"
-        if old not in text:
-            raise RuntimeError(f"sim._run no longer issues {old!r}: update the skin patch of this benchmark")
-        return text.replace(old, f"neighbor {skin_sigma * sigma} bin")
-
-    Model._settings = patched
-    try:
-        yield
-    finally:
-        Model._settings = original
-
-
 def _jam_metrics(res) -> dict:
     """The jam frame (else the final state) of a run measured by ``profile.measure``, plus the jam's time."""
     import tomocompare.profile as P
@@ -206,8 +177,9 @@ def settings(tmp: Path, *, quick: bool = False, seeds=(1,), sweeps: dict | None 
                 change = {"integration": {"timestep_s": v * 1e-6}}
             elif case == "mass_scale":
                 change = {"integration": {"mass_scale": v}}
-            elif case == "neighbor_skin_sigma":
-                kw = {"skin_sigma": v}
+            elif case == "neighbor_skin_sigma":  # σ = 1 µm
+                change = {"integration": {"neighbor_skin_um": v * sim.preset("small").params["model"][
+                    "sphere_diameter_um"]}}
             elif case == "frame_interval_x":
                 change = {"output": {"frame_interval_s": v * frame_s}}
             elif case == "ranks":
@@ -217,12 +189,11 @@ def settings(tmp: Path, *, quick: bool = False, seeds=(1,), sweeps: dict | None 
             plan.append((case, f"{v:g}", change, kw))
     plan.append(("default", "repeat 2", {}, {}))
 
-    def one(label: str, scene, *, n_procs: int = 1, skin_sigma: float = HARD_CODED_SKIN_SIGMA) -> dict:
+    def one(label: str, scene, *, n_procs: int = 1) -> dict:
         run_dir = tmp / "settings" / label.replace(" ", "_").replace("=", "")
         t = time.perf_counter()
         try:
-            with _neighbor_skin(skin_sigma):
-                res = sim.run(scene, run_dir, n_procs=n_procs)
+            res = sim.run(scene, run_dir, n_procs=n_procs)
         except (sim.SimulationError, InputError) as exc:
             print(f"settings: {label}: FAILED {exc}", flush=True)
             return {"failed": str(exc), "wall_s": time.perf_counter() - t}

@@ -335,7 +335,7 @@ class Model:
         d, m = self.d, self.scene.params["model"]
         sigma, rc = d["sigma_um"], m["pair_cutoff_um"]
         extent = 2 * max(float(np.max(np.hypot(self.radius, self.thickness / 2))), sigma) + sigma
-        skin = 0.3 * sigma
+        skin = self.scene.params["integration"]["neighbor_skin_um"]
         return f"""
 pair_style table linear 4000
 pair_coeff * * {(self.run_dir / 'pair.table').as_posix()} SPHERE {rc}

@@ -48,6 +48,7 @@ defaults are the study's model, DESIGN.md):
     timestep_s = 2e-5
     chunk_steps = 20            # engulfment check every chunk
     stability_check = true      # refuse dt > m/γ and more than 2δ of front travel per chunk (see sim._run)
+    neighbor_skin_um = 0.3      # LAMMPS neighbour-list skin (0.1–0.5 σ cost and gave the same; results_simulate §7)
 
     [initial]
     dilute_fraction = 0.11      # RSA at ≤ this (envelope) fraction, then compressed
@@ -103,7 +104,8 @@ DEFAULTS: dict = {
               "front_cutoff_um": 0.5, "viscosity_Pa_s": 1.8e-3, "temperature_K": 273.0, "density_g_cm3": 2.26,
               "critical_velocity_um_s": 35.0, "side_wall_stiffness_N_m": 1.2e-4,
               "engulfment": "body"},
-    "integration": {"mass_scale": 1000.0, "timestep_s": 2e-5, "chunk_steps": 20, "stability_check": True},
+    "integration": {"mass_scale": 1000.0, "timestep_s": 2e-5, "chunk_steps": 20, "stability_check": True,
+                    "neighbor_skin_um": 0.3},
     "initial": {"dilute_fraction": 0.11, "compress_speed_um_s": 40.0},
     "output": {"frame_interval_s": 0.05},
     "stop": {"max_time_s": 10.0, "min_front_gap_um": 1.0, "at_jam": True, "jam_tolerance": 0.02,
@@ -258,6 +260,8 @@ def _validate(source, p: dict) -> dict:
     it["mass_scale"] = _number(source, "[integration] mass_scale", it["mass_scale"], lo=1.0)
     it["timestep_s"] = _number(source, "[integration] timestep_s", it["timestep_s"], positive=True, hi=1e-3)
     it["chunk_steps"] = _number(source, "[integration] chunk_steps", it["chunk_steps"], integer=True, lo=1)
+    it["neighbor_skin_um"] = _number(source, "[integration] neighbor_skin_um", it["neighbor_skin_um"], positive=True,
+                                     hi=m["sphere_diameter_um"])
     if not isinstance(it.get("stability_check", True), bool):
         raise _err(source, "[integration] stability_check", f"must be true or false, got {it['stability_check']!r}")
     ini = p["initial"]

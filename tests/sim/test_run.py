@@ -101,6 +101,11 @@ def test_small_preset(small_run):
     assert len(final) == first.meta["n_initial"]
 
 
+def test_neighbour_skin_reaches_lammps(tmp_path):
+    sim.run(_tiny_scene(integration={"neighbor_skin_um": 0.2}), tmp_path / "r", max_steps=20)
+    assert "neighbor 0.2 bin" in (tmp_path / "r" / "log.lammps").read_text()
+
+
 def test_two_mpi_ranks_at_temperature_integrate_a_compacting_scene(tmp_path):
     """Two ranks, T = 273 K, fronts compacting the `small` preset: with LAMMPS's setup skipped between chunks
     this run crashed at step 10,240 (spheres of two bodies 0.29 σ apart, "Pair distance < table inner cutoff")."""

@@ -43,6 +43,8 @@ def test_presets_cover_the_study_cases():
     ({"colour": 1}, r"colour: unknown key"),
     ({"box": {"size_um": [1, 2]}}, r"\[box\] size_um: must be a list of 3"),
     ({"integration": {"chunk_steps": 0.5}}, r"\[integration\] chunk_steps: must be an integer"),
+    ({"integration": {"neighbor_skin_um": 0.0}}, r"\[integration\] neighbor_skin_um: must be > 0"),
+    ({"integration": {"neighbor_skin_um": 1.5}}, r"\[integration\] neighbor_skin_um: must be <= 1"),
 ])
 def test_bad_scene_names_the_key(raw, where):
     with pytest.raises(InputError, match=where):
