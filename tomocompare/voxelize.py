@@ -285,17 +285,19 @@ def _voxelize_to_file(out, shape, dtype, vs, origin, mode, meta, parts, run) -> 
     starts = range(0, nz, slab)
 
     def slabs():
+        """Slabs that hold a particle; the others are never written (the stores read them back as 0)."""
         for z0 in progress(starts, desc=f"voxelize ({mode}) → {file.name}", unit="slab"):
             z1 = min(nz, z0 + slab)
+            hit = (bbox_z[:, 1] >= z0) & (bbox_z[:, 0] < z1)
+            if not hit.any():
+                continue
             view = buf[: z1 - z0]
             view[...] = 0
             bview = best
             if mode == "labels":
                 bview = best[: z1 - z0]
                 bview[...] = 0
-            hit = (bbox_z[:, 1] >= z0) & (bbox_z[:, 0] < z1)
-            if hit.any():
-                run(view, bview, z0, hit)
+            run(view, bview, z0, hit)
             yield z0, z1, view
 
     if name.endswith(".zarr"):
@@ -304,7 +306,8 @@ def _voxelize_to_file(out, shape, dtype, vs, origin, mode, meta, parts, run) -> 
         if key is not None:
             raise InputError("out-of-core zarr output is a store.zarr without an inner array name", file=file)
         with atomic_path(file, directory=True) as tmp:
-            arr = zarr.create_array(store=str(tmp), shape=shape, dtype=dtype, chunks=chunks, overwrite=True)
+            arr = zarr.create_array(store=str(tmp), shape=shape, dtype=dtype, chunks=chunks, fill_value=0,
+                                    overwrite=True)
             for z0, z1, view in slabs():
                 arr[z0:z1] = view
             arr.attrs.update(attrs)
@@ -320,7 +323,7 @@ def _voxelize_to_file(out, shape, dtype, vs, origin, mode, meta, parts, run) -> 
             with h5py.File(tmp, "a") as h:
                 if key in h:
                     del h[key]
-                ds = h.create_dataset(key, shape=shape, dtype=dtype, chunks=chunks)
+                ds = h.create_dataset(key, shape=shape, dtype=dtype, chunks=chunks, fillvalue=0)
                 for z0, z1, view in slabs():
                     ds[z0:z1] = view
                 ds.attrs["voxel_size_um"] = np.asarray(vs)

@@ -3,7 +3,7 @@
 import numpy as np
 from matplotlib.image import imread
 
-from tomocompare.commands.bench import STAGES, pareto_plot, run_benchmarks
+from tomocompare.commands.bench import STAGES, pareto_front, pareto_plot, run_benchmarks
 
 
 def test_assembles_every_stage_page_without_running(tmp_path):
@@ -23,3 +23,20 @@ def test_pareto_plot_draws_the_front(tmp_path):
     assert img.ndim == 3 and img.shape[0] > 100 and np.std(img) > 0
     pareto_plot([{"case": "a", "time_s": None, "error": 1.0}], tmp_path / "none.png", "empty")
     assert not (tmp_path / "none.png").exists()  # nothing to plot, no file
+
+
+def test_pareto_front_keeps_exactly_the_undominated_points():
+    pts = [(1.0, 0.5), (2.0, 0.1), (0.5, 0.9), (3.0, 0.2), (2.0, 0.0), (0.5, 1.0)]
+    # (3, 0.2) is beaten by (2, 0); (2, 0.1) by (2, 0); (0.5, 1.0) by (0.5, 0.9)
+    assert pareto_front(pts) == [2, 0, 4]
+
+
+def test_pareto_plot_draws_one_panel_per_metric_and_exact_zeros(tmp_path):
+    rows = [{"case": "a", "time_s": 1.0, "error": 0.0, "error_metric": "m1"},
+            {"case": "a", "time_s": 2.0, "error": 0.1, "error_metric": "m1"},
+            {"case": "b", "time_s": 1.0, "error": 0.0, "error_metric": "m2"}]
+    one = tmp_path / "one.png"
+    two = tmp_path / "two.png"
+    pareto_plot(rows[:2], one, "t")
+    pareto_plot(rows, two, "t")
+    assert imread(two).shape[0] > 1.8 * imread(one).shape[0]  # two panels stacked

@@ -221,6 +221,29 @@ def test_out_of_core_identical_to_in_memory(tmp_path, monkeypatch, mode):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary left
 
 
+def test_out_of_core_writes_only_slabs_that_hold_particles(tmp_path, monkeypatch):
+    import importlib
+
+    import h5py
+    import zarr
+
+    vz = importlib.import_module("tomocompare.voxelize")
+    tab = scene(np.arange(1, 4), seed=2)  # one layer of particles, z within ±2 µm of 0
+    box = (-3.0, 11.0, -3.0, 3.0, -3.0, 30.0)  # 27 µm of empty box above them
+    mem = voxelize(tab, voxel_size=0.1, box_um=box, mode="fraction")
+    monkeypatch.setattr(vz, "_SLAB_BYTES", 2_000_000)
+    h5 = voxelize(tab, voxel_size=0.1, box_um=box, mode="fraction", out=tmp_path / "v.h5")
+    np.testing.assert_array_equal(np.asarray(h5.data), mem.data)
+    h5.meta["_h5file"].close()
+    with h5py.File(tmp_path / "v.h5") as f:
+        ds = f["/volume"]
+        n_chunks = np.prod([-(-s // c) for s, c in zip(ds.shape, ds.chunks)])
+        assert 0 < ds.id.get_num_chunks() < n_chunks / 4  # the empty slabs were never written
+    zr = voxelize(tab, voxel_size=0.1, box_um=box, mode="fraction", out=tmp_path / "v.zarr")
+    np.testing.assert_array_equal(np.asarray(zr.data), mem.data)
+    assert zarr.open_array(str(tmp_path / "v.zarr")).nchunks_initialized < n_chunks / 4
+
+
 def test_out_of_core_error_leaves_nothing(tmp_path):
     tab = scene(np.arange(1, 4))
     with pytest.raises(InputError):

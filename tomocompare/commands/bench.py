@@ -17,7 +17,7 @@ from pathlib import Path
 
 from analysis import InputError, atomic_path, progress
 
-STAGES = ("voxelize", "segment", "profile", "simulate", "sim_stability", "render", "pipeline")
+STAGES = ("voxelize", "segment", "profile", "simulate", "sim_stability", "render", "pipeline", "skip")
 
 
 def _bench_dir() -> Path:
@@ -29,34 +29,54 @@ def _bench_dir() -> Path:
     return bench
 
 
+def pareto_front(points):
+    """Indices of the points (time, error) that no other point beats in both, fastest first."""
+    front, best = [], float("inf")
+    for i in sorted(range(len(points)), key=lambda k: (points[k][0], points[k][1])):
+        if points[i][1] < best:
+            front.append(i)
+            best = points[i][1]
+    return front
+
+
 def pareto_plot(rows: list[dict], path: Path, title: str) -> None:
-    """Time against error, one point per setting, the Pareto front drawn as a line."""
+    """Time against error: one panel per error metric, one series per case, the Pareto front as a line.
+
+    Errors of exactly 0 (a result identical to the reference) are drawn on a dashed floor line a
+    factor 3 below the smallest non-zero error of their panel, so that a log axis can show them.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    pts = [(r["time_s"], abs(r["error"]), str(r.get("case", r.get("setting", "")))) for r in rows
-           if r.get("time_s") is not None and r.get("error") is not None]
-    if not pts:
+    rows = [r for r in rows if r.get("time_s") is not None and r.get("error") is not None]
+    if not rows:
         return
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for case in dict.fromkeys(p[2] for p in pts):  # one series per method, in first-seen order
-        sel = [p for p in pts if p[2] == case]
-        ax.plot([p[0] for p in sel], [max(p[1], 1e-12) for p in sel], "o", ms=4, label=case)
-    front, best = [], float("inf")
-    for t, e, _ in sorted(pts):
-        if e < best:
-            front.append((t, max(e, 1e-12)))
-            best = e
-    ax.plot(*zip(*front), "r-", lw=1, label="Pareto front")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("time (s)")
-    metric = rows[0].get("error_metric", "error")
-    ax.set_ylabel(metric)
-    ax.set_title(title)
-    ax.legend(fontsize=6, loc="best")
+    metrics = list(dict.fromkeys(str(r.get("error_metric", "error")) for r in rows))
+    fig, axes = plt.subplots(len(metrics), 1, figsize=(8, 3.6 * len(metrics)), squeeze=False)
+    for ax, metric in zip(axes[:, 0], metrics):
+        sel = [r for r in rows if str(r.get("error_metric", "error")) == metric]
+        pts = [(float(r["time_s"]), abs(float(r["error"]))) for r in sel]
+        nonzero = [e for _, e in pts if e > 0]
+        floor = min(nonzero) / 3 if nonzero else 1e-3
+        shown = [(t, e if e > 0 else floor) for t, e in pts]
+        for case in dict.fromkeys(str(r.get("case", r.get("setting", ""))) for r in sel):
+            idx = [i for i, r in enumerate(sel) if str(r.get("case", r.get("setting", ""))) == case]
+            ax.plot([shown[i][0] for i in idx], [shown[i][1] for i in idx], "o", ms=4, label=case)
+        front = pareto_front(pts)
+        ax.plot([shown[i][0] for i in front], [shown[i][1] for i in front], "r-", lw=1, label="Pareto front")
+        if len(nonzero) < len(pts):
+            ax.axhline(floor, color="grey", ls="--", lw=0.8, label="error 0 (drawn here)")
+        es, ts = [e for _, e in shown], [t for t, _ in shown]
+        ax.set_ylim(min(es) / 2, max(es) * 2)
+        ax.set_xlim(min(ts) / 1.3, max(ts) * 1.3)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel(metric if len(metric) < 40 else metric[:37] + "…", fontsize=8)
+        ax.set_title(f"{title} — {metric}" if len(metrics) > 1 else title, fontsize=9)
+        ax.legend(fontsize=6, loc="center left", bbox_to_anchor=(1.01, 0.5))
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=120, format="png")
