@@ -14,6 +14,14 @@ Sections (time = median of repeats; error printed next to the time):
 5. connected regions 6 / 18 / 26 vs ``scipy.ndimage.label`` (and connected-components-3d when installed).
 6. structure tensor (chunked, float32, numba eigenvectors) vs ``skimage.feature.structure_tensor`` +
    ``numpy.linalg.eigh``: time, peak traced memory, 99th percentile of the angle difference.
+7. time against density error (the rows ``tomocompare bench`` plots): the table route and the volume routes
+   (fraction and binary, voxels 1, 0.5, 0.25 µm, and 0.1 µm without ``--quick``) at 20 / 40 / 80 bins; error =
+   RMS per-bin density difference to the table route at the same bins (largest difference also given),
+   baseline = the table route's time; voxelization timed apart.
+
+JSON rows: section 7's carry ``error`` (plotted); sections 1 and 4–6 carry ``check`` / ``check_metric``
+instead (a network count, an angle: not a density error), so they are kept but not plotted; sections 2–3 write
+no rows (section 7 measures the same over more voxel sizes and bins).
 """
 
 from __future__ import annotations
@@ -58,7 +66,7 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="small sizes, < 60 s")
     ap.add_argument("--md", default=str(Path(__file__).with_name("results_profile.md")),
                     help="results page (default benchmarks/results_profile.md; '' for none)")
-    ap.add_argument("--only", default="1,2,3,4,5,6", help="comma-separated sections to run (default all)")
+    ap.add_argument("--only", default="1,2,3,4,5,6,7", help="comma-separated sections to run (default all)")
     ap.add_argument("--json", default=None, help="also write the result rows as JSON (for tomocompare bench)")
     args = ap.parse_args(argv)
 
@@ -72,8 +80,17 @@ def main(argv=None):
     lines = []
     rows = []
 
-    def row(case, setting, time_s, error, error_metric, baseline_time_s=None):
+    def row(case, setting, time_s, error, error_metric, baseline_time_s=None, **extra):
+        """A time-against-error row (section 7: plotted by ``tomocompare bench``)."""
         r = dict(stage="profile", case=case, setting=setting, time_s=time_s, error=error, error_metric=error_metric)
+        if baseline_time_s is not None:
+            r.update(baseline_time_s=baseline_time_s, ratio=baseline_time_s / time_s)
+        rows.append({**r, **extra})
+
+    def check_row(case, setting, time_s, check, check_metric, baseline_time_s=None):
+        """A kernel-against-baseline row whose check is no density error (sections 1, 4–6): it carries
+        ``check`` instead of ``error``, so the profile Pareto plot shows only section 7's rows."""
+        r = dict(stage="profile", case=case, setting=setting, time_s=time_s, check=check, check_metric=check_metric)
         if baseline_time_s is not None:
             r.update(baseline_time_s=baseline_time_s, ratio=baseline_time_s / time_s)
         rows.append(r)
@@ -90,7 +107,7 @@ def main(argv=None):
 
     box = (0.0, 100.0, 0.0, 50.0, 0.0, 50.0)
     table = an.random_packing("platelet", box_um=box, n=800, orientation="aligned", axis="x", spread_deg=15.0,
-                              seed=1) if only & {1, 2, 3} else None
+                              seed=1) if only & {1, 2, 3, 7} else None
     rng = np.random.default_rng(0)
 
     def random_mask(side):
@@ -129,9 +146,9 @@ def main(argv=None):
         out(f"| percolation: k-d tree + GJK | {t_tree * 1e3:.1f} ms | all {len(allpairs)} pairs GJK "
             f"{t_brute * 1e3:.0f} ms | {t_brute / t_tree:.0f}× | networks {k_tree} vs {k_brute} "
             f"{'(equal)' if k_tree == k_brute else '(DIFFER)'} |")
-        row("table 800 platelets", "profile+percolation", t_full, 0.0, "none (exact)")
-        row("table percolation", "kd-tree+GJK vs all pairs", t_tree, float(abs(k_tree - k_brute)),
-            "network count difference", t_brute)
+        check_row("table 800 platelets", "profile+percolation", t_full, 0.0, "none (exact)")
+        check_row("table percolation", "kd-tree+GJK vs all pairs", t_tree, float(abs(k_tree - k_brute)),
+                  "network count difference", t_brute)
         out("")
 
     # 2. volume route vs table route ------------------------------------------------------------
@@ -154,7 +171,6 @@ def main(argv=None):
             d = np.abs(r.profile["density"] - ref.profile["density"]).max()
             rv = r.summary["volume_fraction"] / ref.summary["volume_fraction"] - 1
             out(f"| volume {mode} {vol.shape} | {t_vox:.2f} s | {t_v * 1e3:.1f} ms | {d:.4f} | {rv:+.4%} |")
-            row("volume vs table route", f"{mode} {vs} um", t_v, float(d), "max abs density difference per bin", t_tab)
         out("")
 
     # 3. bins -------------------------------------------------------------------------------------
@@ -166,7 +182,6 @@ def main(argv=None):
             t = _median_time(lambda: measure(table, bins=b, wavelength=100.0, percolation=False, orientation=False),
                              rep)
             out(f"| {b} | {t * 1e3:.1f} ms |")
-            row("bins", f"{b} bins", t, 0.0, "none (exact)")
         out("")
 
     # 4. volume profile vs one pass --------------------------------------------------------------
@@ -183,7 +198,7 @@ def main(argv=None):
             t = _median_time(lambda: an.volume_layer_profile(bvol, axis=axis), rep)
             err = abs(an.volume_layer_profile(bvol, axis=axis).mean() - total)
             out(f"| {axis} | {t * 1e3:.1f} ms | {t_pass * 1e3:.1f} ms | {t / t_pass:.2f}× | mean vs count {err:.1e} |")
-            row(f"volume profile {side}^3", f"axis {axis}", t, float(err), "mean fraction vs count", t_pass)
+            check_row(f"volume profile {side}^3", f"axis {axis}", t, float(err), "mean fraction vs count", t_pass)
         del big, bvol
         out("")
 
@@ -214,8 +229,8 @@ def main(argv=None):
                 cc_txt = "not installed"
             out(f"| {conn} | {t_ours * 1e3:.0f} ms | {t_sp * 1e3:.0f} ms | {t_ours / t_sp:.2f}× | {cc_txt} | "
                 f"{k_ours == k_sp} ({k_ours}) |")
-            row(f"connected regions {side5}^3", f"{conn}-connectivity", t_ours, float(abs(k_ours - k_sp)),
-                "cluster count difference vs scipy", t_sp)
+            check_row(f"connected regions {side5}^3", f"{conn}-connectivity", t_ours, float(abs(k_ours - k_sp)),
+                      "cluster count difference vs scipy", t_sp)
         out("")
 
     # 6. structure tensor ------------------------------------------------------------------------
@@ -282,8 +297,48 @@ def main(argv=None):
         out(f"| skimage structure_tensor + eigh | {t_sk:.2f} s | {mem_sk:.0f} MiB | | reference |")
         out(f"| ratio at equal size (skimage × {scale:g} for {side6}³) | {t_sk * scale / t_ours:.1f}× faster | "
             f"{mem_ours / (mem_sk * scale):.2f} of the memory | | |")
-        row(f"structure tensor {side6}^3", f"sigma {sigma}", t_ours, float(np.percentile(ang, 99)),
-            "angle difference p99 vs skimage (deg)", t_sk * scale)
+        check_row(f"structure tensor {side6}^3", f"sigma {sigma}", t_ours, float(np.percentile(ang, 99)),
+                  "angle difference p99 vs skimage (deg)", t_sk * scale)
+        out("")
+    # 7. time against density error: table route vs volume routes, per bins -------------------------
+    if 7 in only:
+        voxels_um = (1.0, 0.5, 0.25) if quick else (1.0, 0.5, 0.25, 0.1)
+        bins7 = (20, 40, 80)
+        metric = "RMS density difference per bin vs table route"
+
+        def density_only(src, b):
+            return measure(src, bins=b, wavelength=100.0, percolation=False, orientation=False)
+
+        ref7, t_ref7 = {}, {}
+        for b in bins7:
+            t_ref7[b] = _median_time(lambda: density_only(table, b), rep)
+            ref7[b] = density_only(table, b).profile["density"]
+        out("## 7. Time against density error: table route vs volume routes (800 platelets, 100×50×50 µm³)")
+        out("Density profile only (`percolation=False, orientation=False`), λ = 100 µm. Error: RMS and largest "
+            "per-bin difference of the density profile to the table route's exact slab-volume profile at the same "
+            "bins. Profile time = median of 3 `measure` calls; the voxelization (one run) is listed apart and "
+            "not included. Ratio = table-route time / this route's time, both measured here.")
+        out("")
+        out("| route | bins | voxelize | profile time | table-route time | ratio | RMS Δ density | max abs Δ |")
+        out("| --- | --- | --- | --- | --- | --- | --- | --- |")
+        for b in bins7:
+            out(f"| table (exact slab volumes) | {b} | | {t_ref7[b] * 1e3:.1f} ms | {t_ref7[b] * 1e3:.1f} ms | 1 "
+                f"| 0 (reference) | 0 |")
+            row("table", f"{b} bins", t_ref7[b], 0.0, metric, t_ref7[b], max_abs_error=0.0, bins=b, voxelize_s=None)
+        for mode in ("fraction", "binary"):
+            for v in voxels_um:
+                t0 = time.perf_counter()
+                vol = voxelize(table, voxel_size=v, box_um=box, mode=mode)
+                t_vox = time.perf_counter() - t0
+                for b in bins7:
+                    t_v = _median_time(lambda: density_only(vol, b), rep)
+                    diff = density_only(vol, b).profile["density"] - ref7[b]
+                    rms, dmax = float(np.sqrt(np.mean(diff ** 2))), float(np.abs(diff).max())
+                    out(f"| volume {mode} at voxel {v} µm {vol.shape} | {b} | {t_vox:.2f} s | {t_v * 1e3:.1f} ms | "
+                        f"{t_ref7[b] * 1e3:.1f} ms | {t_ref7[b] / t_v:.1f}× | {rms:.2e} | {dmax:.2e} |")
+                    row(f"volume {mode} at voxel {v} µm", f"{b} bins", t_v, rms, metric, t_ref7[b],
+                        max_abs_error=dmax, bins=b, voxel_um=v, voxelize_s=t_vox)
+                del vol
         out("")
     if args.md:
         Path(args.md).write_text("# Benchmark: tomocompare profile\n\n" + "\n".join(lines) + "\n")
