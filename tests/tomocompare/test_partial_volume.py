@@ -53,9 +53,11 @@ def test_grey_fraction_matches_the_analytic_volume_where_the_binary_one_cannot(p
 
 
 def test_grey_fraction_does_not_depend_on_the_threshold():
+    # the platelet thickness is given so that every threshold separates the same stacks (merged stacks,
+    # whose unresolved gaps darken the solid level, are what moves the estimate: up to +1.1 % here)
     img, phi = _stack(ROWS)
-    otsu = segment(img, progress=False)
-    values = [segment(img, threshold=t, progress=False).meta["volume_fraction_grey"]
+    otsu = segment(img, thickness_um=1.0, progress=False)
+    values = [segment(img, threshold=t, thickness_um=1.0, progress=False).meta["volume_fraction_grey"]
               for t in ("midpoint", "isodata", otsu.threshold + 0.1 * (otsu.meta["foreground_mean"] - otsu.threshold))]
     assert np.ptp(values + [otsu.meta["volume_fraction_grey"]]) < 0.005 * phi
 
