@@ -17,8 +17,10 @@ Cases:
   box), fraction, 0.1 µm voxels (0.2 µm with ``--quick``), written to HDF5 and to zarr by ``voxelize(out=...)``
   against the same slab loop written out here that does not write slabs without particles.
 * **segment, empty blocks**: a 192³ stack (``--quick``: 144³) whose platelets lie in the bottom block layer,
-  SNR 5, ``chunks=48``: the whole stack against only its occupied block layer (what skipping the empty blocks
-  would leave), same fixed threshold and denoising, tables compared in the same frame.
+  SNR 5, ``chunks=48``, fixed threshold and denoising: ``segment`` (blocks without a voxel above the threshold
+  skip the classes, hole labelling, separation and measurement) against the same call with the skip switched
+  off (``tomocompare.segment._SKIP_EMPTY_BLOCKS = False``, the module's benchmark hook); labels and tables
+  compared voxel for voxel and column for column.
 * **profile, measurements not asked**: ``percolation=False, orientation=False`` against everything, table route
   (800 platelets) and volume route (the same scene, fraction, 0.5 µm).
 * **profile, frames not needed**: a run directory measured at its jam frame (``measure(run_dir)``) against every
@@ -186,15 +188,12 @@ def sparse_stack(n_vox, block, *, voxel_um=0.2, seed=3):
     return table, img
 
 
-def _table_difference(a, b):
-    """(count difference, largest centroid distance µm, largest relative volume difference) of two tables."""
-    if len(a) != len(b) or len(a) == 0:
-        return abs(len(a) - len(b)), float("nan"), float("nan")
-    from scipy.spatial import cKDTree
-
-    d, j = cKDTree(b.centers_um).query(a.centers_um)
-    dv = np.abs(np.asarray(a["volume_um3"]) / np.asarray(b["volume_um3"])[j] - 1)
-    return 0, float(d.max()), float(dv.max())
+def _same_result(a, b):
+    """(label voxels that differ, table columns that differ) of two segmentation results."""
+    n_diff = int(np.count_nonzero(np.asarray(a.labels.data) != np.asarray(b.labels.data)))
+    if len(a.table) != len(b.table):
+        return n_diff, ["rows"]
+    return n_diff, [c for c in b.table.columns if c != "shape" and not np.array_equal(a.table[c], b.table[c])]
 
 
 # ------------------------------------------------------------------ main
@@ -281,34 +280,58 @@ def main(argv=None):
 
     # segment -------------------------------------------------------------------------------------------
     if "segment" in only:
-        from analysis import Volume
-        from tomocompare.segment import segment
+        seg_mod = importlib.import_module("tomocompare.segment")  # the module: its benchmark hook is flipped
 
         n_vox, block = (144, 48) if quick else (192, 48)
         truth, img = sparse_stack(n_vox, block)
-        data = np.asarray(img.data)
-        # fixed threshold (half-way between background 0.2 and foreground 0.8) and denoising, so that both
-        # sides segment with the same parameters
+        # fixed threshold (half-way between background 0.2 and foreground 0.8) and denoising
         kw = dict(threshold=0.5 * img.meta["imaging"]["intensity_scale"], denoise="gaussian", denoise_strength=0.7,
                   thickness_um=1.0, chunks=block, progress=False)
-        crop = Volume(data[:block], img.voxel_size_um, img.origin_um, "grayscale")
-        segment(crop, **kw)  # warm (numba caches)
-        t_full, res_full = _timed(lambda: segment(img, **kw))
-        t_skip, res_crop = _timed(lambda: segment(crop, **kw))
-        dn, dc, dv = _table_difference(res_crop.table, res_full.table)
-        per_axis = -(-n_vox // block)
-        blocks, empty = per_axis ** 3, per_axis ** 3 - per_axis ** 2
-        tf = res_full.meta["timings_s"]
-        steps = ", ".join(f"{k[:-2]} {v:.1f}" for k, v in tf.items() if k != "total_s")
-        record("segment", f"blocks without particles, {n_vox}³ stack, chunks {block}: {empty} of {blocks} blocks "
-               f"empty ({len(res_full.table)} platelets of {len(truth)} placed)",
-               "NOT skipped: every block of `BlockGrid.cores()` (tomocompare/_chunked.py) is denoised, classified, "
-               f"labelled, grown and measured (segment.py); whole stack, seconds per step: {steps}; "
-               "with: the occupied block layer only (what skipping empty blocks would leave), same parameters",
+
+        def run_seg(skip):
+            seg_mod._SKIP_EMPTY_BLOCKS = skip
+            try:
+                return seg_mod.segment(img, **kw)
+            finally:
+                seg_mod._SKIP_EMPTY_BLOCKS = True
+
+        # after a warm-up (numba caches), 5 runs each, interleaved (with, without, with, ...) so that the load of
+        # the shared machine weighs on both sides alike; medians of the totals and of each step
+        run_seg(True)
+        runs = {True: [], False: []}
+        for _ in range(5):
+            for skip in (True, False):
+                t, res = _timed(lambda: run_seg(skip))
+                runs[skip].append((t, res))
+        t_skip, t_full = (float(np.median([t for t, _ in runs[k]])) for k in (True, False))
+        res_skip, res_full = runs[True][-1][1], runs[False][-1][1]
+        n_diff, cols_diff = _same_result(res_skip, res_full)
+        blocks, skipped = res_skip.meta["n_blocks"], res_skip.meta["n_blocks_skipped"]
+        skippable = ("classes_s", "holes_s", "separation_s", "measure_s")
+
+        def steps(skip):
+            med = {k: float(np.median([r.meta["timings_s"][k] for _, r in runs[skip]]))
+                   for k in res_skip.meta["timings_s"] if k != "total_s"}
+            return (", ".join(f"{k[:-2]} {v:.2f}" for k, v in med.items())
+                    + f" (classes to measure: {sum(med[k] for k in skippable):.2f})")
+
+        record("segment", f"blocks without particles, {n_vox}³ stack, chunks {block}: {skipped} of {blocks} blocks "
+               f"skipped ({len(res_skip.table)} platelets of {len(truth)} placed)",
+               "`segment` (tomocompare/segment.py): a block whose denoised maximum is ≤ the threshold is class 0 "
+               "throughout; after the denoising pass (needed by every block for the threshold) it skips the "
+               "classes, takes one background label without `ndi.label` in the hole filling "
+               "(`label_blocks(uniform=...)`, tomocompare/_chunked.py), and is skipped by the separation "
+               "(labelling, moments, face tensors, columns, cuts, `grow_labels_blocks(zero_blocks=...)`) and the "
+               "measurement (`apply_lut_blocks(zero_blocks=...)`); still every block: denoising and the grey "
+               "levels (step 7), and the hole moments where a block is no larger than the largest hole filled. "
+               "Median seconds per step with the skip: "
+               f"{steps(True)}; without: {steps(False)}. Without: the same call with "
+               "`tomocompare.segment._SKIP_EMPTY_BLOCKS = False` (benchmark hook); medians of 5 interleaved runs "
+               "each",
                t_skip, t_full,
-               (f"same {len(res_full.table)} particles, centroids within {dc:.1e} µm, volumes within {dv:.1e}"
-                if dn == 0 else f"{dn} particles differ"),
-               dc if dn == 0 else float(dn), "largest centroid distance (µm) of the particles, crop vs whole")
+               ("labels and table identical" if n_diff == 0 and not cols_diff else
+                f"{n_diff} voxels differ, columns differ: {cols_diff}"),
+               float(n_diff), "label voxels that differ, skip vs no skip")
 
     # profile -------------------------------------------------------------------------------------------
     if "profile" in only:

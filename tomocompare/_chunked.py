@@ -9,6 +9,11 @@ made per block, joined across each block face with a union–find over the face 
 each component's first voxel — the numbering ``scipy.ndimage.label`` gives the whole
 volume, so chunked and whole-volume labels are identical, not merely equivalent.
 
+Blocks whose mask is known to be uniform (no foreground: all False, or all background: all
+True) can be declared to :func:`label_blocks`, and blocks known to hold only label 0 to
+:func:`grow_labels_blocks` and :func:`apply_lut_blocks`: they are then written without a
+per-voxel pass (or not at all), with the same result.
+
 The source may be any array that slices to numpy (numpy, dask, zarr, h5py);
 intermediates are numpy arrays, or ``numpy.memmap`` files in a temporary folder when
 ``on_disk`` (out-of-core). This plays the part of ``dask.array.map_overlap`` with a
@@ -111,7 +116,7 @@ def _first_index(lab_block, n, core, shape):
     return np.ravel_multi_index(glob, shape)
 
 
-def label_blocks(get_mask, grid: BlockGrid, out, *, desc="labelling", disable=None) -> int:
+def label_blocks(get_mask, grid: BlockGrid, out, *, uniform=None, desc="labelling", disable=None) -> int:
     """Label 6-connected components of a mask block by block, merged across borders.
 
     Parameters
@@ -121,6 +126,11 @@ def label_blocks(get_mask, grid: BlockGrid, out, *, desc="labelling", disable=No
     grid : BlockGrid
     out : ndarray (uint32), shape ``grid.shape``
         Receives labels 1..N numbered as ``scipy.ndimage.label`` numbers the whole volume.
+    uniform : int ndarray (grid.n_blocks,), optional
+        Per block, in the order of ``grid.cores()``: 0 where the mask is known to be False
+        throughout (the block is written 0), 1 where it is known to be True throughout (one
+        label, as ``scipy.ndimage.label`` gives an all-True block), -1 elsewhere. Known blocks
+        are neither passed to ``get_mask`` nor labelled voxel by voxel; the result is the same.
 
     Returns
     -------
@@ -129,7 +139,20 @@ def label_blocks(get_mask, grid: BlockGrid, out, *, desc="labelling", disable=No
     """
     total = 0
     firsts = []
-    for core in progress(list(grid.cores()), desc=desc, unit="block", disable=disable):
+    full = {}  # block index -> its one provisional label, for uniform all-True blocks
+    cores = list(grid.cores())
+    for blk, core in enumerate(progress(cores, desc=desc, unit="block", disable=disable)):
+        known = -1 if uniform is None else int(uniform[blk])
+        if known == 0:
+            out[core] = 0
+            continue
+        if known == 1:
+            full[blk] = total + 1
+            out[core] = np.uint32(total + 1)
+            if grid.n_blocks > 1:
+                firsts.append(np.array([np.ravel_multi_index([s.start for s in core], grid.shape)], np.int64))
+            total += 1
+            continue
         lab, n = ndi.label(get_mask(core), structure=_STRUCT6, output=np.uint32)
         if n and grid.n_blocks > 1:
             firsts.append(_first_index(lab, n, core, grid.shape))
@@ -151,14 +174,16 @@ def label_blocks(get_mask, grid: BlockGrid, out, *, desc="labelling", disable=No
             a = np.asarray(out[tuple(idx_a)]).ravel()
             b = np.asarray(out[tuple(idx_b)]).ravel()
             both = (a > 0) & (b > 0)
-            if both.any():
-                pairs.append(np.unique(np.stack([a[both], b[both]], axis=1), axis=0))
+            if both.any():  # distinct pairs as one key each, < total² ≤ 2⁶⁴ (a 1-D sort, not a row sort)
+                ka, kb = a[both].astype(np.uint64) - np.uint64(1), b[both].astype(np.uint64) - np.uint64(1)
+                pairs.append(np.unique(ka * np.uint64(total) + kb))
     if pairs:
         from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import connected_components
 
-        p = np.concatenate(pairs).astype(np.int64) - 1
-        g = coo_matrix((np.ones(len(p), np.int8), (p[:, 0], p[:, 1])), shape=(total, total))
+        p = np.unique(np.concatenate(pairs))
+        rows, cols = (p // np.uint64(total)).astype(np.int64), (p % np.uint64(total)).astype(np.int64)
+        g = coo_matrix((np.ones(len(p), np.int8), (rows, cols)), shape=(total, total))
         _, comp = connected_components(g, directed=False)
     else:
         comp = np.arange(total)
@@ -169,14 +194,23 @@ def label_blocks(get_mask, grid: BlockGrid, out, *, desc="labelling", disable=No
     rank[np.argsort(comp_first, kind="stable")] = np.arange(1, n_comp + 1)
     lut = np.zeros(total + 1, np.uint32)
     lut[1:] = rank[comp]
-    apply_lut_blocks(out, lut, grid, out)
+    for blk, core in enumerate(cores):
+        if blk in full:
+            out[core] = lut[full[blk]]
+        elif uniform is None or uniform[blk] != 0:
+            out[core] = lut[np.asarray(out[core])]
     return n_comp
 
 
-def apply_lut_blocks(src, lut, grid: BlockGrid, out):
-    """``out[...] = lut[src]`` block by block."""
-    for core in grid.cores():
-        out[core] = lut[np.asarray(src[core])]
+def apply_lut_blocks(src, lut, grid: BlockGrid, out, *, zero_blocks=None):
+    """``out[...] = lut[src]`` block by block.
+
+    ``zero_blocks`` (bool per block, in the order of ``grid.cores()``): blocks where ``src``
+    is known to be 0 throughout and ``out`` already holds ``lut[0]``; they are not touched.
+    """
+    for blk, core in enumerate(grid.cores()):
+        if zero_blocks is None or not zero_blocks[blk]:
+            out[core] = lut[np.asarray(src[core])]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -238,9 +272,17 @@ def _grow(labels, cls, n_iter):
     return labels
 
 
-def grow_labels_blocks(labels, cls, grid: BlockGrid, out, n_iter: int, *, disable=None):
-    """Grow labels over the removed boundary voxels (``cls == 2``), block by block with an ``n_iter`` halo."""
-    for core in progress(list(grid.cores()), desc="growing", unit="block", disable=disable):
+def grow_labels_blocks(labels, cls, grid: BlockGrid, out, n_iter: int, *, zero_blocks=None, disable=None):
+    """Grow labels over the removed boundary voxels (``cls == 2``), block by block with an ``n_iter`` halo.
+
+    ``zero_blocks`` (bool per block, in the order of ``grid.cores()``): blocks whose core has
+    ``labels == 0`` and ``cls == 0`` throughout. Nothing grows into such a core, whatever its
+    halo holds, so it is written 0 without reading the halo.
+    """
+    for blk, core in enumerate(progress(list(grid.cores()), desc="growing", unit="block", disable=disable)):
+        if zero_blocks is not None and zero_blocks[blk]:
+            out[core] = 0
+            continue
         outer, inner = grid.padded(core, n_iter)
         lab = np.array(labels[outer], dtype=np.uint32, copy=True)
         c = np.asarray(cls[outer])

@@ -49,6 +49,12 @@ DIP_KAPPA = 0.02
 DIP_Z = 3.5
 #: Only components whose face tensor is this close to uniaxial (parallel platelets) get thickness cuts.
 MAX_NON_UNIAXIAL = 0.35
+#: Longest stacking period (µm) the thickness estimate looks for (platelets of the study: 1 µm).
+MAX_PERIOD_UM = 3.0
+#: Dip spacings whose interquartile range exceeds this share of their median do not give the thickness.
+DIP_SPACING_SPREAD = 0.25
+#: Shortest stacking period (voxels): thinner platelets cannot be cut apart anyway.
+MIN_PERIOD_VOXELS = 4
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -390,28 +396,70 @@ class ThicknessPlan:
                         self.poff, self.psum, self.pcnt)
 
     def estimate_thickness(self, depth):
-        """Platelet thickness (µm) from the spacing of profile dips, when no single platelet gave it.
+        """Platelet thickness (µm) from the stacking period of the candidates, when no single platelet gave it.
 
-        Dips are found with a window of 3 voxels; the median spacing of consecutive dips over all
-        candidates is the thickness (+ the mean gap). Fails when most dips are missed (spacings of
-        2 t) or doubled by a phase halo (a dip in every platelet's middle): give the thickness then. Candidates thinner than 1.4 t along their
-        axis are then dropped. Returns None when fewer than 3 spacings are found.
+        First from the spacing of profile dips deeper than ``depth`` (window 3 voxels): their median is
+        the pitch, thickness + mean gap. When those spacings disagree (interquartile range above
+        ``DIP_SPACING_SPREAD`` of the median: a phase halo's fringes put a second, shallower dip in
+        every platelet, or dips were missed), the period comes from the first strong peak of the
+        summed autocorrelation of the profiles instead, which a halo does not halve. Fewer than three
+        spacings: no stack, no thickness. Candidates thinner than 1.4 t along their axis are then
+        dropped. Returns None without a thickness.
         """
-        w = max(1, int(round(3 * self.h / self.hb)))
-        spacings = []
-        for o, n in zip(self.poff, self.nb):
-            prof, _, _ = _profile(self.psum[o:o + n], self.pcnt[o:o + n])
-            if prof is None:
-                continue
-            d = np.diff(np.asarray(_dips(prof, w, depth), float)) * self.hb
-            spacings += list(d[d > 2 * self.h])
-        if len(spacings) < 3:
+        t, spread = self._period_from_dips(depth)
+        if t is not None and spread > DIP_SPACING_SPREAD:  # no dips at all: no stack to cut
+            t = self._period_from_autocorrelation() or t
+        if t is None:
             self.active[:] = False
             return None
-        self.t = float(np.median(spacings))
+        self.t = float(t)
         self.width = np.maximum(self.width, 0.4 * self.t)
         self.active &= self.along > 1.4 * self.t
         return self.t
+
+    def _profiles(self):
+        for o, n in zip(self.poff, self.nb):
+            prof, _, _ = _profile(self.psum[o:o + n], self.pcnt[o:o + n])
+            if prof is not None:
+                yield prof
+
+    def _period_from_autocorrelation(self, max_lag_um=MAX_PERIOD_UM, min_peak=0.1):
+        max_lag = int(round(max_lag_um / self.hb))
+        acf = np.zeros(max_lag + 1)
+        pairs = np.zeros(max_lag + 1)
+        for prof in self._profiles():
+            x = prof - prof.mean()
+            n_lag = min(max_lag, x.size // 2)  # lags up to half a profile: enough pairs for each
+            acf[:n_lag + 1] += [np.dot(x[:x.size - k], x[k:]) for k in range(n_lag + 1)]
+            pairs[:n_lag + 1] += x.size - np.arange(n_lag + 1)
+        if not pairs[0] or not acf[0] > 0:
+            return None
+        acf = np.where(pairs > 0, acf / np.maximum(pairs, 1), 0.0)  # unbiased: no taper towards long lags
+        acf /= acf[0]
+        below = np.nonzero(acf < 0)[0]
+        if below.size == 0:
+            return None
+        k0 = max(int(below[0]), int(np.ceil(MIN_PERIOD_VOXELS * self.h / self.hb)))
+        peaks = [k for k in range(k0, max_lag) if acf[k] > acf[k - 1] and acf[k] >= acf[k + 1]]
+        if not peaks or max(acf[k] for k in peaks) < min_peak:
+            return None
+        top = max(acf[k] for k in peaks)
+        k = next(k for k in peaks if acf[k] >= 0.8 * top)
+        a, b, c = acf[k - 1], acf[k], acf[k + 1]
+        shift = 0.5 * (a - c) / (a - 2 * b + c) if a - 2 * b + c < 0 else 0.0
+        return (k + shift) * self.hb
+
+    def _period_from_dips(self, depth):
+        """(median spacing of consecutive dips in µm, interquartile range / median), (None, inf) if < 3."""
+        w = max(1, int(round(3 * self.h / self.hb)))
+        spacings = []
+        for prof in self._profiles():
+            d = np.diff(np.asarray(_dips(prof, w, depth), float)) * self.hb
+            spacings += list(d[d > 2 * self.h])
+        if len(spacings) < 3:
+            return None, np.inf
+        q1, med, q3 = np.percentile(spacings, [25, 50, 75])
+        return float(med), float((q3 - q1) / med)
 
     def find_cuts(self, depth):
         """Cut positions per component from the profiles (after every block went through pass 1)."""

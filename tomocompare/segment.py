@@ -22,6 +22,17 @@ With ``chunks`` the stack is processed in blocks (:mod:`tomocompare._chunked`): 
 and the table are identical to the whole-volume result (tested), and a lazy (dask/zarr/
 HDF5) source is never loaded whole; intermediates then live in temporary memmaps.
 
+Empty blocks: a block whose denoised core never exceeds the threshold is class 0 throughout
+(a voxel's class is 0 exactly where its denoised value is ≤ the threshold, contacts included:
+:func:`tomocompare._separation.dip_classes`). Every block is denoised (the threshold needs the
+whole histogram); after that, an empty block skips the classes, takes one background label
+without a labelling pass in the hole filling (and no moments pass there when it is larger than
+the largest hole filled), and is skipped by the separation (labelling, moments, face tensors,
+column profiles, cuts, growth) and the measurement: its intermediates and labels stay 0. A hole
+that fills a whole empty block makes it solid, and it is processed like any other. The
+grey-level step (7) still reads every voxel. ``meta["n_blocks_skipped"]`` counts the blocks
+skipped.
+
 Peak memory, whole volume: input + 1 B/voxel classes + 2 × 4 B/voxel labels + 3 × 4 B/voxel
 float32 filter buffers (≈ 21 B/voxel: 2.8 GB for 512³); chunked: the same per block plus
 9 B/voxel on disk.
@@ -57,6 +68,9 @@ PROFILE_DIP = 0.02
 #: Enclosed background cavities up to this many × min_size_voxels are filled (larger ones are real
 #: gaps, e.g. between the faces of stacked platelets).
 MAX_HOLE_FACTOR = 10
+#: Benchmark hook (benchmarks/bench_skip.py): False processes blocks without foreground like any other
+#: block (same result, for measuring what the skip saves). Not an option: leave it True.
+_SKIP_EMPTY_BLOCKS = True
 
 
 @dataclass
@@ -230,11 +244,14 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
     dstats = {"min": stats["min"], "max": stats["max"], "hist": np.zeros(_int.NBINS, np.int64),
               "edges": stats["edges"]}
     samples = []
+    block_max = np.empty(grid.n_blocks, np.float32)  # denoised maximum of each core
     step = max(1, int(round((np.prod(shape_zyx) / 2**22) ** (1 / 3))))
-    for core in _progress(list(grid.cores()), desc="denoising", unit="block", disable=disable):
+    cores = list(grid.cores())
+    for blk, core in enumerate(_progress(cores, desc="denoising", unit="block", disable=disable)):
         outer, inner = grid.padded(core, halo_d)
         d = den_block(np.asarray(data[outer]))[inner]
         den_all[core] = d
+        block_max[blk] = d.max()
         dstats["hist"] += _int.hist_block(d, stats["min"], stats["max"])
         first = [(-s.start) % step for s in core]
         samples.append(d[first[0]::step, first[1]::step, first[2]::step].ravel())
@@ -243,6 +260,8 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
     m0, m1 = _int.class_means(dstats, thr)
     contrast = m1 - m0
     timings["denoise_s"] = time.perf_counter() - t0
+    # blocks with no voxel above the threshold (the same float32 comparison as the classes): class 0 throughout
+    empty = (block_max <= np.float32(thr)) if _SKIP_EMPTY_BLOCKS else np.zeros(grid.n_blocks, bool)
 
     tau = np.inf
     if oriented:
@@ -251,8 +270,10 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
 
     # 4a: classes (0 background, 1 solid, 2 contact) --------------------------------------
     t0 = time.perf_counter()
-    cls = scratch.empty(shape_zyx, np.uint8)
-    for core in _progress(list(grid.cores()), desc="classes", unit="block", disable=disable):
+    cls = scratch.empty(shape_zyx, np.uint8)  # zeros: empty blocks are left at class 0
+    for blk, core in enumerate(_progress(cores, desc="classes", unit="block", disable=disable)):
+        if empty[blk]:
+            continue
         if oriented:
             outer, inner = grid.padded(core, halo_h)
             den = np.asarray(den_all[outer])
@@ -268,18 +289,30 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
     lab = scratch.empty(shape_zyx, np.uint32)
     n_holes = 0
     if fill_holes:
-        n_bg = label_blocks(lambda core: np.asarray(cls[core]) == 0, grid, lab, desc="holes", disable=disable)
+        n_bg = label_blocks(lambda core: np.asarray(cls[core]) == 0, grid, lab, uniform=np.where(empty, 1, -1),
+                            desc="holes", disable=disable)
         if n_bg:
+            max_hole = MAX_HOLE_FACTOR * min_size
             acc_bg = MomentAccumulator(n_bg)
-            for core in grid.cores():
+            too_large = []  # labels of empty blocks larger than any hole: their component is none
+            for blk, core in enumerate(cores):
+                if empty[blk] and np.prod([s.stop - s.start for s in core]) > max_hole:
+                    too_large.append(lab[tuple(s.start for s in core)])
+                    continue
                 acc_bg.add(lab[core], [s.start for s in core])
             top = np.asarray(shape_zyx) - 1
             inside = ~((acc_bg.bbmin <= 0) | (acc_bg.bbmax >= top)).any(axis=1)
-            inside &= acc_bg.count <= MAX_HOLE_FACTOR * min_size
+            inside &= acc_bg.count <= max_hole
+            inside[too_large] = False
             inside[0] = False
             n_holes = int(inside.sum())
             if n_holes:
-                for core in grid.cores():
+                for blk, core in enumerate(cores):
+                    if empty[blk]:  # one background label: the whole block is a hole or none of it
+                        if inside[lab[tuple(s.start for s in core)]]:
+                            cls[core] = 1
+                            empty[blk] = False
+                        continue
                     c = np.asarray(cls[core]).copy()
                     c[inside[np.asarray(lab[core])]] = 1
                     cls[core] = c
@@ -297,22 +330,25 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
         n = int(final_src.max())
         del mask
     elif separation == "none":
-        n = label_blocks(lambda core: np.asarray(cls[core]) > 0, grid, lab, disable=disable)
+        n = label_blocks(lambda core: np.asarray(cls[core]) > 0, grid, lab, uniform=np.where(empty, 0, -1),
+                         disable=disable)
         final_src = lab
     else:
-        n1 = label_blocks(lambda core: np.asarray(cls[core]) == 1, grid, lab, disable=disable)
+        solid = [core for blk, core in enumerate(cores) if not empty[blk]]  # label 0 is ignored below
+        n1 = label_blocks(lambda core: np.asarray(cls[core]) == 1, grid, lab, uniform=np.where(empty, 0, -1),
+                          disable=disable)
         acc1 = MomentAccumulator(n1)
-        for core in grid.cores():
+        for core in solid:
             acc1.add(lab[core], [s.start for s in core])
         faces = FaceTensorAccumulator(n1, vs)
-        for core in grid.cores():
+        for core in solid:
             outer, inner = grid.padded(core, 1)
             faces.add(lab[core], den_all[outer], [s.start for s in inner])
         plan, t_used = plan_thickness_split(acc1, vs, faces=faces, thickness_um=thickness_um, min_voxels=min_size)
         small = acc1.count < min_size
         small[0] = False
         if plan is not None:
-            for core in grid.cores():
+            for core in solid:
                 plan.add_columns(lab[core], den_all[core], [s.start for s in core])
             if not np.isfinite(plan.t):
                 t_used = plan.estimate_thickness(PROFILE_DIP * contrast)
@@ -327,14 +363,14 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
             cls0 = None
             if plan is not None:
                 cls0 = scratch.empty(shape_zyx, np.uint8)
-                for core in grid.cores():
+                for core in solid:
                     cls0[core] = cls[core]
 
             def mark(only=None):
                 """Cuts and released fragments into ``cls`` (from ``cls0``); ``only``: labels to redo."""
                 if plan is not None:
                     plan.reset_counts()
-                for core in grid.cores():
+                for core in solid:  # empty blocks: label 0 only, nothing to mark
                     lb = np.asarray(lab[core])
                     sel = None if only is None else only[lb]
                     if sel is not None and not sel.any():
@@ -355,11 +391,12 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
                 redo = np.zeros(n1 + 1, bool)
                 redo[np.nonzero(np.isin(plan.slot_of, bad))[0]] = True
                 mark(redo)
-            n_new = label_blocks(lambda core: np.asarray(cls[core]) == 1, grid, grown, disable=disable)
+            n_new = label_blocks(lambda core: np.asarray(cls[core]) == 1, grid, grown,
+                                 uniform=np.where(empty, 0, -1), disable=disable)
             if plan is not None:
                 parent = np.zeros(n_new + 1, np.int64)
                 acc2 = MomentAccumulator(n_new)
-                for core in grid.cores():
+                for core in solid:
                     parent_labels(grown[core], lab[core], parent)
                     acc2.add(grown[core], [s.start for s in core])
                 bad = plan.check_pieces(acc2, parent, min_voxels=min_size)
@@ -373,7 +410,7 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
                     mark(redo)
                     new_id = np.zeros(n1 + 1, np.uint32)
                     new_id[bad_labels] = n_new + 1 + np.arange(bad_labels.size, dtype=np.uint32)
-                    for core in grid.cores():
+                    for core in solid:
                         lb = np.asarray(lab[core])
                         sel = redo[lb]
                         if sel.any():
@@ -383,7 +420,7 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
                     n_new += int(bad_labels.size)
                 del cls0
             core_lab, free, n1 = grown, lab, n_new
-        grow_labels_blocks(core_lab, cls, grid, free, GROW_ITERATIONS, disable=disable)
+        grow_labels_blocks(core_lab, cls, grid, free, GROW_ITERATIONS, zero_blocks=empty, disable=disable)
         grown = free
         final_src, n = grown, n1
     timings["separation_s"] = time.perf_counter() - t0
@@ -393,7 +430,9 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
     t0 = time.perf_counter()
     acc = MomentAccumulator(n)
     fgrid = grid if separation != "watershed" else BlockGrid(shape_zyx, None)
-    for core in fgrid.cores():
+    zero = empty if fgrid is grid else np.zeros(fgrid.n_blocks, bool)  # final_src is 0 in empty blocks
+    fcores = [core for blk, core in enumerate(fgrid.cores()) if not zero[blk]]
+    for core in fcores:
         acc.add(final_src[core], [s.start for s in core])
     keep = np.nonzero(acc.count >= min_size)[0]
     keep = keep[keep > 0]
@@ -401,15 +440,15 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
     out_dtype = np.uint16 if n_final < 65535 else np.uint32
     lut = np.zeros(n + 1, out_dtype)
     lut[keep] = np.arange(1, n_final + 1, dtype=out_dtype)
-    labels = scratch.empty(shape_zyx, out_dtype) if on_disk else np.empty(shape_zyx, out_dtype)
-    apply_lut_blocks(final_src, lut, fgrid, labels)
+    labels = scratch.empty(shape_zyx, out_dtype) if on_disk else np.zeros(shape_zyx, out_dtype)
+    apply_lut_blocks(final_src, lut, fgrid, labels, zero_blocks=zero)
     facc = MomentAccumulator(n_final)
     for name in ("count", "s1", "s2", "bbmin", "bbmax"):
         getattr(facc, name)[1:] = getattr(acc, name)[keep]
     quartic = None
     if shape == "cube":
         quartic = QuarticAccumulator(facc.centroid_index(), vs)
-        for core in fgrid.cores():
+        for core in fcores:
             quartic.add(labels[core], [s.start for s in core])
     table = moments_table(facc, voxel_size_um=vs, origin_um=volume.origin_um, shape_zyx=shape_zyx,
                           particle_shape=shape, quartic=quartic)
@@ -428,6 +467,7 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
             "dip_tau": float(tau), "thickness_um_used": t_used,
             "n_thickness_cut_components": n_cut_components - n_reverted, "n_cuts_reverted": n_reverted,
             "holes_filled": n_holes, "min_size_voxels": min_size, "chunks": grid.chunks,
+            "n_blocks": grid.n_blocks, "n_blocks_skipped": int(empty.sum()),
             "volume_fraction_binary": float(facc.count[1:].sum()) / float(np.prod(shape_zyx)),
             "volume_fraction_grey": levels["volume_fraction"], "grey_levels": levels, "timings_s": timings}
     table.meta.update({k: v for k, v in meta.items() if k != "timings_s"})

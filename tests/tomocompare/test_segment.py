@@ -228,6 +228,28 @@ def test_thickness_from_gap_dips_when_no_platelet_stands_alone():
     assert sorted(idx) == list(range(len(table))) and dist.max() < 0.15
 
 
+def test_stacking_period_survives_the_extra_dips_of_a_phase_halo(rng):
+    # mean grey profile of a stack along its axis (bins of half a voxel): gaps every P = 1.05 µm, and, as
+    # holo-tomography fringes make them, a shallower dip in each platelet's middle, about half of them
+    # deeper than the dip criterion: dip spacings mix P/2 and P, the autocorrelation keeps P
+    from tomocompare._separation import DIP_SPACING_SPREAD, ThicknessPlan
+
+    period, hb = 1.05, 0.05
+    s = np.arange(0, 21.0, hb)
+    prof = np.ones_like(s)
+    for k in range(20):
+        prof -= 0.3 * np.exp(-0.5 * ((s - k * period) / 0.08) ** 2)
+        prof -= rng.uniform(0.0, 0.1) * np.exp(-0.5 * ((s - (k + 0.5) * period) / 0.12) ** 2)
+    prof += rng.normal(0, 0.005, s.size)
+    plan = ThicknessPlan.__new__(ThicknessPlan)  # only the profile store of a plan
+    plan.h, plan.hb = 2 * hb, hb
+    plan.psum, plan.pcnt = prof * 100, np.full(s.size, 100)
+    plan.poff, plan.nb = np.array([0]), np.array([s.size])
+    t_dips, spread = plan._period_from_dips(0.05)
+    assert spread > DIP_SPACING_SPREAD  # the dips alone would not give the period...
+    assert plan._period_from_autocorrelation() == pytest.approx(period, abs=0.03)  # ...the period is kept
+
+
 @pytest.mark.parametrize("denoise,threshold", [("median", "isodata"), ("nl-means", "li"), ("gaussian", "triangle"),
                                                ("none", "midpoint")])
 def test_every_denoising_and_threshold_finds_two_platelets(denoise, threshold):
@@ -244,3 +266,57 @@ def test_every_denoising_and_threshold_finds_two_platelets(denoise, threshold):
         # Li and triangle are meant for skewed histograms and put the threshold low here (+14 %, +44 %
         # volume): only detection and orientation are checked for them
         np.testing.assert_allclose(t["volume_um3"], table.volumes_um3[idx], rtol=0.1)
+
+
+def _assert_same_result(a, b):
+    assert np.array_equal(np.asarray(a.labels.data), np.asarray(b.labels.data))
+    assert a.table.columns == b.table.columns
+    for c in a.table.columns:
+        if c != "shape":
+            np.testing.assert_array_equal(a.table[c], b.table[c], err_msg=c)
+
+
+@pytest.mark.parametrize("on_disk", [False, True])
+def test_chunked_skips_empty_blocks_of_a_mostly_empty_stack(on_disk, monkeypatch):
+    # platelets in the bottom 2.5 µm of a 9 µm tall stack: chunks of 16 voxels leave most blocks without
+    # a voxel above the threshold; they are skipped and the labels and table stay the whole-volume ones
+    from importlib import import_module
+
+    table = _platelets([(1.6, 1.6, 1.2, 1.3, 0.1, 0.2, 1), (4.4, 3.4, 1.3, 1.3, 0, 0.1, 1)])
+    frac, img = _image(table, (0, 6.0, 0, 5.0, 0, 9.0), voxel=0.125, snr=8, seed=5)
+    whole = segment(img, threshold="midpoint", thickness_um=1.0, progress=False)
+    parts = segment(img, threshold="midpoint", thickness_um=1.0, chunks=16, on_disk=on_disk, progress=False)
+    assert len(whole.table) == 2
+    assert whole.meta["n_blocks"] == 1 and whole.meta["n_blocks_skipped"] == 0
+    assert parts.meta["n_blocks"] == 5 * 3 * 3
+    assert parts.meta["n_blocks_skipped"] >= 3 * 3 * 3  # the top three block layers hold no particle
+    _assert_same_result(whole, parts)
+    # the benchmark hook: without the skip, the same result from every block processed
+    monkeypatch.setattr(import_module("tomocompare.segment"), "_SKIP_EMPTY_BLOCKS", False)
+    full = segment(img, threshold="midpoint", thickness_um=1.0, chunks=16, on_disk=on_disk, progress=False)
+    assert full.meta["n_blocks_skipped"] == 0
+    _assert_same_result(whole, full)
+
+
+@pytest.mark.parametrize("separation", ["oriented", "none"])
+@pytest.mark.parametrize("min_size", [64, 8])
+def test_hole_filling_a_whole_empty_block_is_filled_in_chunks_too(separation, min_size):
+    # a hollow cube whose 8³ cavity is exactly one block of chunks=8: the block is empty after
+    # denoising (no voxel above the threshold). min_size 64: the cavity (512 voxels ≤ 10 × 64) is a
+    # hole, filled, and its block no longer skipped; min_size 8: too large to be a hole (> 80 voxels),
+    # the block stays skipped
+    data = np.zeros((28, 28, 28), np.uint8)
+    data[4:20, 4:20, 4:20] = 200
+    data[8:16, 8:16, 8:16] = 0
+    vol = Volume(data, 0.5)
+    kw = dict(denoise="none", threshold=100.0, separation=separation, min_size_voxels=min_size, progress=False)
+    whole = segment(vol, **kw)
+    parts = segment(vol, chunks=8, **kw)
+    filled = min_size == 64
+    assert whole.meta["holes_filled"] == parts.meta["holes_filled"] == int(filled)
+    assert len(whole.table) == 1
+    assert whole.table["volume_um3"][0] == pytest.approx((16 ** 3 - (0 if filled else 8 ** 3)) * 0.125)
+    # 4³ blocks; the cube spans 3³ of them, 26 hold its shell; the cavity's block is skipped unless filled
+    assert parts.meta["n_blocks"] == 64
+    assert parts.meta["n_blocks_skipped"] == 64 - 26 - int(filled)
+    _assert_same_result(whole, parts)
