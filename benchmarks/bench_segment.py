@@ -416,7 +416,7 @@ def main(argv=None):
                      k: v for k, v in r.items() if k not in ("shape",)}) for r in acc] + den + chunks
     write_rows(rows + [dict(stage="segment", case="speed", setting=r["method"], **r) for r in speed], args.json)
     command = "python benchmarks/bench_segment.py" + (" --quick" if args.quick else "") + (
-        " --no-speed" if args.no_speed else "")
+        " --no-speed" if args.no_speed else "") + (f" --json {os.path.relpath(args.json)}" if args.json else "")
     write_page(args.page, command=command, acc=acc, den=den, chunks=chunks, speed=speed, voxel=voxel)
     return rows
 
