@@ -12,6 +12,8 @@ def test_assembles_every_stage_page_without_running(tmp_path):
     assert text.startswith("# Benchmarks") and "cores" in text
     for stage in STAGES:
         assert f"| {stage} |" in text  # one summary row per stage
+    plotted = sorted(p.name for p in (tmp_path / "benchmarks" / "plots").glob("*.png"))
+    assert plotted and all(f"](benchmarks/plots/{name})" in text for name in plotted)  # links resolve beside it
 
 
 def test_pareto_plot_draws_the_front(tmp_path):

@@ -104,7 +104,8 @@ def run_benchmarks(stages=STAGES, *, quick: bool = True, out: Path | None = None
 
     bench = _bench_dir()
     out = out or bench.parent / "BENCHMARKS.md"
-    (bench / "plots").mkdir(exist_ok=True)
+    plots = out.parent / "benchmarks" / "plots"  # where BENCHMARKS.md's relative links point
+    plots.mkdir(parents=True, exist_ok=True)
     sections, summary = [], []
     for stage in progress(list(stages), desc="benchmarks", unit="stage"):
         script = bench / f"bench_{stage}.py"
@@ -130,7 +131,7 @@ def run_benchmarks(stages=STAGES, *, quick: bool = True, out: Path | None = None
             text += f"\n```\n{err}\n```\n"
         rows = _rows(rows_path) if rows_path.exists() else []
         if rows:
-            pareto_plot(rows, bench / "plots" / f"pareto_{stage}.png", f"{stage}: time against error")
+            pareto_plot(rows, plots / f"pareto_{stage}.png", f"{stage}: time against error")
             text += f"\n![{stage} Pareto plot](benchmarks/plots/pareto_{stage}.png)\n"
         sections.append("#" + text if text.startswith("# ") else text)  # each page one level below the title
     m = machine()
