@@ -53,6 +53,8 @@ SUMMARY_KEYS = ("n_particles", "volume_fraction", "max_density", "wall_thickness
                 "percolation_threshold_estimate", "largest_cluster_fraction", "n_clusters", "spans", "structure")
 #: Where a grayscale stack's density profile comes from (``measure(density=...)``).
 DENSITY_SOURCES = ("voxels", "grey")
+#: Block edge (voxels) of the segmentation behind ``density="grey"`` for a lazy (out-of-core) stack.
+LAZY_CHUNK_VOXELS = 256
 _FINE_WIDTH_UM = 0.25
 _MAX_FINE = 4000
 
@@ -287,7 +289,8 @@ def _grey_layers(volume: Volume, axis, warnings):
     from .segment import segment
 
     mean_grey = an.volume_layer_profile(volume.with_data(volume.data, kind="fraction"), axis=axis)
-    levels = segment(volume).meta["grey_levels"]
+    lazy = not isinstance(volume.data, np.ndarray)  # dask/zarr/HDF5: segmented block by block, out of core
+    levels = segment(volume, chunks=LAZY_CHUNK_VOXELS if lazy else None).meta["grey_levels"]
     warnings.extend(f"grey density: {w}" for w in levels["warnings"])
     if levels["volume_fraction"] is None:
         warnings.append("grey density unavailable: voxel counts used")

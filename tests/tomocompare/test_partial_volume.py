@@ -83,7 +83,10 @@ def test_chunked_and_sampled_levels_agree_with_the_whole_volume():
     assert abs(sampled["volume_fraction"] / phi - 1) < 0.015
 
 
-def test_grey_density_profile_matches_the_exact_profile_where_voxel_counts_do_not():
+def test_grey_density_profile_matches_the_exact_profile_where_voxel_counts_do_not(monkeypatch):
+    import dask.array as da
+
+    from tomocompare import profile
     from tomocompare.profile import measure
 
     img, phi = _stack(ROWS)
@@ -96,6 +99,9 @@ def test_grey_density_profile_matches_the_exact_profile_where_voxel_counts_do_no
     assert grey.summary["density_source"] == "grey" and voxels.summary["density_source"] == "voxels"
     assert rms(grey) < 0.003 < rms(voxels)
     assert grey.summary["volume_fraction"] == pytest.approx(phi, rel=0.015)
+    monkeypatch.setattr(profile, "LAZY_CHUNK_VOXELS", 64)  # a lazy stack is segmented in blocks: same levels
+    lazy = measure(img.with_data(da.from_array(np.asarray(img.data), chunks=64)), density="grey", **kw)
+    np.testing.assert_allclose(lazy.profile["density"], grey.profile["density"], rtol=1e-9)
 
 
 def test_levels_that_cannot_be_measured_give_none_and_a_reason():
