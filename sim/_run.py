@@ -1,6 +1,6 @@
 """The runner: scene → LAMMPS input → chunked run with engulfment → run directory.
 
-Model (study section 2.4, DESIGN.md), in LAMMPS ``units micro`` (converted in :mod:`sim._units` only):
+Model (study section 2.4, docs/contracts.md), in LAMMPS ``units micro`` (converted in :mod:`sim._units` only):
 
 * spheres of diameter σ held in rigid bodies (``fix rigid/small molecule``; one-sphere bodies by ``fix nve``);
 * sphere–sphere ε(σ/r)¹² for r < ``pair_cutoff_um`` (``pair_style table``; truncated, energy shifted to 0
@@ -11,12 +11,14 @@ Model (study section 2.4, DESIGN.md), in LAMMPS ``units micro`` (converted in :m
   linearly): such a sphere is engulfed at the next check anyway, and the cap keeps the integrator stable;
 * the four side walls fixed at the box faces, harmonic, touching a sphere's surface (centre within σ/2);
 * solvent: per-sphere Stokes drag γ = 6πη(σ/2) and thermal noise at T (``fix langevin``; ``fix viscous``
-  when T = 0). A body of N spheres therefore has drag Nγ: free draining, the model's drag;
+  when T = 0, or when ``[model] thermal_noise`` is ``"off"``, or ``"auto"`` and even the smallest body's
+  barrier against thermal capture exceeds 20 kT: :func:`sim._model.thermal_noise_on`). A body of N spheres therefore has
+  drag Nγ: free draining, the model's drag;
 * inertia: masses scaled by ``mass_scale`` (drag unchanged), legitimate at Stokes number ~1e-5
   (benchmarks/results_simulate.md shows the results do not move with the scaling).
 
-Engulfment: the run goes in chunks of ``chunk_steps``; after each, the free bodies the fronts engulf are
-captured: put in group ``frozen`` (``fix setforce 0 0 0``), velocity zeroed, taken out of group ``mobile``
+Engulfment: every ``chunk_steps`` steps LAMMPS tests whether a capture is possible (``fix halt``,
+:mod:`sim._model`); the run stops only there, and the free bodies the fronts engulf are captured: put in group ``frozen`` (``fix setforce 0 0 0``), velocity zeroed, taken out of group ``mobile``
 (the fronts, drag and side walls act on ``mobile`` only), frozen–frozen pairs excluded from the neighbour
 lists: a body stays where the ice caught it and costs no integration work beyond its rigid-body bookkeeping;
 free bodies still collide with it. The rule is ``[model] engulfment`` (recorded in run.json ``engulfment``):
@@ -48,6 +50,10 @@ jamming is skipped), (b) the fronts' gap below ``min_front_gap_um`` (``fronts_me
 (``all_engulfed``), or (d) ``max_time_s``. ``max_steps`` interrupts (resumable; the φ_free series is in the
 checkpoint).
 
+Frames: every ``frame_steps`` production steps (a whole number of checks; production counts from step 0)
+the frame's restart file, trajectory entry and checkpoint are written and LAMMPS reloads the system from that
+restart file, as ``--resume`` does: interrupted and resumed anywhere, a run gives the uninterrupted frames.
+
 Initial state: random sequential addition in a dilute box (:func:`sim._bodies.place_bodies`), compressed
 isotropically to the final box by six harmonic walls moving at ``compress_speed_um_s``; frame 0 is the
 compressed state.
@@ -67,20 +73,23 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis import InputError, ParticleTable, atomic_path, matrix_to_quaternion, progress, write_particles
+from analysis import InputError, atomic_path, progress, write_particles
 
 from . import _units as U
-from ._jam import free_fraction_between_fronts, jam_state
-from ._bodies import body_offsets_um, body_poses, min_interbody_distance_um, place_bodies, sphere_positions_um
-from ._lammps import SimulationError, lammps_version, mpiexec_path, new_lammps
+from ._bodies import body_offsets_um, min_interbody_distance_um, place_bodies, sphere_positions_um
+from ._checkpoint import (Checkpoint, h5_append_frame, h5_set_jam, h5_truncate, read_checkpoint, read_frame,
+                          write_checkpoint)
+from ._jam import jam_state
+from ._lammps import SimulationError, lammps_version, mpiexec_path
+from ._model import MAX_DISPLACEMENT_PER_CHUNK_SIGMA, Model, thermal_noise_on
 from .scene import Scene, load_scene, scene_to_toml
 
-__all__ = ["run", "RunResult", "SimulationError", "prepare_run", "Model"]
+__all__ = ["run", "RunResult", "SimulationError", "prepare_run", "Model", "execute", "finalize"]
 
-#: Blow-up guards: overlap (centre distance of spheres of different bodies, in σ) and displacement per chunk.
+#: Blow-up guards: overlap (centre distance of spheres of different bodies, in σ); the displacement guard is
+#: :data:`sim._model.MAX_DISPLACEMENT_PER_CHUNK_SIGMA`.
 OVERLAP_FAIL_SIGMA = 0.5
 OVERLAP_TOLERANCE_SIGMA = 0.7
-MAX_DISPLACEMENT_PER_CHUNK_SIGMA = 0.5
 
 
 @dataclass
@@ -223,6 +232,7 @@ def prepare_run(scene: Scene, run_dir) -> dict:
     if outside.any():
         raise InputError("an explicit body lies outside the box", file=scene.source)
     rigid = np.repeat(counts > 1, counts)
+    noise, barrier_kT = thermal_noise_on(scene, counts)
     with atomic_path(run_dir / "initial.data") as tmp:
         with open(tmp, "w") as fh:
             fh.write("tomocompare sim initial state (LAMMPS micro units)\n\n")
@@ -263,9 +273,11 @@ def prepare_run(scene: Scene, run_dir) -> dict:
         "lammps": lammps_version(),
         "model": ("rigid bodies of spheres; eps (sigma/r)^12 pair table; W(h) = -A R/(6h) fronts (wall/table, "
                   "force capped below delta/2); harmonic side walls; per-sphere Stokes drag (free draining) + "
-                  "Langevin noise at T; mass scaling; engulfment between chunks (rule: run.json engulfment); stop at "
+                  "Langevin noise at T (run.json thermal_noise); mass scaling; engulfment between chunks (rule: run.json engulfment); stop at "
                   "jamming (jam_definition)"),
         "engulfment": scene.params["model"]["engulfment"],
+        "thermal_noise": noise,
+        "capture_barrier_kT_min": barrier_kT,
         "jam_definition": ("phi_free = volume of free bodies with centre between the fronts / (front gap x "
                            "cross-section); needs max phi_free > (1 + jam_tolerance) x phi_free[0], reached >= one window after frame 0; jam frame = first frame of its maximum, confirmed once it stayed below "
                            "(1 - [stop] jam_tolerance) x max for the frames each front needs to advance "
@@ -289,348 +301,82 @@ def _json_default(o):
     raise TypeError(type(o))
 
 
-# ----------------------------------------------------------------------------- the LAMMPS model
-class Model:
-    """One LAMMPS instance holding a run's system; the commands are issued in the same order on every rank.
-
-    Parameters
-    ----------
-    run_dir : Path
-        A directory written by :func:`prepare_run`.
-    log : bool
-        Write LAMMPS's log to ``run_dir/log.lammps`` (appending on resume).
-    """
-
-    def __init__(self, run_dir, *, log: bool = True, append_log: bool = False):
-        self.run_dir = Path(run_dir)
-        self.info = json.loads((self.run_dir / "run.json").read_text())
-        self.scene = load_scene(self.info["scene"], label=str(self.run_dir / "run.json"))
-        self.d = self.info["derived"]
-        b = np.load(self.run_dir / "bodies.npz")
-        self.shape, self.radius, self.thickness = b["shape"], b["radius"], b["thickness"]
-        self.counts, self.starts, self.offsets = b["counts"], b["starts"], b["offsets"]
-        self.n_bodies, self.n_atoms = len(self.counts), int(self.counts.sum())
-        self.body_of_atom = np.repeat(np.arange(self.n_bodies), self.counts)
-        self.frozen = np.zeros(self.n_bodies, dtype=bool)
-        from analysis import read_particles
-
-        self.volumes_um3 = read_particles(self.run_dir / "initial_bodies.csv").volumes_um3
-        _, _, y0, y1, z0, z1 = self.info["box_um"]
-        self.cross_section_um2 = (y1 - y0) * (z1 - z0)
-        self.lmp = new_lammps(self.run_dir / "log.lammps" if log else None, append=append_log)
-        self.rank = int(self.lmp.extract_setting("world_rank"))
-        self.nprocs = int(self.lmp.extract_setting("world_size"))
-        self.step = 0
-        self.s0 = 0
-
-    # ------------------------------------------------------------------ commands
-    def cmd(self, text: str) -> None:
-        try:
-            self.lmp.commands_string(text)
-        except Exception as exc:  # the lammps module raises a bare Exception carrying LAMMPS's message
-            message = " ".join(str(exc).split())  # one line: LAMMPS appends a "For more information" line
-            raise SimulationError(f"LAMMPS error near step {self.step}: {message}") from None
-
-    def _settings(self) -> str:
-        d, m = self.d, self.scene.params["model"]
-        sigma, rc = d["sigma_um"], m["pair_cutoff_um"]
-        extent = 2 * max(float(np.max(np.hypot(self.radius, self.thickness / 2))), sigma) + sigma
-        skin = self.scene.params["integration"]["neighbor_skin_um"]
-        return f"""
-pair_style table linear 4000
-pair_coeff * * {(self.run_dir / 'pair.table').as_posix()} SPHERE {rc}
-pair_modify shift no
-neighbor {skin} bin
-neigh_modify delay 0 every 1 check yes
-neigh_modify exclude molecule/intra all
-neigh_modify exclude group frozen frozen
-comm_modify cutoff {extent + rc + skin:.6g}
-timestep {d['dt_micro']:.10g}
-thermo_style custom step time atoms
-thermo_modify lost error
-"""
-
-    def _drag_fixes(self) -> str:
-        d, m = self.d, self.scene.params["model"]
-        if m["temperature_K"] > 0:
-            seed = 1 + (self.scene.seed * 7919 + self.step) % 900000000
-            drag = f"fix drag mobile langevin {m['temperature_K']} {m['temperature_K']} {d['damp_micro']:.10g} {seed}"
-        else:
-            drag = f"fix drag mobile viscous {d['gamma_micro']:.10g}"
-        return f"""
-{drag}
-fix setf frozen setforce 0.0 0.0 0.0
-fix rig rigidatoms rigid/small molecule
-fix nves singles nve
-"""
-
-    def create(self) -> None:
-        """Fresh system from initial.data."""
-        self.cmd(f"""
-units {U.UNIT_STYLE}
-atom_style molecular
-atom_modify map array
-boundary f f f
-read_data {(self.run_dir / 'initial.data').as_posix()}
-group rigidatoms type 1
-group singles type 2
-group frozen empty
-group mobile type 1 2
-""" + self._settings() + self._drag_fixes())
-
-    def restore(self, restart_path: Path, frozen_bodies, step: int, s0: int) -> None:
-        """System from a restart file, with the frozen bodies of the checkpoint."""
-        self.step, self.s0 = step, s0
-        self.cmd(f"""
-units {U.UNIT_STYLE}
-atom_style molecular
-atom_modify map array
-read_restart {restart_path.as_posix()}
-""")
-        self.cmd(self._settings())
-        self.cmd("group frozen clear\ngroup mobile clear\ngroup mobile type 1 2")
-        self.frozen[:] = False
-        self._freeze(np.asarray(frozen_bodies, dtype=np.int64), zero_velocity=False)
-        self.cmd(self._drag_fixes())
-        self.cmd(self._production_fixes())
-
-    # ------------------------------------------------------------------ compression
-    def compress(self) -> dict:
-        """Move six harmonic walls from the dilute box to the final box; returns its cost."""
-        d = self.d
-        lo_d = np.array(self.info["dilute_box_um"][0::2])
-        hi_d = np.array(self.info["dilute_box_um"][1::2])
-        lo_f = np.array(self.info["box_um"][0::2])
-        hi_f = np.array(self.info["box_um"][1::2])
-        travel = float(np.max(np.maximum(lo_f - lo_d, hi_d - hi_f)))
-        info = {"travel_um": travel, "steps": 0, "wall_s": 0.0}
-        if travel <= 1e-12:
-            return info
-        u = U.to_lammps(self.scene.params["initial"]["compress_speed_um_s"], "velocity_um_s")
-        reach = d["sphere_radius_um"] + 0.5 * d["sigma_um"]  # centres held σ from the final faces
-        eps = d["side_eps_micro"]
-        faces = []
-        for k, axis in enumerate("xyz"):
-            tc = (lo_f[k] - lo_d[k]) / u  # µs until this axis reaches its final size
-            ts = f"((step-{self.step})*dt)"
-            self.cmd(f"variable c{axis}lo equal ternary({ts}<{tc:.10g},{lo_d[k]:.10g}+{u:.10g}*{ts},{lo_f[k]:.10g})\n"
-                     f"variable c{axis}hi equal ternary({ts}<{tc:.10g},{hi_d[k]:.10g}-{u:.10g}*{ts},{hi_f[k]:.10g})")
-            faces.append(f"{axis}lo v_c{axis}lo {eps:.10g} 1.0 {reach:.10g} {axis}hi v_c{axis}hi {eps:.10g} 1.0 {reach:.10g}")
-        self.cmd(f"fix cwall mobile wall/harmonic {' '.join(faces)} units box")
-        n = int(math.ceil(travel / (u * d["dt_micro"]) * 1.1))
-        t = time.perf_counter()
-        self.cmd(f"run {n}")
-        info.update(steps=n, wall_s=time.perf_counter() - t)
-        self.step += n
-        self.cmd("unfix cwall")
-        return info
-
-    # ------------------------------------------------------------------ production
-    def _production_fixes(self) -> str:
-        d, m = self.d, self.scene.params["model"]
-        x0, x1, y0, y1, z0, z1 = self.info["box_um"]
-        v = d["speed_micro"]
-        R = d["sphere_radius_um"]
-        cut = R + m["front_cutoff_um"]
-        eps = d["side_eps_micro"]
-        table = (self.run_dir / "front.table").as_posix()
-        return f"""
-variable flo equal {x0:.10g}+{v:.10g}*(step-{self.s0})*dt
-variable fhi equal {x1:.10g}-{v:.10g}*(step-{self.s0})*dt
-fix front_lo mobile wall/table linear 40000 xlo v_flo {table} FRONT {cut:.10g} units box
-fix front_hi mobile wall/table linear 40000 xhi v_fhi {table} FRONT {cut:.10g} units box
-fix side mobile wall/harmonic ylo {y0} {eps:.10g} 1.0 {R} yhi {y1} {eps:.10g} 1.0 {R} zlo {z0} {eps:.10g} 1.0 {R} zhi {z1} {eps:.10g} 1.0 {R} units box
-thermo_style custom step time atoms v_flo v_fhi
-thermo_modify lost error
-"""
-
-    def start_production(self) -> None:
-        self.s0 = self.step
-        self.cmd(self._production_fixes())
-
-    def fronts_um(self, step: int | None = None) -> tuple[float, float]:
-        """Front positions at ``step`` (default: now), µm."""
-        step = self.step if step is None else step
-        x0, x1 = self.info["box_um"][:2]
-        travel = self.d["speed_micro"] * (step - self.s0) * self.d["dt_micro"]
-        return x0 + travel, x1 - travel
-
-    def time_s(self, step: int | None = None) -> float:
-        step = self.step if step is None else step
-        return U.from_lammps((step - self.s0) * self.d["dt_micro"], "time_s")
-
-    def advance(self, n: int, *, pre: bool) -> None:
-        """Run ``n`` steps; ``pre=False`` skips LAMMPS's setup (nothing changed since the last chunk).
-
-        On several ranks the setup runs every chunk: without it this LAMMPS build lets spheres of
-        neighbouring bodies interpenetrate within ~10⁴ steps at T > 0 ("Pair distance < table inner
-        cutoff"; the `small` preset at 15 µm/s, tests/sim/test_run.py). One rank keeps skipping it.
-        """
-        pre = pre or self.nprocs > 1
-        self.cmd(f"run {n} pre {'yes' if pre else 'no'} post no")
-        self.step += n
-
-    def positions_um(self) -> np.ndarray:
-        """Sphere positions ordered by atom ID, shape (N, 3), µm (gathered on every rank)."""
-        x = self.lmp.gather_atoms("x", 1, 3)
-        return U.from_lammps(np.ctypeslib.as_array(x).reshape(-1, 3).copy(), "length_um")
-
-    def _freeze(self, bodies: np.ndarray, *, zero_velocity: bool = True) -> None:
-        bodies = bodies[~self.frozen[bodies]]
-        if bodies.size == 0:
-            return
-        self.frozen[bodies] = True
-        ids = " ".join(str(int(b) + 1) for b in bodies)
-        self.cmd(f"group frozen molecule {ids}\ngroup mobile clear\ngroup mobile subtract all frozen")
-        if zero_velocity:
-            self.cmd("velocity frozen set 0.0 0.0 0.0 units box")
-
-    def engulf(self, x_um: np.ndarray) -> np.ndarray:
-        """Capture the free bodies the fronts engulf (``[model] engulfment``); returns their indices.
-
-        ``"sphere"``: a body with any sphere closer than δ to a front. ``"body"``: a body on which the fronts'
-        total force Σ|A|R/(6h²) exceeds N·γ·v_c, or with a sphere inside the force cap (h < δ/20).
-        """
-        f_lo, f_hi = self.fronts_um()
-        R, delta = self.d["sphere_radius_um"], self.d["delta_um"]
-        free_atom = ~self.frozen[self.body_of_atom]
-        gap_lo = x_um[:, 0] - f_lo - R
-        gap_hi = f_hi - x_um[:, 0] - R
-        gap = np.minimum(gap_lo, gap_hi)
-        if self.scene.params["model"]["engulfment"] == "sphere":
-            hit = free_atom & (gap < delta)
-        else:
-            cap, cut = self.d["front_force_cap_gap_um"], self.scene.params["model"]["front_cutoff_um"]
-            k = self.d["wall_prefactor_micro"]
-            force = sum(np.where(g < cut, k / np.maximum(g, cap) ** 2, 0.0) for g in (gap_lo, gap_hi))
-            body_force = np.bincount(self.body_of_atom, weights=np.where(free_atom, force, 0.0),
-                                     minlength=self.n_bodies)
-            limit = self.counts * self.d["gamma_micro"] * self.d["critical_velocity_micro"]
-            hit = free_atom & ((body_force > limit)[self.body_of_atom] | (gap < cap))
-        bodies = np.unique(self.body_of_atom[hit])
-        self._freeze(bodies)
-        return bodies
-
-    def free_fraction(self, x_um: np.ndarray) -> float:
-        """φ_free now (:func:`sim.free_fraction_between_fronts`) from sphere positions ``x_um`` (N, 3)."""
-        centres, _ = body_poses(x_um, self.starts, self.counts, self.offsets)
-        f_lo, f_hi = self.fronts_um()
-        return free_fraction_between_fronts(centres[:, 0], self.volumes_um3, self.frozen, front_lo_um=f_lo,
-                                            front_hi_um=f_hi, cross_section_um2=self.cross_section_um2)
-
-    def frame_table(self, x_um: np.ndarray, *, engulfed_time_s: np.ndarray) -> ParticleTable:
-        centres, rot = body_poses(x_um, self.starts, self.counts, self.offsets)
-        q = matrix_to_quaternion(rot)
-        f_lo, f_hi = self.fronts_um()
-        t = self.time_s()
-        meta = {"time_s": t, "front_lo_um": f_lo, "front_hi_um": f_hi, "wavelength_um": self.info["wavelength_um"],
-                "wall_axis": "x", "box_um": self.info["box_um"], "n_initial": self.n_bodies, "step": self.step,
-                "engulfed_fraction": float(self.frozen.mean())}
-        return ParticleTable({
-            "id": np.arange(self.n_bodies), "shape": self.shape, "x": centres[:, 0], "y": centres[:, 1],
-            "z": centres[:, 2], "radius": self.radius, "thickness": self.thickness,
-            "nx": rot[:, 0, 2], "ny": rot[:, 1, 2], "nz": rot[:, 2, 2],
-            "qw": q[:, 0], "qx": q[:, 1], "qy": q[:, 2], "qz": q[:, 3],
-            "engulfed": self.frozen.astype(np.int8), "time": np.full(self.n_bodies, t),
-            "engulfed_time_s": engulfed_time_s}, meta=meta)
-
-    def write_restart(self, path: Path) -> None:
-        self.cmd(f"write_restart {path.as_posix()}")
-
-    def close(self) -> None:
-        try:
-            self.lmp.close()
-        except Exception:  # noqa: BLE001 - closing a failed instance must not hide the first error
-            pass
-
-
-# ----------------------------------------------------------------------------- trajectory file
-def _h5_append_frame(path: Path, index: int, table: ParticleTable, fronts: tuple[float, float]) -> None:
-    """Append one frame, laid out exactly as :func:`analysis.write_particles` writes a group."""
-    import h5py
-
-    with h5py.File(path, "a") as h:
-        key = f"/frames/{index:06d}"
-        if key in h:
-            del h[key]
-        g = h.create_group(key)
-        for k, v in table.to_dict().items():
-            g.create_dataset(k, data=v.astype("S") if k == "shape" else v)
-        g.attrs["meta"] = json.dumps(table.meta, default=float)
-        for name, row in (("times_s", [table.meta["time_s"]]), ("fronts_um", list(fronts))):
-            ds = h[name] if name in h else h.create_dataset(
-                name, shape=(0,) if name == "times_s" else (0, 2), maxshape=(None,) if name == "times_s" else (None, 2),
-                dtype="f8")
-            ds.resize(index + 1, axis=0)
-            ds[index] = row if name == "fronts_um" else row[0]
-        h.attrs["n_frames"] = index + 1
-
-
-def _h5_set_jam(path: Path, jam: dict) -> None:
-    """The jam frame, its time and engulfed fraction as top-level attributes (absent when there is none)."""
-    import h5py
-
-    with h5py.File(path, "a") as h:
-        for k, v in jam.items():
-            if v is None:
-                h.attrs.pop(k, None)
-            else:
-                h.attrs[k] = v
-
-
-def _h5_truncate(path: Path, n_frames: int) -> None:
-    import h5py
-
-    if not path.exists():
-        return
-    with h5py.File(path, "a") as h:
-        if "frames" in h:
-            for key in list(h["frames"].keys()):
-                if int(key) >= n_frames:
-                    del h["frames"][key]
-        for name in ("times_s", "fronts_um"):
-            if name in h and h[name].shape[0] > n_frames:
-                h[name].resize(n_frames, axis=0)
-        h.attrs["n_frames"] = n_frames
-
-
 # ----------------------------------------------------------------------------- the run loop (every rank)
+def frame_steps(scene: Scene) -> int:
+    """Production steps between frames: a whole number of engulfment checks (``chunk_steps``)."""
+    it = scene.params["integration"]
+    chunk_time_s = it["chunk_steps"] * it["timestep_s"]
+    return max(1, int(round(scene.params["output"]["frame_interval_s"] / chunk_time_s))) * it["chunk_steps"]
+
+
+def _end_step(model: Model, scene: Scene) -> tuple[int, str]:
+    """The first check step at which the fronts have met or ``max_time_s`` is reached, and which of the two."""
+    chunk = scene.params["integration"]["chunk_steps"]
+    stop = scene.params["stop"]
+    dt_s = scene.params["integration"]["timestep_s"]
+    n_time = max(1, math.ceil((stop["max_time_s"] - 1e-12) / (chunk * dt_s)))
+    while n_time > 1 and model.time_s((n_time - 1) * chunk) >= stop["max_time_s"] - 1e-12:
+        n_time -= 1
+    v = scene.front_speed_um_s
+    if v <= 0:
+        return n_time * chunk, "max_time"
+    lo, hi = model.fronts_um(0)
+    n_meet = max(1, math.ceil((hi - lo - stop["min_front_gap_um"]) / (2 * v * chunk * dt_s) - 1e-9))
+    while n_meet > 1 and np.subtract(*model.fronts_um((n_meet - 1) * chunk)[::-1]) <= stop["min_front_gap_um"]:
+        n_meet -= 1
+    while np.subtract(*model.fronts_um(n_meet * chunk)[::-1]) > stop["min_front_gap_um"]:
+        n_meet += 1
+    return (n_meet * chunk, "fronts_met") if n_meet <= n_time else (n_time * chunk, "max_time")
+
+
+def _read_run_json(run_dir: Path) -> dict:
+    path = Path(run_dir) / "run.json"
+    try:
+        info = json.loads(path.read_bytes().decode("utf-8"))
+    except FileNotFoundError:
+        raise InputError("missing: not a run directory made by tomocompare simulate", file=path) from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"unreadable run file ({type(exc).__name__}: {exc})", file=path) from None
+    if not isinstance(info, dict) or not isinstance(info.get("scene"), dict):
+        raise InputError("not a tomocompare run file (no scene)", file=path)
+    return info
+
+
 def execute(run_dir, *, resume: bool = False, max_steps: int | None = None, show_progress=None) -> RunResult:
-    """Run (or continue) the simulation prepared in ``run_dir`` in this process (one MPI rank of many, or serial)."""
+    """Run (or continue) the simulation prepared in ``run_dir`` in this process (one MPI rank of many, or serial).
+
+    Every frame is a restart point: the frame's restart file, trajectory entry and checkpoint are written,
+    then the LAMMPS system is reloaded from that restart file (:meth:`Model.reload`) exactly as ``--resume``
+    loads it, so a run interrupted anywhere and resumed gives the frames of the uninterrupted run.
+    """
     run_dir = Path(run_dir)
     ckpt_path = run_dir / "checkpoint.json"
     traj = run_dir / "trajectory.h5"
     restart_dir = run_dir / "restart"
     wall0 = time.perf_counter()
+    info = _read_run_json(run_dir)
+    scene = load_scene(info["scene"], label=str(run_dir / "run.json"))
+    steps_per_frame = frame_steps(scene)
     resuming = resume and ckpt_path.exists()
+    ck = None
+    if resuming:
+        ck = read_checkpoint(run_dir, n_bodies=int(info["n_bodies"]), frame_steps=steps_per_frame)
+        if ck.status == "complete":  # killed after its last frame: only the summary files were missing
+            return finalize(run_dir, wall0=wall0, write=_is_root())
     model = Model(run_dir, append_log=resuming)
     root = model.rank == 0
-    info = model.info
-    scene = model.scene
-    d = model.d
     it = scene.params["integration"]
     chunk = it["chunk_steps"]
-    chunk_time_s = chunk * it["timestep_s"]
-    frame_every = max(1, int(round(scene.params["output"]["frame_interval_s"] / chunk_time_s)))
-    sigma = d["sigma_um"]
+    sigma = model.d["sigma_um"]
+    stop = scene.params["stop"]
     try:
-        if resuming:
-            ck = json.loads(ckpt_path.read_text())
-            if ck.get("status") == "complete":
-                model.close()
-                return _result(run_dir, ck, time.perf_counter() - wall0)
-            engulfed_time = np.asarray(ck["engulfed_time_s"], dtype=float)
-            model.restore(run_dir / ck["restart"], np.nonzero(np.isfinite(engulfed_time))[0], ck["step"], ck["s0"])
-            frame = ck["frame"]
-            phi_free = [float(v) for v in ck.get("phi_free", [])][:frame + 1]
-            if len(phi_free) != frame + 1:
-                raise InputError("the checkpoint has no φ_free series (written before jam detection): "
-                                 "rerun without --resume", file=ckpt_path)
+        if ck is not None:
+            model.restore(ck.restart, np.nonzero(np.isfinite(ck.engulfed_time_s))[0], ck.step)
             if root:
-                _h5_truncate(traj, frame + 1)
+                h5_truncate(traj, ck.frame + 1)
+            engulfed_time, frame, phi_free = ck.engulfed_time_s, ck.frame, list(ck.phi_free)
+            compress_info = ck.compression
             x_prev = model.positions_um()
-            compress_info = ck.get("compression", {})
-            pending_pre = True
         else:
             if root:
                 for p in (traj, ckpt_path, run_dir / "final.csv", run_dir / "jammed.csv"):
@@ -650,102 +396,61 @@ def execute(run_dir, *, resume: bool = False, max_steps: int | None = None, show
             engulfed_time = np.full(model.n_bodies, np.nan)
             frame = 0
             phi_free = [model.free_fraction(x_prev)]
-            _emit_frame(model, x_prev, engulfed_time, frame, traj, restart_dir, ckpt_path, compress_info, root,
-                        phi_free=phi_free)
-            pending_pre = True
+            _emit_frame(model, x_prev, engulfed_time, frame, run_dir, compress_info, root, phi_free=phi_free)
+            model.reload(_restart_name(frame))
         info["compression"] = compress_info
         if root:
-            info.update(status="running", frame_every_chunks=frame_every)
+            info.update(status="running", frame_every_chunks=steps_per_frame // chunk, frame_steps=steps_per_frame)
             _write_json(run_dir / "run.json", info)
-        stop = scene.params["stop"]
-        f_lo, f_hi = model.fronts_um()
         v_um_s = scene.front_speed_um_s
-        frame_dt_s = frame_every * chunk_time_s
+        frame_dt_s = steps_per_frame * it["timestep_s"]
         jam_window = (max(1, int(math.ceil(stop["jam_window_um"] / (v_um_s * frame_dt_s) - 1e-9)))
                       if v_um_s > 0 else None)  # frames; fronts at rest: no jamming
-        t_meet = (f_hi - f_lo - stop["min_front_gap_um"]) / (2 * v_um_s) if v_um_s > 0 else math.inf
-        t_end = min(stop["max_time_s"], model.time_s() + max(t_meet, 0.0))
-        total = max(1, int(math.ceil((t_end - model.time_s()) / chunk_time_s)))
-        bar = progress(total=total, desc=f"simulate {scene.name}", unit="chunk",
+        end_step, end_reason = _end_step(model, scene)
+        interrupt_step = (model.step + int(math.ceil(max_steps / chunk)) * chunk) if max_steps is not None else None
+        bar = progress(total=max(1, (end_step - model.step) // chunk), desc=f"simulate {scene.name}", unit="chunk",
                        disable=True if not root else (None if show_progress is None else not show_progress))
-        steps_this_call = 0
+        first_step = model.step
         stop_reason = None
         loop_t0 = time.perf_counter()
-        chunk_index = (model.step - model.s0) // chunk
+        last_stop = model.step
+        verify_step = None
         try:
             while stop_reason is None:
-                model.advance(chunk, pre=pending_pre)
-                pending_pre = False
-                steps_this_call += chunk
-                chunk_index += 1
+                next_frame = (model.step // steps_per_frame + 1) * steps_per_frame
+                target = min(next_frame, end_step, interrupt_step if interrupt_step is not None else end_step)
+                if verify_step is not None:  # a sphere was too fast: measure it over one check interval
+                    target = min(target, verify_step)
+                model.run_to(target)
                 x = model.positions_um()
-                if not np.isfinite(x).all():
-                    raise SimulationError(f"blow-up at step {model.step}: non-finite positions")
-                disp = float(np.abs(x - x_prev).max())
-                if disp > MAX_DISPLACEMENT_PER_CHUNK_SIGMA * sigma:
-                    raise SimulationError(
-                        f"blow-up at step {model.step}: a sphere moved {disp:.3g} µm in one chunk of {chunk} steps "
-                        f"(limit {MAX_DISPLACEMENT_PER_CHUNK_SIGMA} σ, i.e. speed "
-                        f"{disp / chunk_time_s:.3g} µm/s): lower [integration] timestep_s")
-                x_prev = x
+                _check_motion(model, x, x_prev, model.step - last_stop)
+                verify_step = model.step + chunk if model.halted and model.too_fast() else None
+                bar.update((model.step - last_stop) // chunk)
+                x_prev, last_stop = x, model.step
                 new = model.engulf(x)
                 if new.size:
                     engulfed_time[new] = model.time_s()
-                    pending_pre = True
-                f_lo, f_hi = model.fronts_um()
-                if f_hi - f_lo <= stop["min_front_gap_um"]:
-                    stop_reason = "fronts_met"
-                elif model.frozen.all():
+                if model.frozen.all():
                     stop_reason = "all_engulfed"
-                elif model.time_s() >= stop["max_time_s"] - 1e-12:
-                    stop_reason = "max_time"
-                bar.update(1)
-                if chunk_index % frame_every == 0 or stop_reason is not None:
+                elif model.step >= end_step:
+                    stop_reason = end_reason
+                if model.step == next_frame or stop_reason is not None:
                     frame += 1
                     phi_free.append(model.free_fraction(x))
                     if stop_reason is None and stop["at_jam"] and jam_window is not None and jam_state(
                             phi_free, tolerance=stop["jam_tolerance"], window_frames=jam_window)[1]:
                         stop_reason = "jammed"
-                    _emit_frame(model, x, engulfed_time, frame, traj, restart_dir, ckpt_path, compress_info, root,
-                                status="complete" if stop_reason else "running", phi_free=phi_free)
-                if stop_reason is None and max_steps is not None and steps_this_call >= max_steps:
+                    _emit_frame(model, x, engulfed_time, frame, run_dir, compress_info, root, phi_free=phi_free,
+                                stop_reason=stop_reason)
+                    if stop_reason is None:
+                        model.reload(_restart_name(frame))
+                if stop_reason is None and interrupt_step is not None and model.step >= interrupt_step:
                     stop_reason = "max_steps"
         finally:
             bar.close()
-        status = "interrupted" if stop_reason == "max_steps" else "complete"
-        jam = {"jam_frame": None, "jam_time_s": None, "engulfed_fraction_at_jam": None}
-        if status == "complete" and jam_window is not None:
-            jf, confirmed = jam_state(phi_free, tolerance=stop["jam_tolerance"], window_frames=jam_window,
-                                      final=stop_reason in ("fronts_met", "all_engulfed"))
-            if confirmed:
-                jam["jam_frame"] = jf
-        ck = json.loads(ckpt_path.read_text()) if root else {}
-        if root:
-            last = _last_frame_table(traj, frame)
-            if status == "complete":
-                write_particles(last, run_dir / "final.csv")
-                if jam["jam_frame"] is not None:
-                    jammed = _last_frame_table(traj, jam["jam_frame"])
-                    jam.update(jam_time_s=float(jammed.meta["time_s"]),
-                               engulfed_fraction_at_jam=float(np.mean(jammed["engulfed"])))
-                    write_particles(jammed, run_dir / "jammed.csv")
-                _h5_set_jam(traj, jam)
-            ck.update(status=status, stop_reason=stop_reason)
-            _write_json(ckpt_path, ck)
-            info.update(jam)
-            info.update(free_fraction_between_fronts=[float(v) for v in phi_free], jam_window_frames=jam_window)
-            info.update(status=status, stop_reason=stop_reason, n_frames=frame + 1, steps=model.step - model.s0,
-                        time_s=model.time_s(), engulfed_fraction=float(model.frozen.mean()),
-                        frame_every_chunks=frame_every,
-                        wall_time_s_last_call=time.perf_counter() - wall0,
-                        production_wall_s_last_call=time.perf_counter() - loop_t0,
-                        production_steps_last_call=steps_this_call,
-                        np=model.nprocs)
-            _write_json(run_dir / "run.json", info)
-        return RunResult(run_dir=run_dir, status=status, stop_reason=stop_reason, n_frames=frame + 1,
-                         steps=model.step - model.s0, time_s=model.time_s(),
-                         engulfed_fraction=float(model.frozen.mean()), wall_time_s=time.perf_counter() - wall0,
-                         meta=info, jam_frame=jam["jam_frame"])
+        production = {"wall_time_s_last_call": time.perf_counter() - wall0,
+                      "production_wall_s_last_call": time.perf_counter() - loop_t0,
+                      "production_steps_last_call": model.step - first_step, "np": model.nprocs}
     except SimulationError as exc:
         if root:
             info.update(status="failed", error=str(exc))
@@ -753,23 +458,99 @@ def execute(run_dir, *, resume: bool = False, max_steps: int | None = None, show
         raise
     finally:
         model.close()
+    if stop_reason != "max_steps":
+        return finalize(run_dir, wall0=wall0, write=root, extra=production)
+    if root:
+        info.update(status="interrupted", stop_reason="max_steps", n_frames=frame + 1, **production)
+        _write_json(run_dir / "run.json", info)
+    last = read_frame(traj, frame)
+    return RunResult(run_dir=run_dir, status="interrupted", stop_reason="max_steps", n_frames=frame + 1,
+                     steps=int(last.meta["step"]), time_s=float(last.meta["time_s"]),
+                     engulfed_fraction=float(np.mean(last["engulfed"])), wall_time_s=time.perf_counter() - wall0,
+                     meta=info, jam_frame=None)
 
 
-def _last_frame_table(traj: Path, frame: int) -> ParticleTable:
-    from analysis import read_particles
+def _check_motion(model: Model, x, x_prev, n_steps: int) -> None:
+    """Blow-up guard: finite positions, no sphere faster than 0.5 σ per check interval on average."""
+    if not np.isfinite(x).all():
+        raise SimulationError(f"blow-up at step {model.step}: non-finite positions")
+    chunk = model.scene.params["integration"]["chunk_steps"]
+    sigma = model.d["sigma_um"]
+    disp = float(np.abs(x - x_prev).max())
+    if disp > MAX_DISPLACEMENT_PER_CHUNK_SIGMA * sigma * max(1.0, n_steps / chunk):
+        dt_s = model.scene.params["integration"]["timestep_s"]
+        raise SimulationError(
+            f"blow-up at step {model.step}: a sphere moved {disp:.3g} µm in {n_steps} steps (limit "
+            f"{MAX_DISPLACEMENT_PER_CHUNK_SIGMA} σ per {chunk}-step check, i.e. speed "
+            f"{disp / (max(n_steps, 1) * dt_s):.3g} µm/s): lower [integration] timestep_s")
 
-    return read_particles(f"{traj}:/frames/{frame:06d}")
+
+def _is_root() -> bool:
+    """Rank 0 of an MPI launch (or a serial process), read from the launcher's environment."""
+    for var in ("PMI_RANK", "OMPI_COMM_WORLD_RANK", "PMIX_RANK"):
+        if var in os.environ:
+            return os.environ[var] == "0"
+    return True
 
 
-def _emit_frame(model: Model, x, engulfed_time, frame, traj, restart_dir, ckpt_path, compress_info, root,
-                status="running", *, phi_free) -> None:
+def finalize(run_dir, *, wall0: float | None = None, write: bool = True, extra: dict | None = None) -> RunResult:
+    """Write the summary of a run whose last frame is checkpointed as complete: ``final.csv``, the jam frame
+    (``jammed.csv`` and trajectory attributes) and ``run.json``. It reads only the run directory's files, so a
+    run killed after its last frame is finished by ``--resume`` with the same files as an uninterrupted one."""
+    run_dir = Path(run_dir)
+    info = _read_run_json(run_dir)
+    scene = load_scene(info["scene"], label=str(run_dir / "run.json"))
+    ck = read_checkpoint(run_dir, n_bodies=int(info["n_bodies"]), frame_steps=frame_steps(scene))
+    traj = run_dir / "trajectory.h5"
+    stop = scene.params["stop"]
+    v_um_s = scene.front_speed_um_s
+    frame_dt_s = frame_steps(scene) * scene.params["integration"]["timestep_s"]
+    jam_window = (max(1, int(math.ceil(stop["jam_window_um"] / (v_um_s * frame_dt_s) - 1e-9)))
+                  if v_um_s > 0 else None)
+    jam = {"jam_frame": None, "jam_time_s": None, "engulfed_fraction_at_jam": None}
+    if jam_window is not None:
+        jf, confirmed = jam_state(ck.phi_free, tolerance=stop["jam_tolerance"], window_frames=jam_window,
+                                  final=ck.stop_reason in ("fronts_met", "all_engulfed"))
+        if confirmed:
+            jam["jam_frame"] = jf
+    last = read_frame(traj, ck.frame)
+    if jam["jam_frame"] is not None:
+        jammed = read_frame(traj, jam["jam_frame"])
+        jam.update(jam_time_s=float(jammed.meta["time_s"]), engulfed_fraction_at_jam=float(np.mean(jammed["engulfed"])))
+    summary = dict(jam, free_fraction_between_fronts=[float(v) for v in ck.phi_free], jam_window_frames=jam_window,
+                   status="complete", stop_reason=ck.stop_reason, n_frames=ck.frame + 1, steps=int(last.meta["step"]),
+                   time_s=float(last.meta["time_s"]), engulfed_fraction=float(np.mean(last["engulfed"])),
+                   compression=ck.compression)
+    info.update(summary)
+    info.update(extra or {})
+    info.pop("error", None)
+    if write:
+        write_particles(last, run_dir / "final.csv")
+        if jam["jam_frame"] is not None:
+            write_particles(jammed, run_dir / "jammed.csv")
+        elif (run_dir / "jammed.csv").exists():
+            (run_dir / "jammed.csv").unlink()
+        h5_set_jam(traj, jam)
+        _write_json(run_dir / "run.json", info)
+    wall = time.perf_counter() - wall0 if wall0 is not None else 0.0
+    return RunResult(run_dir=run_dir, status="complete", stop_reason=ck.stop_reason, n_frames=ck.frame + 1,
+                     steps=summary["steps"], time_s=summary["time_s"], engulfed_fraction=summary["engulfed_fraction"],
+                     wall_time_s=wall, meta=info, jam_frame=jam["jam_frame"])
+
+
+def _restart_name(frame: int) -> str:
+    return f"restart/frame_{frame:06d}.restart"
+
+
+def _emit_frame(model: Model, x, engulfed_time, frame, run_dir: Path, compress_info, root, *, phi_free,
+                stop_reason: str | None = None) -> None:
     """Frame ``frame``: overlap guard, restart file, trajectory append, then the checkpoint that makes it count."""
     sigma = model.d["sigma_um"]
     dmin, pairs = min_interbody_distance_um(x, model.body_of_atom, OVERLAP_TOLERANCE_SIGMA * sigma)
     if dmin < OVERLAP_FAIL_SIGMA * sigma:
         raise SimulationError(f"blow-up at step {model.step}: spheres of different bodies {dmin:.3g} µm apart "
                               f"(limit {OVERLAP_FAIL_SIGMA} σ); last good frame is {frame - 1}")
-    restart = restart_dir / f"frame_{frame:06d}.restart"
+    restart = _restart_name(frame)
     model.write_restart(restart)
     if not root:
         return
@@ -777,22 +558,14 @@ def _emit_frame(model: Model, x, engulfed_time, frame, traj, restart_dir, ckpt_p
     table.meta["min_sphere_distance_um"] = dmin if math.isfinite(dmin) else None
     table.meta["n_close_pairs"] = int(len(pairs))
     table.meta["free_fraction_between_fronts"] = float(phi_free[frame])
-    _h5_append_frame(traj, frame, table, model.fronts_um())
-    ck = {"frame": frame, "step": model.step, "s0": model.s0, "restart": str(restart.relative_to(model.run_dir)),
-          "engulfed_time_s": [None if not math.isfinite(v) else float(v) for v in engulfed_time],
-          "compression": compress_info, "status": status, "phi_free": [float(v) for v in phi_free[:frame + 1]]}
-    _write_json(ckpt_path, {k: v for k, v in ck.items()})
-    for old in restart_dir.glob("frame_*.restart"):
-        if old != restart:
+    h5_append_frame(run_dir / "trajectory.h5", frame, table, model.fronts_um())
+    write_checkpoint(run_dir / "checkpoint.json", Checkpoint(
+        frame=frame, step=model.step, restart=restart, engulfed_time_s=np.asarray(engulfed_time, dtype=float),
+        phi_free=phi_free[:frame + 1], compression=compress_info,
+        status="complete" if stop_reason else "running", stop_reason=stop_reason))
+    for old in (run_dir / "restart").glob("frame_*.restart"):
+        if old.name != Path(restart).name:
             old.unlink()
-
-
-def _result(run_dir: Path, ck: dict, wall: float) -> RunResult:
-    info = json.loads((run_dir / "run.json").read_text())
-    return RunResult(run_dir=run_dir, status=info.get("status", "complete"), stop_reason=info.get("stop_reason"),
-                     n_frames=info.get("n_frames", ck["frame"] + 1), steps=info.get("steps", 0),
-                     time_s=info.get("time_s", 0.0), engulfed_fraction=info.get("engulfed_fraction", 0.0),
-                     wall_time_s=wall, meta=info, jam_frame=info.get("jam_frame"))
 
 
 # ----------------------------------------------------------------------------- public entry
@@ -809,7 +582,8 @@ def run(scene, out_dir, *, n_procs: int = 1, resume: bool = False, max_steps: in
     n_procs : int
         MPI ranks (the mpich wheel's ``mpiexec``); 1 runs in this process.
     resume : bool
-        Continue an interrupted run from its last frame (no frame lost or repeated).
+        Continue an interrupted run from its last frame (no frame lost or repeated; the frames are those of
+        the uninterrupted run).
     max_steps : int, optional
         Stop after this many production steps in this call (status "interrupted", resumable).
 
@@ -820,15 +594,15 @@ def run(scene, out_dir, *, n_procs: int = 1, resume: bool = False, max_steps: in
     Raises
     ------
     InputError
-        Bad scene, or ``resume`` with a different scene.
+        Bad scene, or ``resume`` with a different scene or a checkpoint the directory does not back.
     SimulationError
         LAMMPS error or blow-up (the message names the step); frames written so far are kept.
     """
     out_dir = Path(out_dir)
-    if n_procs < 1:
-        raise InputError(f"--np must be >= 1, got {n_procs}")
-    if max_steps is not None and max_steps < 1:
-        raise InputError(f"--max-steps must be >= 1, got {max_steps}")
+    if isinstance(n_procs, bool) or not isinstance(n_procs, int) or n_procs < 1:
+        raise InputError(f"--np must be an integer >= 1, got {n_procs!r}")
+    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1):
+        raise InputError(f"--max-steps must be an integer >= 1, got {max_steps!r}")
     can_resume = resume and (out_dir / "checkpoint.json").exists()
     if scene is None:
         if not can_resume:
@@ -836,8 +610,8 @@ def run(scene, out_dir, *, n_procs: int = 1, resume: bool = False, max_steps: in
     else:
         scene = load_scene(scene)
         if can_resume:
-            old = json.loads((out_dir / "run.json").read_text())["scene"]
-            if old != json.loads(json.dumps(scene.params)):
+            old = load_scene(_read_run_json(out_dir)["scene"], label=str(out_dir / "run.json"))
+            if old.params != json.loads(json.dumps(scene.params)):
                 raise InputError("--resume with a scene that differs from the run's scene.toml", file=out_dir)
     if not can_resume:
         prepare_run(scene, out_dir)
@@ -855,14 +629,13 @@ def _run_mpi(run_dir: Path, n_procs: int, *, resume: bool, max_steps) -> RunResu
         cmd.append("--resume")
     if max_steps is not None:
         cmd += ["--max-steps", str(max_steps)]
-    env = dict(os.environ)
-    proc = subprocess.run(cmd, env=env)
+    proc = subprocess.run(cmd, env=dict(os.environ))
     if err.exists():
         raise SimulationError(json.loads(err.read_text())["error"])
     if proc.returncode != 0:
         raise SimulationError(f"the MPI run ({n_procs} ranks) exited with code {proc.returncode}; "
                               f"see {run_dir / 'log.lammps'}")
-    info = json.loads((run_dir / "run.json").read_text())
+    info = _read_run_json(run_dir)
     return RunResult(run_dir=run_dir, status=info["status"], stop_reason=info["stop_reason"],
                      n_frames=info["n_frames"], steps=info["steps"], time_s=info["time_s"],
                      engulfed_fraction=info["engulfed_fraction"], wall_time_s=info["wall_time_s_last_call"],

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import sim
+from sim._run import frame_steps
 from analysis import InputError, read_particles
 
 
@@ -17,21 +18,27 @@ def _tiny_scene(**over):
     return sim.load_scene(raw)
 
 
-def test_resume_continues_without_losing_or_repeating_a_frame(tmp_path):
-    whole = sim.run(_tiny_scene(), tmp_path / "whole")
-    part = sim.run(_tiny_scene(), tmp_path / "part", max_steps=650)  # 3 frames + half a frame's worth of steps
+@pytest.mark.parametrize("noise", ["off", "on"])
+def test_resume_continues_without_losing_or_repeating_a_frame(tmp_path, noise):
+    """Interrupted mid-frame and resumed, a run gives the uninterrupted run's frames exactly, with and
+    without thermal noise (every frame is a restart point in both: sim._run.execute)."""
+    scene = _tiny_scene(model={"temperature_K": 273.0, "thermal_noise": noise})
+    steps = frame_steps(scene)
+    whole = sim.run(scene, tmp_path / "whole")
+    part = sim.run(scene, tmp_path / "part", max_steps=3 * steps + steps // 2)  # 3.5 frames' worth of steps
     assert part.status == "interrupted" and part.stop_reason == "max_steps"
     assert sim.open_trajectory(tmp_path / "part").n_frames == 4  # frames 0..3; steps after frame 3 are redone
-    done = sim.run(_tiny_scene(), tmp_path / "part", resume=True)
-    assert done.status == "complete"
+    done = sim.run(scene, tmp_path / "part", resume=True)
+    assert done.status == "complete" and (done.steps, done.n_frames) == (whole.steps, whole.n_frames)
     a, b = sim.open_trajectory(tmp_path / "whole"), sim.open_trajectory(tmp_path / "part")
     assert a.n_frames == b.n_frames == whole.n_frames
-    np.testing.assert_allclose(a.times_s, b.times_s, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(a.fronts_um, b.fronts_um, rtol=0, atol=1e-9)
-    # T = 0: the continued run follows the same path (restart files hold positions and velocities)
-    np.testing.assert_allclose(a.frame(-1).centers_um, b.frame(-1).centers_um, atol=1e-3)
-    assert (a.frame(-1)["engulfed"] == b.frame(-1)["engulfed"]).all()
-    assert (tmp_path / "part" / "final.csv").exists() and (tmp_path / "part" / "log.lammps").exists()
+    np.testing.assert_array_equal(a.times_s, b.times_s)
+    np.testing.assert_array_equal(a.fronts_um, b.fronts_um)
+    for i in range(a.n_frames):
+        np.testing.assert_array_equal(a.frame(i).centers_um, b.frame(i).centers_um)
+        np.testing.assert_array_equal(a.frame(i)["engulfed"], b.frame(i)["engulfed"])
+    assert (tmp_path / "part" / "final.csv").read_text() == (tmp_path / "whole" / "final.csv").read_text()
+    assert (tmp_path / "part" / "log.lammps").exists()
 
 
 def test_resume_with_other_scene_is_refused(tmp_path):

@@ -1,0 +1,471 @@
+"""The LAMMPS side of a run: one instance holding the system, built from validated values only.
+
+Every LAMMPS command is assembled here from numbers (formatted by :func:`_num`, which accepts finite reals
+only) and from file names inside the run directory reached through :func:`lammps_safe_dir` (a path made of
+``[A-Za-z0-9_./+-]`` only, a private symbolic link when the run directory's own path has other characters).
+No text read from a file (scene, checkpoint, run.json) is ever pasted into LAMMPS input: a value that is not
+a number cannot reach it, so ``shell``, ``$`` substitution, ``#`` comments and quotes cannot be injected.
+
+Engulfment is detected inside LAMMPS (:meth:`Model.run_to`): every ``chunk_steps`` steps ``fix halt``
+evaluates a necessary condition for a capture on the spheres near a front — for the body rule, any free body
+whose front force Σ|A|R/(6h²) exceeds N·γ·v_c or a sphere inside the force cap; for the sphere rule, a
+sphere within δ — and a sphere speed guard. The run stops only at such a step (or at a frame / stop
+boundary); Python then applies the exact rule (:meth:`Model.engulf`) on the gathered positions. The checks
+fall on the same steps as the former fixed 20-step chunks, so the captures are the same, but one long
+``run`` replaces thousands of short ones: no per-chunk setup (which made several MPI ranks slower than one).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from analysis import ParticleTable, matrix_to_quaternion
+
+from . import _units as U
+from ._bodies import body_poses
+from ._jam import free_fraction_between_fronts
+from ._lammps import SimulationError, new_lammps
+from .scene import load_scene
+
+__all__ = ["Model", "lammps_safe_dir", "MAX_DISPLACEMENT_PER_CHUNK_SIGMA"]
+
+#: Blow-up guard: no sphere may move more than this (in σ) per chunk of ``chunk_steps`` steps.
+MAX_DISPLACEMENT_PER_CHUNK_SIGMA = 0.5
+
+_SAFE_PATH = re.compile(r"^[A-Za-z0-9_./+-]+$")
+
+
+def _num(value) -> str:
+    """A finite real number as LAMMPS input text (anything else is refused: no text reaches LAMMPS)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise SimulationError(f"internal: a non-number {value!r} was about to be written into LAMMPS input")
+    v = float(value)
+    if not np.isfinite(v):
+        raise SimulationError(f"internal: a non-finite value {v!r} was about to be written into LAMMPS input")
+    return f"{v:.12g}"
+
+
+def _int(value) -> str:
+    if isinstance(value, (bool, np.bool_)) or int(value) != value:
+        raise SimulationError(f"internal: a non-integer {value!r} was about to be written into LAMMPS input")
+    return str(int(value))
+
+
+class lammps_safe_dir:
+    """A path to ``run_dir`` that LAMMPS can read as one word: the directory's own absolute path when it is
+    made of ``[A-Za-z0-9_./+-]`` only, else a symbolic link to it in a private temporary directory (removed by
+    :meth:`close`). Paths with spaces, ``$``, ``#`` or quotes therefore work and cannot alter the input."""
+
+    def __init__(self, run_dir: Path):
+        real = Path(run_dir).resolve()
+        self._tmp = None
+        if _SAFE_PATH.match(real.as_posix()):
+            self.path = real.as_posix()
+        else:
+            self._tmp = tempfile.mkdtemp(prefix="tomocompare-lammps-")
+            link = Path(self._tmp) / "run"
+            os.symlink(real, link)
+            self.path = link.as_posix()
+            if not _SAFE_PATH.match(self.path):
+                self.close()
+                raise SimulationError(f"the temporary directory {self._tmp!r} has characters LAMMPS cannot read; "
+                                      "set TMPDIR to a plain path")
+
+    def __call__(self, name: str) -> str:
+        """``run_dir/name`` for LAMMPS (``name``: a file name of ours, checked)."""
+        if not _SAFE_PATH.match(name) or ".." in name.split("/"):
+            raise SimulationError(f"internal: unsafe run-directory file name {name!r}")
+        return f"{self.path}/{name}"
+
+    def close(self) -> None:
+        if self._tmp is not None:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            self._tmp = None
+
+
+#: ``[model] thermal_noise = "auto"`` drops the noise when thermal capture is negligible: the smallest
+#: body's barrier against capture exceeds this many kT (Arrhenius factor e⁻²⁰ ≈ 2·10⁻⁹ per attempt).
+THERMAL_CAPTURE_BARRIER_KT = 20.0
+
+
+def capture_barrier_kT(scene, n_spheres: int) -> float:
+    """Energy barrier, in kT, that thermal motion must cross to push a body pushed by a front at speed v
+    into capture (``[model] engulfment = "body"``), for a body of ``n_spheres`` spheres facing the front.
+
+    In the front's frame the body sits in U(h) = n_c k/h + F_d h (n_c spheres at gap h feel k/h² each,
+    F_d = N γ v its drag), minimum at h* = √(n_c k/F_d); it is captured at h_c, where the front force
+    reaches N γ v_c: h_c = δ √(n_c/N). ΔU = U(h_c) − U(h*) = N γ v_c h_c (1 − √(v/v_c))². n_c = N for a
+    sphere or a flat platelet, one face (``cube_spheres``²) for a cube. Zero at and above v_c.
+    """
+    m = scene.params["model"]
+    if m["temperature_K"] == 0:
+        return float("inf")
+    v, v_c = scene.front_speed_um_s, m["critical_velocity_um_s"]
+    if v >= v_c:
+        return 0.0
+    gamma = U.stokes_drag_kg_s(m["sphere_diameter_um"] / 2, m["viscosity_Pa_s"])
+    delta_m = U.critical_distance_um(v_c, hamaker_J=m["hamaker_front_J"], viscosity_Pa_s=m["viscosity_Pa_s"]) * 1e-6
+    n = float(n_spheres)
+    n_c = float(scene.params["particles"]["cube_spheres"]) ** 2 if scene.shape == "cube" and n > 1 else n
+    barrier_J = n * gamma * v_c * 1e-6 * delta_m * math.sqrt(n_c / n) * (1 - math.sqrt(v / v_c)) ** 2
+    return barrier_J / (U.KB_SI * m["temperature_K"])
+
+
+def thermal_noise_on(scene, counts) -> tuple[bool, float]:
+    """Whether the run applies Langevin noise, and the smallest body's capture barrier in kT.
+
+    ``[model] thermal_noise``: ``"on"``, ``"off"`` or ``"auto"`` (the default): the noise is kept unless
+    even the smallest body's capture barrier (:func:`capture_barrier_kT`) exceeds
+    :data:`THERMAL_CAPTURE_BARRIER_KT`; then thermal motion cannot change which bodies are engulfed and the
+    drag alone (``fix viscous``, the same γ per sphere) is integrated. T = 0 is always noise-free.
+    Measured (benchmarks/results_simulate.md §8): the noise decides the regime of the ``small`` preset at
+    25 µm/s (barrier 0.4 kT for its smallest platelet): with it every platelet is engulfed, without it the
+    suspension compacts and jams.
+    """
+    m = scene.params["model"]
+    n_min = int(np.min(counts)) if len(counts) else 1
+    barrier = capture_barrier_kT(scene, n_min)
+    mode = m.get("thermal_noise", "auto")
+    if m["temperature_K"] == 0 or mode == "off":
+        return False, barrier
+    if mode == "on":
+        return True, barrier
+    return not barrier > THERMAL_CAPTURE_BARRIER_KT, barrier
+
+
+class Model:
+    """One LAMMPS instance holding a run's system; the commands are issued in the same order on every rank.
+
+    Parameters
+    ----------
+    run_dir : Path
+        A directory written by :func:`sim._run.prepare_run`.
+    log : bool
+        Write LAMMPS's log to ``run_dir/log.lammps``.
+    append_log : bool
+        Append to an existing log (resume).
+    """
+
+    def __init__(self, run_dir, *, log: bool = True, append_log: bool = False):
+        self.run_dir = Path(run_dir)
+        self.info = json.loads((self.run_dir / "run.json").read_text())
+        self.scene = load_scene(self.info["scene"], label=str(self.run_dir / "run.json"))
+        self.d = self.info["derived"]
+        b = np.load(self.run_dir / "bodies.npz")
+        self.shape, self.radius, self.thickness = b["shape"], b["radius"], b["thickness"]
+        self.counts, self.starts, self.offsets = b["counts"], b["starts"], b["offsets"]
+        self.n_bodies, self.n_atoms = len(self.counts), int(self.counts.sum())
+        self.body_of_atom = np.repeat(np.arange(self.n_bodies), self.counts)
+        self.frozen = np.zeros(self.n_bodies, dtype=bool)
+        from analysis import read_particles
+
+        self.volumes_um3 = read_particles(self.run_dir / "initial_bodies.csv").volumes_um3
+        _, _, y0, y1, z0, z1 = self.info["box_um"]
+        self.cross_section_um2 = (y1 - y0) * (z1 - z0)
+        self.noise, _ = thermal_noise_on(self.scene, self.counts)
+        self.files = lammps_safe_dir(self.run_dir)
+        self._log = self.files("log.lammps") if log else None
+        self.lmp = new_lammps(self._log, append=append_log)
+        self.rank = int(self.lmp.extract_setting("world_rank"))
+        self.nprocs = int(self.lmp.extract_setting("world_size"))
+        self.step = 0
+        self.s0 = 0
+        self.halted = False
+
+    # ------------------------------------------------------------------ commands
+    def cmd(self, text: str) -> None:
+        try:
+            self.lmp.commands_string(text)
+        except Exception as exc:  # the lammps module raises a bare Exception carrying LAMMPS's message
+            message = " ".join(str(exc).split())  # one line: LAMMPS appends a "For more information" line
+            raise SimulationError(f"LAMMPS error near step {self.step}: {message}") from None
+
+    def _settings(self) -> str:
+        d, m = self.d, self.scene.params["model"]
+        sigma, rc = d["sigma_um"], m["pair_cutoff_um"]
+        extent = 2 * max(float(np.max(np.hypot(self.radius, self.thickness / 2))), sigma) + sigma
+        skin = self.scene.params["integration"]["neighbor_skin_um"]
+        return f"""
+pair_style table linear 4000
+pair_coeff * * {self.files('pair.table')} SPHERE {_num(rc)}
+pair_modify shift no
+neighbor {_num(skin)} bin
+neigh_modify delay 0 every 1 check yes
+neigh_modify exclude molecule/intra all
+neigh_modify exclude group frozen frozen
+comm_modify cutoff {_num(extent + rc + skin)}
+timestep {_num(d['dt_micro'])}
+thermo_style custom step time atoms
+thermo_modify lost error
+"""
+
+    def _drag_fixes(self) -> str:
+        d, m = self.d, self.scene.params["model"]
+        if self.noise:
+            seed = 1 + (self.scene.seed * 7919 + self.step) % 900000000
+            t = _num(m["temperature_K"])
+            drag = f"fix drag mobile langevin {t} {t} {_num(d['damp_micro'])} {_int(seed)}"
+        else:
+            drag = f"fix drag mobile viscous {_num(d['gamma_micro'])}"
+        return f"""
+{drag}
+fix setf frozen setforce 0.0 0.0 0.0
+fix rig rigidatoms rigid/small molecule
+fix nves singles nve
+"""
+
+    def create(self) -> None:
+        """Fresh system from initial.data."""
+        self.cmd(f"""
+units {U.UNIT_STYLE}
+atom_style molecular
+atom_modify map array
+boundary f f f
+read_data {self.files('initial.data')}
+group rigidatoms type 1
+group singles type 2
+group frozen empty
+group mobile type 1 2
+""" + self._settings() + self._drag_fixes())
+
+    def restore(self, restart_name: str, frozen_bodies, step: int) -> None:
+        """The system of a frame's restart file (``restart_name`` inside the run directory), with the
+        frozen bodies of its checkpoint, ready for production. A fresh instance or one just cleared."""
+        self.step, self.s0 = int(step), 0
+        self.cmd(f"""
+units {U.UNIT_STYLE}
+atom_style molecular
+atom_modify map array
+read_restart {self.files(restart_name)}
+""")
+        self.cmd(self._settings())
+        self.cmd("group frozen clear\ngroup mobile clear\ngroup mobile type 1 2")
+        self.frozen[:] = False
+        self._freeze(np.asarray(frozen_bodies, dtype=np.int64), zero_velocity=False)
+        self.cmd(self._drag_fixes())
+        self.cmd(self._production_fixes())
+
+    def reload(self, restart_name: str) -> None:
+        """Continue from the frame just written exactly as ``--resume`` would (``clear`` + :meth:`restore`):
+        the uninterrupted run and a resumed one then integrate the same state with the same commands, so a
+        run killed at any point and resumed gives the same frames."""
+        frozen, step = np.nonzero(self.frozen)[0], self.step
+        self.cmd("clear")
+        self.restore(restart_name, frozen, step)
+
+    # ------------------------------------------------------------------ compression
+    def compress(self) -> dict:
+        """Move six harmonic walls from the dilute box to the final box; returns its cost. The time step
+        is reset to 0 afterwards: production steps count from 0."""
+        d = self.d
+        lo_d = np.array(self.info["dilute_box_um"][0::2])
+        hi_d = np.array(self.info["dilute_box_um"][1::2])
+        lo_f = np.array(self.info["box_um"][0::2])
+        hi_f = np.array(self.info["box_um"][1::2])
+        travel = float(np.max(np.maximum(lo_f - lo_d, hi_d - hi_f)))
+        info = {"travel_um": travel, "steps": 0, "wall_s": 0.0}
+        if travel > 1e-12:
+            u = U.to_lammps(self.scene.params["initial"]["compress_speed_um_s"], "velocity_um_s")
+            reach = d["sphere_radius_um"] + 0.5 * d["sigma_um"]  # centres held σ from the final faces
+            eps = d["side_eps_micro"]
+            faces = []
+            for k, axis in enumerate("xyz"):
+                tc = (lo_f[k] - lo_d[k]) / u  # µs until this axis reaches its final size
+                ts = "(step*dt)"
+                self.cmd(f"variable c{axis}lo equal ternary({ts}<{_num(tc)},{_num(lo_d[k])}+{_num(u)}*{ts},"
+                         f"{_num(lo_f[k])})\n"
+                         f"variable c{axis}hi equal ternary({ts}<{_num(tc)},{_num(hi_d[k])}-{_num(u)}*{ts},"
+                         f"{_num(hi_f[k])})")
+                faces.append(f"{axis}lo v_c{axis}lo {_num(eps)} 1.0 {_num(reach)} "
+                             f"{axis}hi v_c{axis}hi {_num(eps)} 1.0 {_num(reach)}")
+            self.cmd(f"fix cwall mobile wall/harmonic {' '.join(faces)} units box")
+            n = int(np.ceil(travel / (u * d["dt_micro"]) * 1.1))
+            t = time.perf_counter()
+            self.cmd(f"run {_int(n)}")
+            info.update(steps=n, wall_s=time.perf_counter() - t)
+            self.cmd("unfix cwall")
+        self.cmd("reset_timestep 0")
+        self.step = 0
+        return info
+
+    # ------------------------------------------------------------------ production
+    def _production_fixes(self) -> str:
+        d, m = self.d, self.scene.params["model"]
+        it = self.scene.params["integration"]
+        x0, x1, y0, y1, z0, z1 = self.info["box_um"]
+        v = d["speed_micro"]
+        R = d["sphere_radius_um"]
+        cut = R + m["front_cutoff_um"]
+        eps = d["side_eps_micro"]
+        chunk = it["chunk_steps"]
+        cap = d["front_force_cap_gap_um"]
+        k = d["wall_prefactor_micro"]
+        gvc = d["gamma_micro"] * d["critical_velocity_micro"]
+        # spheres that can feel a front before the next check: within the cutoff plus the front's travel and
+        # the guard's largest displacement per chunk
+        reach = cut + v * d["dt_micro"] * chunk + MAX_DISPLACEMENT_PER_CHUNK_SIGMA * d["sigma_um"]
+        vmax = MAX_DISPLACEMENT_PER_CHUNK_SIGMA * d["sigma_um"] / (chunk * d["dt_micro"])
+        gap_lo = f"(x-v_flo-{_num(R)})"
+        gap_hi = f"(v_fhi-x-{_num(R)})"
+
+        def force(g):
+            return f"ternary({g}<{_num(m['front_cutoff_um'])},{_num(k)}/ternary({g}>{_num(cap)},{g},{_num(cap)})^2,0)"
+
+        if m["engulfment"] == "sphere":
+            trip = f"(c_gapmin<{_num(d['delta_um'])})"
+        else:
+            trip = f"(max(v_excess)>0)+(c_gapmin<{_num(cap)})"
+        speed = " + ".join(f"(c_vmax[{i}]>{_num(vmax)})+(c_vmin[{i}]<{_num(-vmax)})" for i in (1, 2, 3))
+        table = self.files("front.table")
+        return f"""
+variable flo equal {_num(x0)}+{_num(v)}*step*dt
+variable fhi equal {_num(x1)}-{_num(v)}*step*dt
+fix front_lo mobile wall/table linear 40000 xlo v_flo {table} FRONT {_num(cut)} units box
+fix front_hi mobile wall/table linear 40000 xhi v_fhi {table} FRONT {_num(cut)} units box
+fix side mobile wall/harmonic ylo {_num(y0)} {_num(eps)} 1.0 {_num(R)} yhi {_num(y1)} {_num(eps)} 1.0 {_num(R)} zlo {_num(z0)} {_num(eps)} 1.0 {_num(R)} zhi {_num(z1)} {_num(eps)} 1.0 {_num(R)} units box
+variable dflo equal {_num(v)}*step*dt
+variable dfhi equal -{_num(v)}*step*dt
+region nearlo block INF {_num(x0 + reach)} INF INF INF INF move v_dflo NULL NULL units box
+region nearhi block {_num(x1 - reach)} INF INF INF INF INF move v_dfhi NULL NULL units box
+region nearfronts union 2 nearlo nearhi
+group nearf dynamic mobile region nearfronts every {_int(chunk)}
+variable frontforce atom ({force(gap_lo)}+{force(gap_hi)})/{_num(gvc)}
+variable gap atom ternary({gap_lo}<{gap_hi},{gap_lo},{gap_hi})
+compute bodyofnear nearf chunk/atom molecule nchunk once limit {_int(self.n_bodies)} exact compress no
+compute bodyofall all chunk/atom molecule nchunk once limit {_int(self.n_bodies)} exact compress no
+compute frontsum nearf reduce/chunk bodyofnear sum v_frontforce
+compute nspheres all property/chunk bodyofall count
+variable excess vector c_frontsum-c_nspheres
+compute gapmin nearf reduce min v_gap
+compute vmax mobile reduce max vx vy vz
+compute vmin mobile reduce min vx vy vz
+variable capture equal {trip}
+variable fast equal {speed}
+variable trip equal v_capture+v_fast
+fix halt all halt {_int(chunk)} v_trip > 0.5 error continue
+thermo_style custom step time atoms v_flo v_fhi
+thermo_modify lost error
+"""
+
+    def start_production(self) -> None:
+        self.s0 = self.step = 0
+        self.cmd(self._production_fixes())
+
+    def fronts_um(self, step: int | None = None) -> tuple[float, float]:
+        """Front positions at ``step`` (default: now), µm."""
+        step = self.step if step is None else step
+        x0, x1 = self.info["box_um"][:2]
+        travel = self.d["speed_micro"] * (step - self.s0) * self.d["dt_micro"]
+        return x0 + travel, x1 - travel
+
+    def time_s(self, step: int | None = None) -> float:
+        step = self.step if step is None else step
+        return U.from_lammps((step - self.s0) * self.d["dt_micro"], "time_s")
+
+    def run_to(self, target_step: int) -> bool:
+        """Integrate up to ``target_step``, stopping early at the first check step (every ``chunk_steps``)
+        where a capture or a blow-up is possible. Returns True when it stopped early."""
+        self.cmd(f"run {_int(target_step)} upto pre yes post no")
+        self.step = int(self.lmp.extract_global("ntimestep"))
+        self.halted = self.step < target_step
+        return self.halted
+
+    def too_fast(self) -> bool:
+        """Whether a free sphere moves now faster than the guard's 0.5 σ per check (evaluated by LAMMPS)."""
+        return float(self.lmp.extract_variable("fast")) > 0.5
+
+    def advance(self, n: int, *, pre: bool) -> None:
+        """Run exactly ``n`` steps (tests and benchmarks; the run loop uses :meth:`run_to`)."""
+        self.cmd(f"run {_int(n)} pre {'yes' if pre or self.nprocs > 1 else 'no'} post no")
+        self.step = int(self.lmp.extract_global("ntimestep"))
+
+    def positions_um(self) -> np.ndarray:
+        """Sphere positions ordered by atom ID, shape (N, 3), µm (gathered on every rank)."""
+        x = self.lmp.gather_atoms("x", 1, 3)
+        return U.from_lammps(np.ctypeslib.as_array(x).reshape(-1, 3).copy(), "length_um")
+
+    def _freeze(self, bodies: np.ndarray, *, zero_velocity: bool = True) -> None:
+        bodies = bodies[~self.frozen[bodies]]
+        if bodies.size == 0:
+            return
+        self.frozen[bodies] = True
+        ids = " ".join(_int(int(b) + 1) for b in bodies)
+        self.cmd(f"group frozen molecule {ids}\ngroup mobile clear\ngroup mobile subtract all frozen")
+        if zero_velocity:
+            self.cmd("velocity frozen set 0.0 0.0 0.0 units box")
+
+    def front_force_um(self, x_um: np.ndarray):
+        """Per-sphere gaps to the lower and upper front and the fronts' force on each sphere (micro units)."""
+        f_lo, f_hi = self.fronts_um()
+        R = self.d["sphere_radius_um"]
+        gap_lo = x_um[:, 0] - f_lo - R
+        gap_hi = f_hi - x_um[:, 0] - R
+        cap, cut = self.d["front_force_cap_gap_um"], self.scene.params["model"]["front_cutoff_um"]
+        k = self.d["wall_prefactor_micro"]
+        force = sum(np.where(g < cut, k / np.maximum(g, cap) ** 2, 0.0) for g in (gap_lo, gap_hi))
+        return gap_lo, gap_hi, force
+
+    def engulf(self, x_um: np.ndarray) -> np.ndarray:
+        """Capture the free bodies the fronts engulf (``[model] engulfment``); returns their indices.
+
+        ``"sphere"``: a body with any sphere closer than δ to a front. ``"body"``: a body on which the fronts'
+        total force Σ|A|R/(6h²) exceeds N·γ·v_c, or with a sphere inside the force cap (h < δ/20).
+        """
+        gap_lo, gap_hi, force = self.front_force_um(x_um)
+        delta = self.d["delta_um"]
+        free_atom = ~self.frozen[self.body_of_atom]
+        gap = np.minimum(gap_lo, gap_hi)
+        if self.scene.params["model"]["engulfment"] == "sphere":
+            hit = free_atom & (gap < delta)
+        else:
+            cap = self.d["front_force_cap_gap_um"]
+            body_force = np.bincount(self.body_of_atom, weights=np.where(free_atom, force, 0.0),
+                                     minlength=self.n_bodies)
+            limit = self.counts * self.d["gamma_micro"] * self.d["critical_velocity_micro"]
+            hit = free_atom & ((body_force > limit)[self.body_of_atom] | (gap < cap))
+        bodies = np.unique(self.body_of_atom[hit])
+        self._freeze(bodies)
+        return bodies
+
+    def free_fraction(self, x_um: np.ndarray) -> float:
+        """φ_free now (:func:`sim.free_fraction_between_fronts`) from sphere positions ``x_um`` (N, 3)."""
+        centres, _ = body_poses(x_um, self.starts, self.counts, self.offsets)
+        f_lo, f_hi = self.fronts_um()
+        return free_fraction_between_fronts(centres[:, 0], self.volumes_um3, self.frozen, front_lo_um=f_lo,
+                                            front_hi_um=f_hi, cross_section_um2=self.cross_section_um2)
+
+    def frame_table(self, x_um: np.ndarray, *, engulfed_time_s: np.ndarray) -> ParticleTable:
+        centres, rot = body_poses(x_um, self.starts, self.counts, self.offsets)
+        q = matrix_to_quaternion(rot)
+        f_lo, f_hi = self.fronts_um()
+        t = self.time_s()
+        meta = {"time_s": t, "front_lo_um": f_lo, "front_hi_um": f_hi, "wavelength_um": self.info["wavelength_um"],
+                "wall_axis": "x", "box_um": self.info["box_um"], "n_initial": self.n_bodies, "step": self.step,
+                "engulfed_fraction": float(self.frozen.mean())}
+        return ParticleTable({
+            "id": np.arange(self.n_bodies), "shape": self.shape, "x": centres[:, 0], "y": centres[:, 1],
+            "z": centres[:, 2], "radius": self.radius, "thickness": self.thickness,
+            "nx": rot[:, 0, 2], "ny": rot[:, 1, 2], "nz": rot[:, 2, 2],
+            "qw": q[:, 0], "qx": q[:, 1], "qy": q[:, 2], "qz": q[:, 3],
+            "engulfed": self.frozen.astype(np.int8), "time": np.full(self.n_bodies, t),
+            "engulfed_time_s": engulfed_time_s}, meta=meta)
+
+    def write_restart(self, name: str) -> None:
+        """Write a restart file ``name`` (relative to the run directory)."""
+        self.cmd(f"write_restart {self.files(name)}")
+
+    def close(self) -> None:
+        try:
+            self.lmp.close()
+        except Exception:  # noqa: BLE001 - closing a failed instance must not hide the first error
+            pass
+        self.files.close()
