@@ -92,11 +92,6 @@ class lammps_safe_dir:
             self._tmp = None
 
 
-#: ``[model] thermal_noise = "auto"`` drops the noise when thermal capture is negligible: the smallest
-#: body's barrier against capture exceeds this many kT (Arrhenius factor e⁻²⁰ ≈ 2·10⁻⁹ per attempt).
-THERMAL_CAPTURE_BARRIER_KT = 20.0
-
-
 def capture_barrier_kT(scene, n_spheres: int) -> float:
     """Energy barrier, in kT, that thermal motion must cross to push a body pushed by a front at speed v
     into capture (``[model] engulfment = "body"``), for a body of ``n_spheres`` spheres facing the front.
@@ -121,25 +116,20 @@ def capture_barrier_kT(scene, n_spheres: int) -> float:
 
 
 def thermal_noise_on(scene, counts) -> tuple[bool, float]:
-    """Whether the run applies Langevin noise, and the smallest body's capture barrier in kT.
+    """Whether the run applies Langevin noise (``[model] thermal_noise``, and T > 0), and the smallest body's
+    capture barrier in kT (:func:`capture_barrier_kT`, recorded in run.json).
 
-    ``[model] thermal_noise``: ``"on"``, ``"off"`` or ``"auto"`` (the default): the noise is kept unless
-    even the smallest body's capture barrier (:func:`capture_barrier_kT`) exceeds
-    :data:`THERMAL_CAPTURE_BARRIER_KT`; then thermal motion cannot change which bodies are engulfed and the
-    drag alone (``fix viscous``, the same γ per sphere) is integrated. T = 0 is always noise-free.
-    Measured (benchmarks/results_simulate.md §8): the noise decides the regime of the ``small`` preset at
-    25 µm/s (barrier 0.4 kT for its smallest platelet): with it every platelet is engulfed, without it the
-    suspension compacts and jams.
+    The default is ``"off"``: the capture rule is the study's deterministic force balance (eq. 3) with the
+    measured critical velocity of the real particles, v_c, which already holds every effect of the real
+    system. With noise, thermal kicks carry bodies over the model's own capture barrier (a few kT for the
+    smallest platelets, because eq. 3 puts F_max·δ ≈ 3 kT on each 1 µm sphere) and lower the model's critical
+    velocity below the measured v_c: measured, the ``small`` preset at 25 µm/s is engulfed with noise and
+    compacts without it; an isolated flat platelet at 0.8 v_c is captured with noise and pushed without it
+    (tests/sim/test_physics.py). ``"on"`` is the study's Langevin thermostat taken literally.
     """
     m = scene.params["model"]
     n_min = int(np.min(counts)) if len(counts) else 1
-    barrier = capture_barrier_kT(scene, n_min)
-    mode = m.get("thermal_noise", "auto")
-    if m["temperature_K"] == 0 or mode == "off":
-        return False, barrier
-    if mode == "on":
-        return True, barrier
-    return not barrier > THERMAL_CAPTURE_BARRIER_KT, barrier
+    return m["temperature_K"] > 0 and m.get("thermal_noise", "off") == "on", capture_barrier_kT(scene, n_min)
 
 
 class Model:
@@ -208,9 +198,14 @@ thermo_style custom step time atoms
 thermo_modify lost error
 """
 
-    def _drag_fixes(self) -> str:
+    def _drag_fixes(self, *, noise: bool | None = None) -> str:
+        """Drag (with or without Langevin noise) on the free spheres; integrators on the free bodies only.
+
+        Bodies frozen before the last reload have no integrator at all (they cannot move and cost no
+        rigid-body work); bodies captured since are held by ``setforce`` and a zeroed velocity until then.
+        """
         d, m = self.d, self.scene.params["model"]
-        if self.noise:
+        if self.noise if noise is None else noise:
             seed = 1 + (self.scene.seed * 7919 + self.step) % 900000000
             t = _num(m["temperature_K"])
             drag = f"fix drag mobile langevin {t} {t} {_num(d['damp_micro'])} {_int(seed)}"
@@ -219,12 +214,15 @@ thermo_modify lost error
         return f"""
 {drag}
 fix setf frozen setforce 0.0 0.0 0.0
-fix rig rigidatoms rigid/small molecule
-fix nves singles nve
+group rigidfree subtract rigidatoms frozen
+group singlesfree subtract singles frozen
+fix rig rigidfree rigid/small molecule
+fix nves singlesfree nve
 """
 
     def create(self) -> None:
-        """Fresh system from initial.data."""
+        """Fresh system from initial.data, set up for the compression (drag without noise: the compression
+        only prepares a random packing; production, from frame 0's reload on, has the scene's noise)."""
         self.cmd(f"""
 units {U.UNIT_STYLE}
 atom_style molecular
@@ -235,7 +233,7 @@ group rigidatoms type 1
 group singles type 2
 group frozen empty
 group mobile type 1 2
-""" + self._settings() + self._drag_fixes())
+""" + self._settings() + self._drag_fixes(noise=False))  # compression prepares the start: drag only
 
     def restore(self, restart_name: str, frozen_bodies, step: int) -> None:
         """The system of a frame's restart file (``restart_name`` inside the run directory), with the
@@ -388,6 +386,11 @@ thermo_modify lost error
         self.cmd(f"run {_int(n)} pre {'yes' if pre or self.nprocs > 1 else 'no'} post no")
         self.step = int(self.lmp.extract_global("ntimestep"))
 
+    def velocities_um_us(self) -> np.ndarray:
+        """Sphere velocities ordered by atom ID, shape (N, 3), micro units (collective: every rank calls it)."""
+        v = self.lmp.gather_atoms("v", 1, 3)
+        return np.ctypeslib.as_array(v).reshape(-1, 3).copy()
+
     def positions_um(self) -> np.ndarray:
         """Sphere positions ordered by atom ID, shape (N, 3), µm (gathered on every rank)."""
         x = self.lmp.gather_atoms("x", 1, 3)
@@ -415,7 +418,13 @@ thermo_modify lost error
         return gap_lo, gap_hi, force
 
     def engulf(self, x_um: np.ndarray) -> np.ndarray:
-        """Capture the free bodies the fronts engulf (``[model] engulfment``); returns their indices.
+        """Capture the free bodies the fronts engulf (:meth:`captured`, then frozen); returns their indices."""
+        bodies = self.captured(x_um)
+        self._freeze(bodies)
+        return bodies
+
+    def captured(self, x_um: np.ndarray) -> np.ndarray:
+        """The free bodies the fronts engulf at positions ``x_um`` (``[model] engulfment``), not yet frozen.
 
         ``"sphere"``: a body with any sphere closer than δ to a front. ``"body"``: a body on which the fronts'
         total force Σ|A|R/(6h²) exceeds N·γ·v_c, or with a sphere inside the force cap (h < δ/20).
@@ -432,9 +441,11 @@ thermo_modify lost error
                                      minlength=self.n_bodies)
             limit = self.counts * self.d["gamma_micro"] * self.d["critical_velocity_micro"]
             hit = free_atom & ((body_force > limit)[self.body_of_atom] | (gap < cap))
-        bodies = np.unique(self.body_of_atom[hit])
-        self._freeze(bodies)
-        return bodies
+        return np.unique(self.body_of_atom[hit])
+
+    def freeze(self, bodies: np.ndarray) -> None:
+        """Hold ``bodies`` where they are (group ``frozen``, velocity zeroed, off the fronts, drag and walls)."""
+        self._freeze(np.asarray(bodies, dtype=np.int64))
 
     def free_fraction(self, x_um: np.ndarray) -> float:
         """φ_free now (:func:`sim.free_fraction_between_fronts`) from sphere positions ``x_um`` (N, 3)."""

@@ -11,8 +11,7 @@ Model (study section 2.4, docs/contracts.md), in LAMMPS ``units micro`` (convert
   linearly): such a sphere is engulfed at the next check anyway, and the cap keeps the integrator stable;
 * the four side walls fixed at the box faces, harmonic, touching a sphere's surface (centre within σ/2);
 * solvent: per-sphere Stokes drag γ = 6πη(σ/2) and thermal noise at T (``fix langevin``; ``fix viscous``
-  when T = 0, or when ``[model] thermal_noise`` is ``"off"``, or ``"auto"`` and even the smallest body's
-  barrier against thermal capture exceeds 20 kT: :func:`sim._model.thermal_noise_on`). A body of N spheres therefore has
+  when T = 0 or ``[model] thermal_noise = "off"``, the default: :func:`sim._model.thermal_noise_on`). A body of N spheres therefore has
   drag Nγ: free draining, the model's drag;
 * inertia: masses scaled by ``mass_scale`` (drag unchanged), legitimate at Stokes number ~1e-5
   (benchmarks/results_simulate.md shows the results do not move with the scaling).
@@ -76,7 +75,8 @@ import numpy as np
 from analysis import InputError, atomic_path, progress, write_particles
 
 from . import _units as U
-from ._bodies import body_offsets_um, min_interbody_distance_um, place_bodies, sphere_positions_um
+from ._bodies import body_offsets_um, body_poses, min_interbody_distance_um, place_bodies, sphere_positions_um
+from ._captures import append_captures, capture_rows, truncate_captures
 from ._checkpoint import (Checkpoint, h5_append_frame, h5_set_jam, h5_truncate, read_checkpoint, read_frame,
                           write_checkpoint)
 from ._jam import jam_state
@@ -374,12 +374,13 @@ def execute(run_dir, *, resume: bool = False, max_steps: int | None = None, show
             model.restore(ck.restart, np.nonzero(np.isfinite(ck.engulfed_time_s))[0], ck.step)
             if root:
                 h5_truncate(traj, ck.frame + 1)
+                truncate_captures(run_dir / "captures.csv", ck.step)
             engulfed_time, frame, phi_free = ck.engulfed_time_s, ck.frame, list(ck.phi_free)
             compress_info = ck.compression
             x_prev = model.positions_um()
         else:
             if root:
-                for p in (traj, ckpt_path, run_dir / "final.csv", run_dir / "jammed.csv"):
+                for p in (traj, ckpt_path, run_dir / "final.csv", run_dir / "jammed.csv", run_dir / "captures.csv"):
                     if p.exists():
                         p.unlink()
                 shutil.rmtree(restart_dir, ignore_errors=True)
@@ -427,9 +428,14 @@ def execute(run_dir, *, resume: bool = False, max_steps: int | None = None, show
                 verify_step = model.step + chunk if model.halted and model.too_fast() else None
                 bar.update((model.step - last_stop) // chunk)
                 x_prev, last_stop = x, model.step
-                new = model.engulf(x)
+                new = model.captured(x)
                 if new.size:
                     engulfed_time[new] = model.time_s()
+                    vel = model.velocities_um_us()
+                    if root:
+                        _, rot = body_poses(x, model.starts, model.counts, model.offsets)
+                        append_captures(run_dir / "captures.csv", capture_rows(model, x, vel, new, rot[:, :, 2]))
+                    model.freeze(new)
                 if model.frozen.all():
                     stop_reason = "all_engulfed"
                 elif model.step >= end_step:

@@ -41,9 +41,10 @@ defaults are the study's model, DESIGN.md):
                                 # rule). With free-draining drag a tilted platelet's rim sphere must carry the
                                 # body's N·γ·v, so "sphere" engulfs a platelet tilted by only 2° at 15 µm/s at
                                 # first touch (measured, benchmarks/results_simulate.md §5a): no compaction.
-    thermal_noise = "auto"      # Langevin noise at T: "on", "off", or "auto" = off only when even the smallest
-                                # body's barrier against thermal capture at the front exceeds 20 kT
-                                # (sim._model.capture_barrier_kT): then noise cannot change who is engulfed
+    thermal_noise = "off"       # Langevin noise at T: "off" (default: drag only; eq. 3's capture is a
+                                # deterministic force balance on the measured v_c, and thermal kicks over the
+                                # model's few-kT capture barrier would lower the model's v_c) or "on" (the
+                                # study's Langevin thermostat literally; docs/model.md)
     side_wall_stiffness_N_m = 1.2e-4
 
     [integration]
@@ -106,7 +107,7 @@ DEFAULTS: dict = {
     "model": {"sphere_diameter_um": 1.0, "epsilon_J": 4e-20, "pair_cutoff_um": 1.5, "hamaker_front_J": -3e-21,
               "front_cutoff_um": 0.5, "viscosity_Pa_s": 1.8e-3, "temperature_K": 273.0, "density_g_cm3": 2.26,
               "critical_velocity_um_s": 35.0, "side_wall_stiffness_N_m": 1.2e-4,
-              "engulfment": "body", "thermal_noise": "auto"},
+              "engulfment": "body", "thermal_noise": "off"},
     "integration": {"mass_scale": 1000.0, "timestep_s": 4e-5, "chunk_steps": 20, "stability_check": True,
                     "neighbor_skin_um": 0.3},
     "initial": {"dilute_fraction": 0.11, "compress_speed_um_s": 40.0},
@@ -250,8 +251,8 @@ def _validate(source, p: dict) -> dict:
     m["temperature_K"] = _number(source, "[model] temperature_K", m["temperature_K"], nonneg=True)
     if m["engulfment"] not in ("sphere", "body"):
         raise _err(source, "[model] engulfment", f"must be 'sphere' or 'body', got {m['engulfment']!r}")
-    if m["thermal_noise"] not in ("auto", "on", "off"):
-        raise _err(source, "[model] thermal_noise", f"must be 'auto', 'on' or 'off', got {m['thermal_noise']!r}")
+    if m["thermal_noise"] not in ("on", "off"):
+        raise _err(source, "[model] thermal_noise", f"must be 'on' or 'off', got {m['thermal_noise']!r}")
     m["hamaker_front_J"] = _number(source, "[model] hamaker_front_J", m["hamaker_front_J"])
     if m["hamaker_front_J"] >= 0:
         raise _err(source, "[model] hamaker_front_J",

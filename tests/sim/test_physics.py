@@ -135,3 +135,45 @@ def test_final_state_independent_of_mass_scaling_and_timestep(tmp_path, a, b):
         return t.volumes_um3[inside].sum() / ((hi - lo) * 16.0 * 16.0)
 
     assert phi(ra) == pytest.approx(phi(rb), rel=0.02)
+
+
+def _stack_scene(n_platelets, v_um_s, *, radius_um=2.0, gap_um=0.12, max_time_s=0.25, noise="off", x0_um=1.6):
+    """``n_platelets`` flat platelets face to face, parallel to the lower front, spaced by ``gap_um``."""
+    box = 16.0  # across; 40 µm along x: the fronts stay > 8 µm apart within max_time_s at v ≤ 0.8 v_c
+    bodies = [{"shape": "platelet", "center_um": [x0_um + i * (1.0 + gap_um), box / 2, box / 2],
+               "normal": [1.0, 0.0, 0.0], "radius_um": radius_um} for i in range(n_platelets)]
+    return sim.load_scene({
+        "name": "stack", "particles": {"shape": "platelet"}, "bodies": bodies,
+        "box": {"size_um": [40.0, box, box]}, "fronts": {"speed_um_s": v_um_s},
+        "model": {"engulfment": "body", "thermal_noise": noise},
+        "output": {"frame_interval_s": 0.01}, "stop": {"max_time_s": max_time_s, "at_jam": False}})
+
+
+@pytest.mark.parametrize("m, v_over_vc, engulfed", [(4, 0.2, False), (4, 0.3, True), (2, 0.4, False), (2, 0.6, True)])
+def test_a_body_pushing_others_is_engulfed_once_their_drag_exceeds_its_limit(tmp_path, m, v_over_vc, engulfed):
+    """Capture force balance for a body pushing others: a stack of m flat platelets (N spheres each) pushed at
+    v carries drag m·N·γ·v, all of it through the platelet touching the front, whose limit is N·γ·v_c: it is
+    engulfed exactly when m·v > v_c (body rule), whatever N. This is how a growing layer of pushed particles
+    is captured below v_c."""
+    res = sim.run(_stack_scene(m, v_over_vc * V_C, max_time_s=0.4), tmp_path / "r")
+    tr = res.trajectory()
+    first = tr.frame(-1)["engulfed"][0] == 1
+    assert first == engulfed
+    if not engulfed:
+        assert res.engulfed_fraction == 0.0 and tr.frame(-1)["x"][-1] > tr.frame(0)["x"][-1] + 0.8  # all pushed
+
+
+@pytest.mark.parametrize("noise, engulfed", [("off", False), ("on", True)])
+def test_thermal_noise_lowers_the_models_critical_velocity(tmp_path, noise, engulfed):
+    """An isolated flat platelet (R 4 µm, 49 spheres) pushed at 0.8 v_c sits in a capture barrier of
+    N γ v_c δ (1 − √0.8)² ≈ 1.7 kT (sim._model.capture_barrier_kT): deterministic (noise off, the default) it is
+    pushed for good; with Langevin noise at 273 K it is kicked over the barrier within 0.5 s (measured: 0.06–0.3 s at 0.7–0.8 v_c),
+    so the noisy model's critical velocity lies below the measured v_c that eq. 3 was calibrated on."""
+    scene = _stack_scene(1, 0.8 * V_C, radius_um=4.0, noise=noise, max_time_s=0.5)
+    from sim._model import capture_barrier_kT
+
+    assert capture_barrier_kT(scene, 49) == pytest.approx(
+        49 * U.stokes_drag_kg_s(0.5, 1.8e-3) * V_C * 1e-6 * sim.critical_distance_um(V_C) * 1e-6
+        * (1 - math.sqrt(0.8)) ** 2 / (U.KB_SI * 273.0), rel=1e-9)
+    res = sim.run(scene, tmp_path / noise)
+    assert (res.engulfed_fraction == 1.0) == engulfed
