@@ -16,8 +16,8 @@ from ._table import OPTIONAL_COLUMNS, REQUIRED_COLUMNS, SHAPES, ParticleTable, r
 from ._volume import Volume, validate_voxel_size
 from ._density import (AXES, axis_index, rebin_profile, slab_volumes, solid_mask, table_density_profile,
                        volume_layer_profile)
-from ._orientation import (FWHM_GAUSSIAN, binned_orientation, fold_angle_deg, fwhm_deg, fwhm_from_histogram,
-                           order_parameter, percolation_threshold_estimate, section_angle_deg, tilt_deg)
+from ._orientation import (FWHM_GAUSSIAN, axial_mean_deg, binned_orientation, fold_angle_deg, fwhm_deg,
+                           fwhm_from_histogram, order_parameter, percolation_threshold_estimate, section_angle_deg, tilt_deg)
 from ._percolation import (CONNECTIVITY, DEFAULT_CONTACT_TOLERANCE_UM, contact_pairs, table_networks,
                            volume_networks)
 from ._structure import (ENGULFED_THRESHOLD, SANDWICH_RATIO, classify_structure, engulfed_fraction,
@@ -33,7 +33,7 @@ __all__ = [
     "random_quaternions", "random_unit_vectors",
     "random_packing", "overlaps", "pair_overlaps",
     "AXES", "axis_index", "slab_volumes", "table_density_profile", "volume_layer_profile", "rebin_profile",
-    "solid_mask", "FWHM_GAUSSIAN", "tilt_deg", "section_angle_deg", "fold_angle_deg", "fwhm_deg",
+    "solid_mask", "FWHM_GAUSSIAN", "tilt_deg", "section_angle_deg", "fold_angle_deg", "axial_mean_deg", "fwhm_deg",
     "fwhm_from_histogram", "order_parameter", "percolation_threshold_estimate", "binned_orientation",
     "CONNECTIVITY", "DEFAULT_CONTACT_TOLERANCE_UM", "contact_pairs", "table_networks", "volume_networks",
     "ENGULFED_THRESHOLD", "SANDWICH_RATIO", "classify_structure", "engulfed_fraction", "inner_border_ratio", "wall_structure",

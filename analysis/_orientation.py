@@ -1,14 +1,18 @@
 """Orientation statistics: tilt to the wall normal, signed section angle, FWHM, order parameter.
 
-Definitions (DESIGN.md)
------------------------
+Definitions (docs/contracts.md, "Measurement definitions")
+----------------------------------------------------------
 * tilt θ = angle between the platelet normal and the wall normal, in [0°, 90°]; 0° is a platelet
   lying parallel to the wall (its normal along the wall-normal axis).
 * signed section angle = ``atan(n_b / n_a)`` folded to (−90°, 90°], seen in the cross-section that
   holds the wall axis ``a`` and the next axis ``b`` (x → x–y: ``atan(n_y/n_x)``, what Fiji measures
   on z slices; y → y–z; z → z–x).
-* per bin: the arithmetic mean of the signed angles and the FWHM of their distribution: the
-  angles (axial, period 180°) are histogrammed at 0.1°, smoothed with a periodic Gaussian kernel of
+* per bin: the axial mean of the signed angles and the FWHM of their distribution. Angles of
+  normals are axial (θ and θ + 180° are one orientation), so the mean is the doubled-angle circular
+  mean ``½·atan2(Σ sin 2θ, Σ cos 2θ)`` folded to (−90°, 90°] (:func:`axial_mean_deg`): a population
+  centred at 90° has mean 90° (≡ −90°), not the 0° an arithmetic mean of ±90° gives. For the FWHM
+  the angles are first re-centred on that mean (folded ``θ − mean``, so the peak sits at 0 and no
+  population is split by the fold), histogrammed at 0.1°, smoothed with a periodic Gaussian kernel of
   bandwidth ``h`` (twice Silverman's rule, at least 0.5°: a noisy peak height biases the width low,
   e.g. −3 % at N = 1000 with Silverman's h, −1.3 % with twice it; measured over 30 seeds), and the
   half-maximum crossings either side of the highest peak are interpolated linearly. The kernel
@@ -27,7 +31,7 @@ import numpy as np
 from ._density import axis_index
 from ._errors import InputError
 
-__all__ = ["tilt_deg", "section_angle_deg", "fold_angle_deg", "fwhm_deg", "fwhm_from_histogram",
+__all__ = ["tilt_deg", "section_angle_deg", "fold_angle_deg", "axial_mean_deg", "fwhm_deg", "fwhm_from_histogram",
            "order_parameter", "percolation_threshold_estimate", "binned_orientation", "FWHM_GAUSSIAN"]
 
 #: FWHM of a Gaussian in units of its standard deviation, 2√(2 ln 2).
@@ -57,6 +61,39 @@ def fold_angle_deg(angle_deg) -> np.ndarray:
     """Fold axial angles (deg) into (−90, 90]."""
     a = np.mod(np.asarray(angle_deg, dtype=float) + 90.0, 180.0) - 90.0  # [−90, 90)
     return np.where(a <= -90.0, a + 180.0, a)
+
+
+def axial_mean_deg(angles_deg, weights=None, *, axis=None):
+    """Axial mean (deg, (−90, 90]) of angles with period 180°: the doubled-angle circular mean, halved.
+
+    Parameters
+    ----------
+    angles_deg : array_like
+        Axial angles, deg (any range; θ and θ + 180° are the same orientation).
+    weights : array_like, optional
+        Same shape as ``angles_deg`` (or broadcastable along ``axis``).
+    axis : int, optional
+        Reduce along this axis (default: over all values).
+
+    Returns
+    -------
+    float or ndarray
+        NaN where there are no angles, no weight, or the doubled angles cancel (resultant length
+        below 1e-9 of the total weight: an isotropic or exactly bimodal-at-90° population has no mean).
+    """
+    a = np.radians(2.0 * np.asarray(angles_deg, dtype=float))
+    w = np.ones_like(a) if weights is None else np.broadcast_to(np.asarray(weights, dtype=float), a.shape)
+    c, s_ = np.sum(w * np.cos(a), axis=axis), np.sum(w * np.sin(a), axis=axis)
+    total = np.sum(w, axis=axis)
+    return _axial_from_sums(c, s_, total)
+
+
+def _axial_from_sums(c, s_, total):
+    """Axial mean (deg) from Σw·cos 2θ, Σw·sin 2θ and Σw (scalars or arrays)."""
+    c, s_, total = np.asarray(c, float), np.asarray(s_, float), np.asarray(total, float)
+    ok = (total > 0) & (np.hypot(c, s_) > 1e-9 * np.where(total > 0, total, 1.0))
+    mean = np.where(ok, fold_angle_deg(0.5 * np.degrees(np.arctan2(s_, c))), np.nan)
+    return float(mean) if mean.ndim == 0 else mean
 
 
 def section_angle_deg(normals, *, axis="x") -> np.ndarray:
@@ -135,12 +172,18 @@ def _bandwidth(angles, weights=None) -> float:
 def fwhm_deg(angles_deg, weights=None):
     """FWHM (deg) of a distribution of signed axial angles (deg), see the module notes.
 
+    The angles are re-centred on their axial mean before the histogram, the bandwidth and the
+    half-maximum crossings are taken, so a population centred near ±90° is measured as one peak.
+
     Returns ``(fwhm_deg or None, reason or None)``.
     """
     a = fold_angle_deg(np.asarray(angles_deg, dtype=float).reshape(-1))
     w = None if weights is None else np.asarray(weights, dtype=float).reshape(-1)
     if a.size < _MIN_SAMPLES:
         return None, f"too few angles ({a.size} < {_MIN_SAMPLES}) for a FWHM"
+    centre = axial_mean_deg(a, w)
+    if np.isfinite(centre):
+        a = fold_angle_deg(a - centre)  # the wrapped distribution about its axial mean
     nbin = int(round(180.0 / _HIST_STEP_DEG))
     counts, _ = np.histogram(a, bins=nbin, range=(-90.0, 90.0), weights=w)
     fwhm, reason, _ = fwhm_from_histogram(counts, step_deg=_HIST_STEP_DEG, bandwidth_deg=_bandwidth(a, w))
@@ -163,7 +206,7 @@ def percolation_threshold_estimate(S, thickness_um, diameter_um) -> float | None
 
 
 def binned_orientation(positions, angles_deg, edges, weights=None):
-    """Mean and FWHM of signed angles per bin of ``positions``.
+    """Axial mean and FWHM of signed angles per bin of ``positions`` (see the module notes).
 
     Parameters
     ----------
@@ -195,7 +238,7 @@ def binned_orientation(positions, angles_deg, edges, weights=None):
         wb = None if w is None else w[sel]
         if wb is not None and not wb.sum() > 0:
             continue
-        mean[b] = float(np.average(ang[sel], weights=wb))
+        mean[b] = axial_mean_deg(ang[sel], wb)
         f, _ = fwhm_deg(ang[sel], wb)
         if f is not None:
             fwhm[b] = f

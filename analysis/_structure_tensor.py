@@ -29,7 +29,7 @@ import numpy as np
 
 from ._density import axis_index, solid_mask
 from ._errors import InputError
-from ._orientation import fwhm_from_histogram
+from ._orientation import _axial_from_sums, fwhm_from_histogram
 
 __all__ = ["structure_tensor_orientation", "structure_tensor_normals"]
 
@@ -323,7 +323,8 @@ def structure_tensor_orientation(volume, *, axis="x", edges_um, sigma_window_um:
         ``weight`` (B,), ``mean_deg`` (B,), ``fwhm_deg`` (B,) (NaN where undefined), ``hist`` (B, 1800)
         weighted histograms of the section angle on (−90, 90], global ``tilt_mean_deg``,
         ``cos2_mean``, ``order_parameter_S``, ``section_mean_deg``, ``section_fwhm_deg``,
-        ``fwhm_reason``, and ``tilt_deg`` / ``section_angle_deg`` samples. Only samples with an
+        ``fwhm_reason``; ``mean_deg`` and ``section_mean_deg`` are axial (doubled-angle) means of the
+        section angle (:func:`analysis.axial_mean_deg`); and ``tilt_deg`` / ``section_angle_deg`` samples. Only samples with an
         interface within the window count (a zero or isotropic tensor has no normal); with none
         the global values are None and ``fwhm_reason`` starts with "no interfaces".
     """
@@ -350,7 +351,8 @@ def structure_tensor_orientation(volume, *, axis="x", edges_um, sigma_window_um:
     nang = int(round(180 / _STEP_DEG))
     hist = np.zeros(nb * nang)
     wsum = np.zeros(nb)
-    asum = np.zeros(nb)
+    csum = np.zeros(nb)  # Σ w cos 2θ and Σ w sin 2θ per bin: the axial (doubled-angle) mean
+    ssum = np.zeros(nb)
     tot_w = tot_cos2 = tot_tilt = 0.0
     n_solid = 0
     samples_tilt, samples_sec = [], []
@@ -391,7 +393,9 @@ def structure_tensor_orientation(volume, *, axis="x", edges_um, sigma_window_um:
         ai = np.minimum(((sec + 90.0) / _STEP_DEG).astype(np.int64), nang - 1)
         hist += np.bincount(b[inside] * nang + ai[inside], weights=ww[inside], minlength=nb * nang)
         wsum += np.bincount(b[inside], weights=ww[inside], minlength=nb)
-        asum += np.bincount(b[inside], weights=(ww * sec)[inside], minlength=nb)
+        two = np.radians(2.0 * sec.astype(np.float64))
+        csum += np.bincount(b[inside], weights=(ww * np.cos(two))[inside], minlength=nb)
+        ssum += np.bincount(b[inside], weights=(ww * np.sin(two))[inside], minlength=nb)
         cos_t = np.cos(np.radians(tilt.astype(np.float64)))
         tot_w += ww.sum()
         tot_cos2 += float(np.dot(ww, cos_t * cos_t))
@@ -400,7 +404,7 @@ def structure_tensor_orientation(volume, *, axis="x", edges_um, sigma_window_um:
         samples_tilt.append(tilt[keep].astype(np.float64))
         samples_sec.append(sec[keep].astype(np.float64))
     hist = hist.reshape(nb, nang)
-    mean = np.where(wsum > 0, asum / np.where(wsum > 0, wsum, 1), np.nan)
+    mean = np.asarray(_axial_from_sums(csum, ssum, wsum), dtype=float).reshape(nb)
     fwhm = np.full(nb, np.nan)
     for i in np.flatnonzero(wsum > 0):
         f, _, _ = fwhm_from_histogram(hist[i], step_deg=_STEP_DEG, bandwidth_deg=0.5)
@@ -418,8 +422,15 @@ def structure_tensor_orientation(volume, *, axis="x", edges_um, sigma_window_um:
         tilt_mean_deg=tot_tilt / tot_w if has else None,
         cos2_mean=cos2,
         order_parameter_S=(3 * cos2 - 1) / 2 if has else None,
-        section_mean_deg=float(np.average(centres, weights=total_hist)) if has else None,
+        section_mean_deg=_global_axial_mean(centres, total_hist) if has else None,
         section_fwhm_deg=sec_fwhm, fwhm_reason=reason,
         tilt_deg=np.concatenate(samples_tilt) if samples_tilt else np.zeros(0),
         section_angle_deg=np.concatenate(samples_sec) if samples_sec else np.zeros(0),
     )
+
+
+def _global_axial_mean(centres_deg, hist):
+    """Axial mean (deg) of a weighted histogram of section angles, None when it cancels (isotropic)."""
+    two = np.radians(2.0 * centres_deg)
+    m = _axial_from_sums(np.dot(hist, np.cos(two)), np.dot(hist, np.sin(two)), hist.sum())
+    return None if not np.isfinite(m) else float(m)

@@ -68,7 +68,7 @@ class ProfileResult:
     profile : dict of str → ndarray, each shape (bins,)
         The profile CSV columns (float; NaN where a value does not apply).
     summary : dict
-        DESIGN.md summary keys (None where not applicable) plus ``mean_density``,
+        docs/contracts.md summary keys (None where not applicable) plus ``mean_density``,
         ``largest_cluster_volume_fraction``, ``wall_lo_um``, ``wall_hi_um``, ``wall_centre_um``,
         ``cos2_mean``, ``engulfed_fraction``, ``inner_border_ratio``, ``axis``, ``warnings``.
     tilt_deg, section_angle_deg : ndarray
@@ -109,6 +109,10 @@ def _clean(x):
     if isinstance(x, (float, np.floating)):
         return float(x) if math.isfinite(x) else None
     return x
+
+
+def _finite_or_none(x):
+    return float(x) if x is not None and math.isfinite(x) else None
 
 
 def _check_bins(bins):
@@ -233,7 +237,7 @@ def _measure_table(table: ParticleTable, *, axis, wavelength, bins, contact_tole
         S = an.order_parameter(tilt)
         W = float(np.mean(table["thickness"][plate]))
         L = float(2 * np.mean(table["radius"][plate]))
-        s.update(orientation_mean_deg=float(np.mean(sec)), orientation_fwhm_deg=fw,
+        s.update(orientation_mean_deg=_finite_or_none(an.axial_mean_deg(sec)), orientation_fwhm_deg=fw,
                  tilt_mean_deg=float(np.mean(tilt)), order_parameter_S=S,
                  cos2_mean=float(np.mean(np.cos(np.radians(tilt)) ** 2)),
                  percolation_threshold_estimate=an.percolation_threshold_estimate(S, W, L))

@@ -145,3 +145,45 @@ def test_gradients_equal_scipy():
         order[a] = 1
         ref = ndimage.gaussian_filter(img.astype(np.float64), (1.0, 1.2, 0.8), order=order, mode="nearest")
         np.testing.assert_allclose(g, ref, atol=1e-5)
+
+
+# ------------------------------------------------------------------ axial means (issue 16, bug 2)
+@pytest.mark.parametrize("centre", [90.0, 80.0, -85.0, 0.0, 30.0])
+def test_axial_mean_and_fwhm_of_populations_near_the_fold(rng, centre):
+    """Normals' angles are axial: the mean is the doubled-angle circular mean. Reference: a Gaussian
+    of sd s centred at c (folded into (−90, 90]) has axial mean c and FWHM 2.3548 s. An arithmetic
+    mean gave 0.44° for c = 90° and 76° for c = 80°."""
+    sd = 6.0
+    a = fold_angle_deg(rng.normal(centre, sd, 4000))
+    mean, fwhm, _ = binned_orientation(np.zeros(a.size), a, [-1.0, 1.0])
+    assert abs(fold_angle_deg(mean[0] - centre)) < 0.5  # ±90° are the same orientation
+    assert fwhm[0] == pytest.approx(FWHM_GAUSSIAN * sd, abs=1.0)
+    f, reason = fwhm_deg(a[:60])  # few samples: the bandwidth must come from the wrapped spread
+    assert reason is None and f == pytest.approx(FWHM_GAUSSIAN * sd, rel=0.35)
+    from analysis import axial_mean_deg
+
+    assert abs(fold_angle_deg(axial_mean_deg(a) - centre)) < 0.5
+
+
+def test_axial_mean_edge_cases():
+    from analysis import axial_mean_deg
+
+    assert axial_mean_deg([90.0, -90.0, 89.0, -89.0]) == pytest.approx(90.0)
+    assert axial_mean_deg([10.0, 190.0]) == pytest.approx(10.0)  # θ + 180° is θ
+    assert np.isnan(axial_mean_deg([0.0, 90.0]))  # doubled angles cancel: no mean
+    assert np.isnan(axial_mean_deg([]))
+    np.testing.assert_allclose(axial_mean_deg([[80.0, 100.0], [0.0, 20.0]], [[1, 1], [1, 0]], axis=1), [90.0, 0.0])
+
+
+def test_structure_tensor_mean_of_layers_near_90_degrees_is_axial():
+    """Noisy layers whose section angle is 89° (normal nearly along y): per-voxel angles straddle ±90°;
+    the axial mean is 89°, an arithmetic one lands near 0°."""
+    th = np.radians(89.0)
+    rng = np.random.default_rng(4)
+    img = _layers((16, 40, 24), (np.cos(th), np.sin(th), 0.0), 6.0) + 0.3 * rng.random((16, 40, 24))
+    vol = Volume(img.astype(np.float32), 1.0, kind="grayscale")
+    st = structure_tensor_orientation(vol, edges_um=np.linspace(0, 24, 3), sigma_window_um=1.5,
+                                      sigma_gradient_um=1.0, threshold_value=1.0)
+    assert np.ptp(fold_angle_deg(st["section_angle_deg"] - 89.0)) > 2.0  # the samples do straddle the fold
+    assert abs(fold_angle_deg(st["section_mean_deg"] - 89.0)) < 1.0
+    assert np.all(np.abs(fold_angle_deg(st["mean_deg"] - 89.0)) < 1.5)
