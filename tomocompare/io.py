@@ -200,6 +200,14 @@ def _read_hdf5(path, key, voxel_size, lazy):
         raise
 
 
+def _zarr_arrays(group, prefix=""):
+    """Paths of every array in a zarr group, nested ones as ``a/b``."""
+    out = [f"{prefix}{k}" for k, _ in group.arrays()]
+    for k, g in group.groups():
+        out += _zarr_arrays(g, f"{prefix}{k}/")
+    return out
+
+
 def _read_zarr(path, key, voxel_size, lazy):
     import zarr
 
@@ -207,10 +215,14 @@ def _read_zarr(path, key, voxel_size, lazy):
         node = zarr.open(str(path), mode="r")
     except Exception as exc:
         raise InputError(f"cannot open zarr store ({type(exc).__name__}: {exc})", file=path) from None
+    key = (key or "").strip("/") or None
     if key is not None:
+        arrays = [] if hasattr(node, "shape") else _zarr_arrays(node)
+        if key not in arrays:
+            raise InputError(f"no array {key!r} in the zarr store; arrays: {arrays}", file=path)
         node = node[key]
     elif not hasattr(node, "shape"):
-        arrays = [k for k, _ in node.arrays()]
+        arrays = _zarr_arrays(node)
         if len(arrays) != 1:
             raise InputError(f"name the array as store.zarr:/name; arrays: {arrays}", file=path)
         node = node[arrays[0]]
@@ -327,13 +339,43 @@ def _store_blocks(data, target):
         target[...] = data
 
 
+#: ``compression`` values of the zarr writer → codec (zarr v3 ``compressors``).
+ZARR_COMPRESSORS = ("zstd", "gzip", "zlib", "blosc")
+
+
+def _zarr_compressors(compression, path):
+    """The zarr codecs for ``compression``: None/False → uncompressed (as TIFF and HDF5), True → gzip."""
+    from zarr import codecs
+
+    if compression is None or compression is False:
+        return None
+    name = "gzip" if compression is True else str(compression).strip().lower()
+    if name not in ZARR_COMPRESSORS:
+        raise InputError(f"unknown zarr compression {compression!r}; known: {list(ZARR_COMPRESSORS)} or True",
+                         file=path)
+    if name == "zstd":
+        return codecs.ZstdCodec()
+    if name == "blosc":
+        return codecs.BloscCodec()
+    return codecs.GzipCodec()
+
+
 def _write_zarr(volume, path, key, compression):
+    """Write a zarr store: the array at the root, or at ``key`` (``store.zarr:/name``) beside the
+    store's other arrays (an existing store is copied, then the array replaced, then renamed back)."""
+    import shutil
+
     import zarr
 
+    key = (key or "").strip("/") or None
+    compressors = _zarr_compressors(compression, path)
     with atomic_path(path, directory=True) as tmp:
+        if key is not None and Path(path).is_dir():
+            shutil.copytree(path, tmp, dirs_exist_ok=True)
         data = volume.data
         chunks = tuple(min(s, 128) for s in data.shape)
-        arr = zarr.create_array(store=str(tmp), shape=data.shape, dtype=data.dtype, chunks=chunks, overwrite=True)
+        arr = zarr.create_array(store=str(tmp), name=key, shape=data.shape, dtype=data.dtype, chunks=chunks,
+                                compressors=compressors, overwrite=True)
         _store_blocks(data, arr)
         arr.attrs.update({"voxel_size_um": list(volume.voxel_size_um), "kind": volume.kind,
                           "origin_um": list(volume.origin_um)})
@@ -368,9 +410,11 @@ def write_volume(volume: Volume, path, *, compression=None) -> Path:
         ``*.tif`` (ImageJ hyperstack, voxel size and unit ``micron`` so Fiji shows µm;
         8/16-bit and 32-bit float; wider integer labels are stored as float32, exact
         below 2**24), ``file.h5[:/dataset]`` (attributes ``voxel_size_um``,
-        ``element_size_um``, ``kind``, ``origin_um``), ``store.zarr`` (same attributes) or ``*.vti``.
+        ``element_size_um``, ``kind``, ``origin_um``), ``store.zarr[:/name]`` (same attributes; with a
+        name the array is stored at that path of the store, beside its other arrays) or ``*.vti``.
     compression : str, optional
-        TIFF compression (e.g. ``"zlib"``) or any true value for gzip in HDF5.
+        TIFF compression (e.g. ``"zlib"``), any true value for gzip in HDF5, and for zarr one of
+        :data:`ZARR_COMPRESSORS` (``True``: gzip). ``None``: uncompressed in every format.
 
     Returns
     -------

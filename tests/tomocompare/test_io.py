@@ -110,3 +110,29 @@ def test_vti_export_for_paraview(tmp_path, vol):
     assert grid.spacing == pytest.approx((0.125, 0.25, 0.5))
     # x varies fastest: value at (z=0, y=0, x=1) is the second cell
     assert grid.cell_data["values"][1] == vol.data[0, 0, 1]
+
+
+def test_zarr_with_a_key_round_trips_beside_other_arrays_and_compresses(tmp_path, vol):
+    """``store.zarr:/name`` writes the array at that name (issue 16, bug 3: it went to the root)."""
+    import zarr
+
+    store = tmp_path / "s.zarr"
+    write_volume(vol, f"{store}:/raw")
+    twice = vol.with_data((np.asarray(vol.data) // 2).astype(np.uint16))
+    write_volume(twice, f"{store}:/group/half", compression="zstd")
+    root = zarr.open(str(store), mode="r")
+    assert not hasattr(root, "shape")  # a group, not a root array
+    np.testing.assert_array_equal(root["raw"][...], vol.data)
+    for key, ref in (("/raw", vol), ("group/half", twice)):
+        back = read_volume(f"{store}:{key}")
+        np.testing.assert_array_equal(np.asarray(back.data), ref.data)
+        assert back.voxel_size_um == pytest.approx(vol.voxel_size_um)
+        assert back.origin_um == pytest.approx(vol.origin_um)
+    assert root["raw"].compressors == ()  # None: uncompressed, as TIFF and HDF5
+    assert type(root["group/half"].compressors[0]).__name__ == "ZstdCodec"
+    with pytest.raises(InputError, match="no array 'nothing'"):
+        read_volume(f"{store}:/nothing")
+    with pytest.raises(InputError, match="name the array"):
+        read_volume(store)
+    with pytest.raises(InputError, match="unknown zarr compression"):
+        write_volume(vol, tmp_path / "c.zarr", compression="lzma")
