@@ -42,7 +42,7 @@ import numpy as np
 import analysis as an
 from analysis import InputError, ParticleTable, Volume, atomic_path
 
-__all__ = ["ProfileResult", "measure", "measure_trajectory", "open_frames", "PROFILE_COLUMNS", "SUMMARY_KEYS",
+__all__ = ["ProfileResult", "measure", "measure_trajectory", "open_frames", "check_time_lapse", "PROFILE_COLUMNS", "SUMMARY_KEYS",
            "write_profile_csv", "write_summary_json", "write_results_csv", "plot_profile", "plot_timelapse",
            "results_row"]
 
@@ -564,6 +564,20 @@ def _frame_with_meta(traj, i):
     if t.meta.get("front_lo_um") is None and fronts is not None:
         t.meta["front_lo_um"], t.meta["front_hi_um"] = float(fronts[i][0]), float(fronts[i][1])
     return t
+
+
+def check_time_lapse(path, kind: str, time_lapse: bool) -> None:
+    """Refuse ``time_lapse`` for inputs that have no frames (only runs and trajectories have them).
+
+    A run directory is measured at its jam frame (see :func:`measure`) unless a time-lapse is asked;
+    a trajectory file is always a time-lapse.
+    """
+    if not time_lapse:
+        return
+    if kind not in ("run", "trajectory"):
+        raise InputError(f"--time-lapse needs a run directory or a trajectory, this input is a {kind}", file=path)
+    if kind == "run" and not (Path(path) / "trajectory.h5").exists():
+        raise InputError("--time-lapse: the run directory has no trajectory.h5", file=path)
 
 
 def open_frames(path):

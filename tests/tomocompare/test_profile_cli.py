@@ -218,3 +218,26 @@ def test_run_directory_uses_final_table_with_run_and_frame_metadata(tmp_path):
     last = open_trajectory(run).frame(-1)
     write_particles(last, run / "final.csv")
     assert measure(run, bins=20).profile["density"] == pytest.approx(r.profile["density"])
+
+
+def test_run_directory_is_its_jam_frame_unless_a_time_lapse_is_asked(tmp_path):
+    """README: ``profile RUN/`` measures the jam frame (issue 16, bug 4: the CLI made a time-lapse);
+    ``--time-lapse`` gives one row per frame."""
+    run = tmp_path / "run"
+    run.mkdir()
+    _trajectory(run / "trajectory.h5")
+    (run / "run.json").write_text(json.dumps({"jam_frame": 1, "wavelength_um": 50.0, "box_um": list(BOX),
+                                              "wall_axis": "x", "n_initial": 40}))
+    out, js = tmp_path / "jam.csv", tmp_path / "jam.json"
+    assert main(["profile", str(run), "-o", str(out), "--json", str(js), "--bins", "20"]) == 0
+    assert len(_rows(out)) == 20  # one profile, not three frames of it
+    s = _no_nan(js.read_text())
+    ref = measure_trajectory(run / "trajectory.h5", bins=20, frames=[1])["summaries"][0]
+    assert isinstance(s, dict) and s["wall_centre_um"] == pytest.approx(ref["wall_centre_um"])  # fronts of frame 1
+    assert s["engulfed_fraction"] == pytest.approx(ref["engulfed_fraction"])
+    res = tmp_path / "tl_results.csv"
+    assert main(["profile", str(run), "-o", str(tmp_path / "tl.csv"), "--time-lapse", "--results", str(res),
+                 "--bins", "20"]) == 0
+    assert [int(r["frame"]) for r in _rows(res)] == [0, 1, 2] and len(_rows(tmp_path / "tl.csv")) == 60
+    table = write_particles(random_packing("platelet", box_um=BOX, n=5, seed=1), tmp_path / "t.csv")
+    assert main(["profile", str(table), "-o", str(tmp_path / "x.csv"), "--time-lapse"]) == 2

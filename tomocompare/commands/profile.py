@@ -13,8 +13,9 @@ def register(subparsers):
         "profile", help="density / orientation / percolation profile across the wall",
         description="Density profile across the wall in reduced coordinates, orientation mean and FWHM, "
                     "percolating networks and structure, for particle tables, stacks, run directories "
-                    "or trajectories (time-lapse: one Results row per frame). Several inputs give one "
-                    "Results table and one profile per input.")
+                    "(the jam frame, else the final one; --time-lapse: every frame) or trajectories "
+                    "(time-lapse: one Results row per frame). Several inputs give one Results table and "
+                    "one profile per input.")
     p.add_argument("inputs", nargs="+", metavar="INPUT",
                    help="stack (tif/folder/h5/zarr), particle table (csv/h5/npz), run dir or trajectory.h5")
     p.add_argument("-o", "--output", required=True, metavar="PROFILE.csv", help="profile CSV (batch: stem_NAME.csv)")
@@ -38,6 +39,9 @@ def register(subparsers):
                    help=f"particles closer than this touch, µm (default {DEFAULT_CONTACT_TOLERANCE_UM})")
     p.add_argument("--json", default=None, metavar="SUMMARY.json", help="summary JSON (batch: a list)")
     p.add_argument("--plot", default=None, metavar="DIR", help="write PNG plots into DIR")
+    p.add_argument("--time-lapse", action="store_true",
+                   help="run directories: measure every frame of trajectory.h5 (one Results row per frame) "
+                        "instead of the jam frame")
     p.add_argument("--results", default=None, metavar="RESULTS.csv",
                    help="Results table, one row per input or frame (batch default: PROFILE stem_results.csv)")
     p.set_defaults(func=run)
@@ -61,6 +65,8 @@ def run(args) -> int:
     batch = len(args.inputs) > 1
     want_summary = bool(args.json or args.results or args.plot or batch)
     kinds = [pr.input_kind(p) for p in args.inputs]  # fail before writing anything
+    for path, kind in zip(args.inputs, kinds):
+        pr.check_time_lapse(path, kind, args.time_lapse)
     common = dict(axis=args.axis or "x", wavelength=args.wavelength, bins=args.bins)
     names: list[str] = []
     rows, summaries = [], []
@@ -68,7 +74,7 @@ def run(args) -> int:
     for i, (path, kind) in enumerate(zip(args.inputs, kinds)):
         name = _name(path, i, names)
         names.append(name)
-        timelapse = kind == "trajectory" or (kind == "run" and (Path(path) / "trajectory.h5").exists())
+        timelapse = kind == "trajectory" or (kind == "run" and args.time_lapse)
         target = out if not batch else out.with_name(f"{out.stem}_{name}{out.suffix or '.csv'}")
         if timelapse:
             tl = pr.measure_trajectory(path, axis=args.axis,
