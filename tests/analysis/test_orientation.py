@@ -187,3 +187,20 @@ def test_structure_tensor_mean_of_layers_near_90_degrees_is_axial():
     assert np.ptp(fold_angle_deg(st["section_angle_deg"] - 89.0)) > 2.0  # the samples do straddle the fold
     assert abs(fold_angle_deg(st["section_mean_deg"] - 89.0)) < 1.0
     assert np.all(np.abs(fold_angle_deg(st["mean_deg"] - 89.0)) < 1.5)
+
+
+def test_fwhm_does_not_depend_on_where_the_fold_is(rng):
+    """Turning every normal by δ about the section axis turns every axial angle by δ: the axial mean
+    moves by δ and the FWHM stays (it is taken about the axial mean). Measured about the fold at ±90°
+    instead, a small skewed sample's FWHM changed with δ."""
+    from analysis import axial_mean_deg
+
+    a = fold_angle_deg(np.concatenate([rng.normal(0, 4, 12), rng.normal(35, 12, 10), rng.normal(-70, 6, 4)]))
+    f0, reason = fwhm_deg(a)
+    assert reason is None and 40 < f0 < 90
+    m0 = axial_mean_deg(a)
+    for delta in (17.0, 45.0, 80.0, -60.0):  # measured about the fold: 62.6°, 62.6°, none, none, 75.5°
+        turned = fold_angle_deg(a + delta)
+        f, _ = fwhm_deg(turned)
+        assert f == pytest.approx(f0, abs=0.3), delta  # histogram bins of 0.1°
+        assert fold_angle_deg(axial_mean_deg(turned) - m0 - delta) == pytest.approx(0.0, abs=1e-9)
