@@ -1,0 +1,120 @@
+""":func:`build_report`: load both sides, measure, draw, judge, write — the orchestration only."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from analysis import InputError, atomic_path, progress
+
+from ._figures import make_figures
+from ._metrics import agreement_metrics
+from ._page import assemble, write_report
+from ._provenance import provenance
+from ._renders import renders_in_background
+from ._sides import load_side
+
+__all__ = ["build_report"]
+
+
+def _check_out_dir(out_dir: Path):
+    if out_dir.exists():
+        if not out_dir.is_dir():
+            raise InputError("exists and is not a directory", file=out_dir)
+        if any(out_dir.iterdir()) and not (out_dir / "report.json").exists():
+            raise InputError("exists, is not empty and is not an earlier report (no report.json); "
+                             "refusing to replace it", file=out_dir)
+
+
+def build_report(model, experiment, out_dir, *, axis: str = "x", bins: int = 40, wavelength=None,
+                 model_wavelength=None, experiment_wavelength=None, voxel_size=None, model_voxel_size=None,
+                 experiment_voxel_size=None, threshold="otsu", connectivity: int = 26,
+                 contact_tolerance_um=None, segment_options: dict | None = None,
+                 model_label: str = "model", experiment_label: str = "experiment",
+                 section_voxel_um: float | None = None, orientation_bins: int = 10, render: bool = True,
+                 title: str | None = None) -> Path:
+    """Measure a model and an experiment the same way and write the comparison report.
+
+    Parameters
+    ----------
+    model, experiment : str, Path, ParticleTable or Volume
+        Each a run directory, a particle table (file or object) or a stack (file or Volume);
+        stacks are segmented with ``segment_options``.
+    out_dir : str or Path
+        Report folder (created; an earlier report there is replaced).
+    axis : {"x", "y", "z"}
+        Wall-normal axis, both sides.
+    bins : int
+        Profile bins, both sides.
+    wavelength : float, "auto" or None
+        λ in µm for both sides unless ``model_wavelength`` / ``experiment_wavelength`` is given
+        (``None``: recorded in the input, else estimated; ``"auto"``: estimated).
+    voxel_size : float or (z, y, x), optional
+        Voxel size (µm) for uncalibrated stacks, unless the per-side value is given.
+    threshold : "otsu" or float
+        Solid threshold for the voxel-count density of grayscale stacks.
+    connectivity : {6, 18, 26}
+        Connected-region connectivity for volumes.
+    contact_tolerance_um : float, optional
+        Contact tolerance for particle networks (default of :mod:`tomocompare.profile`).
+    segment_options : dict, optional
+        Keyword arguments of :func:`tomocompare.segment.segment` (``threshold``, ``denoise``,
+        ``separation``, ``shape``, ``min_size_voxels``, ``chunks``).
+    section_voxel_um : float, optional
+        Pixel size of the cross-sections drawn from particle tables (default ≈ thickness/4).
+    orientation_bins : int
+        Coarse ξ bins of the orientation-vs-thickness figure (see :func:`orientation_profile`).
+    render : bool
+        Make the 3D renderings (pyvista offscreen).
+    model_label, experiment_label : str
+        The one name of each side, used everywhere in the report (verdict, tables, legends, captions).
+    title : str, optional
+        Report title (default ``"tomocompare report: MODEL_LABEL vs EXPERIMENT_LABEL"``).
+
+    Returns
+    -------
+    Path
+        The report folder; ``report.html`` (the verdict on its first screen), ``report.json`` (with
+        ``verdict``, ``regimes``, ``metrics``, ``summary``, ``profile``, ``provenance``) and the PNGs.
+
+    Raises
+    ------
+    InputError
+        Missing or unreadable inputs, unknown formats, an ``out_dir`` that is not an earlier report.
+    """
+    out_dir = Path(out_dir)
+    _check_out_dir(out_dir)
+    if isinstance(orientation_bins, bool) or not isinstance(orientation_bins, (int, np.integer)) \
+            or orientation_bins < 1:
+        raise InputError(f"orientation_bins must be a positive integer, got {orientation_bins!r}")
+    common = {"axis": axis, "bins": bins, "threshold": threshold, "connectivity": connectivity,
+              "contact_tolerance_um": contact_tolerance_um, "segment_options": segment_options}
+    steps = progress(total=5, desc="report", unit="step")
+    try:
+        m = load_side(model, name="model", label=model_label,
+                      wavelength=wavelength if model_wavelength is None else model_wavelength,
+                      voxel_size=voxel_size if model_voxel_size is None else model_voxel_size, **common)
+        steps.update()
+        e = load_side(experiment, name="experiment", label=experiment_label,
+                      wavelength=wavelength if experiment_wavelength is None else experiment_wavelength,
+                      voxel_size=voxel_size if experiment_voxel_size is None else experiment_voxel_size, **common)
+        steps.update()
+        with atomic_path(out_dir, directory=True) as tmp:
+            tmp.chmod(0o755)  # mkdtemp makes it private; a report is for sharing
+            renders = renders_in_background([m, e], tmp, axis) if render else None
+            metrics = agreement_metrics(m, e)
+            made, trajectory, curves = make_figures([m, e], tmp, metrics, axis=axis, orientation_bins=orientation_bins,
+                                                    section_voxel_um=section_voxel_um)
+            steps.update()
+            rendered, render_note = renders() if renders is not None else ([], None)
+            steps.update()
+            prov = provenance(m, e, {"axis": axis, "bins": bins, "section_voxel_um": section_voxel_um,
+                                     "orientation_bins": orientation_bins})
+            report = assemble(m, e, metrics, made + rendered, curves, trajectory, provenance=prov,
+                              notes=[render_note], title=title)
+            write_report(tmp, report, m, e)
+            steps.update()
+    finally:
+        steps.close()  # also on errors: the one-line message is not glued to a half bar
+    return out_dir

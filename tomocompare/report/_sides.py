@@ -1,0 +1,371 @@
+"""The two sides of a report: one input each (run directory, particle table or stack), loaded and measured.
+
+A side's ξ origin is decided once, when it is measured (:attr:`Side.xi_origin_um`): every profile,
+the orientation bins and the cross-section of that side use it.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from analysis import InputError, ParticleTable, Volume, read_particles
+
+__all__ = ["Side", "load_side", "DENSITY_KEYS"]
+
+#: Summary keys that describe the density profile (taken from the voxels of a stack).
+DENSITY_KEYS = ("volume_fraction", "max_density", "mean_density", "wall_thickness_um", "wall_lo_um", "wall_hi_um",
+                "wall_centre_um", "wavelength_um", "structure", "inner_border_ratio", "threshold_value")
+
+_TABLE_SUFFIXES = (".csv", ".npz")
+_STACK_SUFFIXES = (".tif", ".tiff", ".zarr")
+_H5_SUFFIXES = (".h5", ".hdf5")
+
+
+@dataclass
+class Side:
+    """One side of a report, loaded and measured.
+
+    Attributes
+    ----------
+    name : {"model", "experiment"}
+    label : str
+        Shown in legends.
+    kind : {"run", "table", "stack"}
+    source : str
+        Path or description of the input.
+    table : ParticleTable or None
+        The particles measured (final frame of a run, the table, or the segmented stack).
+    volume : Volume or None
+        The stack as read (stacks only).
+    labels : Volume or None
+        Segmentation labels (stacks only).
+    result : ProfileResult
+        From :func:`tomocompare.profile.measure` on ``table`` (or the run directory): orientation,
+        networks and, for runs and tables, the density.
+    voxel_result : ProfileResult or None
+        Stacks: :func:`tomocompare.profile.measure` of the stack itself (voxel counts above the
+        threshold, connected regions), on the same λ. It is the stack's density source.
+    trajectory : dict or None
+        :func:`tomocompare.profile.measure_trajectory` of a run.
+    fronts_um : (lo, hi) or None
+        Ice-front positions along the axis at the measured frame (runs), µm.
+    xi_origin_um : float or None
+        The one ξ origin of this side, µm along the axis: the midpoint of the half-maximum wall
+        limits of its density profile (else the profile's own wall centre). Decided when the side is
+        made; ``ξ = (position − xi_origin_um) / λ`` in every profile, bin and section of the side.
+    run_meta : dict or None
+        ``run.json`` of a run.
+    options : dict
+        Parameters used to load and measure this side.
+    """
+
+    name: str
+    label: str
+    kind: str
+    source: str
+    table: ParticleTable | None
+    result: object
+    volume: Volume | None = None
+    labels: Volume | None = None
+    voxel_result: object = None
+    trajectory: dict | None = None
+    run_meta: dict | None = None
+    options: dict = field(default_factory=dict)
+    fronts_um: tuple | None = None
+    xi_origin_um: float | None = None
+
+    def __post_init__(self):
+        if self.xi_origin_um is None:
+            self.xi_origin_um = _xi_origin(self.density_result.summary)
+
+    @property
+    def density_result(self):
+        """Where the density comes from: the stack's voxels for stacks, else the particles."""
+        return self.voxel_result if self.voxel_result is not None else self.result
+
+    @property
+    def summary(self) -> dict:
+        """The particle summary, with the density keys taken from :attr:`density_result`."""
+        out = dict(self.result.summary)
+        if self.voxel_result is not None:
+            vs = self.voxel_result.summary
+            out.update({k: vs.get(k) for k in DENSITY_KEYS})
+            out["density_source"] = "stack voxels"
+            out["particle_density"] = {k: self.result.summary.get(k) for k in DENSITY_KEYS}
+        else:
+            out["density_source"] = "particles"
+        return out
+
+    @property
+    def comparison_centre_um(self) -> float | None:
+        """The ξ origin both sides are compared about (:attr:`xi_origin_um`), µm.
+
+        A run's own profile is centred on its fronts, a stack's on its wall (it has no fronts);
+        comparing a run with a stack on those two definitions shifts one profile against the other
+        (by 0.27 µm in the demo). The report therefore re-centres both sides on the same
+        definition, the half-maximum wall limits of their density profiles, once per side.
+        """
+        return self.xi_origin_um
+
+    @property
+    def wall_centre_um(self) -> float | None:
+        """The ξ origin (:attr:`xi_origin_um`): the orientation bins and the cross-sections use it too."""
+        return self.xi_origin_um
+
+    def _recentred(self, prof: dict) -> dict:
+        prof = {k: np.asarray(v) for k, v in prof.items()}
+        c, lam = self.xi_origin_um, self.wavelength_um
+        if c is not None and lam and "position_um" in prof:
+            prof["reduced_position"] = (np.asarray(prof["position_um"], float) - c) / lam
+        return prof
+
+    @property
+    def profile(self) -> dict:
+        """The density profile (the profile CSV columns of docs/contracts.md) of :attr:`density_result`,
+        ξ about :attr:`xi_origin_um`."""
+        return self._recentred(self.density_result.profile)
+
+    @property
+    def particle_profile(self) -> dict:
+        """The profile of the particles (for stacks: of the segmented particles), ξ as :attr:`profile`."""
+        return self._recentred(self.result.profile)
+
+    @property
+    def wavelength_um(self) -> float | None:
+        w = self.summary.get("wavelength_um")
+        return None if w is None else float(w)
+
+
+def _xi_origin(summary: dict) -> float | None:
+    """Midpoint of the wall limits of a density summary, else its wall centre, else None (µm)."""
+    lo, hi = summary.get("wall_lo_um"), summary.get("wall_hi_um")
+    if lo is not None and hi is not None:
+        return 0.5 * (float(lo) + float(hi))
+    c = summary.get("wall_centre_um")
+    return None if c is None else float(c)
+
+
+# --------------------------------------------------------------------------- loading
+def _profile_module():
+    try:
+        return importlib.import_module("tomocompare.profile")
+    except ModuleNotFoundError as exc:  # pragma: no cover - only while the stage is being built
+        raise InputError(f"the profile stage is not available ({exc})") from None
+
+
+def _segment_module():
+    try:
+        return importlib.import_module("tomocompare.segment")
+    except ModuleNotFoundError as exc:  # pragma: no cover
+        raise InputError(f"stacks need the segment stage, which is not available ({exc})") from None
+
+
+def _classify_path(path: Path) -> str:
+    """``run``, ``table`` or ``stack`` for an input path (raises InputError when unusable)."""
+    text = str(path)
+    file = Path(text.split(".h5:")[0] + ".h5") if ".h5:" in text else Path(text.split(".hdf5:")[0] + ".hdf5") \
+        if ".hdf5:" in text else Path(text)
+    if not file.exists():
+        raise InputError("no such file or directory", file=file)
+    if file.is_dir():
+        if (file / "run.json").exists():
+            return "run"
+        if file.name.lower().endswith(".zarr"):
+            return "stack"
+        if any(p.suffix.lower() in (".tif", ".tiff") for p in file.iterdir()):
+            return "stack"
+        raise InputError("directory is neither a run directory (no run.json) nor a folder of TIFF slices",
+                         file=file)
+    suffix = file.suffix.lower()
+    if suffix in _TABLE_SUFFIXES:
+        return "table"
+    if suffix in _STACK_SUFFIXES:
+        return "stack"
+    if suffix in _H5_SUFFIXES:
+        import h5py
+
+        key = text.partition(f"{suffix}:")[2] or None
+        try:
+            with h5py.File(file, "r") as h:
+                obj = h[key] if key else None
+                if key and key not in h:
+                    raise InputError(f"no group or dataset {key!r} (has {list(h.keys())})", file=file)
+                if key is None:
+                    if "particles" in h and isinstance(h["particles"], h5py.Group):
+                        return "table"
+                    if "frames" in h:
+                        return "trajectory"
+                    return "stack"
+                return "table" if isinstance(obj, h5py.Group) else "stack"
+        except OSError as exc:
+            raise InputError(f"cannot read HDF5: {exc}", file=file) from None
+    known = ["run directory (run.json)", "*.csv", "*.npz", "*.h5[:/group] (table)", "*.tif/*.tiff",
+             "folder of TIFF slices", "*.h5:/dataset (stack)", "*.zarr"]
+    raise InputError(f"unknown input format {suffix!r}; known: {known}", file=file)
+
+
+def _per_particle(result, table, *names):
+    """First attribute of ``result`` among ``names`` as one value per row of ``table``, else None.
+
+    Orientation arrays of :func:`tomocompare.profile.measure` hold the platelets only; they are
+    spread onto the table rows (NaN for cubes and spheres).
+    """
+    if table is None:
+        return None
+    n = len(table)
+    plate = np.asarray(table["shape"]) == "platelet"
+    for name in names:
+        v = getattr(result, name, None)
+        if v is None or isinstance(v, Volume):
+            continue
+        v = np.asarray(v, dtype=float).reshape(-1)
+        if v.size == n:
+            return v
+        if v.size == int(plate.sum()) and v.size:
+            out = np.full(n, np.nan)
+            out[plate] = v
+            return out
+    return None
+
+
+def _angles(result, name):
+    """Per-platelet (or per-sample) angles of a result, deg, as a float array (may be empty)."""
+    v = getattr(result, name, None)
+    return np.zeros(0) if v is None or isinstance(v, Volume) else np.asarray(v, dtype=float).reshape(-1)
+
+
+def load_side(source, *, name: str = "model", label: str | None = None, axis: str = "x", bins: int = 40,
+              wavelength=None, voxel_size=None, threshold="otsu", connectivity: int = 26,
+              contact_tolerance_um=None, segment_options: dict | None = None,
+              trajectory: bool = True, max_frames: int = 24) -> Side:
+    """Load one input and measure it.
+
+    Parameters
+    ----------
+    source : str, Path, ParticleTable or Volume
+        A run directory (``run.json`` inside), a particle table (``.csv``, ``.npz``,
+        ``file.h5[:/group]``), a stack (``.tif``, folder of slices, ``file.h5:/dataset``, ``.zarr``)
+        or an in-memory table / volume.
+    name : {"model", "experiment"}
+        Which side (sets colours and file names).
+    axis : {"x", "y", "z"}
+        Wall-normal axis.
+    bins : int
+        Profile bins over the box along the axis.
+    wavelength : float, "auto" or None
+        Structural wavelength λ in µm; ``None``: the one recorded in a run / table / stack meta,
+        else estimated from the period of the density profile; ``"auto"``: always estimated.
+    voxel_size : float or (z, y, x), optional
+        For stacks without calibration, µm.
+    threshold : "otsu" or float
+        Solid threshold for the voxel-count density of a grayscale stack.
+    connectivity : {6, 18, 26}
+        For connected regions of a volume.
+    contact_tolerance_um : float, optional
+        Gap below which two particles touch (networks); ``None`` keeps the profile default.
+    segment_options : dict, optional
+        Keyword arguments of :func:`tomocompare.segment.segment` for stacks.
+    trajectory : bool
+        Measure the trajectory of a run (for the dynamics figures).
+    max_frames : int
+        At most this many frames of the trajectory are measured, evenly spaced, first and last included.
+
+    Returns
+    -------
+    Side
+
+    Raises
+    ------
+    InputError
+        Missing path, unknown format, unreadable or invalid content.
+    """
+    profile = _profile_module()
+    mopts = {"axis": axis, "bins": bins, "wavelength": wavelength, "connectivity": connectivity}
+    if contact_tolerance_um is not None:
+        mopts["contact_tolerance_um"] = float(contact_tolerance_um)
+    options = {"axis": axis, "bins": bins, "wavelength": wavelength, "connectivity": connectivity,
+               "contact_tolerance_um": contact_tolerance_um, "threshold": threshold,
+               "voxel_size": voxel_size, "segment_options": dict(segment_options or {})}
+    label = label or name
+    if isinstance(source, ParticleTable):
+        result = profile.measure(source, **mopts)
+        return Side(name, label, "table", f"<ParticleTable n={len(source)}>", source, result, options=options)
+    if isinstance(source, Volume):
+        return _load_stack(source, name, label, f"<Volume {source.shape}>", mopts, options)
+    path = Path(source)
+    kind = _classify_path(path)
+    if kind == "run":
+        run_meta = json.loads((path / "run.json").read_text())
+        table = _run_table(path)
+        result = profile.measure(path, **mopts)
+        traj = fronts = None
+        if (path / "trajectory.h5").exists():
+            frames = profile.open_frames(path)
+            if trajectory:
+                n_frames = frames.n_frames
+                picked = np.unique(np.round(np.linspace(0, n_frames - 1, min(n_frames, max_frames))).astype(int))
+                traj = profile.measure_trajectory(path, frames=picked.tolist(),
+                                                  **{k: v for k, v in mopts.items()
+                                                     if k in ("axis", "bins", "wavelength", "contact_tolerance_um")})
+            jam = run_meta.get("jam_frame")
+            last = frames.frame(frames.n_frames - 1 if jam is None else int(jam)).meta
+            if last.get("front_lo_um") is not None and last.get("front_hi_um") is not None:
+                fronts = (float(last["front_lo_um"]), float(last["front_hi_um"]))
+        return Side(name, label, "run", str(path), table, result, trajectory=traj, run_meta=run_meta,
+                    options=options, fronts_um=fronts)
+    if kind == "trajectory":
+        raise InputError("a trajectory file: give its run directory (the folder holding run.json) instead",
+                         file=path)
+    if kind == "table":
+        table = read_particles(path)
+        result = profile.measure(table, **mopts)
+        return Side(name, label, "table", str(path), table, result, options=options)
+    from ..io import read_volume
+
+    volume = read_volume(path, voxel_size=voxel_size)
+    return _load_stack(volume, name, label, str(path), mopts, options)
+
+
+def _run_table(run_dir: Path) -> ParticleTable:
+    """The run's wall: the jam frame when the run jammed (``jammed.csv``), else the last frame."""
+    final = run_dir / "jammed.csv" if (run_dir / "jammed.csv").exists() else run_dir / "final.csv"
+    if final.exists():
+        table = read_particles(final)
+    else:
+        sim = importlib.import_module("sim")
+        traj = sim.open_trajectory(run_dir)
+        table = traj.frame(traj.n_frames - 1)
+    meta = json.loads((run_dir / "run.json").read_text())
+    extra = {k: meta[k] for k in ("box_um", "wavelength_um", "wall_axis") if k in meta and k not in table.meta}
+    if extra:
+        table = ParticleTable(table.to_dict(), source=table.source, meta={**table.meta, **extra})
+    return table
+
+
+def _load_stack(volume: Volume, name, label, source, mopts, options) -> Side:
+    """Measure a stack twice on one λ: its voxels (density, connected regions) and its segmented particles."""
+    profile = _profile_module()
+    segment = _segment_module()
+    vopts = dict(mopts)
+    if volume.kind == "grayscale":
+        vopts["threshold"] = options["threshold"]
+    voxel_result = profile.measure(volume, orientation=False, **vopts)
+    lam = voxel_result.summary.get("wavelength_um")
+    seg = segment.segment(volume, **options["segment_options"])
+    table = seg.table
+    if len(table) == 0:
+        raise InputError("segmentation found no particles (try --seg-threshold or --min-size)", file=source)
+    meta = dict(table.meta)
+    meta.setdefault("box_um", tuple(volume.box_um()))
+    table = ParticleTable(table.to_dict(), source=table.source, meta=meta)
+    result = profile.measure(table, **dict(mopts, wavelength=lam if lam is not None else mopts["wavelength"]))
+    options = dict(options, segmentation={k: v for k, v in seg.meta.items() if not isinstance(v, (dict, list))}
+                   if isinstance(seg.meta, dict) else {})
+    return Side(name, label, "stack", source, table, result, volume=volume, labels=seg.labels,
+                voxel_result=voxel_result, options=options)
+
