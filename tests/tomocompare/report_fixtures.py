@@ -56,3 +56,24 @@ def browser_image_check(html: Path, profile_dir: Path) -> dict:
     files = [re.search(r'data-file="([^"]*)"', tag).group(1) if "data-file=" in tag else None for tag in imgs]
     return {"total": int(attrs.get("data-images-total", -1)), "bad": int(attrs.get("data-images-bad", -1)),
             "loaded": loaded, "files": files, "dom": dom, "returncode": proc.returncode, "stderr": proc.stderr}
+
+
+def browser_layout(html: Path, profile_dir: Path, *, window=(1280, 800), screenshot: Path | None = None) -> dict:
+    """Load ``html`` in headless Chromium with a ``window`` (width, height) and read back the layout
+    the page's check script wrote onto <body>: ``viewport-width`` / ``-height`` and, for every
+    element with ``data-measure="NAME"``, ``NAME-top`` / ``-bottom`` / ``-left`` / ``-right`` (CSS px,
+    relative to the top of the page as first shown: no scrolling). ``screenshot``: also write a PNG
+    of that first screen (for a person to look at)."""
+    exe = chromium_binary()
+    common = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars", "--no-first-run",
+              "--disable-extensions", "--disable-background-networking", "--disable-component-update",
+              "--disable-sync", f"--user-data-dir={profile_dir}", f"--window-size={window[0]},{window[1]}"]
+    proc = subprocess.run(common + ["--virtual-time-budget=10000", "--dump-dom", html.resolve().as_uri()],
+                          capture_output=True, text=True, timeout=120)
+    body = re.search(r"<body([^>]*)>", proc.stdout)
+    attrs = {k: int(v) for k, v in re.findall(r'data-([a-z]+-(?:width|height|top|bottom|left|right))="(-?\d+)"',
+                                              body.group(1))} if body else {}
+    if screenshot is not None:
+        subprocess.run(common + [f"--screenshot={screenshot}", html.resolve().as_uri()], capture_output=True,
+                       text=True, timeout=120)
+    return {"attrs": attrs, "returncode": proc.returncode, "stderr": proc.stderr}

@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 import pytest
-from report_fixtures import browser_image_check, chromium_binary, quick_demo
+from report_fixtures import browser_image_check, browser_layout, chromium_binary, quick_demo
 
 import analysis
 from analysis import InputError, ParticleTable
@@ -143,6 +143,31 @@ def test_html_is_self_contained_and_every_figure_loads_in_chromium(stack_report,
     assert seen["bad"] == 0
     assert seen["loaded"] == ["1"] * len(pngs)
     assert sorted(seen["files"]) == pngs
+
+
+def test_verdict_is_on_the_first_screen_at_1280_by_800(stack_report, tmp_path):
+    """Issue 17: the verdict (one sentence, four comparisons) is visible without scrolling in a
+    1280 × 800 window (headless Chromium; the page's script writes the verdict's box onto <body>)."""
+    out, rep, _ = stack_report
+    v = rep["verdict"]
+    assert [c["key"] for c in v["comparisons"]] == ["density", "orientation", "structure", "percolation"]
+    assert all(c["status"] in ("agree", "disagree", "not compared") and c["tolerance"] for c in v["comparisons"])
+    # a table against its own tomography: the density and orientation survive imaging and segmentation
+    assert {c["key"]: c["status"] for c in v["comparisons"]}["density"] == "agree"
+    assert {c["key"]: c["status"] for c in v["comparisons"]}["orientation"] == "agree"
+    html = (out / "report.html").read_text()
+    assert html.index('id="verdict"') < html.index("<h2>")  # before every section
+    assert v["sentence"] in html
+    if chromium_binary() is None:
+        pytest.skip("headless Chromium not found (Debian: apt-get install chromium; `make test` installs it)")
+    shot = tmp_path / "first_screen.png"
+    seen = browser_layout(out / "report.html", tmp_path / "chromium-profile", window=(1280, 800), screenshot=shot)
+    a = seen["attrs"]
+    assert {"viewport-width", "viewport-height", "verdict-top", "verdict-bottom"} <= set(a), seen["stderr"][-2000:]
+    assert a["viewport-width"] >= 1200
+    assert 0 <= a["verdict-top"] < a["verdict-bottom"] <= min(800, a["viewport-height"])
+    assert a["verdict-right"] <= a["viewport-width"]
+    assert shot.stat().st_size > 0
 
 
 def test_browser_check_detects_a_broken_image(tmp_path):
