@@ -1,6 +1,6 @@
 """The particle table: one row a particle, the contract between every stage.
 
-Columns (DESIGN.md): ``id, shape, x, y, z, radius, thickness, nx, ny, nz``
+Columns (docs/contracts.md): ``id, shape, x, y, z, radius, thickness, nx, ny, nz``
 required; ``qw, qx, qy, qz, engulfed, time, volume_um3, touches_edge``
 optional; any other numeric column is carried along. Lengths in µm.
 """

@@ -7,7 +7,7 @@ Command (reduced size, about a minute on 2 cores)::
 builds the ``platelets-18-15`` scene in a 24 × 30 × 24 µm³ box (random sequential addition in a dilute
 box, then isotropic compression), stops after one step (``max_steps=1``; frame 0 is the compressed state before the fronts move) and writes a 3D view
 coloured by tilt, an x–y cross-section and the histograms of radius and tilt. For isotropic normals
-the mean tilt is 57.3° and S = 0 (DESIGN.md references); the printout compares.
+the mean tilt is 57.3° and S = 0 (docs/contracts.md references); the printout compares.
 
 Paper size: ``--paper`` uses the preset's 50 × 100 × 50 µm³ box (about 700 platelets, the study's
 "700 platelets" of Fig. 1).

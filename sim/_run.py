@@ -1,6 +1,6 @@
 """The runner: scene → LAMMPS input → chunked run with engulfment → run directory.
 
-Model (study section 2.4, DESIGN.md), in LAMMPS ``units micro`` (converted in :mod:`sim._units` only):
+Model (study section 2.4, docs/contracts.md), in LAMMPS ``units micro`` (converted in :mod:`sim._units` only):
 
 * spheres of diameter σ held in rigid bodies (``fix rigid/small molecule``; one-sphere bodies by ``fix nve``);
 * sphere–sphere ε(σ/r)¹² for r < ``pair_cutoff_um`` (``pair_style table``; truncated, energy shifted to 0

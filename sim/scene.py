@@ -1,7 +1,7 @@
 """Scene definitions: what to simulate, read from TOML (or a dict) and validated.
 
 A scene is a TOML file with these tables (every key optional except where noted;
-defaults are the study's model, DESIGN.md):
+defaults are the study's model, docs/contracts.md):
 
 .. code-block:: toml
 

@@ -189,7 +189,7 @@ def _canonical_sign(v):
 
 def moments_table(acc: MomentAccumulator, *, voxel_size_um, origin_um, shape_zyx, particle_shape="platelet",
                   quartic: QuarticAccumulator | None = None, keep=None) -> ParticleTable:
-    """Particle table (DESIGN.md columns + ``volume_um3``, ``touches_edge``) from accumulated moments.
+    """Particle table (docs/contracts.md columns + ``volume_um3``, ``touches_edge``) from accumulated moments.
 
     Parameters
     ----------

@@ -1,7 +1,7 @@
 """Segmentation of tomograms: grey values → particle labels → the particle table.
 
 ``segment(volume)`` turns a calibrated grey-value stack (8/16-bit integers or finite
-floats) into a label volume and the particle table of DESIGN.md (plus ``volume_um3`` and
+floats) into a label volume and the particle table of docs/contracts.md (plus ``volume_um3`` and
 ``touches_edge``), so that ``profile`` and ``report`` treat an experiment like a
 simulation.
 

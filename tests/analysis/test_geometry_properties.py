@@ -38,7 +38,7 @@ def test_normals_within_1e_9_of_an_axis(eps, axis):
 @given(quat, quat, st.tuples(*[st.floats(-6, 6)] * 3), st.tuples(*[st.floats(-1e4, 1e4)] * 3),
        st.sampled_from(["platelet", "cube"]))
 def test_overlap_is_invariant_under_rigid_motion(qa, qb, d, offset, shape):
-    """Translating (up to 10⁴ µm, DESIGN's stress range) or rotating a pair together keeps the answer."""
+    """Translating (up to 10⁴ µm, the stress tests' range) or rotating a pair together keeps the answer."""
     def table(ca, cb, q1, q2):
         q = np.array([q1, q2], float)
         q /= np.linalg.norm(q, axis=1, keepdims=True)

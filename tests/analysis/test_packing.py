@@ -39,7 +39,7 @@ def test_target_fraction_inside_box_no_overlap(shape):
 def test_isotropic_orientation_statistics():
     t = random_packing("sphere", box_um=(0, 200, 0, 200, 0, 200), n=3000, radius_mean_um=1, radius_sd_um=0, seed=1)
     cos2 = t.normals[:, 0] ** 2
-    # isotropic unit vectors: <cos²θ> = 1/3 (DESIGN.md reference), sd of the mean = sqrt(4/45/N)
+    # isotropic unit vectors: <cos²θ> = 1/3 (docs/contracts.md reference), sd of the mean = sqrt(4/45/N)
     assert abs(cos2.mean() - 1 / 3) < 3 * np.sqrt(4 / 45 / len(t))
 
 

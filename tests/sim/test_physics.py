@@ -11,7 +11,7 @@ from sim import _units as U
 from sim._run import Model, prepare_run
 
 
-V_C = 35.0  # µm/s, the scenes' critical velocity (DESIGN.md); δ = 20.5 nm
+V_C = 35.0  # µm/s, the scenes' critical velocity (docs/contracts.md); δ = 20.5 nm
 
 
 def _push(one_body_scene, tmp_path, shape, v, **kw):

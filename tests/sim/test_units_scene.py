@@ -11,12 +11,12 @@ from sim._bodies import body_poses, cube_offsets_um, platelet_offsets_um
 
 @pytest.mark.parametrize("v, delta_nm", [(35.0, 20.5), (100.0, 12.0), (10.0, 38.0)])
 def test_critical_distance_matches_design_references(v, delta_nm):
-    # DESIGN.md references: δ = 20.5 nm at 35 µm/s, 12 nm at 100, 38 nm at 10 (η = 1.8 mPa·s, A = -3e-21 J)
+    # docs/contracts.md references: δ = 20.5 nm at 35 µm/s, 12 nm at 100, 38 nm at 10 (η = 1.8 mPa·s, A = -3e-21 J)
     assert sim.critical_distance_um(v) * 1e3 == pytest.approx(delta_nm, rel=0.02)
 
 
 def test_micro_units_planning_figures():
-    # DESIGN.md: sphere mass 1.183 pg, Stokes drag 16.96 pg/µs, ε = 4e-5 (micro energy)
+    # docs/contracts.md (LAMMPS units micro): sphere mass 1.183 pg, Stokes drag 16.96 pg/µs, ε = 4e-5 (micro energy)
     assert U.to_lammps(U.sphere_mass_kg(1.0, 2.26), "mass_kg") == pytest.approx(1.183, rel=1e-3)
     assert U.to_lammps(U.stokes_drag_kg_s(0.5, 1.8e-3), "drag_kg_s") == pytest.approx(16.96, rel=1e-3)
     assert U.to_lammps(4e-20, "energy_J") == pytest.approx(4e-5)

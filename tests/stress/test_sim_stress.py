@@ -2,7 +2,7 @@
 front speeds, engulfment at exactly δ.
 
 Every scene is tiny (one to a few hundred spheres, a few hundred to a few thousand steps) and at T = 0 where
-the result is compared with a force balance, so it is deterministic. References (DESIGN.md, study eq. 3):
+the result is compared with a force balance, so it is deterministic. References (docs/contracts.md, study eq. 3):
 
 * δ = √(|A|/(36πη v_c)): 20.5 nm at v_c = 35 µm/s, 12 nm at 100, 38 nm at 10 µm/s;
 * a sphere pushed by a front at v < v_c travels with it at the gap h* = δ √(v_c/v) (front force
@@ -68,7 +68,7 @@ def _min_sphere_distance_um(table):
 # ----------------------------------------------------------------------------- δ
 @pytest.mark.parametrize("v_c, delta_nm, rel", [(35.0, 20.5, 0.005), (100.0, 12.0, 0.02), (10.0, 38.0, 0.02)])
 def test_critical_distance_matches_design_references(v_c, delta_nm, rel):
-    """DESIGN.md: δ = 20.5 nm at 35 µm/s, 12 nm at 100, 38 nm at 10 (rounded there, hence the tolerances),
+    """docs/contracts.md: δ = 20.5 nm at 35 µm/s, 12 nm at 100, 38 nm at 10 (rounded there, hence the tolerances),
     and δ ∝ v_c^(-1/2) exactly, from the closed form evaluated here independently."""
     d = sim.critical_distance_um(v_c)
     assert d * 1e3 == pytest.approx(delta_nm, rel=rel)

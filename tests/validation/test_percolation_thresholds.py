@@ -1,6 +1,6 @@
 """Random site percolation on L³ simple-cubic lattices against the published thresholds.
 
-References (DESIGN.md): p_c = 0.3116 (6-connectivity, site, simple cubic), 0.1372 (18), 0.0976 (26).
+References (docs/contracts.md): p_c = 0.3116 (6-connectivity, site, simple cubic), 0.1372 (18), 0.0976 (26).
 
 Method: common random numbers. Each sample is one uniform field U; the lattice at occupation p is
 U < p, so spanning along x is monotone in p and each sample has one spanning threshold p_s, found by

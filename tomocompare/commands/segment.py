@@ -18,7 +18,7 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "segment", help="segment a tomogram into particles (labels + particle table)",
         description="Denoise, threshold and separate touching platelets in a grey-value stack; write the "
-                    "particle table (DESIGN.md columns + volume_um3, touches_edge) and optionally the labels.")
+                    "particle table (docs/contracts.md columns + volume_um3, touches_edge) and optionally the labels.")
     p.add_argument("stack", metavar="STACK", help="stack.tif, folder of slices, file.h5[:/dataset] or store.zarr")
     p.add_argument("-o", "--output", required=True, metavar="PARTICLES",
                    help="particle table: .csv, .h5[:/group] or .npz")
