@@ -120,7 +120,7 @@ def test_verdict_rules_on_their_own():
                      tilt={"wasserstein_deg": None, "n_model": 10, "n_experiment": 0})
     v = verdict(no_angles, spans, spans, labels)
     assert v["comparisons"][1]["status"] == "not compared" and "tomo" in v["comparisons"][1]["detail"]
-    assert v["sentence"] == ("Sim reproduces tomo: density profile, structure and percolation agree. "
+    assert v["sentence"] == ("sim reproduces tomo: density profile, structure and percolation agree. "
                              "Not compared: orientation.")
 
 

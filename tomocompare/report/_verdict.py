@@ -190,7 +190,6 @@ def verdict(metrics: dict, model_summary: dict, experiment_summary: dict, labels
                     f"{_join(bad)} {_verb(bad, 'disagree')}.")
     if skipped:
         sentence += f" Not compared: {_join(skipped)}."
-    sentence = sentence[0].upper() + sentence[1:]
     return {"comparisons": comps, "sentence": sentence, "agree": bool(good) and not bad, "n_agree": len(good),
             "n_disagree": len(bad), "n_not_compared": len(skipped)}
 
@@ -228,7 +227,7 @@ def regime(summary: dict, *, label: str, kind: str, run_meta: dict | None = None
             parts[-1] += "; a stack records no engulfment, so encapsulation cannot be told from it"
     w, lam = summary.get("wall_thickness_um"), summary.get("wavelength_um")
     if _finite(w):
-        parts.append(f"wall {w:.3g} µm thick" + (f" ({w / lam:.2f} λ)" if _finite(lam) and lam else ""))
+        parts.append(f"wall {w:.1f} µm thick" + (f" ({w / lam:.2f} λ)" if _finite(lam) and lam else ""))
     S = summary.get("order_parameter_S")
     if _finite(S):
         words = ("aligned with the wall" if S >= 0.6 else "partly aligned with the wall" if S >= 0.2 else
