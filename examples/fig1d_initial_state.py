@@ -15,7 +15,6 @@ Paper size: ``--paper`` uses the preset's 50 × 100 × 50 µm³ box (about 700 p
 
 from __future__ import annotations
 
-
 import analysis
 import sim
 from _common import parser, reduced
