@@ -42,7 +42,7 @@ import numpy as np
 import analysis as an
 from analysis import InputError, ParticleTable, Volume, atomic_path
 
-__all__ = ["ProfileResult", "measure", "measure_trajectory", "open_frames", "PROFILE_COLUMNS", "SUMMARY_KEYS",
+__all__ = ["ProfileResult", "measure", "measure_trajectory", "open_frames", "check_time_lapse", "PROFILE_COLUMNS", "SUMMARY_KEYS",
            "write_profile_csv", "write_summary_json", "write_results_csv", "plot_profile", "plot_timelapse",
            "results_row"]
 
@@ -68,7 +68,7 @@ class ProfileResult:
     profile : dict of str → ndarray, each shape (bins,)
         The profile CSV columns (float; NaN where a value does not apply).
     summary : dict
-        DESIGN.md summary keys (None where not applicable) plus ``mean_density``,
+        docs/contracts.md summary keys (None where not applicable) plus ``mean_density``,
         ``largest_cluster_volume_fraction``, ``wall_lo_um``, ``wall_hi_um``, ``wall_centre_um``,
         ``cos2_mean``, ``engulfed_fraction``, ``inner_border_ratio``, ``axis``, ``warnings``.
     tilt_deg, section_angle_deg : ndarray
@@ -109,6 +109,10 @@ def _clean(x):
     if isinstance(x, (float, np.floating)):
         return float(x) if math.isfinite(x) else None
     return x
+
+
+def _finite_or_none(x):
+    return float(x) if x is not None and math.isfinite(x) else None
 
 
 def _check_bins(bins):
@@ -233,7 +237,7 @@ def _measure_table(table: ParticleTable, *, axis, wavelength, bins, contact_tole
         S = an.order_parameter(tilt)
         W = float(np.mean(table["thickness"][plate]))
         L = float(2 * np.mean(table["radius"][plate]))
-        s.update(orientation_mean_deg=float(np.mean(sec)), orientation_fwhm_deg=fw,
+        s.update(orientation_mean_deg=_finite_or_none(an.axial_mean_deg(sec)), orientation_fwhm_deg=fw,
                  tilt_mean_deg=float(np.mean(tilt)), order_parameter_S=S,
                  cos2_mean=float(np.mean(np.cos(np.radians(tilt)) ** 2)),
                  percolation_threshold_estimate=an.percolation_threshold_estimate(S, W, L))
@@ -560,6 +564,20 @@ def _frame_with_meta(traj, i):
     if t.meta.get("front_lo_um") is None and fronts is not None:
         t.meta["front_lo_um"], t.meta["front_hi_um"] = float(fronts[i][0]), float(fronts[i][1])
     return t
+
+
+def check_time_lapse(path, kind: str, time_lapse: bool) -> None:
+    """Refuse ``time_lapse`` for inputs that have no frames (only runs and trajectories have them).
+
+    A run directory is measured at its jam frame (see :func:`measure`) unless a time-lapse is asked;
+    a trajectory file is always a time-lapse.
+    """
+    if not time_lapse:
+        return
+    if kind not in ("run", "trajectory"):
+        raise InputError(f"--time-lapse needs a run directory or a trajectory, this input is a {kind}", file=path)
+    if kind == "run" and not (Path(path) / "trajectory.h5").exists():
+        raise InputError("--time-lapse: the run directory has no trajectory.h5", file=path)
 
 
 def open_frames(path):
