@@ -18,7 +18,7 @@ from analysis import InputError
 __all__ = ["main", "build_parser"]
 
 #: Subcommands in the order ``--help`` lists them.
-COMMANDS = ("voxelize", "segment", "profile", "simulate", "report", "phase_diagram", "demo", "bench")
+COMMANDS = ("voxelize", "segment", "profile", "simulate", "report", "phase_diagram", "validate_model", "demo", "bench")
 
 
 class RunError(RuntimeError):

@@ -1,0 +1,191 @@
+"""Simulation speed against a baseline commit, with the physics checked on the same seeds (issue 12).
+
+    .venv/bin/python benchmarks/bench_sim_speed.py --baseline-commit 4889b0e --seeds 8 --study \
+        --json benchmarks/results_sim_speed.json
+
+Every run is a fresh subprocess of the same interpreter, wrapped in ``/usr/bin/time -v`` (peak resident
+memory of the run and its MPI ranks), with the source tree on ``PYTHONPATH``: the baseline commit checked
+out in a temporary ``git worktree``, or this checkout. Runs of the two trees alternate, so load drifts hit
+both alike. Every run directory is measured by *this* checkout's ``tomocompare.profile.measure`` (the jam
+frame), so the numbers differ only by the simulation.
+
+Sections
+--------
+physics
+    The reduced compacting run of benchmarks/results_simulate.md §7: the ``small`` preset (39 platelets,
+    2,087 spheres) with the fronts at 15 µm/s, seeds 1..N. Baseline defaults (dt 20 µs, 20-step chunks,
+    Langevin noise) against this checkout with ``thermal_noise = "on"`` (the same physics: only dt 40 µs and
+    the in-LAMMPS capture checks differ) and this checkout's defaults (noise off, the model choice of issue
+    11). Max density, order parameter S, FWHM and engulfed fraction at the jam frame: mean over seeds,
+    paired difference to the baseline with its standard error.
+study
+    ``platelets-18-15`` (842 platelets, 43,326 spheres) to its end: baseline serial, this checkout serial
+    and on 2 MPI ranks (noise on: same physics), and this checkout's default (noise off) on 2 ranks.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import machine, write_rows  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+_RUN = """
+import json, os, sys, time
+os.environ["TOMOCOMPARE_PROGRESS"] = "0"
+import sim
+scene = sim.preset(sys.argv[1]).replace(**json.loads(sys.argv[2]))
+t = time.perf_counter()
+r = sim.run(scene, sys.argv[3], n_procs=int(sys.argv[4]))
+print("RESULT " + json.dumps({"wall_s": time.perf_counter() - t, "steps": r.steps, "stop_reason": r.stop_reason,
+                             "jam_frame": r.jam_frame, "n_frames": r.n_frames}))
+"""
+
+
+def _one(src: Path, preset: str, changes: dict, run_dir: Path, n_procs: int) -> dict:
+    cmd = ["/usr/bin/time", "-v", sys.executable, "-c", _RUN, preset, json.dumps(changes), str(run_dir),
+           str(n_procs)]
+    env = {**os.environ, "PYTHONPATH": str(src), "TOMOCOMPARE_PROGRESS": "0"}
+    t = time.perf_counter()
+    proc = subprocess.run(cmd, cwd=src, env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - t
+    if proc.returncode != 0:
+        raise RuntimeError(f"run failed in {src}: {proc.stderr[-2000:]}")
+    res = json.loads(next(line for line in proc.stdout.splitlines() if line.startswith("RESULT "))[7:])
+    peak = re.search(r"Maximum resident set size \(kbytes\): (\d+)", proc.stderr)
+    res.update(process_wall_s=wall, peak_rss_mib=int(peak.group(1)) / 1024 if peak else None)
+    return res
+
+
+def _measured(run_dir: Path) -> dict:
+    from tomocompare.profile import measure
+
+    s = measure(run_dir).summary
+    info = json.loads((run_dir / "run.json").read_text())
+    eng = info.get("engulfed_fraction_at_jam")
+    return {"max_density": s.get("max_density"), "order_parameter_S": s.get("order_parameter_S"),
+            "orientation_fwhm_deg": s.get("orientation_fwhm_deg"),
+            "engulfed_at_jam": eng if eng is not None else info.get("engulfed_fraction"),
+            "jammed": info.get("jam_frame") is not None}
+
+
+def _stats(values):
+    v = [x for x in values if x is not None]
+    if not v:
+        return None, None, 0
+    m = statistics.fmean(v)
+    se = statistics.stdev(v) / len(v) ** 0.5 if len(v) > 1 else None
+    return m, se, len(v)
+
+
+def physics(old: Path, tmp: Path, seeds) -> list[dict]:
+    settings = {"baseline": (old, {}), "noise on": (ROOT, {"model": {"thermal_noise": "on"}}),
+                "default (noise off)": (ROOT, {})}
+    rows = {k: [] for k in settings}
+    for seed in seeds:
+        for label, (src, model) in settings.items():
+            changes = {"seed": seed, "fronts": {"speed_um_s": 15.0}, **model}
+            run_dir = tmp / f"phys-{label.split()[0]}-{seed}"
+            r = _one(src, "small", changes, run_dir, 1)
+            r.update(_measured(run_dir), seed=seed)
+            rows[label].append(r)
+            print(f"physics seed {seed} {label:20s}: {r['wall_s']:6.1f} s, max density {r['max_density']:.3f}, "
+                  f"S {r['order_parameter_S']:.3f}, FWHM {r['orientation_fwhm_deg']}, engulfed at jam "
+                  f"{r['engulfed_at_jam']:.2f}, peak {r['peak_rss_mib']:.0f} MiB", flush=True)
+    out = []
+    base = rows["baseline"]
+    base_time = statistics.fmean(r["wall_s"] for r in base)
+    for label, rs in rows.items():
+        row = {"stage": "simulate", "case": "small @ 15 µm/s (reduced compacting run)", "setting": label,
+               "seeds": len(rs), "time_s": statistics.fmean(r["wall_s"] for r in rs), "baseline_time_s": base_time,
+               "peak_rss_mib": max(r["peak_rss_mib"] or 0 for r in rs),
+               "error_metric": "relative max-density difference at the jam frame vs the baseline (paired)",
+               "jammed": sum(r["jammed"] for r in rs)}
+        row["ratio"] = base_time / row["time_s"]
+        for key in ("max_density", "order_parameter_S", "orientation_fwhm_deg", "engulfed_at_jam"):
+            m, se, n = _stats([r[key] for r in rs])
+            d, dse, _ = _stats([None if (a[key] is None or b[key] is None) else a[key] - b[key]
+                                for a, b in zip(rs, base)])
+            row[key] = m
+            row[f"{key}_se"] = se
+            row[f"{key}_diff"] = d
+            row[f"{key}_diff_se"] = dse
+        bm = row["max_density_diff"] or 0.0
+        row["error"] = abs(bm) / statistics.fmean(r["max_density"] for r in base)
+        out.append(row)
+    for row in out:
+        print(f"physics {row['setting']:20s}: {row['time_s']:6.1f} s (x{row['ratio']:.2f}); max density "
+              f"{row['max_density']:.3f} (diff {row['max_density_diff']:+.3f} ± {row['max_density_diff_se'] or 0:.3f}), "
+              f"S {row['order_parameter_S']:.3f} (diff {row['order_parameter_S_diff']:+.3f} ± "
+              f"{row['order_parameter_S_diff_se'] or 0:.3f}), engulfed at jam {row['engulfed_at_jam']:.2f} "
+              f"(diff {row['engulfed_at_jam_diff']:+.2f} ± {row['engulfed_at_jam_diff_se'] or 0:.2f}), "
+              f"jammed {row['jammed']}/{row['seeds']}", flush=True)
+    return out
+
+
+def study(old: Path, tmp: Path) -> list[dict]:
+    cases = [("baseline, 1 rank", old, {}, 1), ("noise on, 1 rank", ROOT, {"model": {"thermal_noise": "on"}}, 1),
+             ("noise on, 2 ranks", ROOT, {"model": {"thermal_noise": "on"}}, 2),
+             ("default (noise off), 2 ranks", ROOT, {}, 2)]
+    out = []
+    base_time = None
+    for label, src, changes, n in cases:
+        load = os.getloadavg()[0]
+        run_dir = tmp / f"study-{len(out)}"
+        r = _one(src, "platelets-18-15", changes, run_dir, n)
+        r.update(_measured(run_dir))
+        base_time = base_time or r["wall_s"]
+        row = {"stage": "simulate", "case": "platelets-18-15 (43,326 spheres), whole run", "setting": label,
+               "time_s": r["wall_s"], "baseline_time_s": base_time, "ratio": base_time / r["wall_s"],
+               "load_before": load, "load_after": os.getloadavg()[0], "error": None,
+               "error_metric": "none (one seed: the physics is compared in the physics section)", **r}
+        out.append(row)
+        print(f"study {label:30s}: {r['wall_s']:7.1f} s (x{row['ratio']:.2f} vs baseline), {r['steps']} steps, "
+              f"{r['stop_reason']}, max density {r['max_density']:.3f}, engulfed at jam {r['engulfed_at_jam']:.2f}, "
+              f"peak {r['peak_rss_mib']:.0f} MiB, load {load:.2f} -> {row['load_after']:.2f}", flush=True)
+    one = next(r for r in out if r["setting"] == "noise on, 1 rank")
+    two = next(r for r in out if r["setting"] == "noise on, 2 ranks")
+    print(f"study: 2 ranks vs 1 rank (same physics): x{one['time_s'] / two['time_s']:.2f}", flush=True)
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--baseline-commit", default="4889b0e")
+    ap.add_argument("--seeds", type=int, default=8)
+    ap.add_argument("--study", action="store_true", help="also the full platelets-18-15 runs (~20 min)")
+    ap.add_argument("--no-physics", action="store_true")
+    ap.add_argument("--json", type=Path)
+    a = ap.parse_args(argv)
+    print(json.dumps({**machine(), "baseline": a.baseline_commit}), flush=True)
+    rows = []
+    with tempfile.TemporaryDirectory() as t:
+        tmp = Path(t)
+        old = tmp / "baseline"
+        subprocess.run(["git", "worktree", "add", "--detach", str(old), a.baseline_commit], cwd=ROOT, check=True,
+                       capture_output=True)
+        try:
+            if not a.no_physics:
+                rows += physics(old, tmp, range(1, a.seeds + 1))
+            if a.study:
+                rows += study(old, tmp)
+        finally:
+            subprocess.run(["git", "worktree", "remove", "--force", str(old)], cwd=ROOT, capture_output=True)
+    if a.json:
+        write_rows(rows, a.json)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
