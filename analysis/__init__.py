@@ -11,6 +11,7 @@ from ._files import atomic_path
 from ._geometry import (matrix_to_quaternion, normal_to_quaternion, quaternion_to_matrix, quaternion_to_normal,
                         random_quaternions, random_unit_vectors)
 from ._packing import random_packing
+from ._lamellar import lamellar_packing
 from ._progress import progress
 from ._table import OPTIONAL_COLUMNS, REQUIRED_COLUMNS, SHAPES, ParticleTable, read_particles, write_particles
 from ._volume import Volume, validate_voxel_size
@@ -23,7 +24,9 @@ from ._percolation import (CONNECTIVITY, DEFAULT_CONTACT_TOLERANCE_UM, contact_p
 from ._structure import (ENGULFED_THRESHOLD, SANDWICH_RATIO, classify_structure, engulfed_fraction,
                          inner_border_ratio, wall_structure)
 from ._structure_tensor import structure_tensor_normals, structure_tensor_orientation
-from ._wall import estimate_wavelength, wall_limits
+from ._wall import estimate_wavelength, find_walls, wall_limits
+from ._walls import (axial_angle_deg, box_slab_volumes, detect_wall_normal, frame_angles, parse_wall_normal, projected_profile,
+                     reduced_wall_profiles, wall_frame, wall_spacing)
 
 __all__ = [
     "CalibrationError", "InputError", "atomic_path", "progress",
@@ -31,11 +34,13 @@ __all__ = [
     "Volume", "validate_voxel_size",
     "quaternion_to_matrix", "matrix_to_quaternion", "normal_to_quaternion", "quaternion_to_normal",
     "random_quaternions", "random_unit_vectors",
-    "random_packing", "overlaps", "pair_overlaps",
+    "random_packing", "lamellar_packing", "overlaps", "pair_overlaps",
     "AXES", "axis_index", "slab_volumes", "table_density_profile", "volume_layer_profile", "rebin_profile",
     "solid_mask", "FWHM_GAUSSIAN", "tilt_deg", "section_angle_deg", "fold_angle_deg", "fwhm_deg",
     "fwhm_from_histogram", "order_parameter", "percolation_threshold_estimate", "binned_orientation",
     "CONNECTIVITY", "DEFAULT_CONTACT_TOLERANCE_UM", "contact_pairs", "table_networks", "volume_networks",
     "ENGULFED_THRESHOLD", "SANDWICH_RATIO", "classify_structure", "engulfed_fraction", "inner_border_ratio", "wall_structure",
     "structure_tensor_normals", "structure_tensor_orientation", "estimate_wavelength", "wall_limits",
+    "find_walls", "parse_wall_normal", "wall_frame", "frame_angles", "detect_wall_normal", "projected_profile",
+    "reduced_wall_profiles", "wall_spacing", "axial_angle_deg", "box_slab_volumes",
 ]

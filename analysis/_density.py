@@ -57,6 +57,18 @@ def axis_index(axis) -> int:
     raise InputError(f"axis must be one of {list(AXES)}, got {axis!r}")
 
 
+def _direction(axis):
+    """``(w, ax)``: unit vector (x, y, z) of an axis name or a 3-vector, and the column index (None for a vector)."""
+    if isinstance(axis, str):
+        ax = axis_index(axis)
+        return np.eye(3)[ax], ax
+    w = np.asarray(axis, dtype=float).reshape(-1)
+    norm = float(np.linalg.norm(w)) if w.size == 3 and np.all(np.isfinite(w)) else 0.0
+    if not norm > 1e-12:
+        raise InputError(f"axis must be one of {list(AXES)} or a non-zero 3-vector (x, y, z), got {axis!r}")
+    return w / norm, None
+
+
 # ----------------------------------------------------------------------------- table route
 def _cumulative_sphere(s, c, r):
     d = np.clip(s - (c - r), 0.0, 2 * r)
@@ -133,19 +145,30 @@ def _cumulative_cube(s, c, half_edge, proj):
     return np.clip(out, 0.0, edge**3)
 
 
-def _axis_extent(table, ax: int):
-    """Half-extent (µm) of each particle along table axis ``ax``."""
+def _along(vectors, w, ax):
+    """Components of (N, 3) vectors along ``w`` (the column itself for a named axis)."""
+    return vectors[:, ax] if ax is not None else vectors @ w
+
+
+def _rot_along(rot, w, ax):
+    """(N, 3): components along ``w`` of each body's three axes (rows ``ax`` of the rotation matrices)."""
+    return rot[:, ax, :] if ax is not None else np.einsum("i,mij->mj", w, rot)
+
+
+def _axis_extent(table, ax):
+    """Half-extent (µm) of each particle along table axis ``ax`` (an index, or a unit 3-vector)."""
+    w, ax = (None, ax) if isinstance(ax, (int, np.integer)) else (np.asarray(ax, float), None)
     shape, r, h = table["shape"], table["radius"], table["thickness"] / 2
     ext = np.array(r, dtype=float)
     plate = shape == "platelet"
     if plate.any():
-        cos_t = np.abs(table.normals[plate, ax])
+        cos_t = np.abs(_along(table.normals[plate], w, ax))
         sin_t = np.sqrt(np.clip(1 - cos_t**2, 0, None))
         ext[plate] = h[plate] * cos_t + r[plate] * sin_t
     cube = shape == "cube"
     if cube.any():
         rot = table.select(cube).rotation_matrices
-        ext[cube] = r[cube] * np.abs(rot[:, ax, :]).sum(axis=1)
+        ext[cube] = r[cube] * np.abs(_rot_along(rot, w, ax)).sum(axis=1)
     return ext
 
 
@@ -156,23 +179,25 @@ def slab_volumes(table, edges_um, *, axis="x") -> tuple[np.ndarray, np.ndarray, 
     ----------
     table : ParticleTable
     edges_um : array_like, shape (B + 1,)
-        Increasing slab boundaries along ``axis``, µm.
-    axis : {"x", "y", "z"}
+        Increasing slab boundaries along ``axis``, µm (positions ``r·w`` for a vector axis).
+    axis : {"x", "y", "z"} or array_like (3,)
+        Slab normal: an axis name or any non-zero vector (x, y, z; normalised). The formulas above
+        hold for any slab normal: only the projections of the centres, normals and edge vectors on it change.
 
     Returns
     -------
     rows, bins, volume_um3 : ndarray, shape (M,)
         Sparse (particle row, slab index, volume in µm³) triples of the non-zero overlaps.
     """
-    ax = axis_index(axis)
+    w, ax = _direction(axis)
     edges = np.asarray(edges_um, dtype=float)
     if edges.ndim != 1 or edges.size < 2 or np.any(np.diff(edges) <= 0):
         raise InputError("slab edges must be an increasing 1-D array of at least two values")
     n = len(table)
     if n == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
-    c = table.centers_um[:, ax]
-    ext = _axis_extent(table, ax)
+    c = _along(table.centers_um, w, ax)
+    ext = _axis_extent(table, ax if ax is not None else w)
     lo_e = np.searchsorted(edges, c - ext, side="right") - 1  # last edge at or below the particle start
     hi_e = np.searchsorted(edges, c + ext, side="left")  # first edge at or above the particle end
     lo_e = np.clip(lo_e, 0, edges.size - 1)
@@ -194,7 +219,7 @@ def slab_volumes(table, edges_um, *, axis="x") -> tuple[np.ndarray, np.ndarray, 
     if cu.any():
         ic = rows[cu]
         rot = table.rotation_matrices[ic]
-        proj = 2 * r[ic, None] * rot[:, ax, :]
+        proj = 2 * r[ic, None] * _rot_along(rot, w, ax)
         cum[cu] = _cumulative_cube(s[cu], c[ic], r[ic], proj)
     # slab volume = difference of consecutive cumulative values of the same particle
     same = np.zeros(rows.size, dtype=bool)
@@ -204,7 +229,7 @@ def slab_volumes(table, edges_um, *, axis="x") -> tuple[np.ndarray, np.ndarray, 
     ps = pl & same
     if ps.any():
         ip = rows[ps]
-        cos_t = np.abs(table.normals[ip, ax])
+        cos_t = np.abs(_along(table.normals[ip], w, ax))
         sin_t = np.sqrt(np.clip(1 - cos_t**2, 0, None))
         vol[ps] = _slab_cylinder(edges[eidx[ps] - 1], s[ps], c[ip], r[ip], h[ip], cos_t, sin_t)
     keep = same & (vol > 0)
@@ -219,7 +244,8 @@ def table_density_profile(table, edges_um, *, axis="x", cross_section_um2: float
     table : ParticleTable
     edges_um : array_like, shape (B + 1,)
         Slab boundaries along ``axis``, µm.
-    axis : {"x", "y", "z"}
+    axis : {"x", "y", "z"} or array_like (3,)
+        As :func:`slab_volumes`.
     cross_section_um2 : float
         Area of a slab perpendicular to the axis (box extent in the other two axes), µm².
 

@@ -247,15 +247,16 @@ def _tensor_block(block, sg, sw, stride: int = 1, core: slice | None = None):
 
 
 @numba.njit(cache=True, parallel=True)
-def _orient_kernel(t, ax_zyx, other_zyx):
-    """Tilt (deg, to array axis ``ax_zyx``) and folded section angle (deg) of each tensor (M, 6);
-    NaN where the normal is undefined (see :func:`_largest_eigvec`)."""
+def _orient_kernel(t, w_zyx, u_zyx):
+    """Tilt (deg, to the unit wall normal ``w_zyx``) and folded section angle ``atan2(v·u, v·w)`` (deg)
+    of each tensor (M, 6); NaN where the normal is undefined (see :func:`_largest_eigvec`)."""
     v = _largest_eigvec(t)
     m = v.shape[0]
     tilt = np.empty(m, dtype=np.float32)
     sec = np.empty(m, dtype=np.float32)
     for i in numba.prange(m):
-        na, nb = float(v[i, ax_zyx]), float(v[i, other_zyx])
+        na = float(v[i, 0]) * w_zyx[0] + float(v[i, 1]) * w_zyx[1] + float(v[i, 2]) * w_zyx[2]
+        nb = float(v[i, 0]) * u_zyx[0] + float(v[i, 1]) * u_zyx[1] + float(v[i, 2]) * u_zyx[2]
         if np.isnan(na):
             tilt[i] = np.nan
             sec[i] = np.nan
@@ -291,7 +292,7 @@ def structure_tensor_normals(data, *, voxel_size, sigma_window_um: float, sigma_
 def structure_tensor_orientation(volume, *, axis="x", edges_um, sigma_window_um: float = 2.0,
                                  sigma_gradient_um: float = 0.0, threshold_value=None, weights_kind=None,
                                  chunk_z: int | None = None, stride: int | None = None,
-                                 max_samples: int = 200_000, progress_bar=None) -> dict:
+                                 max_samples: int = 200_000, progress_bar=None, frame=None, mask=None) -> dict:
     """Orientation statistics of a grayscale stack from its structure tensor, weighted by solid fraction.
 
     Parameters
@@ -301,7 +302,7 @@ def structure_tensor_orientation(volume, *, axis="x", edges_um, sigma_window_um:
     axis : {"x", "y", "z"}
         Wall-normal axis.
     edges_um : array_like, shape (B + 1,)
-        Position bins along ``axis``, µm.
+        Position bins along ``axis`` (or ``frame``'s normal: positions ``r·w``), µm.
     sigma_window_um, sigma_gradient_um : float
         Tensor window and gradient pre-smoothing (Gaussian sd), µm.
     threshold_value : float, optional
@@ -316,6 +317,11 @@ def structure_tensor_orientation(volume, *, axis="x", edges_um, sigma_window_um:
         varies on the scale of its window, so sampling at ≤ σ loses nothing of the statistics.
     max_samples : int
         Voxel samples kept for the per-sample tilt / section-angle arrays.
+    frame : (w, u), optional
+        Unit wall normal and in-section direction (x, y, z) for a wall at any orientation
+        (:func:`analysis.wall_frame`); overrides ``axis``.
+    mask : array (nz, ny, nx), optional
+        The sample: voxels where it is 0 carry no weight.
 
     Returns
     -------
@@ -327,9 +333,13 @@ def structure_tensor_orientation(volume, *, axis="x", edges_um, sigma_window_um:
         interface within the window count (a zero or isotropic tensor has no normal); with none
         the global values are None and ``fwhm_reason`` starts with "no interfaces".
     """
-    ax = axis_index(axis)
-    arr_axis = 2 - ax
-    other = (ax + 1) % 3
+    if frame is None:
+        ax = axis_index(axis)
+        w_xyz, u_xyz = np.eye(3)[ax], np.eye(3)[(ax + 1) % 3]
+    else:
+        ax = None
+        w_xyz, u_xyz = (np.asarray(v, dtype=float).reshape(3) for v in frame)
+    w_zyx, u_zyx = np.ascontiguousarray(w_xyz[::-1]), np.ascontiguousarray(u_xyz[::-1])
     edges = np.asarray(edges_um, dtype=float)
     nb = edges.size - 1
     vs = volume.voxel_size_um
@@ -355,9 +365,10 @@ def structure_tensor_orientation(volume, *, axis="x", edges_um, sigma_window_um:
     n_solid = 0
     samples_tilt, samples_sec = [], []
     rng = np.random.default_rng(0)
-    centres_axis = volume.axis_centers_um(arr_axis)
-    bin_of = np.searchsorted(edges, centres_axis, side="right") - 1
-    bin_of[(bin_of < 0) | (bin_of >= nb)] = -1
+    if ax is not None:
+        arr_axis = 2 - ax
+        bin_of = np.searchsorted(edges, volume.axis_centers_um(arr_axis), side="right") - 1
+        bin_of[(bin_of < 0) | (bin_of >= nb)] = -1
     n_samples_est = max(1, int(np.prod([-(-n // stride) for n in data.shape])))
     keep_p = min(1.0, 2.0 * max_samples / n_samples_est)
     starts = range(0, nz, chunk_z)
@@ -369,6 +380,8 @@ def structure_tensor_orientation(volume, *, axis="x", edges_um, sigma_window_um:
         raw = np.asarray(data[a0:a1])
         core = slice(z0 - a0, z1 - a0)
         w = solid_mask(raw[core][::stride, ::stride, ::stride], kind, threshold_value).astype(np.float32)
+        if mask is not None:
+            w *= (np.asarray(mask[z0:z1])[::stride, ::stride, ::stride] != 0)
         sel = w > 0
         if not sel.any():
             continue
@@ -377,16 +390,24 @@ def structure_tensor_orientation(volume, *, axis="x", edges_um, sigma_window_um:
         for j, c in enumerate(comps):
             t[:, j] = c[sel]
         del comps
-        tilt, sec = _orient_kernel(t, arr_axis, 2 - other)
+        tilt, sec = _orient_kernel(t, w_zyx, u_zyx)
         del t
         ok = np.isfinite(tilt)  # samples with an interface within the window
         n_solid += int(ok.size)
         ww = w[sel].astype(np.float64)[ok]
-        index_along = (np.nonzero(sel)[arr_axis] * stride + (z0 if arr_axis == 0 else 0))[ok]
+        where = np.nonzero(sel)
         tilt, sec = tilt[ok], sec[ok]
         if tilt.size == 0:
             continue
-        b = bin_of[index_along]
+        if ax is not None:
+            b = bin_of[(where[arr_axis] * stride + (z0 if arr_axis == 0 else 0))[ok]]
+        else:  # position r·w of each sample's voxel centre
+            s_pos = np.zeros(int(ok.sum()))
+            for i, off in enumerate((z0, 0, 0)):
+                centre = volume.origin_um[i] + ((where[i][ok] * stride + off) + 0.5) * vs[i]
+                s_pos += centre * w_zyx[i]
+            b = np.searchsorted(edges, s_pos, side="right") - 1
+            b[(b < 0) | (b >= nb)] = -1
         inside = b >= 0
         ai = np.minimum(((sec + 90.0) / _STEP_DEG).astype(np.int64), nang - 1)
         hist += np.bincount(b[inside] * nang + ai[inside], weights=ww[inside], minlength=nb * nang)

@@ -10,6 +10,14 @@ sandwich wall whose inner density dips below half maximum stays one wall. The wa
 run holding the most solid; its limits are the half-maximum crossings, linearly interpolated
 between bin centres; thickness = hi − lo.
 
+Several walls (:func:`find_walls`)
+----------------------------------
+The same criterion run over the whole profile: every merged run at or above half the smoothed
+maximum is a wall (runs holding less than a quarter of the median run's solid are dropped as
+noise). Bins marked invalid (no or too little sample volume, e.g. outside a cylindrical field of
+view) count as empty; a wall whose run reaches an invalid bin or the end of the range is not
+``complete`` (its limits are where the sample ends).
+
 Wavelength (``auto``)
 ---------------------
 λ is the lag of the first peak (within 80 % of the highest, so not a harmonic) of the unbiased
@@ -28,7 +36,7 @@ import numpy as np
 
 from ._errors import InputError
 
-__all__ = ["wall_limits", "estimate_wavelength"]
+__all__ = ["wall_limits", "estimate_wavelength", "find_walls"]
 
 
 def _boxcar(values, width_bins: int):
@@ -151,3 +159,72 @@ def estimate_wavelength(values, edges_um, *, min_correlation: float = 0.3) -> tu
     denom = y0 - 2 * y1 + y2
     shift = 0.5 * (y0 - y2) / denom if denom != 0 else 0.0
     return float((lag + np.clip(shift, -0.5, 0.5)) * width), None
+
+
+def find_walls(values, edges_um, *, smooth_um: float = 0.0, merge_um: float = 0.0, valid=None) -> list[dict]:
+    """Every wall of a solid-fraction profile (criterion in the module notes).
+
+    Parameters
+    ----------
+    values : array_like, shape (B,)
+        Solid fraction per bin (NaN where there is no sample).
+    edges_um : array_like, shape (B + 1,)
+        Uniform bin edges, µm.
+    smooth_um, merge_um : float
+        As :func:`wall_limits`.
+    valid : array_like of bool, shape (B,), optional
+        Bins with enough sample (default: the finite values).
+
+    Returns
+    -------
+    list of dict
+        In increasing position: ``lo_um, hi_um, centre_um, thickness_um``, ``solid_um`` (integral
+        of the density over the wall, µm), ``complete`` (bool). Empty for a profile without solid.
+    """
+    v = np.asarray(values, dtype=float)
+    e = np.asarray(edges_um, dtype=float)
+    if v.size == 0 or v.size + 1 != e.size:
+        raise InputError(f"profile of {v.size} bins needs {v.size + 1} edges, got {e.size}")
+    ok = np.isfinite(v) if valid is None else (np.asarray(valid, bool) & np.isfinite(v))
+    v0 = np.where(ok, v, 0.0)
+    width = float(np.mean(np.diff(e)))
+    sm = _boxcar(v0, int(round(smooth_um / width)) | 1 if smooth_um > width else 1)
+    sm = np.where(ok, sm, 0.0)
+    vmax = float(sm.max())
+    if not vmax > 0:
+        return []
+    half = 0.5 * vmax
+    idx = np.flatnonzero(sm >= half)
+    splits = np.flatnonzero(np.diff(idx) > 1)
+    starts = np.concatenate([[idx[0]], idx[splits + 1]])
+    ends = np.concatenate([idx[splits], [idx[-1]]])
+    centres = 0.5 * (e[:-1] + e[1:])
+    runs = [[int(starts[0]), int(ends[0])]]
+    for s, t in zip(starts[1:], ends[1:]):
+        gap_ok = ok[runs[-1][1] + 1:s].all()
+        if gap_ok and centres[s] - centres[runs[-1][1]] <= merge_um + 1e-9 * width:
+            runs[-1][1] = int(t)
+        else:
+            runs.append([int(s), int(t)])
+    solid = np.array([float(v0[a:b + 1].sum()) * width for a, b in runs])
+    keep = solid >= 0.25 * float(np.median(solid))
+
+    def crossing(i_in, i_out):
+        if i_out < 0:
+            return float(e[0]), False
+        if i_out >= v.size:
+            return float(e[-1]), False
+        if not ok[i_out]:  # the sample ends at the outer edge of the last valid bin
+            return float(e[i_in] if i_out < i_in else e[i_in + 1]), False
+        y_in, y_out = sm[i_in], sm[i_out]
+        f = (y_in - half) / (y_in - y_out) if y_in != y_out else 0.5
+        return float(centres[i_in] + f * (centres[i_out] - centres[i_in])), True
+
+    walls = []
+    for (a, b), s_, k in zip(runs, solid, keep):
+        if not k:
+            continue
+        (lo, c_lo), (hi, c_hi) = crossing(a, a - 1), crossing(b, b + 1)
+        walls.append(dict(lo_um=lo, hi_um=hi, centre_um=0.5 * (lo + hi), thickness_um=hi - lo, solid_um=s_,
+                          complete=bool(c_lo and c_hi)))
+    return walls

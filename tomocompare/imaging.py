@@ -18,8 +18,18 @@ normalised scale where 0 and 1 are the ends of the output range):
    at ±s from the interface (bright on the dense side, dark on the light side for halo > 0).
 4. **Noise.** Poisson photon noise first, when ``poisson_photons`` = N is given: ``I ← Poisson(N·I)/N``
    (N photons per unit intensity), then additive Gaussian (detector) noise of sd ``noise_sigma``.
+   Before the noise, the reconstruction's artefacts about the rotation axis (the z axis through
+   ``rotation_axis_um`` = (x, y), default the centre of the x–y extent; ``r`` the distance to it):
+   **cupping** ``I ← I − cupping · (1 − (r/R)²)`` for ``r < R`` (a darker centre, 0 at the edge; ``R``
+   the field-of-view radius, default half the smaller x–y extent), and **ring artefacts**
+   ``I ← I + o_⌊r/v⌋``, one offset per ring of one voxel (``v`` the smaller of the x and y voxel
+   sizes), ``o ~ N(0, rings)`` from a stream of its own (the noise of a seed does not change when
+   rings are added).
 5. **Quantisation.** ``bit_depth`` 8 or 16: ``round(clip(I, 0, 1) · (2**bit_depth − 1))`` as uint8 /
    uint16; 32: float32 ``I`` unclipped.
+6. **Field of view.** With ``fov_radius_um`` = R, voxels with ``r > R`` are set to ``outside_value``
+   (on the normalised scale, quantised like the rest: 0 → 0): a cylindrical reconstruction, constant
+   outside.
 
 Signal-to-noise ratio, recorded in ``meta["snr"]``: ``(foreground − background) / σ_noise`` with
 ``σ_noise² = noise_sigma² + I_mid / N`` the noise variance at the mid grey level
@@ -90,11 +100,34 @@ def _blur_and_halo(block, sigma_vox, halo, halo_vox, vs, halo_scale_um, backgrou
     return img
 
 
-def _noise_and_quantise(img, rng, noise_sigma, photons, bit_depth):
+def _radial_maps(shape_yx, vs, origin, axis_xy, fov_radius, cupping, rings, ring_rng):
+    """(additive map (ny, nx) float32 or None, outside mask (ny, nx) bool or None) of the radial artefacts."""
+    ny, nx = shape_yx
+    y = origin[1] + (np.arange(ny) + 0.5) * vs[1] - axis_xy[1]
+    x = origin[2] + (np.arange(nx) + 0.5) * vs[2] - axis_xy[0]
+    r = np.sqrt(y[:, None] ** 2 + x[None, :] ** 2)
+    ref = fov_radius if fov_radius is not None else 0.5 * min(ny * vs[1], nx * vs[2])
+    add = None
+    if cupping:
+        add = (-cupping * np.clip(1.0 - (r / ref) ** 2, 0.0, None)).astype(np.float32)
+    if rings:
+        step = min(vs[1], vs[2])
+        idx = (r / step).astype(np.int64)
+        offsets = ring_rng.normal(0.0, rings, int(idx.max()) + 1).astype(np.float32)
+        add = offsets[idx] if add is None else add + offsets[idx]
+    outside = (r > fov_radius) if fov_radius is not None else None
+    return add, outside
+
+
+def _noise_and_quantise(img, rng, noise_sigma, photons, bit_depth, add=None, outside=None, outside_value=0.0):
+    if add is not None:
+        img = img + add
     if photons is not None:
         img = rng.poisson(np.clip(img, 0, None).astype(np.float64) * photons).astype(np.float32) / np.float32(photons)
     if noise_sigma > 0:
         img = img + rng.normal(0.0, noise_sigma, img.shape).astype(np.float32)
+    if outside is not None:
+        img = np.where(outside, np.float32(outside_value), img)
     if bit_depth == 32:
         return img.astype(np.float32, copy=False)
     top = 2**bit_depth - 1
@@ -104,7 +137,9 @@ def _noise_and_quantise(img, rng, noise_sigma, photons, bit_depth):
 
 def synthetic_tomogram(fraction: Volume, *, psf_sigma_um: float = 0.0, halo: float = 0.0,
                        noise_sigma: float = 0.0, poisson_photons: float | None = None, bit_depth: int = 16,
-                       background: float = 0.2, foreground: float = 0.8, seed=None) -> Volume:
+                       background: float = 0.2, foreground: float = 0.8, seed=None, rings: float = 0.0,
+                       cupping: float = 0.0, fov_radius_um: float | None = None, outside_value: float = 0.0,
+                       rotation_axis_um=None) -> Volume:
     """Render a grayscale holo-tomography-like stack from a partial-volume fraction volume.
 
     The model (contrast, Gaussian PSF, phase-contrast halo, Poisson and Gaussian noise,
@@ -128,6 +163,18 @@ def synthetic_tomogram(fraction: Volume, *, psf_sigma_um: float = 0.0, halo: flo
         Intensities of fraction 0 and 1 on the normalised scale.
     seed : int or numpy SeedSequence, optional
         Passed to ``np.random.default_rng``.
+    rings : float
+        Sd of the ring-artefact offsets (one per ring of one voxel about the rotation axis), on the
+        normalised intensity scale (0: none).
+    cupping : float
+        Intensity lost at the rotation axis, falling to 0 at the field-of-view radius (0: none).
+    fov_radius_um : float, optional
+        Radius (µm) of the cylindrical field of view about the rotation axis; outside it every
+        voxel is ``outside_value`` (None: the whole box is reconstructed).
+    outside_value : float
+        Intensity outside the field of view, normalised scale.
+    rotation_axis_um : (x, y), optional
+        Where the rotation axis (parallel to z) crosses the x–y plane, µm (default the centre of the box).
 
     Returns
     -------
@@ -153,7 +200,23 @@ def synthetic_tomogram(fraction: Volume, *, psf_sigma_um: float = 0.0, halo: flo
     bg, fg = _check("background", background, low=-math.inf), _check("foreground", foreground, low=-math.inf)
     if not fg > bg:
         raise InputError(f"foreground ({foreground}) must exceed background ({background})")
+    rings = _check("rings", rings)
+    cupping = _check("cupping", cupping, low=-math.inf)
+    fov = _check("fov_radius_um", fov_radius_um, allow_none=True)
+    if fov is not None and fov <= 0:
+        raise InputError(f"fov_radius_um must be positive, got {fov_radius_um!r}")
+    outside_value = _check("outside_value", outside_value, low=-math.inf)
     vs = fraction.voxel_size_um
+    org = fraction.origin_um
+    nz_, ny_, nx_ = fraction.data.shape
+    if rotation_axis_um is None:
+        axis_xy = (org[2] + 0.5 * nx_ * vs[2], org[1] + 0.5 * ny_ * vs[1])
+    else:
+        axis_xy = tuple(float(v) for v in np.asarray(rotation_axis_um, float).reshape(2))
+    entropy = seed.entropy if isinstance(seed, np.random.SeedSequence) else seed
+    ring_rng = np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=(2**31,)))
+    add, outside = (_radial_maps((ny_, nx_), vs, org, axis_xy, fov, cupping, rings, ring_rng)
+                    if (rings or cupping or fov is not None) else (None, None))
     sigma_vox = tuple(psf / v for v in vs)
     halo_scale_um = max(psf, max(vs)) if halo != 0.0 else 0.0
     halo_vox = tuple(halo_scale_um / v for v in vs)
@@ -173,21 +236,28 @@ def synthetic_tomogram(fraction: Volume, *, psf_sigma_um: float = 0.0, halo: flo
         numblocks = blurred.numblocks
         out_dtype = np.float32 if bit_depth == 32 else (np.uint8 if bit_depth == 8 else np.uint16)
 
-        def finish(block, block_id=None):
+        def finish(block, block_id=None, block_info=None):
             flat = int(np.ravel_multi_index(block_id, numblocks))
-            return _noise_and_quantise(block, np.random.default_rng(children[flat]), noise, photons, bit_depth)
+            loc = block_info[0]["array-location"] if block_info else None
+            cut = (slice(*loc[1]), slice(*loc[2])) if loc else (slice(None), slice(None))
+            return _noise_and_quantise(block, np.random.default_rng(children[flat]), noise, photons, bit_depth,
+                                       None if add is None else add[cut], None if outside is None else outside[cut],
+                                       outside_value)
 
         out = blurred.map_blocks(finish, dtype=out_dtype)
     else:
         rng = np.random.default_rng(seed)
         img = _blur_and_halo(np.asarray(data), sigma_vox, halo, halo_vox, vs, halo_scale_um, bg, fg)
-        out = _noise_and_quantise(img, rng, noise, photons, bit_depth)
-    imaging = {"model": "contrast + gaussian psf + LoG halo + poisson + gaussian noise + quantisation",
+        out = _noise_and_quantise(img, rng, noise, photons, bit_depth, add, outside, outside_value)
+    imaging = {"model": "contrast + gaussian psf + LoG halo + cupping + rings + poisson + gaussian noise + "
+                        "quantisation + cylindrical field of view",
                "psf_sigma_um": psf, "halo": halo, "halo_scale_um": halo_scale_um, "noise_sigma": noise,
                "poisson_photons": photons, "bit_depth": int(bit_depth), "background": bg, "foreground": fg,
                "seed": None if seed is None else (int(seed) if np.isscalar(seed) else str(seed)),
                "intensity_scale": float(2**bit_depth - 1) if bit_depth != 32 else 1.0,
-               "snr": snr, "lazy": hasattr(data, "map_overlap")}
+               "snr": snr, "lazy": hasattr(data, "map_overlap"), "rings": rings, "cupping": cupping,
+               "fov_radius_um": fov, "outside_value": outside_value,
+               "rotation_axis_um": [float(axis_xy[0]), float(axis_xy[1])]}
     meta = {k: v for k, v in fraction.meta.items() if not k.startswith("_")}
     meta["imaging"] = imaging
     if "_h5file" in fraction.meta:

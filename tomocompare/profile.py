@@ -44,13 +44,14 @@ from analysis import InputError, ParticleTable, Volume, atomic_path
 
 __all__ = ["ProfileResult", "measure", "measure_trajectory", "open_frames", "PROFILE_COLUMNS", "SUMMARY_KEYS",
            "write_profile_csv", "write_summary_json", "write_results_csv", "plot_profile", "plot_timelapse",
-           "results_row"]
+           "results_row", "wall_results_rows"]
 
 PROFILE_COLUMNS = ("reduced_position", "position_um", "density", "n_particles", "orientation_mean_deg",
                    "orientation_fwhm_deg")
 SUMMARY_KEYS = ("n_particles", "volume_fraction", "max_density", "wall_thickness_um", "wavelength_um",
                 "orientation_mean_deg", "orientation_fwhm_deg", "tilt_mean_deg", "order_parameter_S",
-                "percolation_threshold_estimate", "largest_cluster_fraction", "n_clusters", "spans", "structure")
+                "percolation_threshold_estimate", "largest_cluster_fraction", "n_clusters", "spans", "structure",
+                "wall_normal", "wall_normal_uncertainty_deg", "n_walls", "wavelength_sd_um")
 #: Where a grayscale stack's density profile comes from (``measure(density=...)``).
 DENSITY_SOURCES = ("voxels", "grey")
 #: Block edge (voxels) of the segmentation behind ``density="grey"`` for a lazy (out-of-core) stack.
@@ -78,6 +79,10 @@ class ProfileResult:
     edges_um : ndarray, shape (bins + 1,)
     fine : dict
         ``edges_um`` and ``density`` of the fine profile used for wall limits and λ.
+    walls : dict
+        Every wall along the normal (:mod:`tomocompare._profile_walls`): ``table`` (one dict per
+        wall), ``xi_edges`` (bins + 1,), ``density`` (complete walls, bins) reduced profiles,
+        ``mean`` and ``sd`` across complete walls, ``complete`` (indices into ``table``).
     """
 
     profile: dict
@@ -88,6 +93,7 @@ class ProfileResult:
     edges_um: np.ndarray = field(default_factory=lambda: np.zeros(0))
     fine: dict = field(default_factory=dict)
     source: str | None = None
+    walls: dict = field(default_factory=dict)
 
     def __repr__(self):
         s = self.summary
@@ -476,7 +482,7 @@ def _load(source, voxel_size):
 def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: int = 26, voxel_size=None,
             threshold="otsu", contact_tolerance_um: float = an.DEFAULT_CONTACT_TOLERANCE_UM, box_um=None,
             percolation: bool = True, orientation: bool = True, sigma_window_um=None,
-            density: str = "voxels") -> ProfileResult:
+            density: str = "voxels", mask=None, fov=None, roi_um=None, flatten=None) -> ProfileResult:
     """Density profile, orientation, percolation and structure of one input.
 
     Parameters
@@ -486,8 +492,11 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
         when run.json has one (``jam_frame``: the wall as the fronts left it when the suspension jammed,
         so the engulfed criterion uses the fraction engulfed by then), else its ``final.csv``, else its
         last frame; with run.json's λ and box and that frame's fronts.
-    axis : {"x", "y", "z"}
-        Wall-normal axis.
+    axis : {"x", "y", "z", "auto"}, "NX,NY,NZ" or (3,) floats
+        Wall normal: a named axis, detected from the data (``auto``: the solid fraction's spectral
+        peak, refined, with an uncertainty), or a vector (x, y, z). Anything but a named axis (or a
+        mask, field of view or ROI) takes the routes of :mod:`tomocompare._profile_walls`: every
+        wall along the normal, λ as their mean spacing, densities as fractions of the sample.
     wavelength : float (µm), "auto" or None
         See the module notes.
     bins : int
@@ -512,6 +521,15 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
         Compute only what is asked.
     sigma_window_um : float, optional
         Structure-tensor window for volumes (default 2 voxels).
+    mask : path, Volume or ndarray, optional
+        Stacks: the sample (non-zero voxels), same shape (:func:`tomocompare._sample_mask.sample_mask`).
+    fov : {"auto", "none"}, optional
+        Stacks: ``auto`` keeps the cylindrical field of view about z (constant outside).
+    roi_um : (x0, x1, y0, y1, z0, z1), optional
+        The sample's box, µm (tables: particles whose centre is inside).
+    flatten : {"radial"}, optional
+        Grayscale stacks: remove ring artefacts and cupping about the rotation axis before the
+        threshold (:func:`tomocompare._sample_mask.radial_flatten`).
 
     Returns
     -------
@@ -520,27 +538,86 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
     Raises
     ------
     InputError
-        Unreadable input, wrong axis, bins, wavelength, connectivity or threshold.
+        Unreadable input, wrong axis, bins, wavelength, connectivity, threshold, mask, fov or roi.
     """
-    an.axis_index(axis)
+    mode, normal, axis_name = an.parse_wall_normal(axis)
     bins = _check_bins(bins)
     _wavelength_arg(wavelength)
     data = _load(source, voxel_size)
     name = str(source) if not isinstance(source, (ParticleTable, Volume)) else getattr(source, "source", None)
-    if isinstance(data, ParticleTable):
-        out = _measure_table(data, axis=axis, wavelength=wavelength, bins=bins,
-                             contact_tolerance_um=contact_tolerance_um, box_um=box_um, percolation=percolation,
-                             orientation=orientation)
+    if flatten not in (None, "radial"):
+        raise InputError(f"flatten must be 'radial' or None, got {flatten!r}")
+    bounded = (mask is not None or (fov is not None and str(fov).strip().lower() != "none") or roi_um is not None
+               or flatten is not None)
+    if mode == "axis" and not bounded:  # a named axis over the whole box
+        if isinstance(data, ParticleTable):
+            out = _measure_table(data, axis=axis_name, wavelength=wavelength, bins=bins,
+                                 contact_tolerance_um=contact_tolerance_um, box_um=box_um, percolation=percolation,
+                                 orientation=orientation)
+        else:
+            out = _measure_volume(data, axis=axis_name, wavelength=wavelength, bins=bins, connectivity=connectivity,
+                                  threshold=threshold, percolation=percolation, orientation=orientation,
+                                  sigma_window_um=sigma_window_um, density=density)
+        walls = _named_axis_walls(out, normal, bins)
     else:
-        out = _measure_volume(data, axis=axis, wavelength=wavelength, bins=bins, connectivity=connectivity,
-                              threshold=threshold, percolation=percolation, orientation=orientation,
-                              sigma_window_um=sigma_window_um, density=density)
+        out, walls = _measure_walls(data, mode=mode, normal=normal, name=axis_name, wavelength=wavelength, bins=bins,
+                                    connectivity=connectivity, threshold=threshold, percolation=percolation,
+                                    orientation=orientation, sigma_window_um=sigma_window_um, density=density,
+                                    contact_tolerance_um=contact_tolerance_um, box_um=box_um, mask=mask, fov=fov,
+                                    roi_um=roi_um, flatten=flatten)
     profile, summary, warnings, tilt, sec, labels, edges, fine = out
-    summary["axis"] = axis
+    summary["axis"] = axis_name if mode == "axis" else ("auto" if mode == "auto" else summary["wall_normal"])
+    summary["walls"] = walls["table"]
     summary["warnings"] = warnings
     return ProfileResult(profile=profile, summary=_clean(summary), tilt_deg=np.asarray(tilt),
                          section_angle_deg=np.asarray(sec), network_labels=labels, edges_um=edges, fine=fine,
-                         source=name)
+                         source=name, walls=walls)
+
+
+def _named_axis_walls(out, normal, bins):
+    """The walls along a named axis (whole box): the per-wall keys filled from the fine profile, λ unchanged."""
+    from ._profile_walls import _walls_dict, walls_of_profile
+
+    _, s, _, _, _, _, _, fine = out
+    e = np.asarray(fine["edges_um"], float)
+    v = np.nan_to_num(np.asarray(fine["density"], float))
+    width = np.diff(e)
+    lam = s["wavelength_um"]
+    wr = walls_of_profile(v * width, width, e, bins=bins, wavelength=lam, meta={}, lam_hint=lam, warnings=[],
+                          normal=normal, centre_xyz=np.zeros(3))
+    s.update(wall_normal=[float(c) for c in normal], wall_normal_uncertainty_deg=0.0, n_walls=len(wr["walls"]),
+             wavelength_sd_um=wr["wavelength_sd_um"])
+    return _walls_dict(wr)
+
+
+def _measure_walls(data, *, mode, normal, name, wavelength, bins, connectivity, threshold, percolation, orientation,
+                   sigma_window_um, density, contact_tolerance_um, box_um, mask, fov, roi_um, flatten=None):
+    """Any wall normal, several walls, the sample's own boundary (:mod:`tomocompare._profile_walls`)."""
+    from . import _profile_walls as pw
+
+    if isinstance(data, ParticleTable):
+        if mask is not None or flatten is not None or (fov is not None and str(fov).strip().lower() != "none"):
+            raise InputError("mask, fov and flatten apply to a stack; give a particle table its sample as roi_um (--roi) or box_um",
+                             file=data.source)
+        return pw.measure_table_walls(data, mode=mode, normal=normal, name=name, wavelength=wavelength, bins=bins,
+                                      box_um=box_um, roi_um=roi_um, percolation=percolation, orientation=orientation,
+                                      contact_tolerance_um=contact_tolerance_um)
+    from ._sample_mask import radial_flatten, sample_mask
+
+    if connectivity not in an.CONNECTIVITY:
+        raise InputError(f"connectivity must be one of {sorted(an.CONNECTIVITY)}, got {connectivity!r}")
+    if density != "voxels":
+        raise InputError("density='grey' is measured along a named axis over the whole box; "
+                         "tilted walls and sample masks use the voxels (density='voxels')")
+    smask, info = sample_mask(data, mask=mask, fov=fov, roi_um=roi_um)
+    if flatten == "radial":
+        centre = (info.get("fov") or {}).get("centre_xy_um")
+        data = radial_flatten(data, mask=smask, centre_xy_um=centre)
+    thr = _threshold_value(data, threshold)
+    warnings = []
+    return pw.measure_volume_walls(data, mode=mode, normal=normal, name=name, wavelength=wavelength, bins=bins,
+                                   connectivity=connectivity, thr=thr, percolation=percolation, orientation=orientation,
+                                   sigma_window_um=sigma_window_um, mask=smask, mask_info=info, warnings=warnings)
 
 
 # ----------------------------------------------------------------------------- time-lapse
@@ -675,9 +752,25 @@ def results_row(summary: dict, **front) -> dict:
         if k == "spans":
             for a in ("x", "y", "z"):
                 row[f"span_{a}"] = (summary.get("spans") or {}).get(a)
+        elif k == "wall_normal":
+            for a, c in zip(("x", "y", "z"), summary.get("wall_normal") or (None, None, None)):
+                row[f"wall_normal_{a}"] = c
         else:
             row[k] = summary.get(k)
     return row
+
+
+def wall_results_rows(summary: dict, **front) -> list[dict]:
+    """One Results row per wall of ``summary["walls"]``: :func:`results_row` with the wall's own
+    centre, limits, thickness, densities and orientation in place of the input's."""
+    rows = []
+    for w in summary.get("walls") or []:
+        row = results_row(summary, **front, wall=w["wall"], wall_complete=w["complete"])
+        row.update(wall_centre_um=w["centre_um"], wall_lo_um=w["lo_um"], wall_hi_um=w["hi_um"],
+                   wall_thickness_um=w["thickness_um"], max_density=w["max_density"], mean_density=w["mean_density"],
+                   orientation_mean_deg=w["orientation_mean_deg"], orientation_fwhm_deg=w["orientation_fwhm_deg"])
+        rows.append(row)
+    return rows
 
 
 def write_results_csv(rows, path) -> Path:

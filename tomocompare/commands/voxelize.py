@@ -7,7 +7,8 @@ import shutil
 import tempfile
 from pathlib import Path
 
-_IMAGING = ("psf_sigma", "halo", "noise_sigma", "poisson_photons", "bit_depth", "seed", "background", "foreground")
+_IMAGING = ("psf_sigma", "halo", "noise_sigma", "poisson_photons", "bit_depth", "seed", "background", "foreground",
+            "rings", "cupping", "fov_radius")
 
 
 def register(subparsers):
@@ -22,9 +23,10 @@ def register(subparsers):
                     "  labels    uint16/uint32 label = particle id (+1 when the table has id 0, so that\n"
                     "            0 is background) of the particle covering most of the voxel (>= 0.5)\n\n"
                     "Any of --psf-sigma, --halo, --noise-sigma, --poisson-photons, --bit-depth, --seed,\n"
-                    "--background, --foreground makes OUT a synthetic holo-tomography stack rendered from the\n"
-                    "fraction volume (contrast, Gaussian PSF, Laplacian-of-Gaussian edge halo, Poisson and\n"
-                    "Gaussian noise, quantisation; see tomocompare.imaging).\n\n"
+                    "--background, --foreground, --rings, --cupping, --fov-radius makes OUT a synthetic\n"
+                    "holo-tomography stack rendered from the fraction volume (contrast, Gaussian PSF,\n"
+                    "Laplacian-of-Gaussian edge halo, cupping and ring artefacts about the rotation axis z,\n"
+                    "Poisson and Gaussian noise, quantisation, cylindrical field of view; see tomocompare.imaging).\n\n"
                     "OUT's extension picks the format: .tif (ImageJ hyperstack, µm calibration), .h5[:/dataset]\n"
                     "and .zarr (written slab by slab with bounded memory), .vti (ParaView).")
     p.add_argument("particles", metavar="PARTICLES", help="particle table: .csv, .h5[:/group] or .npz")
@@ -55,6 +57,14 @@ def register(subparsers):
     g.add_argument("--background", type=float, default=None, help="intensity of the matrix (default 0.2)")
     g.add_argument("--foreground", type=float, default=None, help="intensity of the particles (default 0.8)")
     g.add_argument("--seed", type=int, default=None, help="noise seed (default: fresh entropy)")
+    g.add_argument("--rings", type=float, default=None, metavar="SD",
+                   help="ring artefacts about the rotation axis (z through the box centre): sd of one offset per "
+                        "one-voxel ring, normalised intensity (default 0)")
+    g.add_argument("--cupping", type=float, default=None, metavar="DEPTH",
+                   help="cupping: intensity lost at the rotation axis, 0 at the field-of-view edge (default 0)")
+    g.add_argument("--fov-radius", type=float, default=None, metavar="UM",
+                   help="cylindrical field of view of this radius (µm) about the rotation axis; outside it the "
+                        "stack is 0 (default: the whole box)")
     p.set_defaults(func=run)
 
 
@@ -100,7 +110,9 @@ def run(args) -> int:
         kw = {"psf_sigma_um": imaging.get("psf_sigma", 0.0), "halo": imaging.get("halo", 0.0),
               "noise_sigma": imaging.get("noise_sigma", 0.0), "poisson_photons": imaging.get("poisson_photons"),
               "bit_depth": imaging.get("bit_depth", 16), "background": imaging.get("background", 0.2),
-              "foreground": imaging.get("foreground", 0.8), "seed": imaging.get("seed")}
+              "foreground": imaging.get("foreground", 0.8), "seed": imaging.get("seed"),
+              "rings": imaging.get("rings", 0.0), "cupping": imaging.get("cupping", 0.0),
+              "fov_radius_um": imaging.get("fov_radius")}
         vkw = dict(voxel_size=args.voxel_size, box_um=args.box, margin_um=args.margin, mode="fraction",
                    supersample=args.supersample)
         if _is_chunked(out):

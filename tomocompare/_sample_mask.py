@@ -1,0 +1,233 @@
+"""The sample's own boundary in a stack: a mask file, the field of view of a cylindrical reconstruction, an ROI.
+
+Densities are fractions of the sample's volume, never of the box: :func:`sample_mask` turns what the
+user gives into one boolean mask (the voxels that are sample), the logical AND of
+
+* ``mask``: a stack in any format :func:`tomocompare.io.read_volume` reads (or a Volume / array) of
+  the same shape; non-zero voxels are sample;
+* ``fov="auto"``: the field of view of a reconstruction about the z axis (:func:`fov_cylinder`);
+* ``roi_um = (x0, x1, y0, y1, z0, z1)``: the voxels whose centres lie in that box (µm).
+
+Field of view (:func:`fov_cylinder`)
+------------------------------------
+Outside the reconstructed cylinder a stack is constant (zero, or a fill value). On up to 32 evenly
+spaced z slices, a column (y, x) is *outside* when it holds one value on every slice and that value
+is the one of the constant corner columns (the most common among them). The cylinder's axis is the
+centroid of the other columns and its radius ``R = √(A/π)`` from their area ``A``; the mask keeps
+``r ≤ R − margin`` (default 1.5 voxels, which leaves out the reconstruction's blurred rim). Without a
+constant corner the whole slice is reconstructed: no mask (and a note says so).
+
+Ring artefacts and cupping (:func:`radial_flatten`)
+---------------------------------------------------
+Both are functions of the distance ``r`` to the rotation axis. In rings one voxel wide about the
+axis (the field of view's centre, else the centre of the x–y extent), the median grey value of the
+sample voxels on up to 64 evenly spaced z slices is the ring's background (the median is the matrix
+wherever the solid fills less than half the ring: a lamellar sample's walls do); each ring is
+shifted by its median minus the median of all rings, so the background is flat before the threshold.
+
+Memory: the mask is one byte a voxel; the field-of-view test reads the sampled slices only;
+flattening returns a float32 copy of the stack.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from analysis import InputError, Volume
+
+__all__ = ["sample_mask", "fov_cylinder", "radial_flatten", "FOV_MODES"]
+
+#: What ``fov`` accepts.
+FOV_MODES = ("auto", "none")
+
+
+def fov_cylinder(volume: Volume, *, margin_voxels: float = 1.5, max_slices: int = 32) -> dict:
+    """The cylindrical field of view of a reconstruction about z (criterion in the module notes).
+
+    Parameters
+    ----------
+    volume : Volume
+    margin_voxels : float
+        Kept off the detected edge, voxels (of the smaller x–y voxel size).
+    max_slices : int
+        z slices read for the test.
+
+    Returns
+    -------
+    dict
+        ``mask_yx`` (ny, nx) bool or None, ``centre_xy_um`` (x, y), ``radius_um``, ``outside_value``,
+        ``reason`` (None, or why there is no field-of-view mask).
+    """
+    data = volume.data
+    nz, ny, nx = data.shape
+    idx = np.unique(np.linspace(0, nz - 1, min(nz, max_slices)).round().astype(int))
+    stack = np.stack([np.asarray(data[int(i)]) for i in idx])
+    lo, hi = stack.min(axis=0), stack.max(axis=0)
+    const = lo == hi
+    corners = [(0, 0), (0, nx - 1), (ny - 1, 0), (ny - 1, nx - 1)]
+    values = [lo[c] for c in corners if const[c]]
+    none = dict(mask_yx=None, centre_xy_um=None, radius_um=None, outside_value=None)
+    if not values:
+        return {**none, "reason": "no constant corner columns: the whole slice is reconstructed (no field-of-view mask)"}
+    vals, counts = np.unique(np.asarray(values), return_counts=True)
+    outside_value = vals[int(np.argmax(counts))]
+    outside = const & (lo == outside_value)
+    inside = ~outside
+    if not inside.any():
+        raise InputError(f"the stack is constant ({outside_value!r}) on every sampled slice: no field of view",
+                         file=volume.meta.get("source"))
+    vz, vy, vx = volume.voxel_size_um
+    yy, xx = np.nonzero(inside)
+    cy, cx = (float(yy.mean()) + 0.5) * vy, (float(xx.mean()) + 0.5) * vx
+    radius = float(np.sqrt(inside.sum() * vy * vx / np.pi))
+    y = (np.arange(ny) + 0.5) * vy - cy
+    x = (np.arange(nx) + 0.5) * vx - cx
+    r = np.sqrt(y[:, None] ** 2 + x[None, :] ** 2)
+    disk = r <= radius
+    agree = float(np.mean(disk == inside))
+    if agree < 0.97:  # constant columns that do not bound a disk: uniform regions of the sample, not a field of view
+        return {**none, "reason": f"the constant columns do not bound a circular field of view ({agree:.0%} of the "
+                                  "columns agree with the fitted disk): no field-of-view mask"}
+    mask = r <= radius - margin_voxels * min(vy, vx)
+    oz, oy, ox = volume.origin_um
+    return dict(mask_yx=mask, centre_xy_um=(ox + cx, oy + cy), radius_um=radius,
+                outside_value=outside_value.item() if hasattr(outside_value, "item") else outside_value, reason=None)
+
+
+def _roi(volume: Volume, roi_um) -> np.ndarray:
+    roi = np.asarray(roi_um, dtype=float).reshape(-1)
+    if roi.size != 6 or not np.all(np.isfinite(roi)) or np.any(roi[1::2] <= roi[0::2]):
+        raise InputError(f"roi must be X0 X1 Y0 Y1 Z0 Z1 (µm) with X0 < X1 ..., got {roi_um!r}",
+                         file=volume.meta.get("source"))
+    sel = []
+    for arr_axis, ax in ((0, 2), (1, 1), (2, 0)):
+        c = volume.axis_centers_um(arr_axis)
+        sel.append((c >= roi[2 * ax]) & (c <= roi[2 * ax + 1]))
+    return sel[0][:, None, None] & sel[1][None, :, None] & sel[2][None, None, :]
+
+
+def _mask_of(volume: Volume, mask) -> np.ndarray:
+    if isinstance(mask, Volume):
+        data = mask.data
+    elif isinstance(mask, np.ndarray):
+        data = mask
+    else:
+        from .io import read_volume
+
+        data = read_volume(mask, voxel_size=volume.voxel_size_um).data
+    if tuple(data.shape) != tuple(volume.shape):
+        raise InputError(f"mask shape {tuple(data.shape)} (z, y, x) differs from the stack's {tuple(volume.shape)}",
+                         file=mask if isinstance(mask, (str, bytes)) or hasattr(mask, "__fspath__") else None)
+    return np.asarray(data) != 0
+
+
+def sample_mask(volume: Volume, *, mask=None, fov=None, roi_um=None) -> tuple[np.ndarray | None, dict]:
+    """Which voxels are sample (module notes).
+
+    Parameters
+    ----------
+    volume : Volume
+    mask : path, Volume or ndarray, optional
+        Non-zero = sample; same shape as ``volume``.
+    fov : {"auto", "none"} or None
+        ``auto``: the cylindrical field of view about z (:func:`fov_cylinder`).
+    roi_um : (x0, x1, y0, y1, z0, z1), optional
+        µm.
+
+    Returns
+    -------
+    mask : ndarray of bool (nz, ny, nx) or None
+        None when nothing restricts the sample (every voxel counts).
+    info : dict
+        ``sample_fraction`` (of the box), ``fov`` (the :func:`fov_cylinder` result without its
+        mask, or None), ``notes`` (list of str).
+
+    Raises
+    ------
+    InputError
+        Unknown ``fov``, a mask of another shape, a bad ROI, or an empty sample.
+    """
+    if fov is not None and (not isinstance(fov, str) or fov.strip().lower() not in FOV_MODES):
+        raise InputError(f"fov must be one of {list(FOV_MODES)}, got {fov!r}")
+    out = None
+    info = {"fov": None, "notes": []}
+
+    def add(m):
+        nonlocal out
+        out = m if out is None else (out & m)
+
+    if mask is not None:
+        add(_mask_of(volume, mask))
+    if fov is not None and fov.strip().lower() == "auto":
+        f = fov_cylinder(volume)
+        info["fov"] = {k: v for k, v in f.items() if k != "mask_yx"}
+        if f["mask_yx"] is None:
+            info["notes"].append(f["reason"])
+        else:
+            add(np.broadcast_to(f["mask_yx"][None], volume.shape))
+    if roi_um is not None:
+        add(_roi(volume, roi_um))
+    if out is None:
+        info["sample_fraction"] = 1.0
+        return None, info
+    out = np.ascontiguousarray(out)
+    n = int(np.count_nonzero(out))
+    if n == 0:
+        raise InputError("the sample mask (mask ∧ field of view ∧ roi) holds no voxel", file=volume.meta.get("source"))
+    info["sample_fraction"] = n / out.size
+    return out, info
+
+
+def radial_flatten(volume: Volume, *, mask=None, centre_xy_um=None, max_slices: int = 64) -> Volume:
+    """Remove ring artefacts and cupping: each one-voxel ring about the rotation axis shifted to a common
+    median (module notes).
+
+    Parameters
+    ----------
+    volume : Volume
+        Grayscale stack.
+    mask : ndarray of bool (nz, ny, nx), optional
+        The sample (its voxels alone set the ring medians; the others are left as they are).
+    centre_xy_um : (x, y), optional
+        The rotation axis, µm (default the centre of the x–y extent).
+
+    Returns
+    -------
+    Volume
+        float32 grayscale, same calibration; ``meta["radial_flatten"]`` holds the ring offsets.
+    """
+    if volume.kind != "grayscale":
+        raise InputError(f"radial flattening applies to grayscale stacks, not {volume.kind!r}",
+                         file=volume.meta.get("source"))
+    data = np.asarray(volume.data)
+    nz, ny, nx = data.shape
+    vz, vy, vx = volume.voxel_size_um
+    oz, oy, ox = volume.origin_um
+    if centre_xy_um is None:
+        centre_xy_um = (ox + 0.5 * nx * vx, oy + 0.5 * ny * vy)
+    y = oy + (np.arange(ny) + 0.5) * vy - centre_xy_um[1]
+    x = ox + (np.arange(nx) + 0.5) * vx - centre_xy_um[0]
+    ring = (np.sqrt(y[:, None] ** 2 + x[None, :] ** 2) / min(vx, vy)).astype(np.int64)
+    idx = np.unique(np.linspace(0, nz - 1, min(nz, max_slices)).round().astype(int))
+    vals = data[idx].astype(np.float32)
+    rings = np.broadcast_to(ring[None], vals.shape)
+    sel = np.ones(vals.shape, bool) if mask is None else np.asarray(mask)[idx].astype(bool)
+    v, r = vals[sel], rings[sel]
+    order = np.lexsort((v, r))
+    v, r = v[order], r[order]
+    n_ring = int(ring.max()) + 1
+    counts = np.bincount(r, minlength=n_ring)
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    med = np.full(n_ring, np.nan, np.float32)
+    has = counts > 0
+    med[has] = v[start[has] + (counts[has] - 1) // 2]
+    if not has.any():
+        raise InputError("no sample voxel to flatten", file=volume.meta.get("source"))
+    offset = np.where(has, med - np.float32(np.median(med[has])), 0.0).astype(np.float32)
+    shift = offset[ring]
+    if mask is not None:
+        out = np.where(np.asarray(mask), data.astype(np.float32) - shift[None], data.astype(np.float32))
+    else:
+        out = data.astype(np.float32) - shift[None]
+    return volume.with_data(out, radial_flatten={"centre_xy_um": [float(c) for c in centre_xy_um],
+                                                 "ring_offsets": offset.tolist()})
