@@ -27,11 +27,17 @@ Conventions (beyond those of :mod:`tomocompare.profile`)
   solid inside the sample, binned at ``r·w``.
 * Tables and masks: a table's sample is its box, or ``roi_um`` (then only particles whose centre is
   inside count, whole); masks and fields of view are for stacks.
+* ``density="grey"``: each voxel's solid amount is ``(grey − b)/(f − b)`` (the partial-volume
+  estimate, unclipped so that noise averages out; levels given or measured as the named-axis route
+  does); thin platelets (a few voxels thick) lose volume to any threshold (their blurred rims fall
+  below it), their grey values keep it. Networks and orientation use the threshold either way.
 * Memory: detection and percolation hold the solid amount of the stack in memory (1 or 4 B a
   voxel) and the mask (1 B a voxel); the tilted profile streams z-slabs.
 """
 
 from __future__ import annotations
+
+import warnings as warnings_module
 
 import numpy as np
 
@@ -109,7 +115,8 @@ def walls_of_profile(solid, sample, fine_e, *, bins, wavelength, meta, lam_hint,
         walls[i]["max_density"] = float(np.nanmax(dens[j])) if np.isfinite(dens[j]).any() else None
     for w in walls:
         w.setdefault("max_density", None)
-    with np.errstate(all="ignore"):
+    with warnings_module.catch_warnings():  # bins without sample in every wall are NaN, on purpose
+        warnings_module.simplefilter("ignore", RuntimeWarning)
         mean = np.nanmean(dens, axis=0) if complete else np.full(bins, np.nan)
         sd = np.nanstd(dens, axis=0, ddof=1) if len(complete) > 1 else np.full(bins, np.nan)
     main = max(complete, key=lambda i: walls[i]["solid_um"]) if complete else (
@@ -267,7 +274,7 @@ def measure_table_walls(table, *, mode, normal, name, wavelength, bins, box_um, 
 
 # ----------------------------------------------------------------------------- volumes
 def measure_volume_walls(volume, *, mode, normal, name, wavelength, bins, connectivity, thr, percolation,
-                         orientation, sigma_window_um, mask, mask_info, warnings):
+                         orientation, sigma_window_um, mask, mask_info, warnings, grey=None):
     """The volume route at any wall normal within the sample mask; returns ``profile._measure_volume``'s tuple
     plus the walls dict."""
     from .profile import _empty_summary
@@ -293,7 +300,13 @@ def measure_volume_walls(volume, *, mode, normal, name, wavelength, bins, connec
         nz = np.flatnonzero(v0 > 0)
         s_lo, s_hi = float(e0[nz[0]]), float(e0[nz[-1] + 1])
     fine_e, k = _fine_edges(s_lo, s_hi, bins)
-    solid, sample = an.projected_profile(volume, w, fine_e, threshold_value=thr, mask=mask)
+    if grey is not None:  # partial volume: each voxel's solid amount is (grey − b)/(f − b), unclipped
+        b, f = grey["background"], grey["foreground"]
+        linear = volume.with_data(((np.asarray(volume.data, np.float32) - np.float32(b)) / np.float32(f - b)),
+                                  kind="fraction")
+        solid, sample = an.projected_profile(linear, w, fine_e, mask=mask)
+    else:
+        solid, sample = an.projected_profile(volume, w, fine_e, threshold_value=thr, mask=mask)
     edges = fine_e[::k]
     coarse = _coarse(solid, sample, k)
     fine_v0 = np.where(sample > 0, solid / np.where(sample > 0, sample, 1), np.nan)
@@ -352,6 +365,8 @@ def measure_volume_walls(volume, *, mode, normal, name, wavelength, bins, connec
     centres = 0.5 * (edges[:-1] + edges[1:])
     centre = s["wall_centre_um"] if s["wall_centre_um"] is not None else 0.5 * (s_lo + s_hi)
     s.update(volume_fraction=solid_total, structure=structure, threshold_value=thr,
+             density_source="grey" if grey is not None else "voxels",
+             grey_background=grey["background"] if grey else None, grey_foreground=grey["foreground"] if grey else None,
              sample_fraction=(mask_info or {}).get("sample_fraction", 1.0),
              field_of_view=(mask_info or {}).get("fov"), **details)
     for note in (mask_info or {}).get("notes", []):

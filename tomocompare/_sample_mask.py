@@ -20,10 +20,14 @@ constant corner the whole slice is reconstructed: no mask (and a note says so).
 Ring artefacts and cupping (:func:`radial_flatten`)
 ---------------------------------------------------
 Both are functions of the distance ``r`` to the rotation axis. In rings one voxel wide about the
-axis (the field of view's centre, else the centre of the x–y extent), the median grey value of the
-sample voxels on up to 64 evenly spaced z slices is the ring's background (the median is the matrix
-wherever the solid fills less than half the ring: a lamellar sample's walls do); each ring is
-shifted by its median minus the median of all rings, so the background is flat before the threshold.
+axis (the field of view's centre, else the centre of the x–y extent), the background of a ring is
+the mode of the grey values of its sample voxels on up to 64 evenly spaced z slices (histogram of
+about 256 bins, at least one grey level wide, smoothed by a Gaussian of 2 bins, peak refined by a
+parabola): the matrix, wherever it is the most common phase of the ring, as between a lamellar
+sample's walls (a median would be pulled up by the solid's share of the ring under noise). Each
+ring is shifted by its background minus a target level (the matrix grey value when known, else
+the median of the ring backgrounds), so the background is flat before the threshold or the
+partial-volume estimate.
 
 Memory: the mask is one byte a voxel; the field-of-view test reads the sampled slices only;
 flattening returns a float32 copy of the stack.
@@ -178,7 +182,7 @@ def sample_mask(volume: Volume, *, mask=None, fov=None, roi_um=None) -> tuple[np
     return out, info
 
 
-def radial_flatten(volume: Volume, *, mask=None, centre_xy_um=None, max_slices: int = 64) -> Volume:
+def radial_flatten(volume: Volume, *, mask=None, centre_xy_um=None, target=None, max_slices: int = 64) -> Volume:
     """Remove ring artefacts and cupping: each one-voxel ring about the rotation axis shifted to a common
     median (module notes).
 
@@ -190,6 +194,9 @@ def radial_flatten(volume: Volume, *, mask=None, centre_xy_um=None, max_slices: 
         The sample (its voxels alone set the ring medians; the others are left as they are).
     centre_xy_um : (x, y), optional
         The rotation axis, µm (default the centre of the x–y extent).
+    target : float, optional
+        The grey value every ring's median is moved to (default the median of the ring medians);
+        give the matrix level when it is known (e.g. with ``grey_levels``).
 
     Returns
     -------
@@ -213,17 +220,29 @@ def radial_flatten(volume: Volume, *, mask=None, centre_xy_um=None, max_slices: 
     rings = np.broadcast_to(ring[None], vals.shape)
     sel = np.ones(vals.shape, bool) if mask is None else np.asarray(mask)[idx].astype(bool)
     v, r = vals[sel], rings[sel]
-    order = np.lexsort((v, r))
-    v, r = v[order], r[order]
     n_ring = int(ring.max()) + 1
     counts = np.bincount(r, minlength=n_ring)
-    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    med = np.full(n_ring, np.nan, np.float32)
     has = counts > 0
-    med[has] = v[start[has] + (counts[has] - 1) // 2]
     if not has.any():
         raise InputError("no sample voxel to flatten", file=volume.meta.get("source"))
-    offset = np.where(has, med - np.float32(np.median(med[has])), 0.0).astype(np.float32)
+    # the background of each ring: the mode of its grey-value histogram (smoothed), refined by a parabola
+    lo_v, hi_v = np.percentile(v, [0.5, 99.5])
+    step = max((hi_v - lo_v) / 256, 1.0 if np.issubdtype(data.dtype, np.integer) else 0.0) or 1.0
+    nbin = int((hi_v - lo_v) / step) + 1
+    gb = np.clip(((v - lo_v) / step).astype(np.int64), 0, nbin - 1)
+    hist = np.bincount(r * nbin + gb, minlength=n_ring * nbin).reshape(n_ring, nbin).astype(float)
+    from scipy.ndimage import gaussian_filter1d
+
+    hist = gaussian_filter1d(hist, 2.0, axis=1, mode="constant")
+    k = np.argmax(hist, axis=1)
+    y0 = hist[np.arange(n_ring), np.clip(k - 1, 0, nbin - 1)]
+    y1 = hist[np.arange(n_ring), k]
+    y2 = hist[np.arange(n_ring), np.clip(k + 1, 0, nbin - 1)]
+    den = y0 - 2 * y1 + y2
+    frac = np.where(den < 0, 0.5 * (y0 - y2) / np.where(den < 0, den, -1), 0.0)
+    med = (lo_v + (k + 0.5 + np.clip(frac, -0.5, 0.5)) * step).astype(np.float32)
+    level = np.float32(np.median(med[has]) if target is None else target)
+    offset = np.where(has, med - level, 0.0).astype(np.float32)
     shift = offset[ring]
     if mask is not None:
         out = np.where(np.asarray(mask), data.astype(np.float32) - shift[None], data.astype(np.float32))

@@ -44,7 +44,7 @@ from analysis import InputError, ParticleTable, Volume, atomic_path
 
 __all__ = ["ProfileResult", "measure", "measure_trajectory", "open_frames", "PROFILE_COLUMNS", "SUMMARY_KEYS",
            "write_profile_csv", "write_summary_json", "write_results_csv", "plot_profile", "plot_timelapse",
-           "results_row", "wall_results_rows"]
+           "results_row", "wall_results_rows", "write_walls_csv"]
 
 PROFILE_COLUMNS = ("reduced_position", "position_um", "density", "n_particles", "orientation_mean_deg",
                    "orientation_fwhm_deg")
@@ -285,19 +285,28 @@ def _threshold_value(volume, threshold):
         raise InputError(f"threshold must be 'otsu' or a number, got {threshold!r}") from None
 
 
-def _grey_layers(volume: Volume, axis, warnings):
-    """Solid fraction per layer from the grey values: (layer mean − b)/(f − b), or None when b, f fail.
-
-    The levels b and f are measured where :func:`tomocompare.segment.segment` (its defaults: separated
-    particles, so that unresolved gaps between stacked platelets stay out of the solid level) puts the
-    background and the particles' interiors.
-    """
+def _grey_levels(volume: Volume, warnings, given=None) -> dict:
+    """Background and solid grey levels b, f: ``given`` (b, f), else measured where
+    :func:`tomocompare.segment.segment` (its defaults: separated particles, so that unresolved gaps
+    between stacked platelets stay out of the solid level) puts the background and the particles' interiors."""
+    if given is not None:
+        b, f = (float(v) for v in given)
+        if not f > b:
+            raise InputError(f"grey_levels must be (background, solid) with solid > background, got {given!r}")
+        return {"background": b, "foreground": f, "volume_fraction": True, "warnings": [], "given": True}
     from .segment import segment
 
-    mean_grey = an.volume_layer_profile(volume.with_data(volume.data, kind="fraction"), axis=axis)
     lazy = not isinstance(volume.data, np.ndarray)  # dask/zarr/HDF5: segmented block by block, out of core
     levels = segment(volume, chunks=LAZY_CHUNK_VOXELS if lazy else None).meta["grey_levels"]
     warnings.extend(f"grey density: {w}" for w in levels["warnings"])
+    return levels
+
+
+def _grey_layers(volume: Volume, axis, warnings, given=None):
+    """Solid fraction per layer from the grey values: (layer mean − b)/(f − b), or None when b, f fail
+    (levels from :func:`_grey_levels`)."""
+    mean_grey = an.volume_layer_profile(volume.with_data(volume.data, kind="fraction"), axis=axis)
+    levels = _grey_levels(volume, warnings, given)
     if levels["volume_fraction"] is None:
         warnings.append("grey density unavailable: voxel counts used")
         return None, levels
@@ -305,7 +314,7 @@ def _grey_layers(volume: Volume, axis, warnings):
 
 
 def _measure_volume(volume: Volume, *, axis, wavelength, bins, connectivity, threshold, percolation, orientation,
-                    sigma_window_um, density="voxels"):
+                    sigma_window_um, density="voxels", grey_levels=None):
     ax = an.axis_index(axis)
     arr_axis = 2 - ax
     warnings = []
@@ -317,7 +326,7 @@ def _measure_volume(volume: Volume, *, axis, wavelength, bins, connectivity, thr
     layers = None
     grey = {}
     if density == "grey" and volume.kind == "grayscale":
-        layers, grey = _grey_layers(volume, axis, warnings)
+        layers, grey = _grey_layers(volume, axis, warnings, grey_levels)
     density_used = "grey" if layers is not None else "voxels"
     if layers is None:
         layers = an.volume_layer_profile(volume, axis=axis, threshold_value=thr)
@@ -482,7 +491,8 @@ def _load(source, voxel_size):
 def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: int = 26, voxel_size=None,
             threshold="otsu", contact_tolerance_um: float = an.DEFAULT_CONTACT_TOLERANCE_UM, box_um=None,
             percolation: bool = True, orientation: bool = True, sigma_window_um=None,
-            density: str = "voxels", mask=None, fov=None, roi_um=None, flatten=None) -> ProfileResult:
+            density: str = "voxels", mask=None, fov=None, roi_um=None, flatten=None,
+            grey_levels=None) -> ProfileResult:
     """Density profile, orientation, percolation and structure of one input.
 
     Parameters
@@ -513,6 +523,9 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
         solid levels (the partial-volume estimate of :mod:`tomocompare._partial_volume`: unbiased
         by the threshold's position and by sub-voxel gaps). Networks and orientation use the
         threshold either way; other inputs ignore it.
+    grey_levels : (background, solid), optional
+        ``density="grey"``: the grey values of pure matrix and pure solid (e.g. measured on reference
+        regions, or known from the imaging model) instead of measuring them on the segmentation.
     contact_tolerance_um : float
         Table networks: bodies closer than this touch (µm).
     box_um : (x0, x1, y0, y1, z0, z1), optional
@@ -557,14 +570,14 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
         else:
             out = _measure_volume(data, axis=axis_name, wavelength=wavelength, bins=bins, connectivity=connectivity,
                                   threshold=threshold, percolation=percolation, orientation=orientation,
-                                  sigma_window_um=sigma_window_um, density=density)
+                                  sigma_window_um=sigma_window_um, density=density, grey_levels=grey_levels)
         walls = _named_axis_walls(out, normal, bins)
     else:
         out, walls = _measure_walls(data, mode=mode, normal=normal, name=axis_name, wavelength=wavelength, bins=bins,
                                     connectivity=connectivity, threshold=threshold, percolation=percolation,
                                     orientation=orientation, sigma_window_um=sigma_window_um, density=density,
                                     contact_tolerance_um=contact_tolerance_um, box_um=box_um, mask=mask, fov=fov,
-                                    roi_um=roi_um, flatten=flatten)
+                                    roi_um=roi_um, flatten=flatten, grey_levels=grey_levels)
     profile, summary, warnings, tilt, sec, labels, edges, fine = out
     summary["axis"] = axis_name if mode == "axis" else ("auto" if mode == "auto" else summary["wall_normal"])
     summary["walls"] = walls["table"]
@@ -591,7 +604,8 @@ def _named_axis_walls(out, normal, bins):
 
 
 def _measure_walls(data, *, mode, normal, name, wavelength, bins, connectivity, threshold, percolation, orientation,
-                   sigma_window_um, density, contact_tolerance_um, box_um, mask, fov, roi_um, flatten=None):
+                   sigma_window_um, density, contact_tolerance_um, box_um, mask, fov, roi_um, flatten=None,
+                   grey_levels=None):
     """Any wall normal, several walls, the sample's own boundary (:mod:`tomocompare._profile_walls`)."""
     from . import _profile_walls as pw
 
@@ -606,18 +620,25 @@ def _measure_walls(data, *, mode, normal, name, wavelength, bins, connectivity, 
 
     if connectivity not in an.CONNECTIVITY:
         raise InputError(f"connectivity must be one of {sorted(an.CONNECTIVITY)}, got {connectivity!r}")
-    if density != "voxels":
-        raise InputError("density='grey' is measured along a named axis over the whole box; "
-                         "tilted walls and sample masks use the voxels (density='voxels')")
+    if density not in DENSITY_SOURCES:
+        raise InputError(f"density must be one of {list(DENSITY_SOURCES)}, got {density!r}")
     smask, info = sample_mask(data, mask=mask, fov=fov, roi_um=roi_um)
     if flatten == "radial":
         centre = (info.get("fov") or {}).get("centre_xy_um")
-        data = radial_flatten(data, mask=smask, centre_xy_um=centre)
+        data = radial_flatten(data, mask=smask, centre_xy_um=centre,
+                              target=None if grey_levels is None else float(grey_levels[0]))
     thr = _threshold_value(data, threshold)
     warnings = []
+    grey = None
+    if density == "grey" and data.kind == "grayscale":
+        grey = _grey_levels(data, warnings, grey_levels)
+        if grey["volume_fraction"] is None:
+            warnings.append("grey density unavailable: voxel counts used")
+            grey = None
     return pw.measure_volume_walls(data, mode=mode, normal=normal, name=name, wavelength=wavelength, bins=bins,
                                    connectivity=connectivity, thr=thr, percolation=percolation, orientation=orientation,
-                                   sigma_window_um=sigma_window_um, mask=smask, mask_info=info, warnings=warnings)
+                                   sigma_window_um=sigma_window_um, mask=smask, mask_info=info, warnings=warnings,
+                                   grey=grey)
 
 
 # ----------------------------------------------------------------------------- time-lapse
@@ -734,6 +755,22 @@ def write_profile_csv(profile: dict, path, *, extra: dict | None = None) -> Path
                         x = int(x)
                     row.append(_fmt(x))
                 w.writerow(row)
+    return Path(path)
+
+
+def write_walls_csv(walls: dict, path) -> Path:
+    """Write the per-wall reduced profiles: ``reduced_position``, ``density_mean``, ``density_sd`` and one
+    ``density_wall_I`` column per complete wall (I its index in the summary's ``walls``)."""
+    xi = np.asarray(walls["xi_edges"], float)
+    cols = {"reduced_position": 0.5 * (xi[:-1] + xi[1:]), "density_mean": walls["mean"], "density_sd": walls["sd"]}
+    for j, i in enumerate(walls["complete"]):
+        cols[f"density_wall_{i}"] = walls["density"][j]
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(list(cols))
+            for k in range(xi.size - 1):
+                w.writerow([_fmt(v[k]) for v in cols.values()])
     return Path(path)
 
 

@@ -18,8 +18,10 @@ def register(subparsers):
     p.add_argument("inputs", nargs="+", metavar="INPUT",
                    help="stack (tif/folder/h5/zarr), particle table (csv/h5/npz), run dir or trajectory.h5")
     p.add_argument("-o", "--output", required=True, metavar="PROFILE.csv", help="profile CSV (batch: stem_NAME.csv)")
-    p.add_argument("--axis", default=None,
-                   help="wall-normal axis x, y or z (default x; for a trajectory the run's wall_axis)")
+    p.add_argument("--axis", default=None, metavar="x|y|z|auto|NX,NY,NZ",
+                   help="wall normal: axis x, y or z, 'auto' (detected from the data: spectral peak of the solid "
+                        "fraction, refined, with an uncertainty) or a vector NX,NY,NZ (default x; for a trajectory "
+                        "the run's wall_axis). Every wall along it is measured (one Results row per wall)")
     p.add_argument("--wavelength", default=None, metavar="L|auto",
                    help="structural wavelength λ in µm, or 'auto' (period of the profile); "
                         "default: the input's metadata, else auto")
@@ -34,6 +36,18 @@ def register(subparsers):
                    help="stacks: density from the voxels above the threshold (default) or from the grey values "
                         "(partial volume: unbiased by the threshold and by sub-voxel gaps; segments the stack "
                         "to find the background and solid levels)")
+    p.add_argument("--mask", default=None, metavar="MASK",
+                   help="stacks: the sample, a stack of the same shape (any format read): non-zero voxels are sample")
+    p.add_argument("--fov", default=None, choices=("auto", "none"),
+                   help="stacks: 'auto' keeps the cylindrical field of view about z (constant outside)")
+    p.add_argument("--roi", type=float, nargs=6, default=None, metavar=("X0", "X1", "Y0", "Y1", "Z0", "Z1"),
+                   help="the sample's box in µm (tables: particles centred inside); densities are fractions of "
+                        "the sample")
+    p.add_argument("--grey-levels", type=float, nargs=2, default=None, metavar=("B", "F"),
+                   help="--density grey: grey values of pure matrix and pure solid (default: measured on the "
+                        "segmentation)")
+    p.add_argument("--flatten", default=None, choices=("radial",),
+                   help="stacks: remove ring artefacts and cupping about the rotation axis before the threshold")
     p.add_argument("--contact-tolerance", type=float, default=DEFAULT_CONTACT_TOLERANCE_UM, metavar="UM",
                    help=f"particles closer than this touch, µm (default {DEFAULT_CONTACT_TOLERANCE_UM})")
     p.add_argument("--json", default=None, metavar="SUMMARY.json", help="summary JSON (batch: a list)")
@@ -83,14 +97,18 @@ def run(args) -> int:
         else:
             r = pr.measure(path, **common, connectivity=args.connectivity, voxel_size=vs, threshold=args.threshold,
                            contact_tolerance_um=args.contact_tolerance, percolation=want_summary,
-                           density=args.density)
+                           density=args.density, mask=args.mask, fov=args.fov, roi_um=args.roi, flatten=args.flatten,
+                           grey_levels=args.grey_levels)
             jobs.append(("single", name, target, r))
-            rows.append(pr.results_row(r.summary, input=str(path)))
+            wall_rows = pr.wall_results_rows(r.summary, input=str(path))
+            rows.extend(wall_rows if len(wall_rows) > 1 else [pr.results_row(r.summary, input=str(path))])
             summaries.append(r.summary if not batch else {"input": str(path), **r.summary})
     # all measured: now write
     for kind, name, target, res in jobs:
         if kind == "single":
             pr.write_profile_csv(res.profile, target)
+            if len(res.walls.get("complete") or []) > 1:
+                pr.write_walls_csv(res.walls, target.with_name(f"{target.stem}_walls{target.suffix or '.csv'}"))
             if args.plot:
                 pr.plot_profile(res, args.plot, name=name)
         else:

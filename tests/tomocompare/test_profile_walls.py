@@ -1,0 +1,142 @@
+"""profile at any wall normal, several walls, the sample's boundary (issue 14 acceptance, small sizes).
+
+Synthetic lamellar samples (analysis.lamellar_packing: λ = 11 µm, walls 5 µm, platelets R = 3 µm,
+t = 1.5 µm, normals tilted by |N(0, 8°)|) voxelized at 0.5 µm (112³) and rendered as reconstructions:
+8-bit, PSF 0.25 µm, noise 0.04, rings (sd 0.02), cupping 0.05, cylindrical field of view. The
+reference is the exact table route (slab volumes of the particles over the box, the true normal).
+Stacks: ring artefacts and cupping flattened (flatten="radial"), density from the grey values with
+the imaging levels (0.2, 0.8 → 51, 204 of 255: the partial-volume estimate; a threshold loses about
+8 % of platelets 3 voxels thick, their blurred rims), networks and orientation thresholded at
+mid-grey (127.5), structure-tensor window 4 µm (1.3 platelet radii: smaller windows see the rims
+and broaden the FWHM).
+"""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+import analysis as an
+from tomocompare.cli import main
+from tomocompare.imaging import synthetic_tomogram
+from tomocompare.io import write_volume
+from tomocompare.profile import measure
+from tomocompare.voxelize import voxelize
+
+L = 56.0
+BOX = (0, L, 0, L, 0, L)
+LAM, T, R, THICK = 11.0, 5.0, 3.0, 1.5
+
+
+def _normal(in_plane_deg, out_deg=0.0):
+    a, b = np.radians(in_plane_deg), np.radians(out_deg)
+    return np.array([np.cos(a) * np.cos(b), np.sin(a) * np.cos(b), np.sin(b)])
+
+
+def _sample(normal, seed=1):
+    table = an.lamellar_packing(box_um=BOX, normal=normal, wavelength_um=LAM, wall_thickness_um=T, seed=seed,
+                                margin_um=R + 1, thickness_um=THICK, radius_mean_um=R, radius_sd_um=0.3, spread_deg=8)
+    frac = voxelize(table, voxel_size=0.5, box_um=BOX, mode="fraction")
+    stack = synthetic_tomogram(frac, psf_sigma_um=0.25, noise_sigma=0.04, bit_depth=8, rings=0.02, cupping=0.05,
+                               fov_radius_um=L / 2 - 0.5, seed=seed + 10)
+    return table, stack
+
+
+@pytest.mark.parametrize("in_plane, out", [(0, 0), (30, 0), (45, 0), (20, 35)])
+def test_multiwall_stack_matches_exact_table(in_plane, out):
+    n = _normal(in_plane, out)
+    table, stack = _sample(n)
+    assert stack.data.dtype == np.uint8
+    ref = measure(table, axis=n, bins=20, percolation=False, roi_um=BOX).summary
+    got = measure(stack, axis="auto", bins=20, percolation=False, fov="auto", threshold=127.5, flatten="radial",
+                  density="grey", grey_levels=(51, 204), sigma_window_um=4.0).summary
+    assert got["n_walls"] >= 4
+    assert an.axial_angle_deg(got["wall_normal"], n) < 2.0
+    assert got["wall_normal_uncertainty_deg"] is not None and got["wall_normal_uncertainty_deg"] < 2.0
+    assert got["wavelength_um"] == pytest.approx(LAM, rel=0.03)
+    assert got["max_density"] == pytest.approx(ref["max_density"], abs=0.03)
+    assert got["orientation_fwhm_deg"] == pytest.approx(ref["orientation_fwhm_deg"], abs=3.0)
+    assert len(got["walls"]) == got["n_walls"] and got["wavelength_sd_um"] is not None
+
+
+def test_table_auto_normal_and_walls():
+    n = _normal(30)
+    table = an.lamellar_packing(box_um=BOX, normal=n, wavelength_um=LAM, wall_thickness_um=T, seed=3,
+                                thickness_um=THICK, radius_mean_um=R, radius_sd_um=0.3)
+    r = measure(table, axis="auto", wavelength="auto", bins=20, percolation=False)
+    s = r.summary
+    assert an.axial_angle_deg(s["wall_normal"], n) < 1.0
+    assert s["wavelength_um"] == pytest.approx(LAM, rel=0.02)
+    complete = [w for w in s["walls"] if w["complete"]]
+    assert len(complete) >= 4 and abs(np.median([w["thickness_um"] for w in complete]) - T) < 1.0
+    assert r.walls["density"].shape == (len(complete), 20) and np.isfinite(r.walls["mean"]).all()
+
+
+def test_fov_mask_makes_densities_fractions_of_the_sample():
+    n = _normal(0)
+    table, stack = _sample(n, seed=2)
+    whole = measure(stack, axis=n, bins=20, percolation=False, orientation=False, threshold=127.5).summary
+    fov = measure(stack, axis=n, bins=20, percolation=False, orientation=False, threshold=127.5, fov="auto").summary
+    # outside the field of view the stack is 0 (never solid): over the box the fraction is diluted by
+    # the corners, over the sample it is not
+    area = np.pi * (L / 2 - 0.5) ** 2 / L**2
+    assert whole["volume_fraction"] == pytest.approx(fov["volume_fraction"] * area, rel=0.05)
+    assert fov["field_of_view"]["radius_um"] == pytest.approx(L / 2 - 0.5, abs=0.5)
+    # the same disk as an explicit mask, and an ROI inside it
+    ny = stack.shape[1]
+    yy, xx = np.mgrid[:ny, :ny]
+    disk = ((yy + 0.5 - ny / 2) ** 2 + (xx + 0.5 - ny / 2) ** 2) * 0.25 <= (L / 2 - 2) ** 2
+    mask = np.broadcast_to(disk, stack.shape)
+    m = measure(stack, axis=n, bins=20, percolation=False, orientation=False, threshold=127.5, mask=mask).summary
+    assert m["volume_fraction"] == pytest.approx(fov["volume_fraction"], rel=0.03)
+    # a band in the middle (roi ∧ field of view), where cupping darkens the stack: the flattened
+    # partial-volume walls agree with the whole field of view's and with the table's (exact, over the box)
+    kw = dict(axis=n, bins=20, percolation=False, orientation=False, flatten="radial", density="grey",
+              grey_levels=(51, 204), fov="auto")
+    band = measure(stack, **kw, roi_um=(0, L, 16, 40, 0, L)).summary
+    flat = measure(stack, **kw).summary
+    ref = measure(table, axis=n, bins=20, percolation=False, orientation=False, roi_um=BOX).summary
+    assert band["max_density"] == pytest.approx(flat["max_density"], abs=0.03)
+    assert flat["volume_fraction"] == pytest.approx(ref["volume_fraction"], rel=0.06)
+
+
+def test_radial_flatten_removes_rings_and_cupping():
+    from tomocompare._sample_mask import radial_flatten
+
+    frac = an.Volume(np.zeros((8, 64, 64), np.float32), 0.5, kind="fraction")
+    img = synthetic_tomogram(frac, bit_depth=32, rings=0.03, cupping=0.1, seed=0)
+    assert float(np.ptp(img.data)) > 0.1
+    flat = radial_flatten(img)
+    assert float(np.ptp(flat.data)) < 0.01  # the mode of a histogram of ~256 bins: residual under 1e-2
+
+
+def test_fov_auto_refuses_uniform_regions():
+    from tomocompare._sample_mask import fov_cylinder
+
+    data = np.zeros((4, 32, 32), np.float32)
+    data[:, :, 10:14] = 1  # a wall along z: its ice columns are constant, but bound no disk
+    f = fov_cylinder(an.Volume(data, 1.0, kind="fraction"))
+    assert f["mask_yx"] is None and "circular" in f["reason"]
+
+
+def test_cli_profile_auto_fov(tmp_path):
+    n = _normal(45)
+    table, stack = _sample(n, seed=5)
+    write_volume(stack, tmp_path / "s.tif")
+    out = tmp_path / "p.csv"
+    rc = main(["profile", str(tmp_path / "s.tif"), "-o", str(out), "--axis", "auto", "--fov", "auto",
+               "--threshold", "127.5", "--bins", "20", "--json", str(tmp_path / "s.json"),
+               "--results", str(tmp_path / "r.csv")])
+    assert rc == 0
+    s = json.loads((tmp_path / "s.json").read_text())
+    for k in ("wall_normal", "wall_normal_uncertainty_deg", "n_walls", "wavelength_um", "wavelength_sd_um", "walls"):
+        assert k in s
+    assert an.axial_angle_deg(s["wall_normal"], n) < 2.0
+    rows = list(csv.DictReader(open(tmp_path / "r.csv")))
+    assert len(rows) == s["n_walls"] and {"wall", "wall_normal_x", "wall_complete"} <= set(rows[0])
+    walls = list(csv.DictReader(open(tmp_path / "p_walls.csv")))
+    assert len(walls) == 20 and "density_mean" in walls[0] and "density_sd" in walls[0]
+    # a vector normal, and errors with one line
+    assert main(["profile", str(tmp_path / "s.tif"), "-o", str(out), "--axis", "1,1,0", "--threshold", "127.5"]) == 0
+    assert main(["profile", str(tmp_path / "s.tif"), "-o", str(out), "--axis", "1,1"]) != 0
