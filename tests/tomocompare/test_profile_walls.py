@@ -140,3 +140,18 @@ def test_cli_profile_auto_fov(tmp_path):
     # a vector normal, and errors with one line
     assert main(["profile", str(tmp_path / "s.tif"), "-o", str(out), "--axis", "1,1,0", "--threshold", "127.5"]) == 0
     assert main(["profile", str(tmp_path / "s.tif"), "-o", str(out), "--axis", "1,1"]) != 0
+
+
+def test_imaging_fov_rings_cupping():
+    frac = an.Volume(np.full((4, 40, 40), 0.5, np.float32), 0.5, kind="fraction")
+    plain = synthetic_tomogram(frac, bit_depth=8, noise_sigma=0.02, seed=4)
+    img = synthetic_tomogram(frac, bit_depth=8, noise_sigma=0.02, rings=0.02, cupping=0.05, fov_radius_um=8.0, seed=4)
+    assert img.data.dtype == np.uint8
+    yy, xx = np.mgrid[:40, :40]
+    r = np.hypot((yy + 0.5) * 0.5 - 10, (xx + 0.5) * 0.5 - 10)
+    assert np.all(img.data[:, r > 8.0] == 0)  # constant outside the field of view
+    centre = img.data[:, r < 1].astype(float).mean() - plain.data[:, r < 1].astype(float).mean()
+    assert centre == pytest.approx(-0.05 * 255, abs=0.03 * 255)  # cupping darkens the axis (± the rings there)
+    again = synthetic_tomogram(frac, bit_depth=8, noise_sigma=0.02, rings=0.02, cupping=0.05, fov_radius_um=8.0, seed=4)
+    assert np.array_equal(img.data, again.data)
+    assert img.meta["imaging"]["fov_radius_um"] == 8.0

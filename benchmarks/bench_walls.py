@@ -1,0 +1,97 @@
+"""Walls at any orientation: time against error of `profile --axis auto` on synthetic lamellar reconstructions.
+
+For each wall normal (0°, 30°, 45° in the x–y plane, and 20° / 35° out of it) a lamellar table
+(analysis.lamellar_packing: λ = 11 µm, walls 5 µm, platelets R = 3 µm, t = 1.5 µm, tilt sd 8°) is
+voxelized at 0.5 µm (112³) and rendered as an 8-bit reconstruction with PSF 0.25 µm, noise 0.04, rings
+(sd 0.02), cupping 0.05 and a cylindrical field of view. The stack is measured with the normal
+detected, the field of view detected, rings and cupping flattened, density from the grey values
+(levels 51, 204), orientation with a 4 µm structure-tensor window; the reference is the exact table
+route along the true normal over the box. Errors: normal angle (deg), λ relative error, max density
+and FWHM differences. Baseline in the same run: the same stack thresholded at mid-grey (voxel counts).
+
+    python benchmarks/bench_walls.py [--json benchmarks/results_walls.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import analysis as an  # noqa: E402
+from _common import machine, write_rows  # noqa: E402
+from tomocompare.imaging import synthetic_tomogram  # noqa: E402
+from tomocompare.profile import measure  # noqa: E402
+from tomocompare.voxelize import voxelize  # noqa: E402
+
+L = 56.0
+BOX = (0, L, 0, L, 0, L)
+CASES = [(0, 0), (30, 0), (45, 0), (20, 35)]
+
+
+def _normal(a_deg, b_deg):
+    a, b = np.radians(a_deg), np.radians(b_deg)
+    return np.array([np.cos(a) * np.cos(b), np.sin(a) * np.cos(b), np.sin(b)])
+
+
+def run(seed: int = 1) -> list[dict]:
+    rows = []
+    for a, b in CASES:
+        n = _normal(a, b)
+        t0 = time.perf_counter()
+        table = an.lamellar_packing(box_um=BOX, normal=n, wavelength_um=11.0, wall_thickness_um=5.0, seed=seed,
+                                    margin_um=4.0, thickness_um=1.5, radius_mean_um=3.0, radius_sd_um=0.3, spread_deg=8)
+        t1 = time.perf_counter()
+        frac = voxelize(table, voxel_size=0.5, box_um=BOX, mode="fraction")
+        t2 = time.perf_counter()
+        stack = synthetic_tomogram(frac, psf_sigma_um=0.25, noise_sigma=0.04, bit_depth=8, rings=0.02, cupping=0.05,
+                                   fov_radius_um=L / 2 - 0.5, seed=seed + 10)
+        t3 = time.perf_counter()
+        ref = measure(table, axis=n, bins=20, percolation=False, roi_um=BOX).summary
+        t4 = time.perf_counter()
+        got = measure(stack, axis="auto", bins=20, percolation=False, fov="auto", threshold=127.5, flatten="radial",
+                      density="grey", grey_levels=(51, 204), sigma_window_um=4.0).summary
+        t5 = time.perf_counter()
+        base = measure(stack, axis="auto", bins=20, percolation=False, orientation=False, fov="auto",
+                       threshold=127.5).summary
+        t6 = time.perf_counter()
+        case = f"normal {a}° in-plane, {b}° out"
+        err = dict(normal_error_deg=an.axial_angle_deg(got["wall_normal"], n),
+                   normal_uncertainty_deg=got["wall_normal_uncertainty_deg"],
+                   wavelength_rel_error=got["wavelength_um"] / 11.0 - 1, wavelength_sd_um=got["wavelength_sd_um"],
+                   max_density=got["max_density"], max_density_table=ref["max_density"],
+                   max_density_error=got["max_density"] - ref["max_density"],
+                   fwhm_deg=got["orientation_fwhm_deg"], fwhm_table_deg=ref["orientation_fwhm_deg"],
+                   fwhm_error_deg=got["orientation_fwhm_deg"] - ref["orientation_fwhm_deg"], n_walls=got["n_walls"],
+                   n_particles=len(table))
+        rows.append(dict(stage="walls", case=case, setting="auto normal + fov + flatten + grey density",
+                         time_s=t5 - t4, error=err["max_density_error"], error_metric="max density − table",
+                         baseline_time_s=t6 - t5, ratio=(t6 - t5) / (t5 - t4),
+                         baseline_error=base["max_density"] - ref["max_density"],
+                         baseline="threshold at mid-grey (voxel counts), no orientation",
+                         times_s=dict(generate=t1 - t0, voxelize=t2 - t1, render=t3 - t2, table_profile=t4 - t3,
+                                      stack_profile=t5 - t4), **err))
+        print(json.dumps(rows[-1]), flush=True)
+    return rows
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--json", default=None, help="write the rows here")
+    p.add_argument("--seed", type=int, default=1)
+    args = p.parse_args(argv)
+    print(json.dumps({"machine": machine()}))
+    rows = run(args.seed)
+    if args.json:
+        write_rows(rows, args.json)
+
+
+if __name__ == "__main__":
+    main()
