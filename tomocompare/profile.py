@@ -44,13 +44,14 @@ from analysis import InputError, ParticleTable, Volume, atomic_path
 
 __all__ = ["ProfileResult", "measure", "measure_trajectory", "open_frames", "check_time_lapse", "PROFILE_COLUMNS", "SUMMARY_KEYS",
            "write_profile_csv", "write_summary_json", "write_results_csv", "plot_profile", "plot_timelapse",
-           "results_row"]
+           "results_row", "wall_results_rows", "write_walls_csv"]
 
 PROFILE_COLUMNS = ("reduced_position", "position_um", "density", "n_particles", "orientation_mean_deg",
                    "orientation_fwhm_deg")
 SUMMARY_KEYS = ("n_particles", "volume_fraction", "max_density", "wall_thickness_um", "wavelength_um",
                 "orientation_mean_deg", "orientation_fwhm_deg", "tilt_mean_deg", "order_parameter_S",
-                "percolation_threshold_estimate", "largest_cluster_fraction", "n_clusters", "spans", "structure")
+                "percolation_threshold_estimate", "largest_cluster_fraction", "n_clusters", "spans", "structure",
+                "wall_normal", "wall_normal_uncertainty_deg", "n_walls", "wavelength_sd_um")
 #: Where a grayscale stack's density profile comes from (``measure(density=...)``).
 DENSITY_SOURCES = ("voxels", "grey")
 #: Block edge (voxels) of the segmentation behind ``density="grey"`` for a lazy (out-of-core) stack.
@@ -78,6 +79,10 @@ class ProfileResult:
     edges_um : ndarray, shape (bins + 1,)
     fine : dict
         ``edges_um`` and ``density`` of the fine profile used for wall limits and λ.
+    walls : dict
+        Every wall along the normal (:mod:`tomocompare._profile_walls`): ``table`` (one dict per
+        wall), ``xi_edges`` (bins + 1,), ``density`` (complete walls, bins) reduced profiles,
+        ``mean`` and ``sd`` across complete walls, ``complete`` (indices into ``table``).
     """
 
     profile: dict
@@ -88,6 +93,7 @@ class ProfileResult:
     edges_um: np.ndarray = field(default_factory=lambda: np.zeros(0))
     fine: dict = field(default_factory=dict)
     source: str | None = None
+    walls: dict = field(default_factory=dict)
 
     def __repr__(self):
         s = self.summary
@@ -283,19 +289,28 @@ def _threshold_value(volume, threshold):
         raise InputError(f"threshold must be 'otsu' or a number, got {threshold!r}") from None
 
 
-def _grey_layers(volume: Volume, axis, warnings):
-    """Solid fraction per layer from the grey values: (layer mean − b)/(f − b), or None when b, f fail.
-
-    The levels b and f are measured where :func:`tomocompare.segment.segment` (its defaults: separated
-    particles, so that unresolved gaps between stacked platelets stay out of the solid level) puts the
-    background and the particles' interiors.
-    """
+def _grey_levels(volume: Volume, warnings, given=None) -> dict:
+    """Background and solid grey levels b, f: ``given`` (b, f), else measured where
+    :func:`tomocompare.segment.segment` (its defaults: separated particles, so that unresolved gaps
+    between stacked platelets stay out of the solid level) puts the background and the particles' interiors."""
+    if given is not None:
+        b, f = (float(v) for v in given)
+        if not f > b:
+            raise InputError(f"grey_levels must be (background, solid) with solid > background, got {given!r}")
+        return {"background": b, "foreground": f, "volume_fraction": True, "warnings": [], "given": True}
     from .segment import segment
 
-    mean_grey = an.volume_layer_profile(volume.with_data(volume.data, kind="fraction"), axis=axis)
     lazy = not isinstance(volume.data, np.ndarray)  # dask/zarr/HDF5: segmented block by block, out of core
     levels = segment(volume, chunks=LAZY_CHUNK_VOXELS if lazy else None).meta["grey_levels"]
     warnings.extend(f"grey density: {w}" for w in levels["warnings"])
+    return levels
+
+
+def _grey_layers(volume: Volume, axis, warnings, given=None):
+    """Solid fraction per layer from the grey values: (layer mean − b)/(f − b), or None when b, f fail
+    (levels from :func:`_grey_levels`)."""
+    mean_grey = an.volume_layer_profile(volume.with_data(volume.data, kind="fraction"), axis=axis)
+    levels = _grey_levels(volume, warnings, given)
     if levels["volume_fraction"] is None:
         warnings.append("grey density unavailable: voxel counts used")
         return None, levels
@@ -303,7 +318,7 @@ def _grey_layers(volume: Volume, axis, warnings):
 
 
 def _measure_volume(volume: Volume, *, axis, wavelength, bins, connectivity, threshold, percolation, orientation,
-                    sigma_window_um, density="voxels"):
+                    sigma_window_um, density="voxels", grey_levels=None):
     ax = an.axis_index(axis)
     arr_axis = 2 - ax
     warnings = []
@@ -315,7 +330,7 @@ def _measure_volume(volume: Volume, *, axis, wavelength, bins, connectivity, thr
     layers = None
     grey = {}
     if density == "grey" and volume.kind == "grayscale":
-        layers, grey = _grey_layers(volume, axis, warnings)
+        layers, grey = _grey_layers(volume, axis, warnings, grey_levels)
     density_used = "grey" if layers is not None else "voxels"
     if layers is None:
         layers = an.volume_layer_profile(volume, axis=axis, threshold_value=thr)
@@ -480,7 +495,8 @@ def _load(source, voxel_size):
 def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: int = 26, voxel_size=None,
             threshold="otsu", contact_tolerance_um: float = an.DEFAULT_CONTACT_TOLERANCE_UM, box_um=None,
             percolation: bool = True, orientation: bool = True, sigma_window_um=None,
-            density: str = "voxels") -> ProfileResult:
+            density: str = "voxels", mask=None, fov=None, roi_um=None, flatten=None,
+            grey_levels=None) -> ProfileResult:
     """Density profile, orientation, percolation and structure of one input.
 
     Parameters
@@ -490,8 +506,11 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
         when run.json has one (``jam_frame``: the wall as the fronts left it when the suspension jammed,
         so the engulfed criterion uses the fraction engulfed by then), else its ``final.csv``, else its
         last frame; with run.json's λ and box and that frame's fronts.
-    axis : {"x", "y", "z"}
-        Wall-normal axis.
+    axis : {"x", "y", "z", "auto"}, "NX,NY,NZ" or (3,) floats
+        Wall normal: a named axis, detected from the data (``auto``: the solid fraction's spectral
+        peak, refined, with an uncertainty), or a vector (x, y, z). Anything but a named axis (or a
+        mask, field of view or ROI) takes the routes of :mod:`tomocompare._profile_walls`: every
+        wall along the normal, λ as their mean spacing, densities as fractions of the sample.
     wavelength : float (µm), "auto" or None
         See the module notes.
     bins : int
@@ -508,6 +527,9 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
         solid levels (the partial-volume estimate of :mod:`tomocompare._partial_volume`: unbiased
         by the threshold's position and by sub-voxel gaps). Networks and orientation use the
         threshold either way; other inputs ignore it.
+    grey_levels : (background, solid), optional
+        ``density="grey"``: the grey values of pure matrix and pure solid (e.g. measured on reference
+        regions, or known from the imaging model) instead of measuring them on the segmentation.
     contact_tolerance_um : float
         Table networks: bodies closer than this touch (µm).
     box_um : (x0, x1, y0, y1, z0, z1), optional
@@ -516,6 +538,15 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
         Compute only what is asked.
     sigma_window_um : float, optional
         Structure-tensor window for volumes (default 2 voxels).
+    mask : path, Volume or ndarray, optional
+        Stacks: the sample (non-zero voxels), same shape (:func:`tomocompare._sample_mask.sample_mask`).
+    fov : {"auto", "none"}, optional
+        Stacks: ``auto`` keeps the cylindrical field of view about z (constant outside).
+    roi_um : (x0, x1, y0, y1, z0, z1), optional
+        The sample's box, µm (tables: particles whose centre is inside).
+    flatten : {"radial"}, optional
+        Grayscale stacks: remove ring artefacts and cupping about the rotation axis before the
+        threshold (:func:`tomocompare._sample_mask.radial_flatten`).
 
     Returns
     -------
@@ -524,27 +555,94 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
     Raises
     ------
     InputError
-        Unreadable input, wrong axis, bins, wavelength, connectivity or threshold.
+        Unreadable input, wrong axis, bins, wavelength, connectivity, threshold, mask, fov or roi.
     """
-    an.axis_index(axis)
+    mode, normal, axis_name = an.parse_wall_normal(axis)
     bins = _check_bins(bins)
     _wavelength_arg(wavelength)
     data = _load(source, voxel_size)
     name = str(source) if not isinstance(source, (ParticleTable, Volume)) else getattr(source, "source", None)
-    if isinstance(data, ParticleTable):
-        out = _measure_table(data, axis=axis, wavelength=wavelength, bins=bins,
-                             contact_tolerance_um=contact_tolerance_um, box_um=box_um, percolation=percolation,
-                             orientation=orientation)
+    if flatten not in (None, "radial"):
+        raise InputError(f"flatten must be 'radial' or None, got {flatten!r}")
+    bounded = (mask is not None or (fov is not None and str(fov).strip().lower() != "none") or roi_um is not None
+               or flatten is not None)
+    if mode == "axis" and not bounded:  # a named axis over the whole box
+        if isinstance(data, ParticleTable):
+            out = _measure_table(data, axis=axis_name, wavelength=wavelength, bins=bins,
+                                 contact_tolerance_um=contact_tolerance_um, box_um=box_um, percolation=percolation,
+                                 orientation=orientation)
+        else:
+            out = _measure_volume(data, axis=axis_name, wavelength=wavelength, bins=bins, connectivity=connectivity,
+                                  threshold=threshold, percolation=percolation, orientation=orientation,
+                                  sigma_window_um=sigma_window_um, density=density, grey_levels=grey_levels)
+        walls = _named_axis_walls(out, normal, bins)
     else:
-        out = _measure_volume(data, axis=axis, wavelength=wavelength, bins=bins, connectivity=connectivity,
-                              threshold=threshold, percolation=percolation, orientation=orientation,
-                              sigma_window_um=sigma_window_um, density=density)
+        out, walls = _measure_walls(data, mode=mode, normal=normal, name=axis_name, wavelength=wavelength, bins=bins,
+                                    connectivity=connectivity, threshold=threshold, percolation=percolation,
+                                    orientation=orientation, sigma_window_um=sigma_window_um, density=density,
+                                    contact_tolerance_um=contact_tolerance_um, box_um=box_um, mask=mask, fov=fov,
+                                    roi_um=roi_um, flatten=flatten, grey_levels=grey_levels)
     profile, summary, warnings, tilt, sec, labels, edges, fine = out
-    summary["axis"] = axis
+    summary["axis"] = axis_name if mode == "axis" else ("auto" if mode == "auto" else summary["wall_normal"])
+    summary["walls"] = walls["table"]
     summary["warnings"] = warnings
     return ProfileResult(profile=profile, summary=_clean(summary), tilt_deg=np.asarray(tilt),
                          section_angle_deg=np.asarray(sec), network_labels=labels, edges_um=edges, fine=fine,
-                         source=name)
+                         source=name, walls=walls)
+
+
+def _named_axis_walls(out, normal, bins):
+    """The walls along a named axis (whole box): the per-wall keys filled from the fine profile, λ unchanged."""
+    from ._profile_walls import _walls_dict, walls_of_profile
+
+    _, s, _, _, _, _, _, fine = out
+    e = np.asarray(fine["edges_um"], float)
+    v = np.nan_to_num(np.asarray(fine["density"], float))
+    width = np.diff(e)
+    lam = s["wavelength_um"]
+    wr = walls_of_profile(v * width, width, e, bins=bins, wavelength=lam, meta={}, lam_hint=lam, warnings=[],
+                          normal=normal, centre_xyz=np.zeros(3))
+    s.update(wall_normal=[float(c) for c in normal], wall_normal_uncertainty_deg=0.0, n_walls=len(wr["walls"]),
+             wavelength_sd_um=wr["wavelength_sd_um"])
+    return _walls_dict(wr)
+
+
+def _measure_walls(data, *, mode, normal, name, wavelength, bins, connectivity, threshold, percolation, orientation,
+                   sigma_window_um, density, contact_tolerance_um, box_um, mask, fov, roi_um, flatten=None,
+                   grey_levels=None):
+    """Any wall normal, several walls, the sample's own boundary (:mod:`tomocompare._profile_walls`)."""
+    from . import _profile_walls as pw
+
+    if isinstance(data, ParticleTable):
+        if mask is not None or flatten is not None or (fov is not None and str(fov).strip().lower() != "none"):
+            raise InputError("mask, fov and flatten apply to a stack; give a particle table its sample as roi_um (--roi) or box_um",
+                             file=data.source)
+        return pw.measure_table_walls(data, mode=mode, normal=normal, name=name, wavelength=wavelength, bins=bins,
+                                      box_um=box_um, roi_um=roi_um, percolation=percolation, orientation=orientation,
+                                      contact_tolerance_um=contact_tolerance_um)
+    from ._sample_mask import radial_flatten, sample_mask
+
+    if connectivity not in an.CONNECTIVITY:
+        raise InputError(f"connectivity must be one of {sorted(an.CONNECTIVITY)}, got {connectivity!r}")
+    if density not in DENSITY_SOURCES:
+        raise InputError(f"density must be one of {list(DENSITY_SOURCES)}, got {density!r}")
+    smask, info = sample_mask(data, mask=mask, fov=fov, roi_um=roi_um)
+    if flatten == "radial":
+        centre = (info.get("fov") or {}).get("centre_xy_um")
+        data = radial_flatten(data, mask=smask, centre_xy_um=centre,
+                              target=None if grey_levels is None else float(grey_levels[0]))
+    thr = _threshold_value(data, threshold)
+    warnings = []
+    grey = None
+    if density == "grey" and data.kind == "grayscale":
+        grey = _grey_levels(data, warnings, grey_levels)
+        if grey["volume_fraction"] is None:
+            warnings.append("grey density unavailable: voxel counts used")
+            grey = None
+    return pw.measure_volume_walls(data, mode=mode, normal=normal, name=name, wavelength=wavelength, bins=bins,
+                                   connectivity=connectivity, thr=thr, percolation=percolation, orientation=orientation,
+                                   sigma_window_um=sigma_window_um, mask=smask, mask_info=info, warnings=warnings,
+                                   grey=grey)
 
 
 # ----------------------------------------------------------------------------- time-lapse
@@ -678,6 +776,22 @@ def write_profile_csv(profile: dict, path, *, extra: dict | None = None) -> Path
     return Path(path)
 
 
+def write_walls_csv(walls: dict, path) -> Path:
+    """Write the per-wall reduced profiles: ``reduced_position``, ``density_mean``, ``density_sd`` and one
+    ``density_wall_I`` column per complete wall (I its index in the summary's ``walls``)."""
+    xi = np.asarray(walls["xi_edges"], float)
+    cols = {"reduced_position": 0.5 * (xi[:-1] + xi[1:]), "density_mean": walls["mean"], "density_sd": walls["sd"]}
+    for j, i in enumerate(walls["complete"]):
+        cols[f"density_wall_{i}"] = walls["density"][j]
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(list(cols))
+            for k in range(xi.size - 1):
+                w.writerow([_fmt(v[k]) for v in cols.values()])
+    return Path(path)
+
+
 def write_summary_json(summary, path) -> Path:
     """Write a summary dict (or a list of them) as JSON; NaN never appears (null)."""
     with atomic_path(path) as tmp:
@@ -693,9 +807,25 @@ def results_row(summary: dict, **front) -> dict:
         if k == "spans":
             for a in ("x", "y", "z"):
                 row[f"span_{a}"] = (summary.get("spans") or {}).get(a)
+        elif k == "wall_normal":
+            for a, c in zip(("x", "y", "z"), summary.get("wall_normal") or (None, None, None)):
+                row[f"wall_normal_{a}"] = c
         else:
             row[k] = summary.get(k)
     return row
+
+
+def wall_results_rows(summary: dict, **front) -> list[dict]:
+    """One Results row per wall of ``summary["walls"]``: :func:`results_row` with the wall's own
+    centre, limits, thickness, densities and orientation in place of the input's."""
+    rows = []
+    for w in summary.get("walls") or []:
+        row = results_row(summary, **front, wall=w["wall"], wall_complete=w["complete"])
+        row.update(wall_centre_um=w["centre_um"], wall_lo_um=w["lo_um"], wall_hi_um=w["hi_um"],
+                   wall_thickness_um=w["thickness_um"], max_density=w["max_density"], mean_density=w["mean_density"],
+                   orientation_mean_deg=w["orientation_mean_deg"], orientation_fwhm_deg=w["orientation_fwhm_deg"])
+        rows.append(row)
+    return rows
 
 
 def write_results_csv(rows, path) -> Path:
