@@ -466,14 +466,16 @@ def execute(run_dir, *, resume: bool = False, max_steps: int | None = None, show
         model.close()
     if stop_reason != "max_steps":
         return finalize(run_dir, wall0=wall0, write=root, extra=production)
-    if root:
-        info.update(status="interrupted", stop_reason="max_steps", n_frames=frame + 1, **production)
-        _write_json(run_dir / "run.json", info)
     last = read_frame(traj, frame)
+    summary = {"status": "interrupted", "stop_reason": "max_steps", "n_frames": frame + 1,
+               "steps": int(last.meta["step"]), "time_s": float(last.meta["time_s"]),
+               "engulfed_fraction": float(np.mean(last["engulfed"]))}
+    info.update(summary, **production)
+    if root:
+        _write_json(run_dir / "run.json", info)
     return RunResult(run_dir=run_dir, status="interrupted", stop_reason="max_steps", n_frames=frame + 1,
-                     steps=int(last.meta["step"]), time_s=float(last.meta["time_s"]),
-                     engulfed_fraction=float(np.mean(last["engulfed"])), wall_time_s=time.perf_counter() - wall0,
-                     meta=info, jam_frame=None)
+                     steps=summary["steps"], time_s=summary["time_s"], engulfed_fraction=summary["engulfed_fraction"],
+                     wall_time_s=time.perf_counter() - wall0, meta=info, jam_frame=None)
 
 
 def _check_motion(model: Model, x, x_prev, n_steps: int) -> None:

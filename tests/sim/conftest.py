@@ -38,3 +38,11 @@ def small_jam_run(tmp_path_factory):
     suspension without compacting it: no jam (tests/sim/test_run.py::test_small_preset)."""
     out = tmp_path_factory.mktemp("small-jam") / "run"
     return sim.run(sim.preset("small").replace(fronts={"speed_um_s": 15.0}), out)
+
+
+@pytest.fixture(scope="session")
+def small_fast_run(tmp_path_factory):
+    """The `small` preset with the fronts at 45 µm/s, above v_c = 35 µm/s: every platelet is engulfed where the
+    fronts meet it, the suspension is never compacted, no jam (a few seconds)."""
+    out = tmp_path_factory.mktemp("small-fast") / "run"
+    return sim.run(sim.preset("small").replace(fronts={"speed_um_s": 45.0}), out)

@@ -98,9 +98,10 @@ def test_small_preset_stops_at_the_jam(small_jam_run):
     assert (small_run.run_dir / "final.csv").exists()
 
 
-def test_no_jam_without_compaction(small_run):
-    """The preset's 25 µm/s: φ_free never rises 2 % above its start (the fronts engulf the platelets as they
+def test_no_jam_without_compaction(small_fast_run):
+    """Fronts at 45 µm/s > v_c: φ_free never rises 2 % above its start (the fronts engulf the platelets as they
     sweep them): no jam, the run goes on to its end, and `profile` measures its final state."""
+    small_run = small_fast_run
     tr, info, phi = _phi_series(small_run)
     assert phi.max() <= (1 + info["scene"]["stop"]["jam_tolerance"]) * phi[0] or np.argmax(phi) < info["jam_window_frames"]
     assert small_run.stop_reason in ("fronts_met", "all_engulfed") and small_run.jam_frame is None
