@@ -23,6 +23,8 @@ from ._percolation import (CONNECTIVITY, DEFAULT_CONTACT_TOLERANCE_UM, contact_p
 from ._structure import (ENGULFED_THRESHOLD, SANDWICH_RATIO, classify_structure, engulfed_fraction,
                          inner_border_ratio, wall_structure)
 from ._structure_tensor import structure_tensor_normals, structure_tensor_orientation
+from ._threshold import (IMAGEJ_METHODS, THRESHOLD_METHODS, StackHistogram, parse_threshold, stack_histogram,
+                         threshold_level, threshold_value)
 from ._wall import estimate_wavelength, wall_limits
 
 __all__ = [
@@ -38,4 +40,6 @@ __all__ = [
     "CONNECTIVITY", "DEFAULT_CONTACT_TOLERANCE_UM", "contact_pairs", "table_networks", "volume_networks",
     "ENGULFED_THRESHOLD", "SANDWICH_RATIO", "classify_structure", "engulfed_fraction", "inner_border_ratio", "wall_structure",
     "structure_tensor_normals", "structure_tensor_orientation", "estimate_wavelength", "wall_limits",
+    "IMAGEJ_METHODS", "THRESHOLD_METHODS", "StackHistogram", "stack_histogram", "threshold_level", "threshold_value",
+    "parse_threshold",
 ]

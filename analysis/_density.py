@@ -28,13 +28,15 @@ Lateral directions: the full particle volume is counted (periodic boundaries, or
 inside the box laterally); along the axis only the part inside the binned range counts.
 
 Volume route: voxel layers perpendicular to the axis are summed (binary: solid voxels, fraction:
-the fractions; grayscale: voxels above the threshold) in one pass over z-chunks (numpy, dask, zarr
+the fractions; grayscale: voxels at or above the threshold, ImageJ's rule) in one pass over z-chunks (numpy, dask, zarr
 or HDF5 arrays) by a numba kernel with no intermediate mask (serial: the pass is memory-bound) and
 rebinned exactly: each layer contributes to a bin in proportion to the overlap of its extent with
 the bin.
 """
 
 from __future__ import annotations
+
+import math
 
 import numba
 import numpy as np
@@ -247,13 +249,35 @@ def solid_mask(block, kind: str, threshold_value=None) -> np.ndarray:
     if kind == "labels":
         return (block > 0).astype(np.uint8)
     if threshold_value is None:
-        raise InputError("a grayscale volume needs a threshold (otsu or a value)")
-    return (block > threshold_value).astype(np.uint8)
+        raise InputError("a grayscale volume needs a threshold (a method or a value)")
+    t = _threshold_for(block.dtype, threshold_value)
+    if t is None:
+        return np.zeros(block.shape, np.uint8)
+    return (block >= t).astype(np.uint8)
+
+
+def _threshold_for(dtype, threshold_value):
+    """The threshold in ``dtype`` such that ``value >= it`` ⇔ ``value >= threshold_value`` (ImageJ's rule).
+
+    Integers: the first integer at or above it, clipped to the type's range plus one beyond the top
+    (returned as a Python int then: nothing is solid); floats: rounded to the type, as ImageJ compares
+    float32 pixels with the threshold cast to float.
+    """
+    dtype = np.dtype(dtype)
+    if dtype == np.bool_:
+        dtype = np.dtype(np.uint8)
+    if dtype.kind in "iu":
+        info = np.iinfo(dtype)
+        t = math.ceil(float(threshold_value))
+        if t > info.max:
+            return None
+        return dtype.type(max(t, info.min))
+    return dtype.type(threshold_value)
 
 
 @numba.njit(cache=True)
 def _layer_counts_kernel(block, arr_axis, threshold):
-    """Per-(z, layer) counts of voxels above ``threshold`` in a (nz, ny, nx) block.
+    """Per-(z, layer) counts of voxels at or above ``threshold`` in a (nz, ny, nx) block.
 
     Serial on purpose: a vectorised single pass is memory-bound, threads only add overhead.
     """
@@ -268,14 +292,14 @@ def _layer_counts_kernel(block, arr_axis, threshold):
             acc[:] = 0
             for y in range(ny):
                 for x in range(nx):
-                    acc[x] += np.int32(plane[y, x] > threshold)
+                    acc[x] += np.int32(plane[y, x] >= threshold)
             for x in range(nx):
                 part[z, x] = acc[x]
         else:
             for y in range(ny):
                 cnt = np.int32(0)
                 for x in range(nx):
-                    cnt += np.int32(plane[y, x] > threshold)
+                    cnt += np.int32(plane[y, x] >= threshold)
                 rows[y] = cnt
             if arr_axis == 1:
                 for y in range(ny):
@@ -321,18 +345,15 @@ def _block_sums(block, kind, threshold_value, arr_axis):
     if kind == "fraction":
         part = _layer_values_kernel(block, arr_axis)
     elif kind in ("binary", "labels"):
-        part = _layer_counts_kernel(block, arr_axis, block.dtype.type(0))
+        if block.dtype.kind == "f" or block.dtype.kind == "i":  # any non-zero value is solid
+            block = (block != 0).view(np.uint8)
+        part = _layer_counts_kernel(block, arr_axis, block.dtype.type(1))
     else:
         if threshold_value is None:
-            raise InputError("a grayscale volume needs a threshold (otsu or a value)")
-        thr = float(threshold_value) if block.dtype.kind == "f" else np.floor(threshold_value)
-        if block.dtype.kind in "iu":
-            info = np.iinfo(block.dtype)
-            if thr >= info.max:
-                return np.zeros(block.shape[arr_axis])
-            thr = block.dtype.type(max(thr, info.min))
-        else:
-            thr = block.dtype.type(thr)
+            raise InputError("a grayscale volume needs a threshold (a method or a value)")
+        thr = _threshold_for(block.dtype, threshold_value)
+        if thr is None:
+            return np.zeros(block.shape[arr_axis])
         part = _layer_counts_kernel(block, arr_axis, thr)
     if arr_axis == 0:
         return part[:, 0].astype(np.float64)
@@ -348,7 +369,7 @@ def volume_layer_profile(volume, *, axis="x", threshold_value=None, chunk_z: int
     ----------
     volume : Volume
         Kind binary, fraction, labels, or grayscale (then ``threshold_value`` is required:
-        voxels above it are solid).
+        voxels at or above it are solid, as in ImageJ).
     axis : {"x", "y", "z"}
     threshold_value : float, optional
 

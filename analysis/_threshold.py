@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from ._errors import InputError
@@ -174,17 +175,23 @@ def _bins_of_levels(levels: np.ndarray, lo: float, hi: float) -> np.ndarray:
     return np.minimum(idx, NBINS - 1)
 
 
-def _float_bins(values: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    scale = NBINS / (hi - lo)
-    idx = np.floor(scale * (values.astype(np.float64) - lo)).astype(np.int64)
-    return np.clip(idx, 0, NBINS - 1)
+@numba.njit(cache=True, nogil=True)
+def _float_hist(values, lo, scale, out):
+    """ImageJ's 32-bit binning (``StackStatistics.doCalculations``): ``(int)(scale·(v − min))``, last bin closed."""
+    for i in range(values.size):
+        b = int(scale * (np.float64(values[i]) - lo))
+        if b >= 256:
+            b = 255
+        elif b < 0:
+            b = 0
+        out[b] += 1
 
 
-def stack_histogram(data, *, source=None, slab: int = 32) -> StackHistogram:
+def stack_histogram(data, *, source=None, value_range=None, slab: int = 32) -> StackHistogram:
     """ImageJ's 256-bin stack histogram of a stack (numpy, dask, zarr or h5py array).
 
     One pass over z-slabs for 8/16-bit (per-level counts, then binned), two for float (range, then
-    bins). Peak memory: one slab as float64.
+    bins; one when ``value_range`` is given). Peak memory: one slab (and 512 KiB of level counts).
 
     Parameters
     ----------
@@ -192,6 +199,9 @@ def stack_histogram(data, *, source=None, slab: int = 32) -> StackHistogram:
         Raw grey values.
     source : str, optional
         Named in error messages.
+    value_range : (float, float), optional
+        Float stacks: the stack's known (min, max), which saves the first pass (not checked; the
+        finiteness check is skipped too).
 
     Returns
     -------
@@ -222,19 +232,26 @@ def stack_histogram(data, *, source=None, slab: int = 32) -> StackHistogram:
         else:
             counts[0] = per_level[present].sum()
         return StackHistogram(counts, lo, hi, 16)
-    lo, hi = math.inf, -math.inf
-    for z0, block in _slabs(data, slab):
-        if block.dtype.kind == "f":
-            bad = ~np.isfinite(block)
-            if bad.any():
-                z = z0 + int(np.nonzero(bad.any(axis=(1, 2)))[0][0])
-                v = block[z - z0][bad[z - z0]][0]
-                raise InputError(f"value {v} is not finite (NaN/inf in a float stack)", file=source, slice_=z)
-        lo, hi = min(lo, float(block.min())), max(hi, float(block.max()))
+    if value_range is not None:
+        lo, hi = float(value_range[0]), float(value_range[1])
+    else:
+        lo, hi = math.inf, -math.inf
+        for z0, block in _slabs(data, slab):
+            if block.dtype.kind == "f":
+                bad = ~np.isfinite(block)
+                if bad.any():
+                    z = z0 + int(np.nonzero(bad.any(axis=(1, 2)))[0][0])
+                    v = block[z - z0][bad[z - z0]][0]
+                    raise InputError(f"value {v} is not finite (NaN/inf in a float stack)", file=source,
+                                     slice_=z)
+            lo, hi = min(lo, float(block.min())), max(hi, float(block.max()))
     counts = np.zeros(NBINS, np.int64)
     for _, block in _slabs(data, slab):
         if hi > lo:
-            counts += np.bincount(_float_bins(block.reshape(-1), lo, hi), minlength=NBINS)
+            values = np.ascontiguousarray(block).reshape(-1)
+            if values.dtype.kind not in "f":
+                values = values.astype(np.float64)
+            _float_hist(values, lo, NBINS / (hi - lo), counts)
         else:
             counts[0] += block.size
     return StackHistogram(counts, lo, hi, 32, float32=dtype == np.float32)

@@ -1,21 +1,10 @@
-"""Grey values before segmentation: histogram, noise estimate, denoising and global thresholds.
+"""Grey values before segmentation: histogram, noise estimate, denoising.
 
 Everything here works on raw voxel values (8/16-bit integers or finite floats). The
 histogram and the noise estimate are one global pass (block by block, so that lazy
 stacks larger than memory work); denoising is local (a filter with a finite support,
-applied with halos by :mod:`tomocompare._chunked`).
-
-Relation to ImageJ
-------------------
-ImageJ's ``setAutoThreshold("Otsu dark")`` builds a 256-bin histogram of the 8-bit image
-(for 16-bit data: 256 bins between the stack's min and max) and picks the bin ``k`` that
-maximises the between-class variance ``w0 w1 (mu0 - mu1)^2``; voxels in bins ``> k`` are
-foreground. :func:`skimage.filters.threshold_otsu` on the same 256-bin histogram returns
-the centre of that same bin ``k`` (foreground is ``value > threshold``), so the two agree
-to the bin. ImageJ's *Default* method is IsoData (iterative intermeans), available here as
-``"isodata"``. :func:`tomocompare.segment.segment` computes the threshold on the 256-bin
-histogram of the *denoised* stack (bins spanning the raw min..max, as ImageJ bins a 32-bit
-image after a Gaussian blur) and applies it to the denoised values.
+applied with halos by :mod:`tomocompare._chunked`). Thresholds are ImageJ's, computed in
+one place for every tool: :func:`analysis.threshold_value` on :func:`analysis.stack_histogram`.
 """
 
 from __future__ import annotations
@@ -23,14 +12,13 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+import analysis as an
 from analysis import InputError
 
-__all__ = ["histogram_stats", "compute_threshold", "estimate_noise_sigma", "gaussian3d", "denoise_block",
-           "THRESHOLD_METHODS", "DENOISE_METHODS", "auto_gaussian_sigma", "hist_block", "class_means"]
+__all__ = ["histogram_stats", "estimate_noise_sigma", "gaussian3d", "denoise_block", "DENOISE_METHODS",
+           "auto_gaussian_sigma", "class_means"]
 
-THRESHOLD_METHODS = ("otsu", "midpoint", "isodata", "li", "triangle")
 DENOISE_METHODS = ("auto", "none", "gaussian", "median", "nl-means")
-NBINS = 256
 
 
 def _iter_slabs(data, slab: int = 32):
@@ -39,8 +27,8 @@ def _iter_slabs(data, slab: int = 32):
         yield z0, np.asarray(data[z0:min(nz, z0 + slab)])
 
 
-def histogram_stats(data, *, source=None, progress_bar=None) -> dict:
-    """One pass over the stack: min, max, 256-bin histogram, a subsample, a noise estimate.
+def histogram_stats(data, *, source=None) -> dict:
+    """One pass over the stack (two for floats): ImageJ's stack histogram, the mean, a noise estimate.
 
     Parameters
     ----------
@@ -52,60 +40,38 @@ def histogram_stats(data, *, source=None, progress_bar=None) -> dict:
     Returns
     -------
     dict
-        ``min``, ``max`` (raw units), ``hist`` (int64, 256), ``edges`` (257), ``sample``
-        (float32 subsample of ≤ 2**22 values, deterministic), ``mean`` (of every voxel),
-        ``noise_sigma`` (raw units).
+        ``hist`` (:class:`analysis.StackHistogram`, ImageJ's 256 bins), ``min``, ``max`` (raw
+        units), ``mean`` (of every voxel), ``noise_sigma`` (raw units).
 
     Raises
     ------
     InputError
         NaN or inf values (naming the first slice holding one), or a constant stack.
     """
-    nz = data.shape[0]
-    lo, hi = np.inf, -np.inf
-    step = max(1, int(round((np.prod(data.shape) / 2**22) ** (1 / 3))))
-    samples = []
-    for z0, slab in _iter_slabs(data):
-        if slab.dtype.kind == "f":
-            bad = ~np.isfinite(slab)
-            if bad.any():
-                z = z0 + int(np.nonzero(bad.any(axis=(1, 2)))[0][0])
-                v = slab[z - z0][bad[z - z0]][0]
-                raise InputError(f"value {v} is not finite (NaN/inf in a float stack)", file=source, slice_=z)
-        lo, hi = min(lo, float(slab.min())), max(hi, float(slab.max()))
-        first = (-z0) % step
-        samples.append(slab[first::step, ::step, ::step].astype(np.float32).ravel())
-    if not hi > lo:
-        raise InputError(f"constant image (every voxel = {lo:g}): no threshold exists", file=source)
-    hist = np.zeros(NBINS, np.int64)
-    edges = np.linspace(lo, hi, NBINS + 1)
+    hist = an.stack_histogram(data, source=source)
+    if not hist.max > hist.min:
+        raise InputError(f"constant image (every voxel = {hist.min:g}): no threshold exists", file=source)
     total = 0.0
     for _, slab in _iter_slabs(data):
-        hist += _hist256(slab.reshape(-1), lo, hi)
         total += float(slab.sum(dtype=np.float64))
+    nz = data.shape[0]
     zs = np.unique(np.linspace(0, nz - 1, min(nz, 16)).round().astype(int))
     noise = estimate_noise_sigma(np.stack([np.asarray(data[z]) for z in zs]))
-    return {"min": lo, "max": hi, "hist": hist, "edges": edges, "sample": np.concatenate(samples),
-            "mean": total / float(np.prod(data.shape)), "noise_sigma": noise}
+    return {"hist": hist, "min": hist.min, "max": hist.max, "mean": total / float(np.prod(data.shape)),
+            "noise_sigma": noise}
 
 
-@numba.njit(cache=True, nogil=True)
-def _hist256(values, lo, hi):
-    out = np.zeros(256, np.int64)
-    scale = 256.0 / (hi - lo)
-    for i in range(values.size):
-        b = int((values[i] - lo) * scale)
-        if b >= 256:
-            b = 255
-        elif b < 0:
-            b = 0
-        out[b] += 1
-    return out
+def class_means(hist, threshold: float) -> tuple[float, float]:
+    """Mean raw value below ``threshold`` and at or above it, from an :class:`analysis.StackHistogram`.
 
-
-def hist_block(values, lo: float, hi: float) -> np.ndarray:
-    """256-bin histogram (int64) of ``values`` over [lo, hi]; values outside go to the end bins."""
-    return _hist256(np.ascontiguousarray(values).reshape(-1), float(lo), float(hi))
+    Bins count at their centre's grey value; a bin whose centre is at or above the threshold is solid.
+    """
+    centers = hist.centers()
+    h = hist.counts.astype(np.float64)
+    lo = centers < threshold
+    m0 = float((h[lo] * centers[lo]).sum() / max(h[lo].sum(), 1))
+    m1 = float((h[~lo] * centers[~lo]).sum() / max(h[~lo].sum(), 1))
+    return m0, m1
 
 
 def estimate_noise_sigma(slices) -> float:
@@ -123,101 +89,6 @@ def estimate_noise_sigma(slices) -> float:
          - 2 * a[:, 1:-1, :-2] + 4 * a[:, 1:-1, 1:-1] - 2 * a[:, 1:-1, 2:]
          + a[:, 2:, :-2] - 2 * a[:, 2:, 1:-1] + a[:, 2:, 2:])
     return float(1.4826 * np.median(np.abs(r)) / 6.0)
-
-
-def compute_threshold(method, stats: dict, *, source=None) -> float:
-    """Global threshold in raw units; foreground is ``value > threshold``.
-
-    Parameters
-    ----------
-    method : {"otsu", "midpoint", "isodata", "li", "triangle"} or float
-        Otsu, midpoint (half-way between the class modes, volume-preserving for blurred
-        edges), IsoData (ImageJ *Default*) and triangle work on the 256-bin histogram of
-        :func:`histogram_stats`; Li iterates on the deterministic subsample.
-    stats : dict
-        From :func:`histogram_stats`.
-    """
-    from skimage import filters
-
-    centers = 0.5 * (stats["edges"][:-1] + stats["edges"][1:])
-    hist = (stats["hist"], centers)
-    if isinstance(method, str):
-        m = method.lower()
-        if m == "otsu":
-            t = filters.threshold_otsu(hist=hist, nbins=NBINS)
-        elif m == "midpoint":
-            t = _midpoint(stats["hist"], centers, filters.threshold_otsu(hist=hist, nbins=NBINS))
-        elif m == "isodata":
-            t = filters.threshold_isodata(hist=hist, nbins=NBINS)
-        elif m == "li":
-            t = filters.threshold_li(stats["sample"])
-        elif m == "triangle":
-            t = _triangle(stats["hist"], centers)
-        else:
-            try:
-                t = float(method)
-            except ValueError:
-                raise InputError(f"unknown threshold {method!r}; valid: {list(THRESHOLD_METHODS)} or a number",
-                                 file=source) from None
-    else:
-        t = float(method)
-    if not np.isfinite(t):
-        raise InputError(f"threshold {t!r} is not finite", file=source)
-    if not stats["min"] <= t < stats["max"]:
-        raise InputError(f"threshold {t:g} lies outside the data range [{stats['min']:g}, {stats['max']:g}):"
-                         " every voxel would be one class", file=source)
-    return float(t)
-
-
-def _midpoint(hist, centers, split) -> float:
-    """Half-way between the modes (peaks) of the two classes that ``split`` (Otsu) separates.
-
-    A blurred step edge crosses the level half-way between its plateaus at the true edge
-    (symmetric PSF, flat face), so this threshold preserves volume; Otsu and IsoData put the
-    threshold between the class *means*, which partial-volume voxels pull towards each other
-    and which follow the class sizes. The histogram is smoothed over 5 bins before peak picking.
-    """
-    h = np.convolve(hist.astype(np.float64), np.ones(5) / 5, mode="same")
-    lo = centers <= split
-    if not lo.any() or lo.all():
-        return float(split)
-    p0 = centers[lo][int(np.argmax(h[lo]))]
-    p1 = centers[~lo][int(np.argmax(h[~lo]))]
-    return float(0.5 * (p0 + p1))
-
-
-def _triangle(hist, centers) -> float:
-    """Zack's triangle method on a histogram (as skimage's, without needing the image)."""
-    hist = hist.astype(np.float64)
-    nz = np.nonzero(hist)[0]
-    first, last = int(nz[0]), int(nz[-1])
-    peak = int(np.argmax(hist))
-    flip = (peak - first) < (last - peak)  # long tail on the right: flip so the tail is on the left
-    if flip:
-        hist = hist[::-1]
-        first, last, peak = hist.size - 1 - last, hist.size - 1 - first, hist.size - 1 - peak
-    width = peak - first
-    if width <= 0:
-        return float(centers[peak])
-    x = np.arange(width)
-    y = hist[x + first]
-    h = hist[peak]
-    # distance of (x, y) to the line from (0, 0) to (width, h), up to a constant factor
-    d = h * x - width * y
-    k = int(np.argmax(d)) + first
-    if flip:
-        k = hist.size - 1 - k
-    return float(centers[k])
-
-
-def class_means(stats: dict, threshold: float) -> tuple[float, float]:
-    """Mean raw value below and above ``threshold`` from the histogram."""
-    centers = 0.5 * (stats["edges"][:-1] + stats["edges"][1:])
-    h = stats["hist"].astype(np.float64)
-    lo = centers <= threshold
-    m0 = float((h[lo] * centers[lo]).sum() / max(h[lo].sum(), 1))
-    m1 = float((h[~lo] * centers[~lo]).sum() / max(h[~lo].sum(), 1))
-    return m0, m1
 
 
 def auto_gaussian_sigma(snr: float) -> float:

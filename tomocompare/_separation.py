@@ -2,7 +2,7 @@
 
 Platelets in a wall lie face to face. Where two faces nearly touch, the imaging blur (and a
 phase halo) leaves a thin sheet whose grey value along the local normal dips below the
-plateau of the solid, even though it is still above the global threshold. A plain
+plateau of the solid, even though it is still at or above the global threshold. A plain
 distance-transform watershed cannot see this: the distance map of a stack of k platelets
 has one ridge in the middle of the stack (over-merging), and the flat mid-plane ridge of a
 large disk yields many maxima (over-splitting). The ``"oriented"`` separation therefore:
@@ -86,7 +86,7 @@ def _dip_kernel(den, smooth, threshold, tau, level, out):
         for j in range(ny):
             for i in range(nx):
                 v = den[k, j, i]
-                if v <= threshold:
+                if v < threshold:
                     out[k, j, i] = 0
                     continue
                 out[k, j, i] = 1
@@ -112,7 +112,7 @@ def dip_classes(denoised, smooth, *, threshold, tau, level):
     Parameters
     ----------
     denoised : float32 ndarray (nz, ny, nx)
-        Denoised grey values; solid is ``denoised > threshold``.
+        Denoised grey values; solid is ``denoised >= threshold`` (ImageJ's rule).
     smooth : float32 ndarray, same shape
         Grey values smoothed for the Hessian (σ ≥ 1 voxel).
     threshold, tau, level : float

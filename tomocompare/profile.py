@@ -51,6 +51,8 @@ PROFILE_COLUMNS = ("reduced_position", "position_um", "density", "n_particles", 
 SUMMARY_KEYS = ("n_particles", "volume_fraction", "max_density", "wall_thickness_um", "wavelength_um",
                 "orientation_mean_deg", "orientation_fwhm_deg", "tilt_mean_deg", "order_parameter_S",
                 "percolation_threshold_estimate", "largest_cluster_fraction", "n_clusters", "spans", "structure")
+#: Threshold of grayscale stacks when none is given (ImageJ's Otsu on the raw stack histogram).
+DEFAULT_THRESHOLD = "otsu"
 #: Where a grayscale stack's density profile comes from (``measure(density=...)``).
 DENSITY_SOURCES = ("voxels", "grey")
 #: Block edge (voxels) of the segmentation behind ``density="grey"`` for a lazy (out-of-core) stack.
@@ -261,22 +263,24 @@ def _measure_table(table: ParticleTable, *, axis, wavelength, bins, contact_tole
 
 
 # ----------------------------------------------------------------------------- volume route
-def _threshold_value(volume, threshold):
-    if volume.kind != "grayscale":
-        return None
-    if isinstance(threshold, str) and threshold.strip().lower() == "otsu":
-        from skimage.filters import threshold_otsu
+def _threshold_value(volume, threshold, warnings):
+    """(method, value) of the solid threshold of a grayscale stack (``value >= t`` is solid); (None, None)
+    for other kinds.
 
-        data = volume.data
-        step = max(1, int(round((np.prod(data.shape) / 2e7) ** (1 / 3))))
-        sample = np.asarray(data[::step, ::step, ::step])
-        if sample.min() == sample.max():
-            return float(sample.min())  # constant stack: nothing above the threshold
-        return float(threshold_otsu(sample))
-    try:
-        return float(threshold)
-    except (TypeError, ValueError):
-        raise InputError(f"threshold must be 'otsu' or a number, got {threshold!r}") from None
+    A method is ImageJ's ``setAutoThreshold("<Method> dark stack")`` on the whole raw stack
+    (:func:`analysis.threshold_value`); a number is used as given. A constant stack has no automatic
+    threshold: nothing is solid then (ImageJ would select every voxel), with a warning.
+    """
+    t = an.parse_threshold(threshold)
+    if volume.kind != "grayscale":
+        return None, None
+    if not isinstance(t, str):
+        return "value", float(t)
+    hist = an.stack_histogram(volume.data, source=volume.meta.get("source"))
+    if not hist.max > hist.min:
+        warnings.append(f"constant stack (every voxel = {hist.min:g}): no {t} threshold, nothing is solid")
+        return t, float(np.nextafter(hist.max, np.inf))
+    return t, an.threshold_value(t, hist)
 
 
 def _grey_layers(volume: Volume, axis, warnings):
@@ -307,7 +311,7 @@ def _measure_volume(volume: Volume, *, axis, wavelength, bins, connectivity, thr
         raise InputError(f"connectivity must be one of {sorted(an.CONNECTIVITY)}, got {connectivity!r}")
     if density not in DENSITY_SOURCES:
         raise InputError(f"density must be one of {list(DENSITY_SOURCES)}, got {density!r}")
-    thr = _threshold_value(volume, threshold)
+    thr_method, thr = _threshold_value(volume, threshold, warnings)
     layers = None
     grey = {}
     if density == "grey" and volume.kind == "grayscale":
@@ -376,7 +380,7 @@ def _measure_volume(volume: Volume, *, axis, wavelength, bins, connectivity, thr
              mean_density=_mean_in(layers, fine_e, wall["lo_um"], wall["hi_um"]),
              wall_thickness_um=wall["thickness_um"], wall_lo_um=wall["lo_um"], wall_hi_um=wall["hi_um"],
              wall_centre_um=centre, wavelength_um=lam, structure=structure, threshold_value=thr,
-             density_source=density_used, grey_background=grey.get("background"),
+             threshold_method=thr_method, density_source=density_used, grey_background=grey.get("background"),
              grey_foreground=grey.get("foreground"), **details)
     profile = dict(reduced_position=(centres - centre) / lam, position_um=centres, density=density,
                    n_particles=counts, orientation_mean_deg=omean, orientation_fwhm_deg=ofwhm)
@@ -474,7 +478,7 @@ def _load(source, voxel_size):
 
 
 def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: int = 26, voxel_size=None,
-            threshold="otsu", contact_tolerance_um: float = an.DEFAULT_CONTACT_TOLERANCE_UM, box_um=None,
+            threshold=DEFAULT_THRESHOLD, contact_tolerance_um: float = an.DEFAULT_CONTACT_TOLERANCE_UM, box_um=None,
             percolation: bool = True, orientation: bool = True, sigma_window_um=None,
             density: str = "voxels") -> ProfileResult:
     """Density profile, orientation, percolation and structure of one input.
@@ -496,8 +500,13 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
         Volume connected regions.
     voxel_size : float or (z, y, x), optional
         µm; overrides or supplies a stack's calibration.
-    threshold : "otsu" or float
-        Grey value above which a grayscale voxel is solid.
+    threshold : str or float
+        Grayscale stacks: voxels at or above the threshold are solid (ImageJ's rule). A method of
+        :data:`analysis.THRESHOLD_METHODS` — ImageJ's Auto Threshold names (``"default"``, ``"otsu"``,
+        ``"isodata"``, ``"li"``, ``"triangle"``, ``"huang"``, ``"mean"``, ``"maxentropy"``, ...), computed
+        as ImageJ does on the 256-bin histogram of the whole raw stack with *Stack histogram* and a dark
+        background, so the value equals Fiji's — or a grey value (raw units). Default ``"otsu"``.
+        The method and the value are in the summary (``threshold_method``, ``threshold_value``).
     density : {"voxels", "grey"}
         Grayscale stacks: the density profile from the voxels above the threshold (default), or
         from the grey values — each layer's mean grey value between the measured background and
@@ -525,6 +534,7 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
     an.axis_index(axis)
     bins = _check_bins(bins)
     _wavelength_arg(wavelength)
+    an.parse_threshold(threshold)
     data = _load(source, voxel_size)
     name = str(source) if not isinstance(source, (ParticleTable, Volume)) else getattr(source, "source", None)
     if isinstance(data, ParticleTable):

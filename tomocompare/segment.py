@@ -7,10 +7,13 @@ simulation.
 
 Pipeline (each step a private module, run block by block with halos):
 
-1. one pass over the raw values: 256-bin histogram, noise σ (:mod:`tomocompare._intensity`);
+1. one pass over the raw values: ImageJ's 256-bin stack histogram, noise σ
+   (:mod:`tomocompare._intensity`);
 2. denoising (``"auto"``: a Gaussian whose σ follows the measured SNR);
-3. global threshold on the 256-bin histogram of the denoised values (Otsu by default; see
-   :mod:`tomocompare._intensity` for how it relates to ImageJ's Otsu);
+3. global threshold, ImageJ's (:func:`analysis.threshold_value`; Otsu by default) on the stack that
+   is thresholded: the denoised stack (float32, its own min..max, as Fiji bins a 32-bit stack after
+   *Gaussian Blur 3D*) when a filter ran, else the raw stack (its 8/16-bit or float histogram,
+   the value ``profile`` finds). Solid is ``value >= threshold``, ImageJ's rule;
 4. separation of touching particles (:mod:`tomocompare._separation`): ``"oriented"`` (grey-
    value dips along the local normal + thickness cuts along the particle normal, then
    growth back over the cuts), ``"watershed"`` (plain distance-map watershed, whole volume
@@ -22,8 +25,8 @@ With ``chunks`` the stack is processed in blocks (:mod:`tomocompare._chunked`): 
 and the table are identical to the whole-volume result (tested), and a lazy (dask/zarr/
 HDF5) source is never loaded whole; intermediates then live in temporary memmaps.
 
-Empty blocks: a block whose denoised core never exceeds the threshold is class 0 throughout
-(a voxel's class is 0 exactly where its denoised value is ≤ the threshold, contacts included:
+Empty blocks: a block whose denoised core never reaches the threshold is class 0 throughout
+(a voxel's class is 0 exactly where its denoised value is < the threshold, contacts included:
 :func:`tomocompare._separation.dip_classes`). Every block is denoised (the threshold needs the
 whole histogram); after that, an empty block skips the classes, takes one background label
 without a labelling pass in the hole filling (and no moments pass there when it is larger than
@@ -45,6 +48,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+import analysis as an
 from analysis import SHAPES, InputError, ParticleTable, Volume, progress as _progress
 
 from . import _intensity as _int
@@ -57,7 +61,10 @@ from ._separation import (DIP_KAPPA, DIP_Z, FaceTensorAccumulator, curvature_noi
 __all__ = ["segment", "SegmentResult", "SEPARATIONS", "THRESHOLD_METHODS", "DENOISE_METHODS"]
 
 SEPARATIONS = ("oriented", "watershed", "none")
-THRESHOLD_METHODS = _int.THRESHOLD_METHODS
+#: Threshold names: ImageJ's Auto Threshold methods and ``midpoint`` (:mod:`analysis`).
+THRESHOLD_METHODS = an.THRESHOLD_METHODS
+#: Threshold when none is given.
+DEFAULT_THRESHOLD = "otsu"
 DENOISE_METHODS = _int.DENOISE_METHODS
 #: Growth rounds over removed boundary voxels (voxels); also the halo of the growth step.
 GROW_ITERATIONS = 8
@@ -88,7 +95,7 @@ class SegmentResult:
         nz`` (normal: inertia axis of largest moment), ``qw..qz`` for cubes,
         ``volume_um3``, ``touches_edge`` (0/1).
     threshold : float
-        Global threshold in raw grey units (foreground ``>``).
+        Global threshold in raw grey units (solid ``>=``, as ImageJ).
     meta : dict
         Parameters used and measured: noise σ, SNR, denoising, τ, thickness used, timings.
     """
@@ -130,10 +137,14 @@ def _validate(volume, threshold, denoise, denoise_strength, separation, shape, m
                          file=source)
     if chunks is not None and int(np.min(chunks)) < 8:
         raise InputError(f"chunks must be at least 8 voxels per axis, got {chunks!r}", file=source)
-    return source
+    try:
+        thr_arg = an.parse_threshold(threshold)
+    except InputError as exc:
+        raise InputError(str(exc), file=source) from None
+    return source, thr_arg
 
 
-def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_strength: float | None = None,
+def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto", denoise_strength: float | None = None,
             separation: str = "oriented", shape: str = "platelet", min_size_voxels: int | None = None,
             fill_holes: bool = True, thickness_um: float | None = None, chunks=None, on_disk: bool | None = None,
             progress: bool = True) -> SegmentResult:
@@ -144,12 +155,15 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
     volume : Volume
         Grey values (z, y, x), 8/16-bit integers or finite floats, voxel size in µm; the
         data may be numpy or lazy (dask, zarr, h5py).
-    threshold : {"otsu", "midpoint", "isodata", "li", "triangle"} or float
-        Global threshold on the 256-bin histogram of the *denoised* stack (range = raw min..max),
-        or a grey value (raw units). ``"otsu"`` (default, ImageJ's Otsu on the same histogram)
-        sits between the class means and, for a few % solid, overestimates the solid volume by
-        ~4–5 % at SNR 5; ``"midpoint"`` (half-way between the class modes) preserves volume
-        within 1 % (benchmarks/results_segment.md).
+    threshold : str or float
+        A method of :data:`analysis.THRESHOLD_METHODS` — ImageJ's Auto Threshold names
+        (``"default"``, ``"otsu"``, ``"isodata"``, ``"li"``, ``"triangle"``, ...) computed as ImageJ
+        does (``setAutoThreshold("<Method> dark stack")``) on the stack that is thresholded: the
+        denoised float32 stack when a filter runs, else the raw stack — or a grey value (raw
+        units). Solid is ``value >= threshold``. ``"otsu"`` (default) sits between the class
+        means and, for a few % solid, overestimates the solid volume by ~4–5 % at SNR 5;
+        ``"midpoint"`` (ours: half-way between the class peaks) preserves volume within 1 %
+        (benchmarks/results_segment.md). ``meta["threshold_histogram"]`` says which stack.
     denoise : {"auto", "none", "gaussian", "median", "nl-means"}
         ``"auto"``: Gaussian of σ = :func:`tomocompare._intensity.auto_gaussian_sigma`
         (SNR) — none above SNR 30, ≈0.7 voxel at SNR 5.
@@ -187,7 +201,7 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
         outside the data range — naming the source file.
     """
     t_start = time.perf_counter()
-    source = _validate(volume, threshold, denoise, denoise_strength, separation, shape, min_size_voxels, chunks)
+    source, thr_arg = _validate(volume, threshold, denoise, denoise_strength, separation, shape, min_size_voxels, chunks)
     disable = (not progress) or None
     data = volume.data
     if np.dtype(data.dtype).kind == "b":
@@ -199,8 +213,11 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
 
     # 1: raw histogram (NaN/inf and constant checks), noise, SNR ------------------------------
     stats = _int.histogram_stats(data, source=source)
-    raw_thr = _int.compute_threshold("otsu", stats, source=source) if isinstance(threshold, str) else None
-    r0, r1 = _int.class_means(stats, raw_thr if raw_thr is not None else float(threshold))
+    if not isinstance(thr_arg, str) and not stats["min"] < thr_arg <= stats["max"]:
+        raise InputError(f"threshold {thr_arg:g} lies outside the data range ({stats['min']:g}, {stats['max']:g}]:"
+                         " every voxel would be one class", file=source)
+    raw_thr = an.threshold_value("otsu", stats["hist"]) if isinstance(thr_arg, str) else thr_arg
+    r0, r1 = _int.class_means(stats["hist"], raw_thr)
     noise = stats["noise_sigma"]
     snr = (r1 - r0) / noise if noise > 0 else np.inf
     timings["histogram_s"] = time.perf_counter() - t_start
@@ -238,30 +255,27 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
         on_disk = chunks is not None and not isinstance(data, np.ndarray)
     scratch = Scratch(on_disk=on_disk)
 
-    # 3: denoise, and the threshold on the denoised histogram (as one thresholds a filtered image in Fiji)
+    # 3: denoise, and the threshold on the histogram of the stack thresholded (as one thresholds a
+    # filtered stack in Fiji)
     t0 = time.perf_counter()
     den_all = scratch.empty(shape_zyx, np.float32)
-    dstats = {"min": stats["min"], "max": stats["max"], "hist": np.zeros(_int.NBINS, np.int64),
-              "edges": stats["edges"]}
-    samples = []
     block_max = np.empty(grid.n_blocks, np.float32)  # denoised maximum of each core
-    step = max(1, int(round((np.prod(shape_zyx) / 2**22) ** (1 / 3))))
+    block_min = np.empty(grid.n_blocks, np.float32)
     cores = list(grid.cores())
     for blk, core in enumerate(_progress(cores, desc="denoising", unit="block", disable=disable)):
         outer, inner = grid.padded(core, halo_d)
         d = den_block(np.asarray(data[outer]))[inner]
         den_all[core] = d
-        block_max[blk] = d.max()
-        dstats["hist"] += _int.hist_block(d, stats["min"], stats["max"])
-        first = [(-s.start) % step for s in core]
-        samples.append(d[first[0]::step, first[1]::step, first[2]::step].ravel())
-    dstats["sample"] = np.concatenate(samples)
-    thr = _int.compute_threshold(threshold, dstats, source=source)
-    m0, m1 = _int.class_means(dstats, thr)
+        block_max[blk], block_min[blk] = d.max(), d.min()
+    filtered = method != "none" and strength > 0
+    hist = (an.stack_histogram(den_all, value_range=(float(block_min.min()), float(block_max.max())))
+            if filtered else stats["hist"])
+    thr = an.threshold_value(thr_arg, hist)
+    m0, m1 = _int.class_means(hist, thr)
     contrast = m1 - m0
     timings["denoise_s"] = time.perf_counter() - t0
-    # blocks with no voxel above the threshold (the same float32 comparison as the classes): class 0 throughout
-    empty = (block_max <= np.float32(thr)) if _SKIP_EMPTY_BLOCKS else np.zeros(grid.n_blocks, bool)
+    # blocks with no voxel at or above the threshold (the same float32 comparison as the classes): class 0
+    empty = (block_max < np.float32(thr)) if _SKIP_EMPTY_BLOCKS else np.zeros(grid.n_blocks, bool)
 
     tau = np.inf
     if oriented:
@@ -279,7 +293,7 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
             den = np.asarray(den_all[outer])
             c = dip_classes(den, smooth_block(den), threshold=thr, tau=tau, level=m1)[inner]
         else:
-            c = (np.asarray(den_all[core]) > np.float32(thr)).view(np.uint8)
+            c = (np.asarray(den_all[core]) >= np.float32(thr)).view(np.uint8)
         cls[core] = c
         del c
     timings["classes_s"] = time.perf_counter() - t0
@@ -461,8 +475,8 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
     timings["grey_levels_s"] = time.perf_counter() - t0
     timings["total_s"] = time.perf_counter() - t_start
     del lab
-    meta = {"source": source, "threshold_method": threshold if isinstance(threshold, str) else "value",
-            "threshold": thr, "background_mean": m0, "foreground_mean": m1, "noise_sigma": noise,
+    meta = {"source": source, "threshold_method": thr_arg if isinstance(thr_arg, str) else "value",
+            "threshold": thr, "threshold_histogram": "denoised" if filtered else "raw", "background_mean": m0, "foreground_mean": m1, "noise_sigma": noise,
             "snr": float(snr), "denoise": method, "denoise_strength": strength, "separation": separation,
             "dip_tau": float(tau), "thickness_um_used": t_used,
             "n_thickness_cut_components": n_cut_components - n_reverted, "n_cuts_reverted": n_reverted,

@@ -8,8 +8,8 @@ the synthetic imaging model (tomocompare.imaging), so every reference is the tab
 import numpy as np
 import pytest
 
-from analysis import InputError, ParticleTable, Volume
-from tomocompare._intensity import compute_threshold, histogram_stats
+from analysis import InputError, ParticleTable, Volume, stack_histogram, threshold_value
+from tomocompare._intensity import histogram_stats
 from tomocompare.imaging import synthetic_tomogram
 from tomocompare.segment import segment
 from tomocompare.voxelize import voxelize
@@ -38,31 +38,39 @@ def _nearest(table, centers):
 
 
 # ---------------------------------------------------------------- thresholds
-def test_otsu_is_the_between_class_variance_maximum_of_the_256_bin_histogram(rng):
-    # 8-bit data spanning 0..255 exactly: the 256 bins are the grey values, as in ImageJ
+def test_threshold_is_imagejs_otsu_on_the_raw_stack_when_nothing_is_filtered(rng):
+    # 8-bit data: the 256 bins are the grey values, as in ImageJ. Hand-computed Otsu level k (the
+    # between-class variance maximum, lower class 0..k); ImageJ's solid is value >= k + 1.
     data = np.concatenate([rng.normal(70, 18, 30000), rng.normal(170, 25, 12000)]).clip(0, 255)
-    data = np.concatenate([data, [0, 255]]).astype(np.uint8)
-    vol = data[: 42000].reshape(42, 40, 25)
-    vol.flat[0], vol.flat[1] = 0, 255
-    stats = histogram_stats(vol)
+    vol = data.astype(np.uint8).reshape(42, 40, 25)
     h = np.bincount(vol.ravel(), minlength=256).astype(float)
-    assert np.array_equal(stats["hist"], h)
+    assert np.array_equal(histogram_stats(vol)["hist"].counts, h)
     p = h / h.sum()
     g = np.arange(256)
     best, k_hand = -1, None
-    for k in range(255):  # lower class 0..k, as ImageJ's Otsu
+    for k in range(1, 255):  # ImageJ skips the end levels
         w0, w1 = p[: k + 1].sum(), p[k + 1:].sum()
-        if w0 == 0 or w1 == 0:
-            continue
         m0, m1 = (p[: k + 1] * g[: k + 1]).sum() / w0, (p[k + 1:] * g[k + 1:]).sum() / w1
         var = w0 * w1 * (m0 - m1) ** 2
         if var > best:
             best, k_hand = var, k
-    t = compute_threshold("otsu", stats)
-    centres = 0.5 * (stats["edges"][:-1] + stats["edges"][1:])
-    assert int(np.argmin(np.abs(centres - t))) == k_hand
-    # foreground = value > threshold = bins above k
-    assert ((vol > t) == (vol > k_hand)).all()
+    res = segment(Volume(vol, 1.0), denoise="none", separation="none", min_size_voxels=1, fill_holes=False,
+                  progress=False)
+    assert res.meta["threshold_histogram"] == "raw" and res.meta["threshold_method"] == "otsu"
+    assert res.threshold == k_hand + 1 == threshold_value("otsu", stack_histogram(vol))
+    assert res.meta["volume_fraction_binary"] == np.mean(vol >= k_hand + 1)
+
+
+def test_threshold_of_a_filtered_stack_is_imagejs_on_the_denoised_float_stack():
+    table = _platelets([(2.0, 2.0, 2.0, 1.3, 1, 0.2, 0)])
+    _, img = _image(table, (0, 4, 0, 4, 0, 4), voxel=0.1, snr=5)
+    res = segment(img, threshold="default", progress=False)
+    assert res.meta["denoise"] == "gaussian" and res.meta["threshold_histogram"] == "denoised"
+    from tomocompare._intensity import denoise_block
+
+    den = denoise_block(np.asarray(img.data), "gaussian", res.meta["denoise_strength"], res.meta["noise_sigma"])
+    assert res.threshold == threshold_value("default", stack_histogram(den))
+    assert np.float32(res.threshold) == res.threshold  # a float32 threshold, as ImageJ casts it
 
 
 def test_numeric_threshold_outside_range_and_constant_stack_are_errors():

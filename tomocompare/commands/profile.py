@@ -28,8 +28,10 @@ def register(subparsers):
                    help="voxel connectivity of connected regions (default 26)")
     p.add_argument("--voxel-size", type=float, nargs="+", default=None, metavar="V",
                    help="voxel size in µm (one value, or z y x) for stacks without calibration")
-    p.add_argument("--threshold", default="otsu", metavar="otsu|VALUE",
-                   help="grey value above which a voxel is solid (default otsu)")
+    p.add_argument("--threshold", default="otsu", metavar="METHOD|VALUE",
+                   help="stacks: voxels at or above it are solid; an ImageJ Auto Threshold method on the raw "
+                        "stack histogram, as Fiji computes it (default, otsu, isodata, li, triangle, huang, "
+                        "mean, maxentropy, ...; default otsu) or a grey value")
     p.add_argument("--density", default="voxels", choices=("voxels", "grey"),
                    help="stacks: density from the voxels above the threshold (default) or from the grey values "
                         "(partial volume: unbiased by the threshold and by sub-voxel gaps; segments the stack "

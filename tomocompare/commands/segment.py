@@ -25,10 +25,11 @@ def register(subparsers) -> None:
     p.add_argument("--labels", metavar="OUT", help="also write the label volume (.tif, .h5[:/dataset], .zarr)")
     p.add_argument("--voxel-size", type=float, nargs="+", metavar="V",
                    help="voxel size in µm (one value or z y x); required when the stack has no calibration")
-    p.add_argument("--threshold", default="otsu",
-                   help="otsu (default; ImageJ 'Otsu' on the 256-bin histogram), midpoint (half-way between "
-                        "the class modes, volume-preserving), isodata (ImageJ 'Default'), li, triangle, or a "
-                        "grey value")
+    p.add_argument("--threshold", default="otsu", metavar="METHOD|VALUE",
+                   help="voxels at or above it are solid: an ImageJ Auto Threshold method as Fiji computes it "
+                        "on the denoised stack (default, otsu, isodata, li, triangle, huang, mean, maxentropy, "
+                        "...; default otsu), midpoint (half-way between the class peaks, volume-preserving), "
+                        "or a grey value")
     p.add_argument("--denoise", default="auto", choices=("auto", "none", "gaussian", "median", "nl-means"),
                    help="denoising filter (auto: Gaussian with σ from the measured SNR)")
     p.add_argument("--denoise-strength", type=float, metavar="S",
