@@ -12,7 +12,7 @@ from ._geometry import (matrix_to_quaternion, normal_to_quaternion, quaternion_t
                         random_quaternions, random_unit_vectors)
 from ._packing import random_packing
 from ._progress import progress
-from ._table import OPTIONAL_COLUMNS, REQUIRED_COLUMNS, SHAPES, ParticleTable, read_particles, write_particles
+from ._table import COLUMN_UNITS, OPTIONAL_COLUMNS, REQUIRED_COLUMNS, SHAPES, ParticleTable, read_particles, write_particles
 from ._volume import Volume, validate_voxel_size
 from ._density import (AXES, axis_index, rebin_profile, slab_volumes, solid_mask, table_density_profile,
                        volume_layer_profile)
@@ -29,7 +29,7 @@ from ._wall import estimate_wavelength, wall_limits
 
 __all__ = [
     "CalibrationError", "InputError", "atomic_path", "progress",
-    "ParticleTable", "read_particles", "write_particles", "SHAPES", "REQUIRED_COLUMNS", "OPTIONAL_COLUMNS",
+    "ParticleTable", "read_particles", "write_particles", "SHAPES", "REQUIRED_COLUMNS", "OPTIONAL_COLUMNS", "COLUMN_UNITS",
     "Volume", "validate_voxel_size",
     "quaternion_to_matrix", "matrix_to_quaternion", "normal_to_quaternion", "quaternion_to_normal",
     "random_quaternions", "random_unit_vectors",

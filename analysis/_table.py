@@ -18,12 +18,16 @@ from ._errors import InputError
 from ._files import atomic_path
 from ._geometry import normal_to_quaternion, quaternion_to_matrix
 
-__all__ = ["ParticleTable", "read_particles", "write_particles", "SHAPES", "REQUIRED_COLUMNS",
+__all__ = ["ParticleTable", "read_particles", "write_particles", "SHAPES", "REQUIRED_COLUMNS", "COLUMN_UNITS",
            "OPTIONAL_COLUMNS"]
 
 SHAPES = ("platelet", "cube", "sphere")
 REQUIRED_COLUMNS = ("id", "shape", "x", "y", "z", "radius", "thickness", "nx", "ny", "nz")
 OPTIONAL_COLUMNS = ("qw", "qx", "qy", "qz", "engulfed", "time", "volume_um3", "touches_edge")
+#: Unit of each column (HDF5 tables carry it as each dataset's ``unit`` attribute); "1": dimensionless.
+COLUMN_UNITS = {"id": "", "shape": "", "x": "µm", "y": "µm", "z": "µm", "radius": "µm", "thickness": "µm",
+                "nx": "1", "ny": "1", "nz": "1", "qw": "1", "qx": "1", "qy": "1", "qz": "1", "engulfed": "0/1",
+                "time": "s", "volume_um3": "µm^3", "touches_edge": "0/1"}
 _QUAT = ("qw", "qx", "qy", "qz")
 _INT_COLUMNS = {"id": np.int64, "engulfed": np.int8, "touches_edge": np.int8}
 
@@ -385,6 +389,8 @@ def write_particles(table: ParticleTable, path) -> Path:
                     del h[key]
                 g = h.create_group(key)
                 for k, v in cols.items():
-                    g.create_dataset(k, data=v.astype("S") if k == "shape" else v)
+                    ds = g.create_dataset(k, data=v.astype("S") if k == "shape" else v)
+                    if COLUMN_UNITS.get(k):
+                        ds.attrs["unit"] = COLUMN_UNITS[k]
                 g.attrs["meta"] = json.dumps(table.meta, default=float)
     return file

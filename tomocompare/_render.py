@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+import analysis as an
+
 from analysis import InputError, ParticleTable, Volume, atomic_path
 
 __all__ = ["particle_mesh", "render_particles", "render_volume", "network_colour_index"]
@@ -250,8 +252,8 @@ def render_volume(volume: Volume, path, *, level=None, max_voxels: int = 160**3,
     Parameters
     ----------
     volume : Volume
-        ``fraction`` / ``binary`` (level 0.5), ``labels`` (solid = label > 0) or ``grayscale``
-        (level = Otsu threshold unless given).
+        ``fraction`` / ``binary`` (level 0.5; binary: non-zero is solid), ``labels`` (solid = label > 0)
+        or ``grayscale`` (level = ImageJ's Otsu threshold, :func:`analysis.threshold_value`, unless given).
     level : float, optional
         Isosurface value in the volume's units.
     max_voxels : int
@@ -268,15 +270,16 @@ def render_volume(volume: Volume, path, *, level=None, max_voxels: int = 160**3,
     if volume.kind == "labels":
         data = (data > 0).astype(np.float32)
         level = 0.5
-    elif volume.kind in ("binary", "fraction"):
+    elif volume.kind == "binary":  # 0/255 (ImageJ's binary) or 0/1
+        data = (data != 0).astype(np.float32)
+        level = 0.5 if level is None else level
+    elif volume.kind == "fraction":
         data = data.astype(np.float32)
         level = 0.5 if level is None else level
     else:
+        if level is None:  # ImageJ's Otsu, the threshold every tool of ours uses
+            level = an.threshold_value("otsu", an.stack_histogram(data)) if np.ptp(data) > 0 else float(data.max())
         data = data.astype(np.float32)
-        if level is None:
-            from skimage.filters import threshold_otsu
-
-            level = float(threshold_otsu(data)) if np.ptp(data) > 0 else float(data.max())
     vs = np.asarray(volume.voxel_size_um) * step
     origin = np.asarray(volume.origin_um) + 0.5 * vs
     grid = pv.ImageData(dimensions=data.shape[::-1], spacing=tuple(vs[::-1]), origin=tuple(origin[::-1]))

@@ -460,7 +460,7 @@ def voxelize_slab(out, best, z_first, kinds, centers, rots, radii, halves, label
                     lo, hi = _row_interval(kind, 0.0, py, pz, rot, r, h, ax, ay, az, 0.0)
                     a, b = _index_range(lo, hi, gx, ax, i_lo, i_hi, True)
                     for i in range(a, b + 1):  # the interval is exact for convex bodies
-                        row[i] = 1
+                        row[i] = 255  # ImageJ's binary: 0/255
                     continue
                 lo, hi = _row_interval(kind, 0.0, py, pz, rot, r, h, ax, ay, az, 1.0)
                 a, b = _index_range(lo, hi, gx, ax, i_lo, i_hi, False)

@@ -113,7 +113,8 @@ def synthetic_tomogram(fraction: Volume, *, psf_sigma_um: float = 0.0, halo: flo
     Parameters
     ----------
     fraction : Volume
-        Solid fraction in [0, 1], shape (nz, ny, nx) (kind ``fraction`` or ``binary``; numpy or dask data).
+        Solid fraction in [0, 1], shape (nz, ny, nx) (kind ``fraction``, or ``binary``: non-zero is solid;
+        numpy or dask data).
     psf_sigma_um : float
         Standard deviation of the Gaussian PSF in µm (0: no blur).
     halo : float
@@ -161,6 +162,8 @@ def synthetic_tomogram(fraction: Volume, *, psf_sigma_um: float = 0.0, halo: flo
     var = noise**2 + (mid / photons if photons is not None else 0.0)
     snr = (fg - bg) / math.sqrt(var) if var > 0 else math.inf
     data = fraction.data
+    if fraction.kind == "binary":  # 0/255 (ImageJ's binary) or 0/1: any non-zero voxel is solid
+        data = (data != 0).astype(np.float32)
     if hasattr(data, "map_overlap"):
         reach = [int(math.ceil(4.0 * max(s, h))) + 1 for s, h in zip(sigma_vox, halo_vox)]
         depth = {a: min(reach[a], max(0, data.shape[a] - 1)) for a in range(3)}

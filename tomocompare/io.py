@@ -19,7 +19,7 @@ import numpy as np
 from analysis import CalibrationError, InputError, Volume, atomic_path, validate_voxel_size
 
 __all__ = ["read_volume", "write_volume", "write_vti", "volume_format", "READ_FORMATS", "WRITE_FORMATS",
-           "split_dataset_path"]
+           "split_dataset_path", "hdf5_attributes", "label_lut", "VTI_ARRAYS"]
 
 _UNIT_TO_UM = {"um": 1.0, "µm": 1.0, "\\u00b5m": 1.0, "micron": 1.0, "microns": 1.0, "micrometer": 1.0,
                "micrometre": 1.0, "nm": 1e-3, "nanometer": 1e-3, "mm": 1e3, "millimeter": 1e3, "m": 1e6,
@@ -128,7 +128,17 @@ def _read_tiff(path, key, voxel_size, lazy):
             meta["tomocompare"] = json.loads(ij["Info"])
         except (TypeError, ValueError):
             pass
+    origin = _imagej_origin_um(ij, vs if voxel_size is None else validate_voxel_size(voxel_size, source=path))
+    if origin is not None and "origin_um" not in meta.get("tomocompare", {}):
+        meta.setdefault("tomocompare", {})["origin_um"] = origin
     return _finish(data, vs, voxel_size, path, meta)
+
+
+def _imagej_origin_um(ij: dict, vs):
+    """Origin (z, y, x) µm from ImageJ's ``xorigin/yorigin/zorigin`` (pixels; ``x_um = (i − xorigin)·pw``)."""
+    if vs is None or not any(k in ij for k in ("xorigin", "yorigin", "zorigin")):
+        return None
+    return [-float(ij.get(k, 0.0)) * v for k, v in zip(("zorigin", "yorigin", "xorigin"), vs)]
 
 
 def _read_folder(path, key, voxel_size, lazy):
@@ -181,10 +191,11 @@ def _read_hdf5(path, key, voxel_size, lazy):
         ds = h[key]
         source = f"{path}:{key}"
         vs = _attrs_calibration(ds.attrs, source)
-        meta = {"tomocompare": {k: (json.loads(ds.attrs[k]) if k == "origin_um" else ds.attrs[k])
-                                for k in ("kind", "origin_um") if k in ds.attrs}}
+        meta = {"tomocompare": {k: ds.attrs[k] for k in ("kind", "origin_um") if k in ds.attrs}}
         if isinstance(meta["tomocompare"].get("kind"), bytes):
             meta["tomocompare"]["kind"] = meta["tomocompare"]["kind"].decode()
+        if "origin_um" in meta["tomocompare"]:
+            meta["tomocompare"]["origin_um"] = _origin_attr(meta["tomocompare"]["origin_um"], source)
         if lazy:
             import dask.array as da
 
@@ -198,6 +209,21 @@ def _read_hdf5(path, key, voxel_size, lazy):
     except BaseException:
         h.close()
         raise
+
+
+def _origin_attr(value, source) -> list[float]:
+    """An ``origin_um`` attribute: numbers (z, y, x), or the JSON string older files hold."""
+    if isinstance(value, bytes):
+        value = value.decode()
+    if isinstance(value, str):
+        try:
+            value = json.loads(value)
+        except ValueError:
+            raise InputError(f"origin_um attribute {value!r} is not (z, y, x) numbers", file=source) from None
+    origin = np.asarray(value, dtype=float).reshape(-1)
+    if origin.size != 3 or not np.all(np.isfinite(origin)):
+        raise InputError(f"origin_um attribute {value!r} is not three finite numbers (z, y, x)", file=source)
+    return [float(v) for v in origin]
 
 
 def _read_zarr(path, key, voxel_size, lazy):
@@ -283,15 +309,74 @@ def _info(volume) -> dict:
     return {"kind": volume.kind, "origin_um": list(volume.origin_um)}
 
 
+def label_lut(n: int = 256) -> np.ndarray:
+    """A glasbey-like lookup table for label images: 0 black, neighbours in very different colours.
+
+    Hues step by the golden angle, with lightness and saturation cycling on three levels, so that
+    consecutive labels never look alike (deterministic, no colour repeats within 256 entries).
+
+    Returns
+    -------
+    ndarray of uint8, shape (3, n)
+        Red, green, blue rows, as ImageJ's LUT (``tifffile`` metadata ``LUTs``) holds them.
+    """
+    import colorsys
+
+    lut = np.zeros((3, n), np.uint8)
+    for i in range(1, n):
+        h = (i * 0.618033988749895) % 1.0
+        v = (1.0, 0.75, 0.55)[i % 3]
+        sat = (0.95, 0.6, 0.8)[(i // 3) % 3]
+        lut[:, i] = np.round(np.array(colorsys.hsv_to_rgb(h, sat, v)) * 255).astype(np.uint8)
+    return lut
+
+
+def _imagej_metadata(volume, data) -> dict:
+    """ImageJ's description keys: calibration in µm, the origin (ImageJ's pixels), our Info, LUT."""
+    vz, vy, vx = volume.voxel_size_um
+    oz, oy, ox = volume.origin_um
+    meta = {"spacing": vz, "unit": "micron", "axes": "ZYX"}
+    # ImageJ: x_um = (i − xorigin)·pixelWidth for the corner of pixel i, so xorigin = −x0/pixelWidth
+    for key, o, v in (("xorigin", ox, vx), ("yorigin", oy, vy), ("zorigin", oz, vz)):
+        if o != 0:
+            meta[key] = -o / v
+    meta["Info"] = json.dumps(_info(volume))
+    if volume.kind == "labels":
+        meta["LUTs"] = [label_lut()]
+        # one LUT entry per label up to 255; beyond, ImageJ spreads the LUT over the range
+        meta["min"], meta["max"] = 0.0, float(max(255, data.max() if data.size else 0))
+    elif volume.kind == "binary":
+        meta["min"], meta["max"] = 0.0, 255.0
+    return meta
+
+
 def _write_tiff(volume, path, key, compression):
     import tifffile
 
     data = _imagej_dtype(np.asarray(volume.data))
+    if volume.kind == "binary":
+        data = _binary_255(data)
     vz, vy, vx = volume.voxel_size_um
     with atomic_path(path) as tmp:
         tifffile.imwrite(tmp, data, imagej=True, resolution=(1.0 / vx, 1.0 / vy),
-                         metadata={"spacing": vz, "unit": "micron", "axes": "ZYX", "Info": json.dumps(_info(volume))},
-                         compression=compression)
+                         metadata=_imagej_metadata(volume, data), compression=compression)
+
+
+def _binary_255(data):
+    """A mask as ImageJ's binary image: uint8, 0 and 255 (any non-zero voxel is solid; dask stays lazy)."""
+    if hasattr(data, "compute"):
+        return (data != 0).astype(np.uint8) * np.uint8(255)
+    return np.where(np.asarray(data) != 0, np.uint8(255), np.uint8(0))
+
+
+def hdf5_attributes(voxel_size_um, kind: str, origin_um) -> dict:
+    """Attributes of a volume dataset in HDF5: numbers (z, y, x) in µm, the kind, the unit.
+
+    ``element_size_um`` is the name Fiji's HDF5 plugins read the voxel size from.
+    """
+    vs = np.asarray(voxel_size_um, dtype=np.float64)
+    return {"voxel_size_um": vs, "element_size_um": vs, "kind": kind,
+            "origin_um": np.asarray(origin_um, dtype=np.float64), "unit": "µm"}
 
 
 def _write_hdf5(volume, path, key, compression):
@@ -310,11 +395,8 @@ def _write_hdf5(volume, path, key, compression):
             chunks = tuple(min(s, 64) for s in data.shape) if all(data.shape) else None
             ds = h.create_dataset(key, shape=data.shape, dtype=data.dtype, chunks=chunks,
                                   compression="gzip" if compression else None)
-            _store_blocks(data, ds)
-            ds.attrs["voxel_size_um"] = np.asarray(volume.voxel_size_um)
-            ds.attrs["element_size_um"] = np.asarray(volume.voxel_size_um)
-            ds.attrs["kind"] = volume.kind
-            ds.attrs["origin_um"] = json.dumps(list(volume.origin_um))
+            _store_blocks(_binary_255(data) if volume.kind == "binary" else data, ds)
+            ds.attrs.update(hdf5_attributes(volume.voxel_size_um, volume.kind, volume.origin_um))
 
 
 def _store_blocks(data, target):
@@ -339,16 +421,34 @@ def _write_zarr(volume, path, key, compression):
                           "origin_um": list(volume.origin_um)})
 
 
+#: Point-data array name and unit of each volume kind in ``.vti`` files.
+VTI_ARRAYS = {"grayscale": ("grey_value", "raw grey value"), "binary": ("solid", "0/255 mask"),
+              "fraction": ("solid_fraction", "1"), "labels": ("label", "particle id")}
+
+
 def write_vti(volume: Volume, path) -> Path:
-    """Export a volume as VTK ImageData (``.vti``) for ParaView, cell data named ``values``, µm."""
+    """Export a volume as VTK ImageData (``.vti``) for ParaView: one value per voxel centre (point data).
+
+    The points sit at the voxel centres (origin = the first voxel's centre, spacing = voxel size, µm),
+    so ParaView's *Contour* and *Slice* work on the array directly. The array is named after the
+    kind (:data:`VTI_ARRAYS`: ``grey_value``, ``solid``, ``solid_fraction`` or ``label``); field data
+    ``length_unit`` ("um": VTK strings are ASCII), ``<array>_unit`` and ``kind`` say what the numbers are.
+    """
     import pyvista as pv
 
     data = np.asarray(volume.data)
+    if volume.kind == "binary":
+        data = _binary_255(data)
     nz, ny, nx = data.shape
     vz, vy, vx = volume.voxel_size_um
     oz, oy, ox = volume.origin_um
-    grid = pv.ImageData(dimensions=(nx + 1, ny + 1, nz + 1), spacing=(vx, vy, vz), origin=(ox, oy, oz))
-    grid.cell_data["values"] = data.ravel(order="C")  # x fastest, as VTK expects
+    grid = pv.ImageData(dimensions=(nx, ny, nz), spacing=(vx, vy, vz),
+                        origin=(ox + 0.5 * vx, oy + 0.5 * vy, oz + 0.5 * vz))
+    name, unit = VTI_ARRAYS[volume.kind]
+    grid.point_data[name] = data.ravel(order="C")  # x fastest, as VTK expects
+    grid.field_data["length_unit"] = np.array(["um"])  # VTK strings are ASCII
+    grid.field_data[f"{name}_unit"] = np.array([unit])
+    grid.field_data["kind"] = np.array([volume.kind])
     path = Path(path)
     with atomic_path(path) as tmp:
         grid.save(str(tmp))
@@ -365,10 +465,12 @@ def write_volume(volume: Volume, path, *, compression=None) -> Path:
     ----------
     volume : Volume
     path : str or Path
-        ``*.tif`` (ImageJ hyperstack, voxel size and unit ``micron`` so Fiji shows µm;
+        ``*.tif`` (ImageJ hyperstack, voxel size and unit ``micron`` so Fiji shows µm, the
+        origin as ImageJ's ``xorigin/yorigin/zorigin``, a glasbey-like LUT on labels;
         8/16-bit and 32-bit float; wider integer labels are stored as float32, exact
-        below 2**24), ``file.h5[:/dataset]`` (attributes ``voxel_size_um``,
-        ``element_size_um``, ``kind``, ``origin_um``), ``store.zarr`` (same attributes) or ``*.vti``.
+        below 2**24), ``file.h5[:/dataset]`` (:func:`hdf5_attributes`: numeric ``voxel_size_um``,
+        ``element_size_um``, ``origin_um``, ``kind``, ``unit``), ``store.zarr`` or ``*.vti``
+        (:func:`write_vti`). Binary masks are written as ImageJ's 0/255 (TIFF, HDF5, VTI).
     compression : str, optional
         TIFF compression (e.g. ``"zlib"``) or any true value for gzip in HDF5.
 

@@ -16,12 +16,12 @@ import numpy as np
 from analysis import InputError, ParticleTable, Volume, atomic_path, progress, validate_voxel_size
 
 from . import _voxelize_kernels as _k
-from .io import read_volume, split_dataset_path
+from .io import hdf5_attributes, read_volume, split_dataset_path
 
 __all__ = ["voxelize", "MODES", "DEFAULT_SUPERSAMPLE"]
 
 #: Output modes and their dtype.
-MODES = {"binary": "uint8, 1 where the voxel centre is inside a particle",
+MODES = {"binary": "uint8, 255 where the voxel centre is inside a particle, else 0 (ImageJ's binary)",
          "fraction": "float32 in [0, 1], partial-volume occupancy (overlaps summed, clipped at 1)",
          "labels": "uint16/uint32 particle label (id + label_offset) of the largest coverage ≥ 0.5, 0 = background"}
 #: Sub-voxels per axis in voxels cut by two or more faces, when ``supersample`` is not given.
@@ -150,7 +150,8 @@ def voxelize(table: ParticleTable, *, voxel_size, box_um=None, margin_um=None, m
         Without ``box_um``: the grid spans the particles' bounding spheres plus this margin on
         every side (default: two voxels). Giving both ``box_um`` and ``margin_um`` is an error.
     mode : {"binary", "fraction", "labels"}
-        ``"binary"``: uint8, 1 where the voxel centre is inside a particle.
+        ``"binary"``: uint8, 255 where the voxel centre is inside a particle, else 0 (ImageJ's binary
+        mask, which Fiji's binary commands expect; readers accept 0/1 masks too).
         ``"fraction"``: float32 partial-volume occupancy in [0, 1]; exact for voxels cut by one flat
         face (closed-form cuboid/plane volume), tangent-plane for voxels cut by one curved face,
         adaptive octree subdivision down to ``supersample`` per axis for voxels cut by several
@@ -326,10 +327,7 @@ def _voxelize_to_file(out, shape, dtype, vs, origin, mode, meta, parts, run) -> 
                 ds = h.create_dataset(key, shape=shape, dtype=dtype, chunks=chunks, fillvalue=0)
                 for z0, z1, view in slabs():
                     ds[z0:z1] = view
-                ds.attrs["voxel_size_um"] = np.asarray(vs)
-                ds.attrs["element_size_um"] = np.asarray(vs)
-                ds.attrs["kind"] = mode
-                ds.attrs["origin_um"] = json.dumps(list(origin))
+                ds.attrs.update(hdf5_attributes(vs, mode, origin))
                 ds.attrs["meta"] = json.dumps(meta)
     vol = read_volume(str(file) if key is None or name.endswith(".zarr") else f"{file}:{key}", lazy=True)
     vol.meta.update(meta)

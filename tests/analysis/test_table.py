@@ -111,3 +111,17 @@ def test_failed_write_leaves_nothing(tmp_path):
     with pytest.raises(RuntimeError):
         write_particles(t, tmp_path / "out.csv")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_hdf5_columns_carry_their_units(tmp_path):
+    import h5py
+
+    from analysis import COLUMN_UNITS, ParticleTable, write_particles
+
+    t = ParticleTable({"shape": "sphere", "x": [1.0], "y": [2.0], "z": [3.0], "radius": [0.5], "thickness": [1.0],
+                       "nx": [0.0], "ny": [0.0], "nz": [1.0], "time": [0.1]})
+    write_particles(t, tmp_path / "t.h5")
+    with h5py.File(tmp_path / "t.h5", "r") as h:
+        g = h[next(iter(h))]
+        assert g["x"].attrs["unit"] == "µm" and g["time"].attrs["unit"] == "s" and g["nx"].attrs["unit"] == "1"
+        assert set(COLUMN_UNITS) >= set(g)

@@ -62,7 +62,7 @@ def test_binary_is_the_centre_test(aspect, div, dtype):
         c = off + rng.uniform(-0.5, 0.5, 3) * a
         tab = platelet(c, R, t, n, dtype=dtype)
         vol = voxelize(tab, voxel_size=dtype(a), box_um=tight_box(tab, 2 * a), mode="binary")
-        assert vol.data.dtype == np.uint8 and set(np.unique(vol.data)) <= {0, 1}
+        assert vol.data.dtype == np.uint8 and set(np.unique(vol.data)) <= {0, 255}  # ImageJ's binary
         inside, ambiguous = centres_inside(vol, tab)
         wrong = (vol.data.astype(bool) != inside) & ~ambiguous
         assert not wrong.any(), (aspect, div, n, off, int(wrong.sum()))
@@ -94,9 +94,9 @@ def test_fraction_and_binary_agree_on_an_extreme_platelet():
     box = tight_box(tab, 2 * a)
     f = voxelize(tab, voxel_size=a, box_um=box, mode="fraction")
     b = voxelize(tab, voxel_size=a, box_um=box, mode="binary")
-    vf, vb = f.data.sum(dtype=np.float64), b.data.sum(dtype=np.int64)
+    vf, vb = f.data.sum(dtype=np.float64), np.count_nonzero(b.data)
     assert abs(vb - vf) / vf < a / t
-    assert np.all(b.data[f.data == 1.0] == 1) and np.all(b.data[f.data == 0.0] == 0)
+    assert np.all(b.data[f.data == 1.0] == 255) and np.all(b.data[f.data == 0.0] == 0)
 
 
 def test_voxel_values_continuous_in_position_and_normal():

@@ -106,7 +106,70 @@ def test_vti_export_for_paraview(tmp_path, vol):
 
     write_vti(vol, tmp_path / "v.vti")
     grid = pv.read(tmp_path / "v.vti")
-    assert grid.dimensions == (9, 8, 7)
+    assert grid.dimensions == (8, 7, 6)  # one point per voxel centre: ParaView's Contour works on it
     assert grid.spacing == pytest.approx((0.125, 0.25, 0.5))
-    # x varies fastest: value at (z=0, y=0, x=1) is the second cell
-    assert grid.cell_data["values"][1] == vol.data[0, 0, 1]
+    assert grid.origin == pytest.approx((3.0 + 0.0625, 2.0 + 0.125, 1.0 + 0.25))  # the first voxel's centre
+    assert list(grid.point_data) == ["grey_value"] and not grid.cell_data
+    assert grid.field_data["length_unit"][0] == "um" and grid.field_data["kind"][0] == "grayscale"
+    # x varies fastest: value at (z=0, y=0, x=1) is the second point
+    assert grid.point_data["grey_value"][1] == vol.data[0, 0, 1]
+
+
+def test_tiff_origin_is_imagejs(tmp_path, vol):
+    # ImageJ: x_um = (i − xorigin) · pixelWidth, so voxel 0 at x0 = 3 µm (0.125 µm voxels) is xorigin −24
+    write_volume(vol, tmp_path / "v.tif")
+    with tifffile.TiffFile(tmp_path / "v.tif") as tf:
+        ij = tf.imagej_metadata
+    assert (ij["xorigin"], ij["yorigin"], ij["zorigin"]) == pytest.approx((-24.0, -8.0, -2.0))
+    # a Fiji-written stack has no Info of ours: the origin comes from ImageJ's keys
+    tifffile.imwrite(tmp_path / "fiji.tif", np.asarray(vol.data), imagej=True, resolution=(8.0, 4.0),
+                     metadata={"spacing": 0.5, "unit": "micron", "axes": "ZYX", "xorigin": -24, "yorigin": -8,
+                               "zorigin": -2})
+    assert read_volume(tmp_path / "fiji.tif").origin_um == pytest.approx((1.0, 2.0, 3.0))
+
+
+def test_binary_masks_are_written_0_255_and_0_1_masks_still_read(tmp_path):
+    import h5py
+
+    from tomocompare.profile import measure
+
+    mask = np.zeros((4, 5, 6), np.uint8)
+    mask[:, :, 2:4] = 1
+    old = Volume(mask, 1.0, kind="binary")
+    for name in ("m.tif", "m.h5", "m.vti"):
+        write_volume(old, tmp_path / name)
+    with tifffile.TiffFile(tmp_path / "m.tif") as tf:
+        assert set(np.unique(tf.asarray())) == {0, 255}
+    with h5py.File(tmp_path / "m.h5", "r") as h:
+        assert set(np.unique(h["volume"][()])) == {0, 255}
+    ref = measure(old, bins=6, wavelength=6.0, percolation=False, orientation=False).profile["density"]
+    for back in (read_volume(tmp_path / "m.tif"), read_volume(tmp_path / "m.h5")):
+        assert back.kind == "binary"
+        dens = measure(back, bins=6, wavelength=6.0, percolation=False, orientation=False).profile["density"]
+        np.testing.assert_array_equal(dens, ref)
+
+
+def test_label_tiffs_carry_a_glasbey_like_lut(tmp_path):
+    from tomocompare.io import label_lut
+
+    labels = np.arange(60, dtype=np.uint16).reshape(3, 4, 5)
+    write_volume(Volume(labels, 1.0, kind="labels"), tmp_path / "l.tif")
+    with tifffile.TiffFile(tmp_path / "l.tif") as tf:
+        lut = np.asarray(tf.imagej_metadata["LUTs"]).reshape(-1, 3, 256)[0]
+    np.testing.assert_array_equal(lut, label_lut())
+    assert lut.shape == (3, 256) and (lut[:, 0] == 0).all()
+    colours = {tuple(c) for c in lut[:, 1:].T}
+    assert len(colours) == 255  # every label its own colour
+    assert np.abs(np.diff(lut[:, 1:].astype(int), axis=1)).sum(axis=0).min() > 60  # neighbours differ
+
+
+def test_hdf5_attributes_are_numbers_and_old_string_origins_read(tmp_path, vol):
+    import h5py
+
+    write_volume(vol, tmp_path / "v.h5")
+    with h5py.File(tmp_path / "v.h5", "a") as h:
+        a = h["volume"].attrs
+        np.testing.assert_array_equal(a["origin_um"], [1.0, 2.0, 3.0])
+        assert a["origin_um"].dtype == np.float64 and a["unit"] == "µm"
+        a["origin_um"] = json.dumps([4.0, 5.0, 6.0])  # as files written before
+    assert read_volume(tmp_path / "v.h5").origin_um == pytest.approx((4.0, 5.0, 6.0))

@@ -191,10 +191,11 @@ def test_binary_consistent_with_fraction():
     b = voxelize(tab, voxel_size=0.1, mode="binary")
     f = voxelize(tab, voxel_size=0.1, mode="fraction")
     assert b.data.dtype == np.uint8 and b.shape == f.shape and b.origin_um == f.origin_um
-    assert np.all(b.data[f.data == 1.0] == 1)
-    assert np.all(f.data[b.data == 1] > 0)
+    assert set(np.unique(b.data)) == {0, 255}  # ImageJ's binary
+    assert np.all(b.data[f.data == 1.0] == 255)
+    assert np.all(f.data[b.data == 255] > 0)
     assert np.all(b.data[f.data == 0.0] == 0)
-    vb, vf = b.data.sum(dtype=np.int64), f.data.sum(dtype=np.float64)
+    vb, vf = np.count_nonzero(b.data), f.data.sum(dtype=np.float64)
     assert abs(vb - vf) / vf < 0.02
     assert abs(vf * f.voxel_volume_um3 - tab.volumes_um3.sum()) / tab.volumes_um3.sum() < 2e-3
 

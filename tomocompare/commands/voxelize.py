@@ -16,7 +16,7 @@ def register(subparsers):
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Voxelize a particle table (platelets = cylinders, cubes with their full quaternion "
                     "orientation, spheres) on a regular grid.\n\nModes:\n"
-                    "  binary    uint8, 1 where the voxel centre is inside a particle\n"
+                    "  binary    uint8, 255 where the voxel centre is inside a particle (ImageJ's 0/255)\n"
                     "  fraction  float32 partial-volume occupancy in [0, 1] (exact for voxels cut by one flat\n"
                     "            face, adaptive subdivision near edges; overlaps summed and clipped at 1)\n"
                     "  labels    uint16/uint32 label = particle id (+1 when the table has id 0, so that\n"
