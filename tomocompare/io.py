@@ -357,9 +357,14 @@ def _write_tiff(volume, path, key, compression):
     if volume.kind == "binary":
         data = _binary_255(data)
     vz, vy, vx = volume.voxel_size_um
+    extratags = []
+    if volume.kind == "labels":
+        # ImageJ shows a single-channel stack in the LUT of the TIFF ColorMap tag (256 × 3 16-bit entries,
+        # the high byte used), for 16-bit images too; the IJMetadata LUT is for composites
+        extratags.append((320, "H", 768, (label_lut().astype(np.uint16) * 257).ravel(), True))
     with atomic_path(path) as tmp:
         tifffile.imwrite(tmp, data, imagej=True, resolution=(1.0 / vx, 1.0 / vy),
-                         metadata=_imagej_metadata(volume, data), compression=compression)
+                         metadata=_imagej_metadata(volume, data), compression=compression, extratags=extratags)
 
 
 def _binary_255(data):

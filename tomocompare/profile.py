@@ -44,7 +44,7 @@ from analysis import InputError, ParticleTable, Volume, atomic_path
 
 __all__ = ["ProfileResult", "measure", "measure_trajectory", "open_frames", "PROFILE_COLUMNS", "SUMMARY_KEYS",
            "write_profile_csv", "write_summary_json", "write_results_csv", "plot_profile", "plot_timelapse",
-           "results_row"]
+           "results_row", "SETTINGS_COLUMNS", "DEFAULT_THRESHOLD"]
 
 PROFILE_COLUMNS = ("reduced_position", "position_um", "density", "n_particles", "orientation_mean_deg",
                    "orientation_fwhm_deg")
@@ -546,7 +546,12 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
                               threshold=threshold, percolation=percolation, orientation=orientation,
                               sigma_window_um=sigma_window_um, density=density)
     profile, summary, warnings, tilt, sec, labels, edges, fine = out
-    summary["axis"] = axis
+    table = isinstance(data, ParticleTable)
+    summary.setdefault("threshold_method", None)
+    summary.setdefault("threshold_value", None)
+    summary.update(axis=axis, bins=bins, connectivity=None if table else connectivity,
+                   contact_tolerance_um=contact_tolerance_um if table else None,
+                   voxel_size_um=None if table else list(data.voxel_size_um))
     summary["warnings"] = warnings
     return ProfileResult(profile=profile, summary=_clean(summary), tilt_deg=np.asarray(tilt),
                          section_angle_deg=np.asarray(sec), network_labels=labels, edges_um=edges, fine=fine,
@@ -645,6 +650,8 @@ def _jam_frame(traj):
 def _fmt(v):
     if v is None:
         return ""
+    if isinstance(v, (bool, np.bool_)):
+        return "1" if v else "0"
     if isinstance(v, (float, np.floating)):
         return "" if not math.isfinite(v) else f"{float(v):.9g}"
     return str(v)
@@ -677,9 +684,26 @@ def write_summary_json(summary, path) -> Path:
     return Path(path)
 
 
+#: Results columns that record how the numbers were made (the settings that change them).
+SETTINGS_COLUMNS = ("axis", "bins", "threshold_method", "threshold_value", "connectivity", "contact_tolerance_um",
+                    "voxel_size_z_um", "voxel_size_y_um", "voxel_size_x_um")
+
+
 def results_row(summary: dict, **front) -> dict:
-    """One Results-table row: ``front`` columns, then the scalar summary keys, spans as span_x/y/z."""
-    row = dict(front)
+    """One Results-table row, as ImageJ's Results tables are laid out.
+
+    Columns: ``Label`` (the input's file name, ``:frame`` for a time-lapse row: what a macro's
+    ``getResultLabel`` returns), the ``front`` columns, the settings (:data:`SETTINGS_COLUMNS`), then
+    the scalar summary keys, spans as ``span_x/y/z``.
+    """
+    label = Path(str(front.get("input", ""))).name or str(front.get("input", ""))
+    if front.get("frame") is not None:
+        label = f"{label}:{front['frame']}"
+    row = {"Label": label, **front}
+    vs = summary.get("voxel_size_um") or [None, None, None]
+    settings = {k: summary.get(k) for k in SETTINGS_COLUMNS[:6]}
+    settings.update(voxel_size_z_um=vs[0], voxel_size_y_um=vs[1], voxel_size_x_um=vs[2])
+    row.update(settings)
     for k in SUMMARY_KEYS + ("mean_density", "largest_cluster_volume_fraction", "engulfed_fraction",
                              "inner_border_ratio", "wall_lo_um", "wall_hi_um"):
         if k == "spans":
@@ -691,7 +715,7 @@ def results_row(summary: dict, **front) -> dict:
 
 
 def write_results_csv(rows, path) -> Path:
-    """Write Results rows (dicts with the same keys) atomically."""
+    """Write Results rows (dicts with the same keys) atomically; booleans as 1/0, missing values empty."""
     rows = list(rows)
     keys = list(rows[0]) if rows else []
     with atomic_path(path) as tmp:
