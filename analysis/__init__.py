@@ -13,7 +13,7 @@ from ._geometry import (matrix_to_quaternion, normal_to_quaternion, quaternion_t
 from ._packing import random_packing
 from ._lamellar import lamellar_packing
 from ._progress import progress
-from ._table import OPTIONAL_COLUMNS, REQUIRED_COLUMNS, SHAPES, ParticleTable, read_particles, write_particles
+from ._table import COLUMN_UNITS, OPTIONAL_COLUMNS, REQUIRED_COLUMNS, SHAPES, ParticleTable, read_particles, write_particles
 from ._volume import Volume, validate_voxel_size
 from ._density import (AXES, axis_index, rebin_profile, slab_volumes, solid_mask, table_density_profile,
                        volume_layer_profile)
@@ -24,13 +24,15 @@ from ._percolation import (CONNECTIVITY, DEFAULT_CONTACT_TOLERANCE_UM, contact_p
 from ._structure import (ENGULFED_THRESHOLD, SANDWICH_RATIO, classify_structure, engulfed_fraction,
                          inner_border_ratio, wall_structure)
 from ._structure_tensor import structure_tensor_normals, structure_tensor_orientation
-from ._wall import estimate_wavelength, find_walls, wall_limits
 from ._walls import (axial_angle_deg, box_slab_volumes, detect_wall_normal, frame_angles, parse_wall_normal, projected_profile,
                      reduced_wall_profiles, wall_frame, wall_spacing)
+from ._threshold import (IMAGEJ_METHODS, THRESHOLD_METHODS, StackHistogram, parse_threshold, stack_histogram,
+                         threshold_level, threshold_value)
+from ._wall import estimate_wavelength, find_walls, wall_limits
 
 __all__ = [
     "CalibrationError", "InputError", "atomic_path", "progress",
-    "ParticleTable", "read_particles", "write_particles", "SHAPES", "REQUIRED_COLUMNS", "OPTIONAL_COLUMNS",
+    "ParticleTable", "read_particles", "write_particles", "SHAPES", "REQUIRED_COLUMNS", "OPTIONAL_COLUMNS", "COLUMN_UNITS",
     "Volume", "validate_voxel_size",
     "quaternion_to_matrix", "matrix_to_quaternion", "normal_to_quaternion", "quaternion_to_normal",
     "random_quaternions", "random_unit_vectors",
@@ -43,4 +45,6 @@ __all__ = [
     "structure_tensor_normals", "structure_tensor_orientation", "estimate_wavelength", "wall_limits",
     "find_walls", "parse_wall_normal", "wall_frame", "frame_angles", "detect_wall_normal", "projected_profile",
     "reduced_wall_profiles", "wall_spacing", "axial_angle_deg", "box_slab_volumes",
+    "IMAGEJ_METHODS", "THRESHOLD_METHODS", "StackHistogram", "stack_histogram", "threshold_level", "threshold_value",
+    "parse_threshold",
 ]

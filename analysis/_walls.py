@@ -339,7 +339,7 @@ def projected_profile(volume, normal, edges_um, *, threshold_value=None, mask=No
     Parameters
     ----------
     volume : Volume
-        Binary, fraction, labels or grayscale (then ``threshold_value``: voxels above it are solid).
+        Binary, fraction, labels or grayscale (then ``threshold_value``: voxels >= it are solid, as ImageJ).
     normal : array_like (3,)
         Unit slab normal (x, y, z).
     edges_um : array_like, shape (B + 1,)

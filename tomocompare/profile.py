@@ -44,7 +44,7 @@ from analysis import InputError, ParticleTable, Volume, atomic_path
 
 __all__ = ["ProfileResult", "measure", "measure_trajectory", "open_frames", "check_time_lapse", "PROFILE_COLUMNS", "SUMMARY_KEYS",
            "write_profile_csv", "write_summary_json", "write_results_csv", "plot_profile", "plot_timelapse",
-           "results_row", "wall_results_rows", "write_walls_csv"]
+           "results_row", "wall_results_rows", "write_walls_csv", "SETTINGS_COLUMNS", "DEFAULT_THRESHOLD"]
 
 PROFILE_COLUMNS = ("reduced_position", "position_um", "density", "n_particles", "orientation_mean_deg",
                    "orientation_fwhm_deg")
@@ -52,6 +52,8 @@ SUMMARY_KEYS = ("n_particles", "volume_fraction", "max_density", "wall_thickness
                 "orientation_mean_deg", "orientation_fwhm_deg", "tilt_mean_deg", "order_parameter_S",
                 "percolation_threshold_estimate", "largest_cluster_fraction", "n_clusters", "spans", "structure",
                 "wall_normal", "wall_normal_uncertainty_deg", "n_walls", "wavelength_sd_um")
+#: Threshold of grayscale stacks when none is given (ImageJ's Otsu on the raw stack histogram).
+DEFAULT_THRESHOLD = "otsu"
 #: Where a grayscale stack's density profile comes from (``measure(density=...)``).
 DENSITY_SOURCES = ("voxels", "grey")
 #: Block edge (voxels) of the segmentation behind ``density="grey"`` for a lazy (out-of-core) stack.
@@ -271,22 +273,24 @@ def _measure_table(table: ParticleTable, *, axis, wavelength, bins, contact_tole
 
 
 # ----------------------------------------------------------------------------- volume route
-def _threshold_value(volume, threshold):
-    if volume.kind != "grayscale":
-        return None
-    if isinstance(threshold, str) and threshold.strip().lower() == "otsu":
-        from skimage.filters import threshold_otsu
+def _threshold_value(volume, threshold, warnings):
+    """(method, value) of the solid threshold of a grayscale stack (``value >= t`` is solid); (None, None)
+    for other kinds.
 
-        data = volume.data
-        step = max(1, int(round((np.prod(data.shape) / 2e7) ** (1 / 3))))
-        sample = np.asarray(data[::step, ::step, ::step])
-        if sample.min() == sample.max():
-            return float(sample.min())  # constant stack: nothing above the threshold
-        return float(threshold_otsu(sample))
-    try:
-        return float(threshold)
-    except (TypeError, ValueError):
-        raise InputError(f"threshold must be 'otsu' or a number, got {threshold!r}") from None
+    A method is ImageJ's ``setAutoThreshold("<Method> dark stack")`` on the whole raw stack
+    (:func:`analysis.threshold_value`); a number is used as given. A constant stack has no automatic
+    threshold: nothing is solid then (ImageJ would select every voxel), with a warning.
+    """
+    t = an.parse_threshold(threshold)
+    if volume.kind != "grayscale":
+        return None, None
+    if not isinstance(t, str):
+        return "value", float(t)
+    hist = an.stack_histogram(volume.data, source=volume.meta.get("source"))
+    if not hist.max > hist.min:
+        warnings.append(f"constant stack (every voxel = {hist.min:g}): no {t} threshold, nothing is solid")
+        return t, float(np.nextafter(hist.max, np.inf))
+    return t, an.threshold_value(t, hist)
 
 
 def _grey_levels(volume: Volume, warnings, given=None) -> dict:
@@ -326,7 +330,7 @@ def _measure_volume(volume: Volume, *, axis, wavelength, bins, connectivity, thr
         raise InputError(f"connectivity must be one of {sorted(an.CONNECTIVITY)}, got {connectivity!r}")
     if density not in DENSITY_SOURCES:
         raise InputError(f"density must be one of {list(DENSITY_SOURCES)}, got {density!r}")
-    thr = _threshold_value(volume, threshold)
+    thr_method, thr = _threshold_value(volume, threshold, warnings)
     layers = None
     grey = {}
     if density == "grey" and volume.kind == "grayscale":
@@ -395,7 +399,7 @@ def _measure_volume(volume: Volume, *, axis, wavelength, bins, connectivity, thr
              mean_density=_mean_in(layers, fine_e, wall["lo_um"], wall["hi_um"]),
              wall_thickness_um=wall["thickness_um"], wall_lo_um=wall["lo_um"], wall_hi_um=wall["hi_um"],
              wall_centre_um=centre, wavelength_um=lam, structure=structure, threshold_value=thr,
-             density_source=density_used, grey_background=grey.get("background"),
+             threshold_method=thr_method, density_source=density_used, grey_background=grey.get("background"),
              grey_foreground=grey.get("foreground"), **details)
     profile = dict(reduced_position=(centres - centre) / lam, position_um=centres, density=density,
                    n_particles=counts, orientation_mean_deg=omean, orientation_fwhm_deg=ofwhm)
@@ -493,7 +497,7 @@ def _load(source, voxel_size):
 
 
 def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: int = 26, voxel_size=None,
-            threshold="otsu", contact_tolerance_um: float = an.DEFAULT_CONTACT_TOLERANCE_UM, box_um=None,
+            threshold=DEFAULT_THRESHOLD, contact_tolerance_um: float = an.DEFAULT_CONTACT_TOLERANCE_UM, box_um=None,
             percolation: bool = True, orientation: bool = True, sigma_window_um=None,
             density: str = "voxels", mask=None, fov=None, roi_um=None, flatten=None,
             grey_levels=None) -> ProfileResult:
@@ -519,8 +523,13 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
         Volume connected regions.
     voxel_size : float or (z, y, x), optional
         µm; overrides or supplies a stack's calibration.
-    threshold : "otsu" or float
-        Grey value above which a grayscale voxel is solid.
+    threshold : str or float
+        Grayscale stacks: voxels at or above the threshold are solid (ImageJ's rule). A method of
+        :data:`analysis.THRESHOLD_METHODS` — ImageJ's Auto Threshold names (``"default"``, ``"otsu"``,
+        ``"isodata"``, ``"li"``, ``"triangle"``, ``"huang"``, ``"mean"``, ``"maxentropy"``, ...), computed
+        as ImageJ does on the 256-bin histogram of the whole raw stack with *Stack histogram* and a dark
+        background, so the value equals Fiji's — or a grey value (raw units). Default ``"otsu"``.
+        The method and the value are in the summary (``threshold_method``, ``threshold_value``).
     density : {"voxels", "grey"}
         Grayscale stacks: the density profile from the voxels above the threshold (default), or
         from the grey values — each layer's mean grey value between the measured background and
@@ -560,6 +569,7 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
     mode, normal, axis_name = an.parse_wall_normal(axis)
     bins = _check_bins(bins)
     _wavelength_arg(wavelength)
+    an.parse_threshold(threshold)
     data = _load(source, voxel_size)
     name = str(source) if not isinstance(source, (ParticleTable, Volume)) else getattr(source, "source", None)
     if flatten not in (None, "radial"):
@@ -585,6 +595,12 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
     profile, summary, warnings, tilt, sec, labels, edges, fine = out
     summary["axis"] = axis_name if mode == "axis" else ("auto" if mode == "auto" else summary["wall_normal"])
     summary["walls"] = walls["table"]
+    table = isinstance(data, ParticleTable)
+    summary.setdefault("threshold_method", None)
+    summary.setdefault("threshold_value", None)
+    summary.update(bins=bins, connectivity=None if table else connectivity,
+                   contact_tolerance_um=contact_tolerance_um if table else None,
+                   voxel_size_um=None if table else list(data.voxel_size_um))
     summary["warnings"] = warnings
     return ProfileResult(profile=profile, summary=_clean(summary), tilt_deg=np.asarray(tilt),
                          section_angle_deg=np.asarray(sec), network_labels=labels, edges_um=edges, fine=fine,
@@ -631,8 +647,8 @@ def _measure_walls(data, *, mode, normal, name, wavelength, bins, connectivity, 
         centre = (info.get("fov") or {}).get("centre_xy_um")
         data = radial_flatten(data, mask=smask, centre_xy_um=centre,
                               target=None if grey_levels is None else float(grey_levels[0]))
-    thr = _threshold_value(data, threshold)
     warnings = []
+    thr_method, thr = _threshold_value(data, threshold, warnings)
     grey = None
     if density == "grey" and data.kind == "grayscale":
         grey = _grey_levels(data, warnings, grey_levels)
@@ -751,6 +767,8 @@ def _jam_frame(traj):
 def _fmt(v):
     if v is None:
         return ""
+    if isinstance(v, (bool, np.bool_)):
+        return "1" if v else "0"
     if isinstance(v, (float, np.floating)):
         return "" if not math.isfinite(v) else f"{float(v):.9g}"
     return str(v)
@@ -799,9 +817,26 @@ def write_summary_json(summary, path) -> Path:
     return Path(path)
 
 
+#: Results columns that record how the numbers were made (the settings that change them).
+SETTINGS_COLUMNS = ("axis", "bins", "threshold_method", "threshold_value", "connectivity", "contact_tolerance_um",
+                    "voxel_size_z_um", "voxel_size_y_um", "voxel_size_x_um")
+
+
 def results_row(summary: dict, **front) -> dict:
-    """One Results-table row: ``front`` columns, then the scalar summary keys, spans as span_x/y/z."""
-    row = dict(front)
+    """One Results-table row, as ImageJ's Results tables are laid out.
+
+    Columns: ``Label`` (the input's file name, ``:frame`` for a time-lapse row: what a macro's
+    ``getResultLabel`` returns), the ``front`` columns, the settings (:data:`SETTINGS_COLUMNS`), then
+    the scalar summary keys, spans as ``span_x/y/z``.
+    """
+    label = Path(str(front.get("input", ""))).name or str(front.get("input", ""))
+    if front.get("frame") is not None:
+        label = f"{label}:{front['frame']}"
+    row = {"Label": label, **front}
+    vs = summary.get("voxel_size_um") or [None, None, None]
+    settings = {k: summary.get(k) for k in SETTINGS_COLUMNS[:6]}
+    settings.update(voxel_size_z_um=vs[0], voxel_size_y_um=vs[1], voxel_size_x_um=vs[2])
+    row.update(settings)
     for k in SUMMARY_KEYS + ("mean_density", "largest_cluster_volume_fraction", "engulfed_fraction",
                              "inner_border_ratio", "wall_lo_um", "wall_hi_um"):
         if k == "spans":
@@ -819,8 +854,11 @@ def wall_results_rows(summary: dict, **front) -> list[dict]:
     """One Results row per wall of ``summary["walls"]``: :func:`results_row` with the wall's own
     centre, limits, thickness, densities and orientation in place of the input's."""
     rows = []
-    for w in summary.get("walls") or []:
+    walls = summary.get("walls") or []
+    for w in walls:
         row = results_row(summary, **front, wall=w["wall"], wall_complete=w["complete"])
+        if len(walls) > 1:  # one Label per row, as ImageJ's Results table has it
+            row["Label"] = f"{row['Label']}:wall{w['wall']}"
         row.update(wall_centre_um=w["centre_um"], wall_lo_um=w["lo_um"], wall_hi_um=w["hi_um"],
                    wall_thickness_um=w["thickness_um"], max_density=w["max_density"], mean_density=w["mean_density"],
                    orientation_mean_deg=w["orientation_mean_deg"], orientation_fwhm_deg=w["orientation_fwhm_deg"])
@@ -829,7 +867,7 @@ def wall_results_rows(summary: dict, **front) -> list[dict]:
 
 
 def write_results_csv(rows, path) -> Path:
-    """Write Results rows (dicts with the same keys) atomically."""
+    """Write Results rows (dicts with the same keys) atomically; booleans as 1/0, missing values empty."""
     rows = list(rows)
     keys = list(rows[0]) if rows else []
     with atomic_path(path) as tmp:
