@@ -10,7 +10,7 @@ from ._convex import overlaps, pair_overlaps
 from ._files import atomic_path
 from ._geometry import (matrix_to_quaternion, normal_to_quaternion, quaternion_to_matrix, quaternion_to_normal,
                         random_quaternions, random_unit_vectors)
-from ._packing import random_packing
+from ._packing import deposited_packing, random_packing
 from ._progress import progress
 from ._table import OPTIONAL_COLUMNS, REQUIRED_COLUMNS, SHAPES, ParticleTable, read_particles, write_particles
 from ._volume import Volume, validate_voxel_size
@@ -31,7 +31,7 @@ __all__ = [
     "Volume", "validate_voxel_size",
     "quaternion_to_matrix", "matrix_to_quaternion", "normal_to_quaternion", "quaternion_to_normal",
     "random_quaternions", "random_unit_vectors",
-    "random_packing", "overlaps", "pair_overlaps",
+    "random_packing", "deposited_packing", "overlaps", "pair_overlaps",
     "AXES", "axis_index", "slab_volumes", "table_density_profile", "volume_layer_profile", "rebin_profile",
     "solid_mask", "FWHM_GAUSSIAN", "tilt_deg", "section_angle_deg", "fold_angle_deg", "axial_mean_deg", "fwhm_deg",
     "fwhm_from_histogram", "order_parameter", "percolation_threshold_estimate", "binned_orientation",

@@ -1,7 +1,9 @@
-"""Synthetic particle sets: random sequential addition (RSA) of non-overlapping bodies in a box."""
+"""Synthetic particle sets: random sequential addition (RSA) of non-overlapping bodies in a box, and
+ballistic deposition of bodies onto a plane (dense, touching, jammed-like walls)."""
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from ._convex import SHAPE_CODES, _gjk
@@ -10,7 +12,7 @@ from ._geometry import normal_to_quaternion, quaternion_to_matrix, random_quater
 from ._progress import progress
 from ._table import SHAPES, ParticleTable
 
-__all__ = ["random_packing"]
+__all__ = ["random_packing", "deposited_packing"]
 
 _AXES = {"x": 0, "y": 1, "z": 2}
 
@@ -177,3 +179,148 @@ def random_packing(shape: str, *, box_um, n: int | None = None, volume_fraction:
         meta={"box_um": [float(v) for v in np.ravel(np.column_stack([lo, hi]))], "volume_fraction": achieved,
               "volume_fraction_requested": volume_fraction, "seed": seed if isinstance(seed, int) else None,
               "generator": "random_packing"})
+
+
+@numba.njit(cache=True)
+def _clashes(kind, i, ci, centers, rots, radii, half_t, bound):
+    for j in range(i):
+        dx = ci[0] - centers[j, 0]
+        dy = ci[1] - centers[j, 1]
+        dz = ci[2] - centers[j, 2]
+        if dx * dx + dy * dy + dz * dz > (bound[i] + bound[j]) ** 2:
+            continue
+        if _gjk(kind, ci, rots[i], radii[i], half_t[i], kind, centers[j], rots[j], radii[j], half_t[j], 0.0):
+            return True
+    return False
+
+
+@numba.njit(cache=True)
+def _drop_kernel(kind, lateral, centers, rots, radii, half_t, bound, extent_x, x_floor, step, n_bisect):
+    """Drop bodies one by one along −x from above the pile onto the plane ``x = x_floor``.
+
+    Body ``i`` is tried at the lateral positions ``lateral[i, :, :]`` (y, z) and kept where it
+    comes to rest lowest; at each, it stops at the first contact (exact GJK test, refined by
+    bisection to ``step / 2**n_bisect``) with the floor or with a body placed before it.
+    ``centers`` (n, 3) is filled in.
+    """
+    n = centers.shape[0]
+    top = x_floor
+    for i in range(n):
+        best = np.inf
+        for t in range(lateral.shape[1]):
+            ci = np.empty(3)
+            ci[1] = lateral[i, t, 0]
+            ci[2] = lateral[i, t, 1]
+            x_free = top + bound[i] + step
+            lo_x = x_floor + extent_x[i]
+            x_try = x_free
+            hit = False
+            while x_free > lo_x:
+                x_try = max(x_free - step, lo_x)
+                ci[0] = x_try
+                if _clashes(kind, i, ci, centers, rots, radii, half_t, bound):
+                    hit = True
+                    break
+                x_free = x_try
+            if hit:
+                a, b = x_try, x_free  # a overlaps, b is free
+                for _ in range(n_bisect):
+                    m = 0.5 * (a + b)
+                    ci[0] = m
+                    if _clashes(kind, i, ci, centers, rots, radii, half_t, bound):
+                        a = m
+                    else:
+                        b = m
+                x_free = b
+            if x_free < best:
+                best = x_free
+                centers[i, 0] = x_free
+                centers[i, 1] = ci[1]
+                centers[i, 2] = ci[2]
+        if centers[i, 0] + bound[i] > top:
+            top = centers[i, 0] + bound[i]
+
+
+def deposited_packing(shape: str, *, box_yz_um, n: int, x_floor_um: float = 0.0, radius_mean_um: float = 4.0,
+                      radius_sd_um: float = 1.0, thickness_um: float = 1.0, orientation: str = "aligned",
+                      spread_deg: float = 30.0, trials: int = 8, seed=None) -> ParticleTable:
+    """Ballistic deposition: bodies dropped one by one along −x onto the plane ``x = x_floor_um``.
+
+    A jammed-like wall of touching bodies (contacts at every angle: face on face, rim on face,
+    edge-on against face-on), as a front pushing particles together leaves them: each body,
+    with its orientation drawn like :func:`random_packing`'s, is lowered along −x from above
+    the pile until it touches the floor or a body placed before it (exact GJK test; contact
+    located to ``thickness_um / 2048``), at ``trials`` uniform lateral positions (bounding
+    sphere inside ``box_yz_um``); it stays where it came to rest lowest (more trials, denser
+    piles). Bodies touch but never overlap.
+
+    Parameters
+    ----------
+    shape : {"platelet", "cube", "sphere"}
+    box_yz_um : (y0, y1, z0, z1)
+        Lateral box, µm.
+    n : int
+        Number of bodies.
+    x_floor_um : float
+        The plane the pile rests on, µm.
+    radius_mean_um, radius_sd_um, thickness_um : float
+        Sizes as in :func:`random_packing` (µm).
+    orientation : {"aligned", "isotropic"}
+        ``"aligned"``: normals along x tilted by a Gaussian of sd ``spread_deg``.
+    spread_deg : float
+        Tilt spread of aligned bodies, degrees.
+    trials : int
+        Lateral positions tried per body (≥ 1).
+    seed : int or numpy Generator, optional
+
+    Returns
+    -------
+    ParticleTable
+        With quaternions; ``meta["box_um"]`` spans the floor to the top of the pile.
+    """
+    if shape not in SHAPES:
+        raise InputError(f"shape must be one of {list(SHAPES)}, got {shape!r}")
+    if int(n) != n or n < 1:
+        raise InputError(f"n must be a positive integer, got {n!r}")
+    if radius_mean_um <= 0 or radius_sd_um < 0 or thickness_um <= 0:
+        raise InputError("sizes must be positive (radius_mean_um, thickness_um) and non-negative (sd)")
+    yz = np.asarray(box_yz_um, float).reshape(-1)
+    if yz.size != 4 or not np.all(np.isfinite(yz)) or yz[1] <= yz[0] or yz[3] <= yz[2]:
+        raise InputError(f"box_yz_um must be (y0, y1, z0, z1) with y1 > y0 and z1 > z0, got {box_yz_um!r}")
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    n = int(n)
+    r_min = max(radius_mean_um / 4, thickness_um / 2 if shape == "platelet" else 0.0)
+    radii = rng.normal(radius_mean_um, radius_sd_um, n)
+    while (radii < r_min).any():
+        bad = radii < r_min
+        radii[bad] = rng.normal(radius_mean_um, radius_sd_um, int(bad.sum()))
+    thickness = np.full(n, float(thickness_um)) if shape == "platelet" else 2 * radii
+    quats = _orientations(rng, n, shape, orientation, "x", spread_deg)
+    rots = np.ascontiguousarray(quaternion_to_matrix(quats))
+    bound = {"platelet": np.hypot(radii, thickness / 2), "cube": np.sqrt(3) * radii, "sphere": radii}[shape]
+    lo, hi = yz[0::2], yz[1::2]
+    if np.any(2 * bound.max() >= hi - lo):
+        raise InputError(f"the largest particle (bounding radius {bound.max():.3g} µm) does not fit in the box")
+    if int(trials) != trials or trials < 1:
+        raise InputError(f"trials must be a positive integer, got {trials!r}")
+    lateral = rng.uniform(lo + bound[:, None, None], hi - bound[:, None, None], (n, int(trials), 2))
+    centers = np.zeros((n, 3))
+    # half extent along x: support of each body in −x
+    if shape == "platelet":
+        a = rots[:, 0, 2]
+        extent_x = np.abs(a) * thickness / 2 + radii * np.sqrt(np.maximum(0.0, 1 - a * a))
+    elif shape == "cube":
+        extent_x = radii * np.abs(rots[:, 0, :]).sum(axis=1)
+    else:
+        extent_x = radii.copy()
+    _drop_kernel(SHAPE_CODES[shape], lateral, centers, rots, np.ascontiguousarray(radii), np.ascontiguousarray(thickness / 2),
+                 np.ascontiguousarray(bound), np.ascontiguousarray(extent_x), float(x_floor_um),
+                 0.25 * float(thickness_um if shape == "platelet" else radii.min()), 9)
+    normals = rots[:, :, 2]
+    x_top = float((centers[:, 0] + extent_x).max())
+    return ParticleTable(
+        {"id": np.arange(n), "shape": np.full(n, shape), "x": centers[:, 0], "y": centers[:, 1], "z": centers[:, 2],
+         "radius": radii, "thickness": thickness, "nx": normals[:, 0], "ny": normals[:, 1], "nz": normals[:, 2],
+         "qw": quats[:, 0], "qx": quats[:, 1], "qy": quats[:, 2], "qz": quats[:, 3]},
+        meta={"box_um": [float(x_floor_um), x_top, float(yz[0]), float(yz[1]), float(yz[2]), float(yz[3])],
+              "seed": seed if isinstance(seed, int) else None, "generator": "deposited_packing"})

@@ -51,6 +51,7 @@ from . import _intensity as _int
 from ._chunked import BlockGrid, Scratch, apply_lut_blocks, grow_labels_blocks, label_blocks
 from ._partial_volume import grey_levels
 from ._regions import MomentAccumulator, QuarticAccumulator, moments_table
+from ._junctions import split_at_junctions
 from ._separation import (DIP_KAPPA, DIP_Z, FaceTensorAccumulator, curvature_noise, dip_classes, distance_watershed,
                           parent_labels, plan_thickness_split)
 
@@ -71,6 +72,16 @@ MAX_HOLE_FACTOR = 10
 #: Benchmark hook (benchmarks/bench_skip.py): False processes blocks without foreground like any other
 #: block (same result, for measuring what the skip saves). Not an option: leave it True.
 _SKIP_EMPTY_BLOCKS = True
+
+
+def _typical_thickness(acc, vs, min_size):
+    """Thickness (µm) of the thinnest quarter of the regions, when no platelet thickness is known."""
+    ids = np.nonzero(acc.count >= min_size)[0]
+    ids = ids[ids > 0]
+    if ids.size == 0:
+        return None
+    w = np.linalg.eigvalsh(acc.covariance_um2(vs)[ids])
+    return float(np.percentile(np.sqrt(12.0 * np.maximum(w[:, 0], 0.0)), 25))
 
 
 @dataclass
@@ -135,8 +146,8 @@ def _validate(volume, threshold, denoise, denoise_strength, separation, shape, m
 
 def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_strength: float | None = None,
             separation: str = "oriented", shape: str = "platelet", min_size_voxels: int | None = None,
-            fill_holes: bool = True, thickness_um: float | None = None, chunks=None, on_disk: bool | None = None,
-            progress: bool = True) -> SegmentResult:
+            fill_holes: bool = True, thickness_um: float | None = None, junctions: bool = True, chunks=None,
+            on_disk: bool | None = None, progress: bool = True) -> SegmentResult:
     """Segment a grey-value stack into particles.
 
     Parameters
@@ -168,6 +179,9 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
         size (larger enclosed cavities are real gaps, e.g. between stacked platelets).
     thickness_um : float, optional
         Platelet thickness for the thickness cuts; default estimated from the data.
+    junctions : bool
+        With ``separation="oriented"``: split regions that are not one disk where the local
+        sheet normal jumps (platelets touching at angles; :mod:`tomocompare._junctions`).
     chunks : int or (z, y, x) ints, optional
         Block edge in voxels for out-of-core processing; None = one block.
     on_disk : bool, optional
@@ -323,6 +337,7 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
     t_used = thickness_um
     n_cut_components = 0
     n_reverted = 0
+    junction_info = {}
     if separation == "watershed":
         mask = np.asarray(cls) > 0
         t_vox = (thickness_um / min(vs)) if thickness_um else 10.0
@@ -423,6 +438,16 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
         grow_labels_blocks(core_lab, cls, grid, free, GROW_ITERATIONS, zero_blocks=empty, disable=disable)
         grown = free
         final_src, n = grown, n1
+        if junctions:
+            t_j = time.perf_counter()
+            acc_j = MomentAccumulator(n)
+            for core in solid:
+                acc_j.add(final_src[core], [s.start for s in core])
+            t_split = t_used if t_used else _typical_thickness(acc_j, vs, min_size)
+            if t_split:
+                n, junction_info = split_at_junctions(final_src, den_all, acc_j, voxel_size_um=vs,
+                                                      thickness_um=t_split, min_size=min_size)
+            timings["junctions_s"] = time.perf_counter() - t_j
     timings["separation_s"] = time.perf_counter() - t0
     del den_all
 
@@ -464,7 +489,8 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
     meta = {"source": source, "threshold_method": threshold if isinstance(threshold, str) else "value",
             "threshold": thr, "background_mean": m0, "foreground_mean": m1, "noise_sigma": noise,
             "snr": float(snr), "denoise": method, "denoise_strength": strength, "separation": separation,
-            "dip_tau": float(tau), "thickness_um_used": t_used,
+            "dip_tau": float(tau), "thickness_um_used": t_used, "junctions": bool(junctions and oriented),
+            **junction_info,
             "n_thickness_cut_components": n_cut_components - n_reverted, "n_cuts_reverted": n_reverted,
             "holes_filled": n_holes, "min_size_voxels": min_size, "chunks": grid.chunks,
             "n_blocks": grid.n_blocks, "n_blocks_skipped": int(empty.sum()),

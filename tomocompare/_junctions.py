@@ -1,0 +1,404 @@
+"""Splitting platelets that touch at an angle: local sheet normals, orientation-consistent regions.
+
+The dip and thickness cuts of :mod:`tomocompare._separation` split platelets lying face to
+face. Walls of the model also hold bodies touching at angles — edge-on against face-on, a rim
+on a face, T- and X-junctions, bent stacks — where the grey values show no dip at all. A
+platelet is a thin slab: inside one, the grey-value gradients all point along its normal, so the
+structure tensor ``J = G_ρ * (∇g ∇gᵀ)`` (gradient at scale σ, integrated over ρ ≈ the
+half-thickness) has one dominant eigenvalue whose eigenvector is the local normal, and a
+coherence ``(λ1 − λ2)/(λ1 + λ2 + λ3)`` near 1. Where two platelets meet, the tensor mixes the
+two normals: the normal jumps and the coherence drops. For each region whose equivalent
+cylinder is larger than its voxels (:func:`fit_ratio`: a lone disk's moments give back its own
+volume; an L, T or X of two disks gives a cylinder much larger than the solid), or that is
+thicker than ``SPLIT_THICKNESS`` platelets, the split:
+
+1. computes normals and coherence over the region's bounding box (scipy Gaussian
+   derivatives, one eigen-decomposition per voxel of the region);
+2. grows regions of consistent normal (numba kernel): seeds in order of decreasing
+   coherence, a voxel joins when its coherence is above ``min_coherence`` and its normal is
+   within ``max_angle_deg`` of the *seed's* normal (a fixed reference, so a chain of small
+   turns cannot walk round a junction); pieces below the minimum size, and pieces that are no
+   sheet (a strip of rim, whose tensor normal is radial: second extent < ``MIN_SHEET_EXTENT`` t),
+   are given up;
+3. gives the voxels left (junctions, rims) to the nearest piece (Euclidean distance transform);
+4. merges pieces of the same region whose normals agree, whose planes coincide and whose union
+   is itself a disk (fit ratio ≤ ``MERGE_FIT_RATIO``): the two halves of a platelet crossed by
+   another in an X, or a platelet cut by a rim lying on it.
+
+The split is decided from the labels and the denoised grey values of each region's box only,
+so the chunked and the whole-volume pipelines give the same result.
+
+Cost (measured in benchmarks/results_roundtrip.md): nine float32 Gaussian filters over the
+boxes of the regions split plus one 3 × 3 eigen-decomposition per voxel of them; peak memory
+≈ 60 B per voxel of the largest box.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+__all__ = ["fit_ratio", "local_normals", "orientation_regions", "split_at_junctions", "SPLIT_FIT_RATIO",
+           "MERGE_FIT_RATIO"]
+
+#: Regions whose equivalent cylinder exceeds their voxel volume by this factor are split.
+SPLIT_FIT_RATIO = 1.12
+#: ... and so are regions thicker than this many platelet thicknesses (stacks at small angles).
+SPLIT_THICKNESS = 1.4
+#: Pieces are merged only when their union's equivalent cylinder is within this factor of its voxels
+#: (two halves of a disk of radius R crossed by a platelet of thickness t: ≈ 1 / (1 − 2t/(πR))).
+MERGE_FIT_RATIO = 1.3
+#: Largest angle between a voxel's normal and its region seed's normal (degrees).
+MAX_ANGLE_DEG = 9.0
+#: Lowest coherence for a voxel to seed or join a region.
+MIN_COHERENCE = 0.45
+#: A piece is a sheet when its second-largest extent (sqrt(12 × middle covariance eigenvalue)) is at
+#: least this many platelet thicknesses; narrower pieces (strips of rim) go to their neighbours.
+MIN_SHEET_EXTENT = 2.5
+#: Largest angle between the normals of two pieces that may be merged (degrees).
+MERGE_ANGLE_DEG = 10.0
+
+
+def fit_ratio(count, cov_um2, voxel_volume_um3):
+    """Equivalent-cylinder volume over voxel volume, per region.
+
+    Parameters
+    ----------
+    count : int array (n,)
+        Voxels per region.
+    cov_um2 : float array (n, 3, 3)
+        Covariance of each region's solid, µm² (:meth:`MomentAccumulator.covariance_um2`).
+    voxel_volume_um3 : float
+
+    Returns
+    -------
+    ndarray (n,)
+        ``π R² t / V`` with ``t = sqrt(12 c_min)``, ``R = 2 sqrt(mean of the other two)``: 1 for a
+        solid cylinder of any size, > 1 for solids that are not one disk (an L, T, X of disks).
+    """
+    w = np.maximum(np.linalg.eigvalsh(cov_um2), 0.0)
+    t = np.sqrt(12.0 * w[:, 0])
+    r2 = 4.0 * 0.5 * (w[:, 1] + w[:, 2])
+    vol = np.maximum(np.asarray(count, np.float64), 1.0) * float(voxel_volume_um3)
+    return np.pi * r2 * t / vol
+
+
+def local_normals(den, mask, *, sigma_vox: float, rho_vox: float, voxel_size_um=(1.0, 1.0, 1.0)):
+    """Local sheet normal and coherence at the voxels of ``mask`` (structure tensor of the grey values).
+
+    Parameters
+    ----------
+    den : float32 ndarray (nz, ny, nx)
+        Denoised grey values (the box of the region plus a margin of ≈ 3(σ + ρ) voxels).
+    mask : bool ndarray, same shape
+        Voxels where the normal is wanted.
+    sigma_vox, rho_vox : float
+        Gradient and integration scales, voxels.
+    voxel_size_um : (z, y, x)
+        For anisotropic voxels: gradients are taken in µm⁻¹.
+
+    Returns
+    -------
+    normals : float32 (N, 3), (z, y, x) components, unit, for the voxels ``np.nonzero(mask)`` in order
+    coherence : float32 (N,) in [0, 1]
+    """
+    from scipy import ndimage as ndi
+
+    den = np.asarray(den, np.float32)
+    vs = np.asarray(voxel_size_um, np.float64)
+    g = []
+    for a in range(3):
+        order = [0, 0, 0]
+        order[a] = 1
+        g.append((ndi.gaussian_filter(den, sigma_vox, order=order, mode="nearest") / vs[a]).astype(np.float32))
+    idx = np.nonzero(mask)
+    n = idx[0].size
+    t = np.empty((n, 3, 3), np.float64)
+    for a, b in [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)]:
+        comp = ndi.gaussian_filter(g[a] * g[b], rho_vox, mode="nearest")[idx]
+        t[:, a, b] = comp
+        t[:, b, a] = comp
+    del g
+    w, v = np.linalg.eigh(t)
+    coh = (w[:, 2] - w[:, 1]) / np.maximum(w.sum(axis=1), 1e-30)
+    return v[:, :, 2].astype(np.float32), np.clip(coh, 0.0, 1.0).astype(np.float32)
+
+
+@numba.njit(cache=True, nogil=True)
+def _grow_kernel(index, shape, normals, coh, order, min_coh, cos_max, min_piece, out):
+    """Regions of consistent normal over the voxels ``index`` (flat indices into ``shape``).
+
+    ``order``: voxel positions in seeding order. ``out`` (len(index),): 0 unassigned, else the
+    piece (1..); pieces smaller than ``min_piece`` are given up (their voxels stay 0 and seed no
+    further region). Returns the number of pieces.
+    """
+    nz, ny, nx = shape
+    n = index.size
+    lookup = np.full(nz * ny * nx, -1, np.int64)  # position of each flat voxel in ``index`` (-1: not in it)
+    for p in range(n):
+        lookup[index[p]] = p
+    tried = np.zeros(n, np.bool_)
+    stack = np.empty(n, np.int64)
+    members = np.empty(n, np.int64)
+    n_pieces = 0
+    for s in range(n):
+        seed = order[s]
+        if out[seed] != 0 or tried[seed] or coh[seed] < min_coh:
+            continue
+        ref0, ref1, ref2 = normals[seed, 0], normals[seed, 1], normals[seed, 2]
+        label = n_pieces + 1
+        top = 0
+        size = 0
+        stack[top] = seed
+        top += 1
+        out[seed] = label
+        while top > 0:
+            top -= 1
+            p = stack[top]
+            members[size] = p
+            size += 1
+            f = index[p]
+            k = f // (ny * nx)
+            j = (f // nx) % ny
+            i = f % nx
+            for d in range(6):
+                kk, jj, ii = k, j, i
+                if d == 0:
+                    kk -= 1
+                elif d == 1:
+                    kk += 1
+                elif d == 2:
+                    jj -= 1
+                elif d == 3:
+                    jj += 1
+                elif d == 4:
+                    ii -= 1
+                else:
+                    ii += 1
+                if kk < 0 or jj < 0 or ii < 0 or kk >= nz or jj >= ny or ii >= nx:
+                    continue
+                q = lookup[(kk * ny + jj) * nx + ii]
+                if q < 0 or out[q] != 0 or tried[q] or coh[q] < min_coh:
+                    continue
+                dot = normals[q, 0] * ref0 + normals[q, 1] * ref1 + normals[q, 2] * ref2
+                if abs(dot) < cos_max:
+                    continue
+                out[q] = label
+                stack[top] = q
+                top += 1
+        if size < min_piece:
+            for m in range(size):
+                out[members[m]] = 0
+                tried[members[m]] = True
+        else:
+            n_pieces += 1
+    return n_pieces
+
+
+def orientation_regions(mask, normals, coherence, *, max_angle_deg=None, min_coherence=None, min_piece=64):
+    """Pieces of ``mask`` with consistent normals (6-connected growth from coherent seeds).
+
+    Parameters
+    ----------
+    mask : bool ndarray (nz, ny, nx)
+    normals, coherence : from :func:`local_normals` (voxels of ``mask`` in ``np.nonzero`` order)
+    max_angle_deg : float, optional
+        Largest axial angle between a voxel's normal and its piece's seed normal (default
+        ``MAX_ANGLE_DEG``).
+    min_coherence : float, optional
+        Default ``MIN_COHERENCE``.
+    min_piece : int
+        Smallest piece kept, voxels.
+
+    Returns
+    -------
+    uint32 ndarray, shape of ``mask``: 0 outside the mask and at voxels of no piece, else 1..n.
+    """
+    max_angle_deg = MAX_ANGLE_DEG if max_angle_deg is None else max_angle_deg
+    min_coherence = MIN_COHERENCE if min_coherence is None else min_coherence
+    index = np.flatnonzero(mask).astype(np.int64)
+    out = np.zeros(index.size, np.int64)
+    order = np.argsort(-coherence, kind="stable").astype(np.int64)
+    _grow_kernel(index, np.array(mask.shape, np.int64), np.ascontiguousarray(normals, np.float32),
+                 np.ascontiguousarray(coherence, np.float32), order, float(min_coherence),
+                 float(np.cos(np.radians(max_angle_deg))), int(min_piece), out)
+    lab = np.zeros(mask.shape, np.uint32)
+    lab.flat[index] = out
+    return lab
+
+
+def _piece_moments(lab, n, vs):
+    """count (n+1,), centroid µm (n+1, 3), second-moment sums µm² (n+1, 3, 3) about the origin."""
+    idx = np.nonzero(lab)
+    l = lab[idx]
+    p = np.stack(idx, axis=1).astype(np.float64) * np.asarray(vs)
+    cnt = np.bincount(l, minlength=n + 1).astype(np.float64)
+    s1 = np.stack([np.bincount(l, p[:, a], minlength=n + 1) for a in range(3)], axis=1)
+    s2 = np.zeros((n + 1, 3, 3))
+    for a in range(3):
+        for b in range(a, 3):
+            s2[:, a, b] = s2[:, b, a] = np.bincount(l, p[:, a] * p[:, b], minlength=n + 1)
+    return cnt, s1, s2
+
+
+def _cov(cnt, s1, s2, vs):
+    m = np.maximum(cnt, 1.0)
+    c = s1 / m[..., None]
+    cov = s2 / m[..., None, None] - c[..., :, None] * c[..., None, :]
+    cov = cov + np.diag(np.asarray(vs, np.float64) ** 2 / 12.0)
+    return c, cov
+
+
+def _merge_pieces(lab, n, vs, thickness_um):
+    """Greedy merge of parallel, coplanar pieces whose union is one disk; returns relabelled ``lab``, count."""
+    cnt, s1, s2 = _piece_moments(lab, n, vs)
+    vvox = float(np.prod(vs))
+    parent = np.arange(n + 1)
+    while True:
+        groups = [g for g in range(1, n + 1) if parent[g] == g]
+        if len(groups) < 2:
+            break
+        c, cov = _cov(cnt[groups], s1[groups], s2[groups], vs)
+        w, v = np.linalg.eigh(cov)
+        nrm = v[:, :, 0]
+        thick = np.sqrt(12.0 * np.maximum(w[:, 0], 0))
+        best = None
+        for a in range(len(groups)):
+            for b in range(a + 1, len(groups)):
+                cosang = abs(float(nrm[a] @ nrm[b]))
+                if cosang < np.cos(np.radians(MERGE_ANGLE_DEG)):
+                    continue
+                nm = nrm[a] + np.sign(nrm[a] @ nrm[b]) * nrm[b]
+                nm /= np.linalg.norm(nm)
+                tol = 0.5 * max(thickness_um, thick[a], thick[b])
+                if abs(float((c[a] - c[b]) @ nm)) > tol:
+                    continue
+                ga, gb = groups[a], groups[b]
+                uc, ucov = _cov(cnt[ga] + cnt[gb], s1[ga] + s1[gb], s2[ga] + s2[gb], vs)
+                ratio = float(fit_ratio(np.array([cnt[ga] + cnt[gb]]), ucov[None], vvox)[0])
+                if ratio <= MERGE_FIT_RATIO and (best is None or ratio < best[0]):
+                    best = (ratio, ga, gb)
+        if best is None:
+            break
+        _, ga, gb = best
+        parent[gb] = ga
+        cnt[ga] += cnt[gb]
+        s1[ga] += s1[gb]
+        s2[ga] += s2[gb]
+    root = parent.copy()
+    for g in range(n + 1):
+        r = g
+        while root[r] != r:
+            r = root[r]
+        root[g] = r
+    keep = np.unique(root[1:])
+    lut = np.zeros(n + 1, np.uint32)
+    lut[keep] = np.arange(1, keep.size + 1, dtype=np.uint32)
+    return lut[root][lab], int(keep.size)
+
+
+def split_region(den_box, region, *, voxel_size_um, thickness_um, min_piece):
+    """Split one region (bool mask in its box) at junctions; returns uint32 pieces (0 outside) and their count.
+
+    ``den_box`` is the denoised grey values of the box with the same margin on every side as
+    ``region`` (the region is False in the margin).
+    """
+    from scipy import ndimage as ndi
+
+    vs = np.asarray(voxel_size_um, np.float64)
+    h = float(vs.min())
+    t_vox = thickness_um / h
+    sigma = max(0.7, 0.2 * t_vox)
+    rho = max(1.0, 0.4 * t_vox)
+    normals, coh = local_normals(den_box, region, sigma_vox=sigma, rho_vox=rho, voxel_size_um=vs)
+    pieces = orientation_regions(region, normals, coh, min_piece=min_piece)
+    n = int(pieces.max())
+    if n < 2:
+        return None, 1
+    # pieces that are no sheet (a strip of rim: one in-plane extent about the thickness) are given up
+    cnt, s1, s2 = _piece_moments(pieces, n, vs)
+    _, cov = _cov(cnt, s1, s2, vs)
+    w = np.maximum(np.linalg.eigvalsh(cov), 0.0)
+    sheet = np.sqrt(12.0 * w[:, 1]) >= MIN_SHEET_EXTENT * thickness_um
+    sheet[0] = False
+    if sheet.sum() < 2:
+        return None, 1
+    lut = np.zeros(n + 1, np.uint32)
+    lut[sheet] = np.arange(1, int(sheet.sum()) + 1, dtype=np.uint32)
+    pieces = lut[pieces]
+    n = int(sheet.sum())
+    # voxels of no piece → the nearest piece
+    miss = region & (pieces == 0)
+    if miss.any():
+        _, near = ndi.distance_transform_edt(pieces == 0, sampling=vs, return_indices=True)
+        pieces[miss] = pieces[tuple(a[miss] for a in near)]
+    pieces, n = _merge_pieces(pieces, n, vs, thickness_um)
+    if n < 2:
+        return None, 1
+    return pieces, n
+
+
+def split_at_junctions(labels, den, acc, *, voxel_size_um, thickness_um, min_size, margin_vox=None, log=None):
+    """Split every region of ``labels`` whose equivalent cylinder exceeds its voxels (in place).
+
+    Parameters
+    ----------
+    labels : uint32 array-like (nz, ny, nx)
+        Labels 1..n (numpy or memmap), modified in place; new pieces get labels n+1, n+2, ...
+    den : float32 array-like, same shape
+        Denoised grey values.
+    acc : tomocompare._regions.MomentAccumulator
+        Moments of ``labels``.
+    voxel_size_um : (z, y, x)
+    thickness_um : float
+        Platelet thickness (sets the tensor scales and the merge tolerance).
+    min_size : int
+        Smallest piece, voxels.
+
+    Returns
+    -------
+    (int, dict)
+        The new number of labels, and counts ``n_split_candidates``, ``n_split``, ``n_new_pieces``.
+    """
+    vs = np.asarray(voxel_size_um, np.float64)
+    n = acc.n
+    ids = np.nonzero(acc.count >= 2 * min_size)[0]
+    ids = ids[ids > 0]
+    info = {"n_split_candidates": 0, "n_split": 0, "n_new_pieces": 0}
+    if ids.size == 0:
+        return n, info
+    cov = acc.covariance_um2(vs)[ids]
+    ratio = fit_ratio(acc.count[ids], cov, float(np.prod(vs)))
+    thick = np.sqrt(12.0 * np.maximum(np.linalg.eigvalsh(cov)[:, 0], 0.0))
+    cand = ids[(ratio > SPLIT_FIT_RATIO) | (thick > SPLIT_THICKNESS * thickness_um)]
+    info["n_split_candidates"] = int(cand.size)
+    t_vox = thickness_um / float(vs.min())
+    margin = int(np.ceil(3 * (max(0.7, 0.2 * t_vox) + max(1.0, 0.4 * t_vox)))) + 1 if margin_vox is None else margin_vox
+    shape = np.asarray(labels.shape)
+    next_id = n + 1
+    for lab_id in cand:
+        lo = acc.bbmin[lab_id]
+        hi = acc.bbmax[lab_id] + 1
+        olo = np.maximum(lo - margin, 0)
+        ohi = np.minimum(hi + margin, shape)
+        box = tuple(slice(a, b) for a, b in zip(olo, ohi))
+        lab_box = np.asarray(labels[box])
+        region = lab_box == lab_id
+        pieces, k = split_region(np.asarray(den[box]), region, voxel_size_um=vs, thickness_um=thickness_um,
+                                 min_piece=min_size)
+        if pieces is None:
+            continue
+        # the largest piece keeps the label, the others get new ones
+        sizes = np.bincount(pieces[region], minlength=k + 1)
+        big = int(np.argmax(sizes[1:])) + 1
+        lut = np.zeros(k + 1, np.int64)
+        others = [p for p in range(1, k + 1) if p != big]
+        lut[big] = lab_id
+        lut[others] = next_id + np.arange(len(others))
+        next_id += len(others)
+        out = lab_box.copy()
+        out[region] = lut[pieces[region]].astype(out.dtype)
+        labels[box] = out
+        info["n_split"] += 1
+        info["n_new_pieces"] += len(others)
+    return next_id - 1, info
