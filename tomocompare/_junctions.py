@@ -54,7 +54,7 @@ MAX_ANGLE_DEG = 9.0
 MIN_COHERENCE = 0.45
 #: A piece is a sheet when its second-largest extent (sqrt(12 × middle covariance eigenvalue)) is at
 #: least this many platelet thicknesses; narrower pieces (strips of rim) go to their neighbours.
-MIN_SHEET_EXTENT = 2.5
+MIN_SHEET_EXTENT = 1.8
 #: Largest angle between the normals of two pieces that may be merged (degrees).
 MERGE_ANGLE_DEG = 10.0
 

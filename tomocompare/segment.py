@@ -69,9 +69,76 @@ PROFILE_DIP = 0.02
 #: Enclosed background cavities up to this many × min_size_voxels are filled (larger ones are real
 #: gaps, e.g. between the faces of stacked platelets).
 MAX_HOLE_FACTOR = 10
+#: Largest relative excess of a fitted platelet cylinder over its region's voxel volume (the fit error
+#: of one disk at ≥ 4 voxels per thickness is below it); beyond it the region is flagged ``merged``.
+FIT_TOLERANCE = 0.12
+#: Absolute slack (solid fraction) of the density check per slab.
+DENSITY_SLACK = 0.01
 #: Benchmark hook (benchmarks/bench_skip.py): False processes blocks without foreground like any other
 #: block (same result, for measuring what the skip saves). Not an option: leave it True.
 _SKIP_EMPTY_BLOCKS = True
+
+
+def _physical_fit(table, acc, labels, grid, zero, vs, origin_um, shape):
+    """Equivalent shapes that cannot exceed the solid they stand for, and the density check.
+
+    Platelets: ``fit_ratio`` = volume of the moment cylinder / voxel volume (1 for one solid disk,
+    :func:`tomocompare._junctions.fit_ratio`). A region with ``fit_ratio > 1 + FIT_TOLERANCE``
+    is not one disk (platelets left merged, or cut by the stack's faces): it is flagged
+    ``merged = 1`` and its radius shrunk so that its cylinder holds exactly its voxel volume.
+    Cubes and spheres are volume-equivalent by construction (``fit_ratio`` 1).
+
+    Then the table's own solid-fraction profile along x (exact slab volumes, bins of 1 µm or
+    4 voxels) is compared with the voxels': a bin where the table exceeds the voxels by more than
+    ``FIT_TOLERANCE`` × the voxel fraction + ``DENSITY_SLACK`` adds a line to ``meta["warnings"]``.
+    Returns the table and the meta entries ``n_merged``, ``table_density_max``,
+    ``voxel_density_max``, ``density_excess_max``, ``warnings``.
+    """
+    from analysis import table_density_profile
+
+    from ._junctions import fit_ratio as _fit_ratio
+
+    cols = {c: np.asarray(table[c]) for c in table.columns}
+    ids = cols["id"].astype(np.int64)
+    n = len(ids)
+    ratio = np.ones(n)
+    merged = np.zeros(n, np.int8)
+    if shape == "platelet" and n:
+        ratio = _fit_ratio(acc.count[ids], acc.covariance_um2(vs)[ids], float(np.prod(vs)))
+        merged = (ratio > 1.0 + FIT_TOLERANCE).astype(np.int8)
+        big = merged == 1
+        cols["radius"] = np.where(big, np.sqrt(cols["volume_um3"] / (np.pi * cols["thickness"])), cols["radius"])
+    cols["fit_ratio"] = ratio
+    cols["merged"] = merged
+    out = ParticleTable(cols, meta=dict(table.meta))
+    warnings = []
+    if shape == "platelet" and np.any(merged):
+        warnings.append(f"{int(merged.sum())} of {n} regions are not one platelet (fit_ratio > {1 + FIT_TOLERANCE:g}):"
+                        f" flagged merged, radius reduced to the region's volume")
+    # density check: the table's profile against the voxels', across x
+    nx = labels.shape[2]
+    layer = np.zeros(nx, np.int64)
+    for blk, core in enumerate(grid.cores()):
+        if not zero[blk]:
+            layer[core[2]] += np.count_nonzero(np.asarray(labels[core]), axis=(0, 1))
+    area = float(labels.shape[0] * labels.shape[1])
+    bin_vox = max(4, int(round(1.0 / vs[2])))
+    nb = max(1, nx // bin_vox)
+    edges = origin_um[2] + np.arange(nb + 1) * bin_vox * vs[2]
+    vox_prof = layer[:nb * bin_vox].reshape(nb, bin_vox).sum(axis=1) / (area * bin_vox)
+    tab_prof = (table_density_profile(out, edges, axis="x", cross_section_um2=area * vs[0] * vs[1])
+                if n else np.zeros(nb))
+    excess = tab_prof - vox_prof
+    bad = excess > FIT_TOLERANCE * vox_prof + DENSITY_SLACK
+    if bad.any():
+        k = int(np.argmax(excess))
+        warnings.append(f"the particle table's density exceeds the voxels' in {int(bad.sum())} of {nb} slabs across x "
+                        f"(worst {tab_prof[k]:.3f} against {vox_prof[k]:.3f} at x = {0.5 * (edges[k] + edges[k + 1]):.2f}"
+                        f" µm): fitted shapes stick out of their regions")
+    meta = {"n_merged": int(merged.sum()), "table_density_max": float(tab_prof.max(initial=0.0)),
+            "voxel_density_max": float(vox_prof.max(initial=0.0)),
+            "density_excess_max": float(excess.max(initial=0.0)), "warnings": warnings}
+    return out, meta
 
 
 def _typical_thickness(acc, vs, min_size):
@@ -97,11 +164,15 @@ class SegmentResult:
         One row per particle: ``id, shape, x, y, z`` (µm, centroid), ``radius``,
         ``thickness`` (µm, equivalent cylinder / cube half-edge / sphere radius), ``nx, ny,
         nz`` (normal: inertia axis of largest moment), ``qw..qz`` for cubes,
-        ``volume_um3``, ``touches_edge`` (0/1).
+        ``volume_um3``, ``touches_edge`` (0/1), ``fit_ratio`` (equivalent cylinder volume /
+        voxel volume) and ``merged`` (0/1: not one platelet; its radius is reduced so that
+        the cylinder holds the region's volume).
     threshold : float
         Global threshold in raw grey units (foreground ``>``).
     meta : dict
-        Parameters used and measured: noise σ, SNR, denoising, τ, thickness used, timings.
+        Parameters used and measured: noise σ, SNR, denoising, τ, thickness used, timings;
+        the junction split's counts; ``n_merged``, ``table_density_max``,
+        ``voxel_density_max``, ``density_excess_max`` and ``warnings`` (the density check).
     """
 
     labels: Volume
@@ -477,6 +548,7 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
             quartic.add(labels[core], [s.start for s in core])
     table = moments_table(facc, voxel_size_um=vs, origin_um=volume.origin_um, shape_zyx=shape_zyx,
                           particle_shape=shape, quartic=quartic)
+    table, fit_meta = _physical_fit(table, facc, labels, fgrid, zero, vs, volume.origin_um, shape)
     timings["measure_s"] = time.perf_counter() - t0
 
     # 7: solid fraction from the grey values (partial volume), the labels telling where b and f lie
@@ -495,7 +567,8 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
             "holes_filled": n_holes, "min_size_voxels": min_size, "chunks": grid.chunks,
             "n_blocks": grid.n_blocks, "n_blocks_skipped": int(empty.sum()),
             "volume_fraction_binary": float(facc.count[1:].sum()) / float(np.prod(shape_zyx)),
-            "volume_fraction_grey": levels["volume_fraction"], "grey_levels": levels, "timings_s": timings}
+            "volume_fraction_grey": levels["volume_fraction"], "grey_levels": levels, **fit_meta,
+            "timings_s": timings}
     table.meta.update({k: v for k, v in meta.items() if k != "timings_s"})
     table.meta["voxel_size_um"] = list(vs)
     lab_vol = Volume(labels, vs, volume.origin_um, "labels", {"source": source, "segment": meta})

@@ -1,0 +1,121 @@
+"""segment(): platelets touching at angles (T, X, rim on face, edge-on against face-on), a dense
+deposited wall, the physical fit (no cylinder larger than its region), cubes with their quaternion.
+
+Ground truth: particle tables built here (or by ``analysis.deposited_packing``) voxelized in
+fraction mode (tomocompare.voxelize) and rendered by the synthetic imaging model
+(tomocompare.imaging); every reference is the table itself. Matching (tomocompare._roundtrip):
+centres within half the true radius and normals within 10°.
+"""
+
+import numpy as np
+import pytest
+
+from analysis import ParticleTable, deposited_packing, table_density_profile
+from tomocompare._roundtrip import density_profile_rms, match_tables
+from tomocompare.imaging import synthetic_tomogram
+from tomocompare.segment import FIT_TOLERANCE, segment
+from tomocompare.voxelize import voxelize
+
+T = 0.5  # platelet thickness, µm: 5 voxels of 0.1 µm
+
+
+def _platelets(rows, thickness=T):
+    a = np.asarray(rows, float)
+    n = a[:, 4:7] / np.linalg.norm(a[:, 4:7], axis=1, keepdims=True)
+    return ParticleTable({"id": np.arange(len(a)), "shape": "platelet", "x": a[:, 0], "y": a[:, 1], "z": a[:, 2],
+                          "radius": a[:, 3], "thickness": np.full(len(a), thickness), "nx": n[:, 0], "ny": n[:, 1],
+                          "nz": n[:, 2]})
+
+
+def _image(table, box, *, voxel=0.1, psf=0.1, snr=5.0, halo=0.0, seed=3):
+    frac = voxelize(table, voxel_size=voxel, box_um=box, mode="fraction")
+    return synthetic_tomogram(frac, psf_sigma_um=psf, halo=halo, noise_sigma=0.6 / snr, bit_depth=16, seed=seed)
+
+
+BOX = (0.0, 6.0, 0.0, 6.0, 0.0, 6.0)
+S = np.sqrt(0.5)
+SCENES = {
+    # B edge-on (normal z) standing on A's face (normal x): its rim touches the face along a line
+    "T-junction": [(1.5, 3.0, 3.0, 2.0, 1, 0, 0), (1.75 + 1.6, 3.0, 3.0, 1.6, 0, 0, 1)],
+    # A and B cross through each other's centres at 90° (bodies interpenetrate, as soft ones do)
+    "X-junction": [(3.0, 3.0, 3.0, 2.2, 1, 0, 0), (3.0, 3.0, 3.0, 2.0, 0, 0, 1)],
+    # B tilted 45° with its rim on A's face
+    "rim-on-face": [(1.5, 3.0, 3.0, 2.2, 1, 0, 0),
+                    (1.75 + 1.6 * S + 0.5 * T * S + 0.02, 3.0, 3.0 + 1.6 * S - 0.5 * T * S, 1.6, S, 0, -S)],
+    # edge-on (normal y) against face-on (normal x): rim of B on the rim of A, at 90°
+    "edge-on-face-on": [(1.5, 2.4, 3.0, 2.0, 1, 0, 0), (1.5 + 0.25 + 1.7, 2.4 + 2.0 - 0.25, 3.0, 1.7, 0, 1, 0)],
+}
+
+
+@pytest.mark.parametrize("name", sorted(SCENES))
+def test_platelets_touching_at_an_angle_are_split(name):
+    table = _platelets(SCENES[name])
+    res = segment(_image(table, BOX), threshold="midpoint", thickness_um=T, progress=False)
+    m = match_tables(table, res.table)
+    assert m["recall"] == 1.0 and m["precision"] == 1.0, (name, len(res.table))
+    assert m["normal_err_p90_deg"] < 3.0
+    assert m["centre_err_median_um"] < 0.2
+    assert res.table["merged"].sum() == 0
+    assert res.meta["warnings"] == []
+
+
+def test_without_the_junction_split_a_T_is_one_region_flagged_merged_and_no_larger_than_its_voxels():
+    table = _platelets(SCENES["T-junction"])
+    res = segment(_image(table, BOX), threshold="midpoint", thickness_um=T, junctions=False, progress=False)
+    t = res.table
+    assert len(t) == 1 and t["merged"][0] == 1 and t["fit_ratio"][0] > 1 + FIT_TOLERANCE
+    cylinder = np.pi * t["radius"] ** 2 * t["thickness"]
+    assert cylinder[0] <= t["volume_um3"][0] * (1 + 1e-9)
+    # the flag is a warning; the volume-preserving cylinder still sits where the T is not, so the table's
+    # density profile exceeds the voxels' somewhere, and the density check says so
+    assert any("not one platelet" in w for w in res.meta["warnings"])
+    assert res.meta["density_excess_max"] > 0.01
+    assert any("density exceeds" in w for w in res.meta["warnings"])
+
+
+def _wall():
+    # a dense deposited wall: 30 platelets R ~ N(1.5, 0.2) µm, t 0.5 µm, normals x ± 15°, touching
+    return deposited_packing("platelet", box_yz_um=(0.0, 9.0, 0.0, 9.0), n=30, radius_mean_um=1.5,
+                             radius_sd_um=0.2, thickness_um=T, spread_deg=15.0, trials=64, seed=4)
+
+
+def test_dense_deposited_wall_round_trip():
+    table = _wall()
+    x_top = table.meta["box_um"][1]
+    box = (0.0, min(x_top, 9.0), 0.0, 9.0, 0.0, 9.0)
+    edges = np.arange(0.0, box[1] + 1e-9, 1.0)
+    core = table_density_profile(table, edges, axis="x", cross_section_um2=81.0)
+    assert core[1:-1].mean() >= 0.3  # jammed-like: ≥ 0.3 solid inside the wall
+    img = _image(table, box, halo=0.3)
+    res = segment(img, progress=False)
+    m = match_tables(table, res.table, box_um=box)
+    plain = match_tables(table, segment(img, junctions=False, progress=False).table, box_um=box)
+    assert m["n_true"] >= 20
+    # measured 0.67 / 0.69 (0.10 without the junction split); what is left: platelets face to face with
+    # no gap at 10-25° to each other, at 5 voxels per thickness, stay merged in pairs (their tensor sees
+    # one thick sheet)
+    assert m["recall"] >= 0.6 and m["precision"] >= 0.6, m
+    assert m["recall"] >= plain["recall"] + 0.4
+    assert m["normal_err_median_deg"] <= 2.0
+    assert density_profile_rms(table, res.table, box_um=box)["rms"] <= 0.05
+    # the density check: the table's profile exceeds the voxels' by no more than the fit error
+    assert res.meta["density_excess_max"] <= FIT_TOLERANCE * res.meta["voxel_density_max"] + 0.01
+    assert not any("density exceeds" in w for w in res.meta["warnings"])
+
+
+@pytest.mark.parametrize("angle_deg", [0.0, 90.0])
+def test_cubes_with_edges_at_0_and_90_degrees_get_their_full_quaternion(angle_deg):
+    a = np.radians(angle_deg) / 2  # rotation about z by angle_deg, and a second cube turned about x
+    q = np.array([[np.cos(a), 0, 0, np.sin(a)], [np.cos(a), np.sin(a), 0, 0]])
+    table = ParticleTable({"shape": "cube", "x": [1.6, 4.4], "y": [2.5, 2.5], "z": [2.5, 2.5], "radius": [0.9, 0.9],
+                           "nx": [0, 0], "ny": [0, 0], "nz": [1, 1], "qw": q[:, 0], "qx": q[:, 1], "qy": q[:, 2],
+                           "qz": q[:, 3]})
+    img = _image(table, (0, 6, 0, 5, 0, 5), psf=0.05, snr=10)
+    t = segment(img, shape="cube", threshold="midpoint", progress=False).table
+    assert len(t) == 2 and {"qw", "qx", "qy", "qz"} <= set(t.columns)
+    order = np.argsort(t["x"])
+    for row, k in zip(order, range(2)):
+        true_axes, found = table.rotation_matrices[k], t.rotation_matrices[row]
+        for c in range(3):  # cube symmetry: each true face normal matches one found axis
+            assert np.degrees(np.arccos(min(1.0, np.abs(found.T @ true_axes[:, c]).max()))) < 2.0
+        assert t["radius"][row] == pytest.approx(0.9, rel=0.03)
