@@ -353,7 +353,7 @@ def split_at_junctions(labels, den, acc, *, voxel_size_um, thickness_um, min_siz
     thickness_um : float
         Platelet thickness (sets the tensor scales and the merge tolerance).
     min_size : int
-        Smallest piece, voxels.
+        Smallest piece, voxels (at least a disk of radius and thickness ``thickness_um``).
 
     Returns
     -------
@@ -375,6 +375,8 @@ def split_at_junctions(labels, den, acc, *, voxel_size_um, thickness_um, min_siz
     t_vox = thickness_um / float(vs.min())
     margin = int(np.ceil(3 * (max(0.7, 0.2 * t_vox) + max(1.0, 0.4 * t_vox)))) + 1 if margin_vox is None else margin_vox
     shape = np.asarray(labels.shape)
+    # smallest piece: a disk of radius t (a platelet piece is wider than it is thick)
+    min_piece = max(int(min_size), int(np.pi * thickness_um**3 / float(np.prod(vs))))
     next_id = n + 1
     for lab_id in cand:
         lo = acc.bbmin[lab_id]
@@ -385,7 +387,7 @@ def split_at_junctions(labels, den, acc, *, voxel_size_um, thickness_um, min_siz
         lab_box = np.asarray(labels[box])
         region = lab_box == lab_id
         pieces, k = split_region(np.asarray(den[box]), region, voxel_size_um=vs, thickness_um=thickness_um,
-                                 min_piece=min_size)
+                                 min_piece=min_piece)
         if pieces is None:
             continue
         # the largest piece keeps the label, the others get new ones

@@ -13,10 +13,13 @@ Pipeline (each step a private module, run block by block with halos):
    :mod:`tomocompare._intensity` for how it relates to ImageJ's Otsu);
 4. separation of touching particles (:mod:`tomocompare._separation`): ``"oriented"`` (grey-
    value dips along the local normal + thickness cuts along the particle normal, then
-   growth back over the cuts), ``"watershed"`` (plain distance-map watershed, whole volume
-   only) or ``"none"`` (connected components);
+   growth back over the cuts; then regions that are not one disk are split where the local
+   sheet normal jumps, :mod:`tomocompare._junctions`), ``"watershed"`` (plain distance-map
+   watershed, whole volume only) or ``"none"`` (connected components);
 5. clean-up: enclosed holes filled, components below ``min_size_voxels`` dropped;
-6. per-label moments in one pass (:mod:`tomocompare._regions`) → table.
+6. per-label moments in one pass (:mod:`tomocompare._regions`) → table; a platelet region whose
+   moment cylinder exceeds its voxels by more than ``FIT_TOLERANCE`` is flagged ``merged`` and
+   shrunk to its volume, and the table's density profile is checked against the voxels'.
 
 With ``chunks`` the stack is processed in blocks (:mod:`tomocompare._chunked`): the labels
 and the table are identical to the whole-volume result (tested), and a lazy (dask/zarr/
