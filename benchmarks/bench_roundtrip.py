@@ -29,7 +29,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 
 os.environ.setdefault("TOMOCOMPARE_PROGRESS", "0")
 sys.path.insert(0, str(Path(__file__).parent))
