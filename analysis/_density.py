@@ -42,7 +42,10 @@ import numpy as np
 from ._errors import InputError
 
 __all__ = ["AXES", "axis_index", "slab_volumes", "table_density_profile", "volume_layer_profile",
-           "rebin_profile", "solid_mask"]
+           "rebin_profile", "solid_mask", "MAX_BINS"]
+
+#: Most profile bins accepted: more is noise, and each bin costs memory in every column.
+MAX_BINS = 100_000
 
 #: Axis names and their column index in a particle table (x, y, z).
 AXES = ("x", "y", "z")

@@ -8,6 +8,7 @@ optional; any other numeric column is carried along. Lengths in µm.
 from __future__ import annotations
 
 import csv
+import io
 import json
 from pathlib import Path
 from typing import Mapping
@@ -15,7 +16,7 @@ from typing import Mapping
 import numpy as np
 
 from ._errors import InputError
-from ._files import atomic_path
+from ._files import atomic_path, split_dataset_path
 from ._geometry import normal_to_quaternion, quaternion_to_matrix
 
 __all__ = ["ParticleTable", "read_particles", "write_particles", "SHAPES", "REQUIRED_COLUMNS",
@@ -26,6 +27,7 @@ REQUIRED_COLUMNS = ("id", "shape", "x", "y", "z", "radius", "thickness", "nx", "
 OPTIONAL_COLUMNS = ("qw", "qx", "qy", "qz", "engulfed", "time", "volume_um3", "touches_edge")
 _QUAT = ("qw", "qx", "qy", "qz")
 _INT_COLUMNS = {"id": np.int64, "engulfed": np.int8, "touches_edge": np.int8}
+_MAX_EXACT_INT = 2**53  # largest integer a float64 column holds exactly
 
 
 def _row_label(i: int) -> str:
@@ -151,6 +153,9 @@ class ParticleTable:
                 if not np.all(v == np.round(v)):
                     i = int(np.argmax(v != np.round(v)))
                     raise self._err(f"must be an integer, got {v[i]!r}", i, name)
+                if (np.abs(v) > _MAX_EXACT_INT).any():  # beyond this, float → int64 loses or overflows
+                    i = int(np.argmax(np.abs(v) > _MAX_EXACT_INT))
+                    raise self._err(f"must be an integer of magnitude <= 2**53, got {v[i]!r}", i, name)
                 cols[name] = v.astype(dtype)
         for name in ("engulfed", "touches_edge"):
             if name in cols and not np.isin(cols[name], (0, 1)).all():
@@ -269,13 +274,8 @@ class ParticleTable:
 
 # --------------------------------------------------------------------- I/O
 def _split_h5(path) -> tuple[Path, str]:
-    text = str(path)
-    if ".h5:" in text or ".hdf5:" in text:
-        file, _, key = text.partition(":")
-        if not file.endswith((".h5", ".hdf5")):
-            file, _, key = text.rpartition(":")
-        return Path(file), key or "/particles"
-    return Path(text), "/particles"
+    file, key = split_dataset_path(path)
+    return file, key or "/particles"
 
 
 def _format_of(path: Path) -> str:
@@ -305,8 +305,10 @@ def read_particles(path) -> ParticleTable:
             with np.load(file, allow_pickle=False) as z:
                 cols = {k: z[k] for k in z.files if k != "__meta__"}
                 meta = json.loads(str(z["__meta__"])) if "__meta__" in z.files else {}
-        except (OSError, ValueError) as exc:
+        except (OSError, ValueError, EOFError, KeyError) as exc:
             raise InputError(f"cannot read npz: {exc}", file=file) from None
+        if not isinstance(meta, dict):
+            raise InputError("__meta__ is not a JSON object", file=file)
         return ParticleTable(cols, source=file, meta=meta)
     import h5py
 
@@ -315,23 +317,51 @@ def read_particles(path) -> ParticleTable:
             if key not in h:
                 raise InputError(f"no group {key!r} (has {list(h.keys())})", file=file)
             g = h[key]
+            if not isinstance(g, h5py.Group):
+                raise InputError(f"{key!r} is a dataset, not a particle-table group (one dataset per column)",
+                                 file=file)
+            bad = [k for k in g.keys() if not isinstance(g[k], h5py.Dataset) or g[k].ndim > 1]
+            if bad:
+                raise InputError(f"{key}/{bad[0]} is not a one-dimensional column dataset", file=file)
             cols = {k: g[k][()] for k in g.keys()}
             if "shape" in cols:
                 cols["shape"] = np.char.decode(np.asarray(cols["shape"]).astype("S"), "utf-8")
             meta = json.loads(g.attrs.get("meta", "{}"))
-    except OSError as exc:
-        raise InputError(f"cannot read HDF5: {exc}", file=file) from None
+    except InputError:
+        raise
+    except (OSError, ValueError, TypeError, KeyError) as exc:
+        raise InputError(f"cannot read HDF5: {type(exc).__name__}: {exc}", file=file) from None
+    if not isinstance(meta, dict):
+        raise InputError(f"attribute 'meta' of {key!r} is not a JSON object", file=file)
     return ParticleTable(cols, source=f"{file}:{key}", meta=meta)
 
 
 def _read_csv(file: Path) -> ParticleTable:
-    with open(file, newline="") as fh:
-        lines = [ln for ln in fh if ln.strip() and not ln.lstrip().startswith("#")]
+    try:
+        raw = file.read_bytes()
+    except OSError as exc:
+        raise InputError(f"cannot read: {exc.strerror}", file=file) from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise InputError(f"line {line}: not UTF-8 text (byte {raw[exc.start]:#04x} at offset {exc.start})",
+                         file=file) from None
+    if "\x00" in text:
+        raise InputError(f"line {text[:text.index(chr(0))].count(chr(10)) + 1}: NUL byte: not a CSV text file",
+                         file=file)
+    lines = [ln for ln in io.StringIO(text, newline="") if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
         raise InputError("empty file: expected a header line", file=file)
-    reader = csv.reader(lines)
-    header = [h.strip() for h in next(reader)]
-    rows = list(reader)
+    try:
+        parsed = list(csv.reader(lines))
+    except csv.Error as exc:
+        raise InputError(f"not valid CSV: {exc}", file=file) from None
+    header = [h.strip() for h in parsed[0]]
+    rows = parsed[1:]
+    dup = sorted({h for h in header if header.count(h) > 1})
+    if dup:
+        raise InputError(f"duplicate column(s) {dup} in the header", file=file)
     for i, r in enumerate(rows):
         if len(r) != len(header):
             raise InputError(f"has {len(r)} fields, header has {len(header)}", file=file, row=_row_label(i))
@@ -359,7 +389,7 @@ def write_particles(table: ParticleTable, path) -> Path:
     file, key = _split_h5(path)
     fmt = _format_of(file)
     cols = table.to_dict()
-    with atomic_path(file) as tmp:
+    with atomic_path(file, keep=fmt == "hdf5") as tmp:  # HDF5: keep the other groups of an existing file
         if fmt == "csv":
             with open(tmp, "w", newline="") as fh:
                 w = csv.writer(fh)
@@ -376,10 +406,6 @@ def write_particles(table: ParticleTable, path) -> Path:
         else:
             import h5py
 
-            if file.exists():  # keep other groups of an existing file
-                import shutil
-
-                shutil.copyfile(file, tmp)
             with h5py.File(tmp, "a") as h:
                 if key in h:
                     del h[key]

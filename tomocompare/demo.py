@@ -33,6 +33,8 @@ import numpy as np
 
 from analysis import InputError, ParticleTable, atomic_path, read_particles, write_particles
 
+from .io import read_run_json
+
 __all__ = ["run_demo", "DemoResult", "DEMO_IMAGING", "quick_scene"]
 
 #: Imaging model of the demo's synthetic stack (see :func:`tomocompare.imaging.synthetic_tomogram`).
@@ -97,7 +99,7 @@ def _model_from_sim(out_dir: Path, quick: bool, n_procs: int, log):
     resume = run_dir.exists() and (run_dir / "run.json").exists()
     log(f"[1/4] simulating {scene!r} with LAMMPS → {run_dir}")
     sim.run(scene, run_dir, n_procs=n_procs, resume=resume)
-    meta = json.loads((run_dir / "run.json").read_text())
+    meta = read_run_json(run_dir)
     jam = meta.get("jam_frame")  # the wall as the fronts left it when the suspension jammed
     table = read_particles(run_dir / ("final.csv" if jam is None else "jammed.csv"))
     traj = sim.open_trajectory(run_dir)

@@ -12,14 +12,15 @@ without calibration and no ``voxel_size`` is an error (never a silent 1 µm).
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
 
-from analysis import CalibrationError, InputError, Volume, atomic_path, validate_voxel_size
+from analysis import CalibrationError, InputError, Volume, atomic_path, split_dataset_path, validate_voxel_size
 
 __all__ = ["read_volume", "write_volume", "write_vti", "volume_format", "READ_FORMATS", "WRITE_FORMATS",
-           "split_dataset_path"]
+           "split_dataset_path", "read_run_json"]
 
 _UNIT_TO_UM = {"um": 1.0, "µm": 1.0, "\\u00b5m": 1.0, "micron": 1.0, "microns": 1.0, "micrometer": 1.0,
                "micrometre": 1.0, "nm": 1e-3, "nanometer": 1e-3, "mm": 1e3, "millimeter": 1e3, "m": 1e6,
@@ -35,16 +36,6 @@ def _unit_factor(unit, source) -> float | None:
     if key not in _UNIT_TO_UM:
         raise CalibrationError(f"unknown length unit {unit!r}; known: {sorted(_UNIT_TO_UM)}", file=source)
     return _UNIT_TO_UM[key]
-
-
-def split_dataset_path(path) -> tuple[Path, str | None]:
-    """Split ``file.h5:/group/data`` into the file and the dataset key (``None`` if absent)."""
-    text = str(path)
-    for ext in (".h5:", ".hdf5:", ".zarr:"):
-        if ext in text:
-            i = text.index(ext) + len(ext) - 1
-            return Path(text[:i]), text[i + 1:] or None
-    return Path(text), None
 
 
 def volume_format(path) -> str:
@@ -97,7 +88,47 @@ def _check_array(data, source):
         raise InputError(f"unsupported pixel type {data.dtype}", file=source)
 
 
+def _physical_memory_bytes():
+    """This machine's physical memory in bytes, or None where the OS does not say."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _check_fits(shape, dtype, source, *, lazy_hint: bool = True) -> None:
+    """Refuse, before allocating, an array that would not fit in this machine's memory."""
+    try:
+        n = 1
+        for s in shape:
+            n *= int(s)
+        nbytes = n * np.dtype(dtype).itemsize
+    except (TypeError, ValueError):
+        raise InputError(f"unusable array shape {shape!r} or type {dtype!r}", file=source) from None
+    mem = _physical_memory_bytes()
+    if mem is not None and nbytes > mem:
+        hint = ": read it out of core (segment --chunks, or an HDF5/zarr copy)" if lazy_hint else ""
+        raise InputError(f"array of shape {tuple(int(s) for s in shape)} ({np.dtype(dtype)}) needs "
+                         f"{nbytes / 2**30:.3g} GiB, more than this machine's {mem / 2**30:.3g} GiB{hint}",
+                         file=source)
+
+
+def _check_finite(data, source) -> None:
+    """A float stack with NaN or inf is refused, naming the first such slice (scanned slab by slab)."""
+    if data.dtype.kind != "f" or hasattr(data, "compute"):
+        return
+    step = max(1, (1 << 24) // max(1, data[0].size)) if data.shape[0] else 1
+    for z0 in range(0, data.shape[0], step):
+        bad = ~np.isfinite(data[z0:z0 + step])
+        if bad.any():
+            z, y, x = (int(v[0]) for v in np.nonzero(bad))
+            value = data[z0 + z, y, x]
+            raise InputError(f"{value} at voxel (z, y, x) = ({z0 + z}, {y}, {x}): a float stack must be finite",
+                             file=source, slice_=z0 + z)
+
+
 def _finish(data, vs_file, voxel_size, source, meta) -> Volume:
+    _check_finite(data, source)
     vs = validate_voxel_size(voxel_size if voxel_size is not None else vs_file, source=source)
     info = meta.pop("tomocompare", {}) if isinstance(meta.get("tomocompare"), dict) else {}
     kind = info.get("kind", "grayscale")
@@ -111,10 +142,13 @@ def _read_tiff(path, key, voxel_size, lazy):
     try:
         with tifffile.TiffFile(path) as tf:
             vs, ij = _tiff_calibration(tf, path)
+            if not tf.series:
+                raise InputError("TIFF holds no image", file=path)
             series = tf.series[0]
             if series.keyframe.samplesperpixel > 1:
                 raise InputError(f"RGB/multi-channel TIFF ({series.keyframe.samplesperpixel} samples per pixel):"
                                  " convert to one grayscale channel", file=path)
+            _check_fits(series.shape, series.dtype, path, lazy_hint=False)
             data = series.asarray()
     except InputError:
         raise
@@ -151,6 +185,8 @@ def _read_folder(path, key, voxel_size, lazy):
         if slices and img.shape != slices[0].shape:
             raise InputError(f"slice shape {img.shape} differs from the first slice's {slices[0].shape}",
                              file=f, slice_=i)
+        if i == 0:
+            _check_fits((len(files),) + img.shape, img.dtype, path, lazy_hint=False)
         slices.append(img)
     return _finish(np.stack(slices), vs, voxel_size, path, {})
 
@@ -176,9 +212,16 @@ def _read_hdf5(path, key, voxel_size, lazy):
             if len(names) != 1:
                 raise InputError(f"name the dataset as file.h5:/path; datasets: {names}", file=path)
             key = names[0]
-        if key not in h or not isinstance(h[key], h5py.Dataset):
-            raise InputError(f"no dataset {key!r}", file=path)
+        if key not in h:
+            raise InputError(f"no dataset {key!r} (top level has {sorted(h.keys())})", file=path)
+        if not isinstance(h[key], h5py.Dataset):
+            inside = sorted(h[key].keys()) if isinstance(h[key], h5py.Group) else []
+            raise InputError(f"{key!r} is a group, not a dataset (it holds {inside}): name the stack's dataset",
+                             file=path)
         ds = h[key]
+        if ds.dtype.kind not in "biuf" or ds.shape is None:
+            raise InputError(f"dataset {key!r} holds {ds.dtype} values, not numbers of a grey-value stack",
+                             file=path)
         source = f"{path}:{key}"
         vs = _attrs_calibration(ds.attrs, source)
         meta = {"tomocompare": {k: (json.loads(ds.attrs[k]) if k == "origin_um" else ds.attrs[k])
@@ -191,6 +234,8 @@ def _read_hdf5(path, key, voxel_size, lazy):
             data = da.from_array(ds, chunks=ds.chunks or "auto")
             meta["_h5file"] = h  # keep the file open for the lazy array
         else:
+            _check_array(ds, source)  # shape and type first: a dataset is not read to be refused
+            _check_fits(ds.shape, ds.dtype, source)
             data = ds[()]
             h.close()
         _check_array(data, source)
@@ -208,12 +253,22 @@ def _read_zarr(path, key, voxel_size, lazy):
     except Exception as exc:
         raise InputError(f"cannot open zarr store ({type(exc).__name__}: {exc})", file=path) from None
     if key is not None:
-        node = node[key]
+        if not hasattr(node, "arrays"):
+            raise InputError(f"the store is one array: no {key!r} inside it (read it without ':{key}')", file=path)
+        try:
+            node = node[key.strip("/")]
+        except (KeyError, ValueError):
+            raise InputError(f"no array {key!r}; arrays: {[k for k, _ in node.arrays()]}", file=path) from None
+        if not hasattr(node, "shape"):
+            raise InputError(f"{key!r} is a group, not an array: name the stack's array", file=path)
     elif not hasattr(node, "shape"):
         arrays = [k for k, _ in node.arrays()]
         if len(arrays) != 1:
             raise InputError(f"name the array as store.zarr:/name; arrays: {arrays}", file=path)
         node = node[arrays[0]]
+    _check_array(node, path)
+    if not lazy:
+        _check_fits(node.shape, node.dtype, path)
     attrs = dict(node.attrs)
     vs = _attrs_calibration(attrs, path)
     meta = {"tomocompare": {k: attrs[k] for k in ("kind", "origin_um") if k in attrs}}
@@ -298,11 +353,7 @@ def _write_hdf5(volume, path, key, compression):
     import h5py
 
     key = key or "/volume"
-    with atomic_path(path) as tmp:
-        if Path(path).exists():
-            import shutil
-
-            shutil.copyfile(path, tmp)
+    with atomic_path(path, keep=True) as tmp:  # keep the other datasets of an existing file
         with h5py.File(tmp, "a") as h:
             if key in h:
                 del h[key]
@@ -330,7 +381,7 @@ def _store_blocks(data, target):
 def _write_zarr(volume, path, key, compression):
     import zarr
 
-    with atomic_path(path, directory=True) as tmp:
+    with atomic_path(path, directory=True, kind="zarr") as tmp:
         data = volume.data
         chunks = tuple(min(s, 128) for s in data.shape)
         arr = zarr.create_array(store=str(tmp), shape=data.shape, dtype=data.dtype, chunks=chunks, overwrite=True)
@@ -384,3 +435,59 @@ def write_volume(volume: Volume, path, *, compression=None) -> Path:
         raise InputError(f"cannot write format {fmt!r}; writable: {sorted(WRITE_FORMATS) + ['vti']}", file=file)
     WRITE_FORMATS[fmt](volume, file, key, compression)
     return file
+
+
+# ------------------------------------------------------------------- run metadata
+def _run_key_error(file, key, value, what):
+    return InputError(f"key {key!r} must be {what}, got {value!r}"[:300], file=file)
+
+
+def _finite_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
+
+
+def read_run_json(run_dir) -> dict:
+    """The ``run.json`` of a simulation run directory, checked; ``{}`` when the folder has none.
+
+    The keys the measurements use are validated: ``wavelength_um`` (> 0), ``box_um`` (6 finite
+    numbers, each upper bound above its lower), ``jam_frame`` and ``n_initial`` (integers >= 0),
+    ``wall_axis`` (``x``, ``y`` or ``z``); each may be absent or null (null keys are dropped).
+
+    Raises
+    ------
+    InputError
+        Unreadable, not UTF-8, not JSON, not an object, or a key above with a bad value; one line
+        naming the file (and the key).
+    """
+    file = Path(run_dir) / "run.json"
+    if not file.exists():
+        return {}
+    try:
+        text = file.read_bytes().decode("utf-8")
+        meta = json.loads(text)
+    except OSError as exc:
+        raise InputError(f"cannot read: {exc.strerror}", file=file) from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"not UTF-8 text (byte offset {exc.start})", file=file) from None
+    except (ValueError, RecursionError) as exc:
+        raise InputError(f"not valid JSON: {str(exc)[:200]}", file=file) from None
+    if not isinstance(meta, dict):
+        raise InputError(f"expected a JSON object, got {type(meta).__name__}", file=file)
+    meta = {k: v for k, v in meta.items() if v is not None or k not in _RUN_KEYS}
+    if "wavelength_um" in meta and not (_finite_number(meta["wavelength_um"]) and meta["wavelength_um"] > 0):
+        raise _run_key_error(file, "wavelength_um", meta["wavelength_um"], "a length > 0 in µm")
+    if "box_um" in meta:
+        b = meta["box_um"]
+        if not (isinstance(b, list) and len(b) == 6 and all(_finite_number(v) for v in b)
+                and all(b[2 * a + 1] > b[2 * a] for a in range(3))):
+            raise _run_key_error(file, "box_um", b, "[x0, x1, y0, y1, z0, z1] in µm with x1 > x0, ...")
+    for key in ("jam_frame", "n_initial"):
+        v = meta.get(key)
+        if key in meta and not (isinstance(v, int) and not isinstance(v, bool) and v >= 0):
+            raise _run_key_error(file, key, v, "an integer >= 0")
+    if "wall_axis" in meta and meta["wall_axis"] not in ("x", "y", "z"):
+        raise _run_key_error(file, "wall_axis", meta["wall_axis"], "'x', 'y' or 'z'")
+    return meta
+
+
+_RUN_KEYS = ("wavelength_um", "box_um", "jam_frame", "n_initial", "wall_axis")

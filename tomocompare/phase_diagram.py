@@ -36,6 +36,7 @@ from analysis import InputError, atomic_path, progress
 
 from . import _figures
 from ._html import json_text
+from .io import read_run_json
 
 __all__ = ["sweep", "sweep_points", "run_point", "plot_phase_diagram", "point_key", "scene_with",
            "SWEEP_PARAMETERS", "PhaseDiagram"]
@@ -204,8 +205,8 @@ def run_point(point: dict, base, out_dir, *, n_procs: int = 1, measure_options: 
 
 def _run_meta(run_dir: Path) -> dict:
     try:
-        return json.loads((run_dir / "run.json").read_text())
-    except (OSError, ValueError):
+        return read_run_json(run_dir)
+    except InputError:
         return {}
 
 

@@ -42,6 +42,8 @@ import numpy as np
 import analysis as an
 from analysis import InputError, ParticleTable, Volume, atomic_path
 
+from .io import read_run_json
+
 __all__ = ["ProfileResult", "measure", "measure_trajectory", "open_frames", "PROFILE_COLUMNS", "SUMMARY_KEYS",
            "write_profile_csv", "write_summary_json", "write_results_csv", "plot_profile", "plot_timelapse",
            "results_row"]
@@ -112,9 +114,19 @@ def _clean(x):
 
 
 def _check_bins(bins):
-    if isinstance(bins, bool) or not isinstance(bins, (int, np.integer)) or bins < 1:
-        raise InputError(f"bins must be a positive integer, got {bins!r}")
+    if isinstance(bins, bool) or not isinstance(bins, (int, np.integer)) or not 1 <= bins <= an.MAX_BINS:
+        raise InputError(f"bins must be an integer in 1..{an.MAX_BINS}, got {bins!r}")
     return int(bins)
+
+
+def _check_tolerance(contact_tolerance_um):
+    try:
+        tol = float(contact_tolerance_um)
+    except (TypeError, ValueError):
+        tol = math.nan
+    if not math.isfinite(tol) or tol < 0:
+        raise InputError(f"contact tolerance must be a finite number >= 0 µm, got {contact_tolerance_um!r}")
+    return tol
 
 
 def _wavelength_arg(wavelength):
@@ -422,16 +434,6 @@ def input_kind(path) -> str:
     return "volume"
 
 
-def _read_run_meta(run_dir: Path) -> dict:
-    p = run_dir / "run.json"
-    if not p.exists():
-        return {}
-    try:
-        return json.loads(p.read_text())
-    except (OSError, ValueError) as exc:
-        raise InputError(f"cannot read run.json: {exc}", file=p) from None
-
-
 def _load(source, voxel_size):
     """A ParticleTable or Volume from a path / object."""
     if isinstance(source, (ParticleTable, Volume)):
@@ -444,7 +446,7 @@ def _load(source, voxel_size):
     if kind == "run":
         run = Path(source)
         final = run / "final.csv"
-        meta = _read_run_meta(run)
+        meta = read_run_json(run)  # checked before the trajectory reader sees it
         jam = meta.get("jam_frame")
         last = at_jam = None
         if (run / "trajectory.h5").exists():
@@ -525,6 +527,7 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
     an.axis_index(axis)
     bins = _check_bins(bins)
     _wavelength_arg(wavelength)
+    contact_tolerance_um = _check_tolerance(contact_tolerance_um)
     data = _load(source, voxel_size)
     name = str(source) if not isinstance(source, (ParticleTable, Volume)) else getattr(source, "source", None)
     if isinstance(data, ParticleTable):
@@ -591,6 +594,10 @@ def measure_trajectory(path, *, axis=None, wavelength=None, bins: int = 40,
         dicts), and ``results`` (ProfileResult objects); ``jam_frame``: the trajectory frame index at which
         the run jammed (int, or None when it did not or the run does not record it).
     """
+    bins = _check_bins(bins)
+    _wavelength_arg(wavelength)
+    contact_tolerance_um = _check_tolerance(contact_tolerance_um)
+    read_run_json(Path(path) if Path(path).is_dir() else Path(path).parent)  # a bad run.json: one clear line
     traj = open_frames(path)
     idx = list(range(traj.n_frames)) if frames is None else [int(i) for i in frames]
     rows = []
@@ -705,8 +712,7 @@ def plot_profile(result: ProfileResult, directory, *, name: str = "profile") -> 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    d = Path(directory)
-    d.mkdir(parents=True, exist_ok=True)
+    d = Path(directory)  # created when the first plot is committed
     p = result.profile
     xi = p["reduced_position"]
     out = []
@@ -749,8 +755,7 @@ def plot_timelapse(tl: dict, directory, *, name: str = "timelapse") -> list[Path
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
-    d = Path(directory)
-    d.mkdir(parents=True, exist_ok=True)
+    d = Path(directory)  # created when the first plot is committed
     out = []
     for y, x, xl, yl, tag in (("engulfed_fraction", "time_s", "time (s)", "engulfed fraction", "engulfed"),
                               ("largest_network_fraction", "interface_position_um", "interface position Δ (µm)",

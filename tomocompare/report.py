@@ -49,9 +49,10 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis import InputError, ParticleTable, Volume, atomic_path, progress, read_particles
+from analysis import InputError, ParticleTable, Volume, atomic_path, check_output, progress, read_particles
 
 from . import _figures, _html
+from .io import read_run_json
 
 __all__ = ["build_report", "load_side", "agreement_metrics", "orientation_profile", "Side", "common_grid_rms",
            "REPORT_FIGURES"]
@@ -348,7 +349,7 @@ def load_side(source, *, name: str = "model", label: str | None = None, axis: st
     path = Path(source)
     kind = _classify_path(path)
     if kind == "run":
-        run_meta = json.loads((path / "run.json").read_text())
+        run_meta = read_run_json(path)  # checked before anything else reads the run
         table = _run_table(path)
         result = profile.measure(path, **mopts)
         traj = fronts = None
@@ -388,7 +389,7 @@ def _run_table(run_dir: Path) -> ParticleTable:
         sim = importlib.import_module("sim")
         traj = sim.open_trajectory(run_dir)
         table = traj.frame(traj.n_frames - 1)
-    meta = json.loads((run_dir / "run.json").read_text())
+    meta = read_run_json(run_dir)
     extra = {k: meta[k] for k in ("box_um", "wavelength_um", "wall_axis") if k in meta and k not in table.meta}
     if extra:
         table = ParticleTable(table.to_dict(), source=table.source, meta={**table.meta, **extra})
@@ -769,12 +770,8 @@ def _describe_input(side: Side) -> dict:
 
 # --------------------------------------------------------------------------- report
 def _check_out_dir(out_dir: Path):
-    if out_dir.exists():
-        if not out_dir.is_dir():
-            raise InputError("exists and is not a directory", file=out_dir)
-        if any(out_dir.iterdir()) and not (out_dir / "report.json").exists():
-            raise InputError("exists, is not empty and is not an earlier report (no report.json); "
-                             "refusing to replace it", file=out_dir)
+    """The report folder may be written: missing, empty or an earlier report (never another folder)."""
+    check_output(out_dir, kind="report")
 
 
 def build_report(model, experiment, out_dir, *, axis: str = "x", bins: int = 40, wavelength=None,
@@ -846,7 +843,7 @@ def build_report(model, experiment, out_dir, *, axis: str = "x", bins: int = 40,
                       voxel_size=voxel_size if experiment_voxel_size is None else experiment_voxel_size, **common)
         steps.update()
         sides = [m, e]
-        with atomic_path(out_dir, directory=True) as tmp:
+        with atomic_path(out_dir, directory=True, kind="report") as tmp:
             tmp.chmod(0o755)  # mkdtemp makes it private; a report is for sharing
             made: list[str] = []
             renders = _renders_in_background(sides, tmp, axis) if render else None

@@ -8,15 +8,14 @@ out-of-core volumes slab by slab.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 
-from analysis import InputError, ParticleTable, Volume, atomic_path, progress, validate_voxel_size
+from analysis import InputError, ParticleTable, Volume, atomic_path, current_path, progress, validate_voxel_size
 
 from . import _voxelize_kernels as _k
-from .io import read_volume, split_dataset_path
+from .io import _physical_memory_bytes, read_volume, split_dataset_path
 
 __all__ = ["voxelize", "MODES", "DEFAULT_SUPERSAMPLE"]
 
@@ -118,13 +117,6 @@ def _slab_planes(shape, dtype) -> int:
     """z-planes per slab: at most 64 and about _SLAB_BYTES of output."""
     nz, ny, nx = shape
     return int(max(1, min(nz, 64, _SLAB_BYTES // max(1, ny * nx * np.dtype(dtype).itemsize))))
-
-
-def _physical_memory_bytes():
-    try:
-        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    except (ValueError, OSError, AttributeError):
-        return None
 
 
 def voxelize(table: ParticleTable, *, voxel_size, box_um=None, margin_um=None, mode: str = "binary",
@@ -305,7 +297,7 @@ def _voxelize_to_file(out, shape, dtype, vs, origin, mode, meta, parts, run) -> 
 
         if key is not None:
             raise InputError("out-of-core zarr output is a store.zarr without an inner array name", file=file)
-        with atomic_path(file, directory=True) as tmp:
+        with atomic_path(file, directory=True, kind="zarr") as tmp:
             arr = zarr.create_array(store=str(tmp), shape=shape, dtype=dtype, chunks=chunks, fill_value=0,
                                     overwrite=True)
             for z0, z1, view in slabs():
@@ -315,11 +307,7 @@ def _voxelize_to_file(out, shape, dtype, vs, origin, mode, meta, parts, run) -> 
         import h5py
 
         key = key or "/volume"
-        with atomic_path(file) as tmp:
-            if file.exists():  # keep the other datasets of an existing file, as io.write_volume does
-                import shutil
-
-                shutil.copyfile(file, tmp)
+        with atomic_path(file, keep=True) as tmp:  # keep the other datasets of an existing file
             with h5py.File(tmp, "a") as h:
                 if key in h:
                     del h[key]
@@ -331,7 +319,8 @@ def _voxelize_to_file(out, shape, dtype, vs, origin, mode, meta, parts, run) -> 
                 ds.attrs["kind"] = mode
                 ds.attrs["origin_um"] = json.dumps(list(origin))
                 ds.attrs["meta"] = json.dumps(meta)
-    vol = read_volume(str(file) if key is None or name.endswith(".zarr") else f"{file}:{key}", lazy=True)
+    where = current_path(file)  # inside a command's output set, the staged file until all outputs are written
+    vol = read_volume(str(where) if key is None or name.endswith(".zarr") else f"{where}:{key}", lazy=True)
     vol.meta.update(meta)
     vol.meta["path"] = str(Path(out))
     return vol

@@ -5,7 +5,9 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from analysis import DEFAULT_CONTACT_TOLERANCE_UM, InputError
+from analysis import DEFAULT_CONTACT_TOLERANCE_UM, Output, output_set
+
+from . import _options as opt
 
 
 def register(subparsers):
@@ -20,21 +22,22 @@ def register(subparsers):
     p.add_argument("-o", "--output", required=True, metavar="PROFILE.csv", help="profile CSV (batch: stem_NAME.csv)")
     p.add_argument("--axis", default=None,
                    help="wall-normal axis x, y or z (default x; for a trajectory the run's wall_axis)")
-    p.add_argument("--wavelength", default=None, metavar="L|auto",
+    p.add_argument("--wavelength", type=opt.wavelength, default=None, metavar="L|auto",
                    help="structural wavelength λ in µm, or 'auto' (period of the profile); "
                         "default: the input's metadata, else auto")
-    p.add_argument("--bins", type=int, default=40, help="profile bins over the box (default 40)")
+    p.add_argument("--bins", type=opt.bins, default=40, help="profile bins over the box (default 40)")
     p.add_argument("--connectivity", type=int, default=26, choices=(6, 18, 26),
                    help="voxel connectivity of connected regions (default 26)")
-    p.add_argument("--voxel-size", type=float, nargs="+", default=None, metavar="V",
+    p.add_argument("--voxel-size", type=opt.positive_float, nargs="+", default=None, metavar="V",
                    help="voxel size in µm (one value, or z y x) for stacks without calibration")
-    p.add_argument("--threshold", default="otsu", metavar="otsu|VALUE",
+    p.add_argument("--threshold", type=opt.threshold_value, default="otsu", metavar="otsu|VALUE",
                    help="grey value above which a voxel is solid (default otsu)")
     p.add_argument("--density", default="voxels", choices=("voxels", "grey"),
                    help="stacks: density from the voxels above the threshold (default) or from the grey values "
                         "(partial volume: unbiased by the threshold and by sub-voxel gaps; segments the stack "
                         "to find the background and solid levels)")
-    p.add_argument("--contact-tolerance", type=float, default=DEFAULT_CONTACT_TOLERANCE_UM, metavar="UM",
+    p.add_argument("--contact-tolerance", type=opt.nonnegative_float, default=DEFAULT_CONTACT_TOLERANCE_UM,
+                   metavar="UM",
                    help=f"particles closer than this touch, µm (default {DEFAULT_CONTACT_TOLERANCE_UM})")
     p.add_argument("--json", default=None, metavar="SUMMARY.json", help="summary JSON (batch: a list)")
     p.add_argument("--plot", default=None, metavar="DIR", help="write PNG plots into DIR")
@@ -53,23 +56,29 @@ def _name(path, i, names):
 def run(args) -> int:
     from .. import profile as pr
 
-    if args.bins < 1:
-        raise InputError(f"--bins must be ≥ 1, got {args.bins}")
     vs = None if args.voxel_size is None else (args.voxel_size[0] if len(args.voxel_size) == 1
                                                  else tuple(args.voxel_size))
     out = Path(args.output)
     batch = len(args.inputs) > 1
-    want_summary = bool(args.json or args.results or args.plot or batch)
-    kinds = [pr.input_kind(p) for p in args.inputs]  # fail before writing anything
-    common = dict(axis=args.axis or "x", wavelength=args.wavelength, bins=args.bins)
     names: list[str] = []
+    for i, path in enumerate(args.inputs):
+        names.append(_name(path, i, names))
+    targets = [out] if not batch else [out.with_name(f"{out.stem}_{n}{out.suffix or '.csv'}") for n in names]
+    results = args.results or (str(out.with_name(f"{out.stem}_results.csv")) if batch else None)
+    outputs = [Output("-o" if not batch else f"-o (input {n})", t) for n, t in zip(names, targets)]
+    outputs += [Output("--json", args.json), Output("--results", results), Output("--plot", args.plot, "container")]
+    with output_set(outputs, inputs=args.inputs):  # checked before any work; written together at the end
+        return _run(args, pr, vs, batch, names, targets, results)
+
+
+def _run(args, pr, vs, batch, names, targets, results) -> int:
+    want_summary = bool(args.json or args.results or args.plot or batch)
+    kinds = [pr.input_kind(p) for p in args.inputs]  # fail before measuring anything
+    common = dict(axis=args.axis or "x", wavelength=args.wavelength, bins=args.bins)
     rows, summaries = [], []
     jobs = []
-    for i, (path, kind) in enumerate(zip(args.inputs, kinds)):
-        name = _name(path, i, names)
-        names.append(name)
+    for path, kind, name, target in zip(args.inputs, kinds, names, targets):
         timelapse = kind == "trajectory" or (kind == "run" and (Path(path) / "trajectory.h5").exists())
-        target = out if not batch else out.with_name(f"{out.stem}_{name}{out.suffix or '.csv'}")
         if timelapse:
             tl = pr.measure_trajectory(path, axis=args.axis,
                                        wavelength=args.wavelength, bins=args.bins,
@@ -106,7 +115,6 @@ def run(args) -> int:
     if args.json:
         single = not batch and len(summaries) == 1 and jobs[0][0] == "single"
         pr.write_summary_json(summaries[0] if single else summaries, args.json)
-    results = args.results or (str(out.with_name(f"{out.stem}_results.csv")) if batch else None)
     if results:
         pr.write_results_csv(rows, results)
     for s in summaries:

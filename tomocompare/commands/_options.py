@@ -1,0 +1,105 @@
+"""Option value types shared by the subcommands: checked while parsing, one line naming the option.
+
+Each function is an ``argparse`` ``type=``: it turns the text into a value or raises
+``argparse.ArgumentTypeError``, which the parser prints as
+``tomocompare SUBCOMMAND: error: argument --bins: must be an integer in 1..100000, got '0'``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+__all__ = ["positive_float", "nonnegative_float", "finite_float", "unit_float", "int_range", "seed",
+           "wavelength", "threshold_value", "bins", "MAX_SEED"]
+#: Seeds are non-negative 63-bit integers (numpy's SeedSequence accepts them all).
+MAX_SEED = 2**63 - 1
+
+
+def _number(text) -> float:
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+
+
+def finite_float(text) -> float:
+    """Any finite number."""
+    v = _number(text)
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+    return v
+
+
+def positive_float(text) -> float:
+    """A finite number > 0 (sizes, lengths, σ)."""
+    v = finite_float(text)
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return v
+
+
+def nonnegative_float(text) -> float:
+    """A finite number >= 0 (tolerances, margins, noise)."""
+    v = finite_float(text)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
+    return v
+
+
+def unit_float(text) -> float:
+    """A number in [0, 1] (intensities on the normalised scale)."""
+    v = finite_float(text)
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be a number in [0, 1], got {text!r}")
+    return v
+
+
+def int_range(lo: int, hi: int | None = None):
+    """An ``argparse`` type accepting integers in ``lo..hi`` (``hi`` None: no upper bound)."""
+
+    def parse(text) -> int:
+        try:
+            v = int(str(text).strip())
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if v < lo or (hi is not None and v > hi):
+            span = f"{lo}..{hi}" if hi is not None else f">= {lo}"
+            raise argparse.ArgumentTypeError(f"must be an integer {'in ' if hi is not None else ''}{span}, "
+                                             f"got {text!r}")
+        return v
+
+    parse.__name__ = f"int_range_{lo}_{hi}"
+    return parse
+
+
+seed = int_range(0, MAX_SEED)
+seed.__doc__ = "A noise seed: an integer in 0..2**63-1."
+
+
+def bins(text) -> int:
+    """A profile bin count in 1..analysis.MAX_BINS."""
+    from analysis import MAX_BINS
+
+    return int_range(1, MAX_BINS)(text)
+
+
+def wavelength(text):
+    """``auto`` or a structural wavelength > 0 in µm."""
+    if str(text).strip().lower() == "auto":
+        return "auto"
+    try:
+        return positive_float(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"must be 'auto' or a length > 0 in µm, got {text!r}") from None
+
+
+def threshold_value(text):
+    """A method name (kept as text, checked by the library) or a finite grey value."""
+    try:
+        v = float(text)
+    except ValueError:
+        return str(text)
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"a grey value must be finite, got {text!r}")
+    return v
