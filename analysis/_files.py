@@ -216,9 +216,12 @@ def output_set(outputs, *, inputs=()):
         if o.path is None:
             continue
         target = check_output(o.path, kind=o.kind, option=o.option, inputs=ins)
+        key = split_dataset_path(o.path)[1]
         if target in outs and not (o.kind == outs[target].kind == _CONTAINER):
-            raise InputError(f"{o.option} {o.path}: names the same file as {outs[target].option}")
-        outs[target] = o
+            other = outs[target]
+            if key is None or split_dataset_path(other.path)[1] in (None, key):  # two datasets of one file are fine
+                raise InputError(f"{o.option} {o.path}: names the same output as {other.option}")
+        outs.setdefault(target, o)
     session = _Session(outs, ins)
     token = _SESSION.set(session)
     try:
@@ -317,10 +320,10 @@ def atomic_path(path, *, directory: bool = False, kind: str | None = None, keep:
     _check_target(path, folder_kind, inputs=session.inputs if session else ())
     staged = session is not None and session.declared(path)
     where = _nearest_existing(path.parent)
+    suffix = "".join(path.suffixes)  # the temporary keeps the suffix: readers and writers pick formats by it
     if directory:
-        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=where))
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.stem}.", suffix=f".tmp{suffix}", dir=where))
     else:
-        suffix = "".join(path.suffixes)
         fd, name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{suffix}", dir=where)
         os.close(fd)
         tmp = Path(name)

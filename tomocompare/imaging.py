@@ -153,7 +153,14 @@ def synthetic_tomogram(fraction: Volume, *, psf_sigma_um: float = 0.0, halo: flo
     bg, fg = _check("background", background, low=-math.inf), _check("foreground", foreground, low=-math.inf)
     if not fg > bg:
         raise InputError(f"foreground ({foreground}) must exceed background ({background})")
+    if bit_depth != 32 and not (0.0 <= bg and fg <= 1.0):
+        raise InputError(f"background ({background}) and foreground ({foreground}) must lie in [0, 1]: a "
+                         f"{bit_depth}-bit stack maps [0, 1] onto its full range and clips the rest")
     vs = fraction.voxel_size_um
+    extent_um = max(n * v for n, v in zip(fraction.shape, vs))
+    if psf > extent_um:
+        raise InputError(f"psf_sigma_um = {psf:g} µm exceeds the volume's largest extent ({extent_um:g} µm): "
+                         "the blur would erase every particle")
     sigma_vox = tuple(psf / v for v in vs)
     halo_scale_um = max(psf, max(vs)) if halo != 0.0 else 0.0
     halo_vox = tuple(halo_scale_um / v for v in vs)

@@ -188,6 +188,9 @@ def segment(volume: Volume, *, threshold="otsu", denoise: str = "auto", denoise_
     """
     t_start = time.perf_counter()
     source = _validate(volume, threshold, denoise, denoise_strength, separation, shape, min_size_voxels, chunks)
+    if thickness_um is not None and not (isinstance(thickness_um, (int, float, np.number))
+                                         and np.isfinite(thickness_um) and thickness_um > 0):
+        raise InputError(f"platelet thickness must be a finite length > 0 µm, got {thickness_um!r}", file=source)
     disable = (not progress) or None
     data = volume.data
     if np.dtype(data.dtype).kind == "b":

@@ -6,7 +6,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from analysis import InputError
+from analysis import InputError, Output, output_set, split_dataset_path
+
+from . import _options as opt
 
 __all__ = ["register", "run"]
 
@@ -23,70 +25,62 @@ def register(subparsers) -> None:
     p.add_argument("-o", "--output", required=True, metavar="PARTICLES",
                    help="particle table: .csv, .h5[:/group] or .npz")
     p.add_argument("--labels", metavar="OUT", help="also write the label volume (.tif, .h5[:/dataset], .zarr)")
-    p.add_argument("--voxel-size", type=float, nargs="+", metavar="V",
+    p.add_argument("--voxel-size", type=opt.positive_float, nargs="+", metavar="V",
                    help="voxel size in µm (one value or z y x); required when the stack has no calibration")
-    p.add_argument("--threshold", default="otsu",
+    p.add_argument("--threshold", type=opt.threshold_value, default="otsu",
                    help="otsu (default; ImageJ 'Otsu' on the 256-bin histogram), midpoint (half-way between "
                         "the class modes, volume-preserving), isodata (ImageJ 'Default'), li, triangle, or a "
                         "grey value")
     p.add_argument("--denoise", default="auto", choices=("auto", "none", "gaussian", "median", "nl-means"),
                    help="denoising filter (auto: Gaussian with σ from the measured SNR)")
-    p.add_argument("--denoise-strength", type=float, metavar="S",
+    p.add_argument("--denoise-strength", type=opt.nonnegative_float, metavar="S",
                    help="Gaussian σ or median half-width (voxels), nl-means h (in noise σ)")
     p.add_argument("--separation", default="oriented", choices=("oriented", "watershed", "none"),
                    help="separation of touching particles (default oriented: grey-value dips and thickness "
                         "along the particle normal)")
     p.add_argument("--shape", default="platelet", choices=("platelet", "cube", "sphere"),
                    help="particle shape for sizes and orientation")
-    p.add_argument("--min-size", type=int, metavar="N", help="smallest particle in voxels (default 64)")
-    p.add_argument("--thickness-um", type=float, metavar="T",
+    p.add_argument("--min-size", type=opt.int_range(1), metavar="N", help="smallest particle in voxels (default 64)")
+    p.add_argument("--thickness-um", type=opt.positive_float, metavar="T",
                    help="known platelet thickness in µm for the thickness cuts (default: estimated)")
     p.add_argument("--no-fill-holes", action="store_true", help="do not fill enclosed cavities")
-    p.add_argument("--chunks", type=int, metavar="N",
+    p.add_argument("--chunks", type=opt.int_range(8), metavar="N",
                    help="process in blocks of N³ voxels (out of core; same result as whole-volume)")
     p.set_defaults(func=run)
 
 
-def _check_output(path, suffixes, what):
-    text = str(path)
-    file = Path(text.split(":", 1)[0] if any(f"{s}:" in text for s in (".h5", ".hdf5", ".zarr")) else text)
+def _check_format(option, path, suffixes, what):
+    file, _ = split_dataset_path(path)
     if file.suffix.lower() not in suffixes:
-        raise InputError(f"unknown {what} format {file.suffix!r}; known: {list(suffixes)}", file=file)
-    if not file.parent.exists() and str(file.parent):
-        raise InputError("output folder does not exist", file=file.parent)
+        raise InputError(f"{option} {file}: unknown {what} format {file.suffix!r}; known: {list(suffixes)}")
     return file
 
 
 def run(args: argparse.Namespace) -> int:
+    table_file = _check_format("-o", args.output, _TABLE_SUFFIXES, "particle-table")
+    labels_file = _check_format("--labels", args.labels, _LABEL_SUFFIXES, "label-volume") if args.labels else None
+    labels_kind = "zarr" if labels_file is not None and labels_file.suffix.lower() == ".zarr" else "file"
+    with output_set([Output("-o", args.output), Output("--labels", args.labels, labels_kind)], inputs=[args.stack]):
+        return _run(args, table_file, labels_file)
+
+
+def _run(args, table_file, labels_file) -> int:
     from analysis import write_particles
     from tomocompare.io import read_volume, write_volume
     from tomocompare.segment import segment
 
-    table_file = _check_output(args.output, _TABLE_SUFFIXES, "particle-table")
-    labels_file = _check_output(args.labels, _LABEL_SUFFIXES, "label-volume") if args.labels else None
-    threshold = args.threshold
-    try:
-        threshold = float(threshold)
-    except ValueError:
-        pass
     voxel_size = None
     if args.voxel_size is not None:
         voxel_size = args.voxel_size[0] if len(args.voxel_size) == 1 else tuple(args.voxel_size)
     volume = read_volume(args.stack, voxel_size=voxel_size, lazy=args.chunks is not None)
     if volume.kind not in ("grayscale", "fraction", "binary"):
         raise InputError(f"expected a grey-value stack, got a {volume.kind} volume", file=args.stack)
-    result = segment(volume, threshold=threshold, denoise=args.denoise, denoise_strength=args.denoise_strength,
+    result = segment(volume, threshold=args.threshold, denoise=args.denoise, denoise_strength=args.denoise_strength,
                      separation=args.separation, shape=args.shape, min_size_voxels=args.min_size,
                      fill_holes=not args.no_fill_holes, thickness_um=args.thickness_um, chunks=args.chunks)
-    written = []
-    try:
-        if labels_file is not None:
-            written.append(write_volume(result.labels, args.labels))
-        written.append(write_particles(result.table, args.output))
-    except BaseException:
-        for f in written:  # no half-finished set of outputs either
-            Path(f).unlink(missing_ok=True) if Path(f).is_file() else None
-        raise
+    if labels_file is not None:
+        write_volume(result.labels, args.labels)
+    write_particles(result.table, args.output)  # both are committed together when both are written
     print(f"{len(result.table)} particles (threshold {result.threshold:g}, separation {args.separation}) "
           f"→ {table_file}" + (f", labels → {labels_file}" if labels_file else ""))
     grey = result.meta["volume_fraction_grey"]

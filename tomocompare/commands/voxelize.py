@@ -7,6 +7,8 @@ import shutil
 import tempfile
 from pathlib import Path
 
+from . import _options as opt
+
 _IMAGING = ("psf_sigma", "halo", "noise_sigma", "poisson_photons", "bit_depth", "seed", "background", "foreground")
 
 
@@ -29,32 +31,35 @@ def register(subparsers):
                     "and .zarr (written slab by slab with bounded memory), .vti (ParaView).")
     p.add_argument("particles", metavar="PARTICLES", help="particle table: .csv, .h5[:/group] or .npz")
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="output volume (.tif, .h5, .zarr, .vti)")
-    p.add_argument("--voxel-size", required=True, type=float, nargs="+", metavar="V",
+    p.add_argument("--voxel-size", required=True, type=opt.positive_float, nargs="+", metavar="V",
                    help="voxel size in µm: one value, or three in z y x order (required)")
-    p.add_argument("--box", type=float, nargs=6, metavar=("X0", "X1", "Y0", "Y1", "Z0", "Z1"), default=None,
+    p.add_argument("--box", type=opt.finite_float, nargs=6, metavar=("X0", "X1", "Y0", "Y1", "Z0", "Z1"), default=None,
                    help="grid bounds in µm (default: the particles' bounding spheres plus --margin)")
-    p.add_argument("--margin", type=float, default=None, metavar="M",
+    p.add_argument("--margin", type=opt.nonnegative_float, default=None, metavar="M",
                    help="margin around the particles in µm when no --box is given (default two voxels)")
     p.add_argument("--mode", choices=("binary", "fraction", "labels"), default=None,
                    help="binary | fraction | labels (default binary; a synthetic stack always renders fraction)")
-    p.add_argument("--supersample", type=int, default=None, metavar="N",
+    p.add_argument("--supersample", type=opt.int_range(1, 32), default=None, metavar="N",
                    help="finest subdivision per axis (1, 2, 4, 8, 16, 32) of voxels cut by several faces "
                         "in fraction/labels mode (default 4)")
     p.add_argument("--labels-out", default=None, metavar="PATH",
                    help="also write the ground-truth labels volume (same grid) to PATH")
     g = p.add_argument_group("synthetic tomography (any of these makes OUT a grayscale stack)")
-    g.add_argument("--psf-sigma", type=float, default=None, metavar="UM", help="Gaussian PSF sd in µm (default 0)")
-    g.add_argument("--halo", type=float, default=None, metavar="H",
+    g.add_argument("--psf-sigma", type=opt.nonnegative_float, default=None, metavar="UM", help="Gaussian PSF sd in µm (default 0)")
+    g.add_argument("--halo", type=opt.finite_float, default=None, metavar="H",
                    help="phase-contrast edge-fringe amplitude (scale-normalised LoG), dimensionless (default 0)")
-    g.add_argument("--noise-sigma", type=float, default=None, metavar="S",
+    g.add_argument("--noise-sigma", type=opt.nonnegative_float, default=None, metavar="S",
                    help="Gaussian noise sd on the normalised intensity scale (default 0)")
-    g.add_argument("--poisson-photons", type=float, default=None, metavar="N",
+    g.add_argument("--poisson-photons", type=opt.positive_float, default=None, metavar="N",
                    help="photons per unit intensity for Poisson noise (default none)")
     g.add_argument("--bit-depth", type=int, choices=(8, 16, 32), default=None,
                    help="8 / 16 (uint, full range) or 32 (float32) (default 16)")
-    g.add_argument("--background", type=float, default=None, help="intensity of the matrix (default 0.2)")
-    g.add_argument("--foreground", type=float, default=None, help="intensity of the particles (default 0.8)")
-    g.add_argument("--seed", type=int, default=None, help="noise seed (default: fresh entropy)")
+    g.add_argument("--background", type=opt.unit_float, default=None,
+                   help="intensity of the matrix on the normalised scale [0, 1] (default 0.2)")
+    g.add_argument("--foreground", type=opt.unit_float, default=None,
+                   help="intensity of the particles on the normalised scale [0, 1], above --background "
+                        "(default 0.8)")
+    g.add_argument("--seed", type=opt.seed, default=None, help="noise seed, 0..2**63-1 (default: fresh entropy)")
     p.set_defaults(func=run)
 
 
@@ -67,45 +72,81 @@ def _is_chunked(path) -> bool:
 
 def _voxelize_to(table, path, mode, args):
     """Voxelize to ``path``: out-of-core for HDF5/zarr, in memory then write_volume otherwise."""
-    from tomocompare.io import volume_format, write_volume
+    from tomocompare.io import write_volume
     from tomocompare.voxelize import voxelize
 
     kw = dict(voxel_size=args.voxel_size, box_um=args.box, margin_um=args.margin, mode=mode,
               supersample=args.supersample)
     if _is_chunked(path):
         return voxelize(table, out=path, **kw)
-    if not str(path).lower().endswith(".vti"):
-        volume_format(path)  # unknown extension → InputError before the work
     vol = voxelize(table, **kw)
     write_volume(vol, path)
     return vol
 
 
+def _output(option, path):
+    """The declared output of ``path``, its format checked now (before any work)."""
+    from analysis import InputError, Output
+    from tomocompare.io import split_dataset_path, volume_format
+
+    if path is None:
+        return Output(option, None)
+    file, _ = split_dataset_path(path)
+    if not file.name.lower().endswith(".vti"):
+        try:
+            fmt = volume_format(path)
+        except InputError:
+            fmt = None
+        if fmt not in ("tiff", "hdf5", "zarr"):
+            raise InputError(f"{option} {file}: unknown volume format {file.suffix!r}; "
+                             "known: .tif/.tiff, .h5/.hdf5[:/dataset], .zarr, .vti")
+    return Output(option, path, "zarr" if file.name.lower().endswith(".zarr") else "file")
+
+
+def _imaging_options(imaging) -> dict:
+    from analysis import InputError
+
+    kw = {"psf_sigma_um": imaging.get("psf_sigma", 0.0), "halo": imaging.get("halo", 0.0),
+          "noise_sigma": imaging.get("noise_sigma", 0.0), "poisson_photons": imaging.get("poisson_photons"),
+          "bit_depth": imaging.get("bit_depth", 16), "background": imaging.get("background", 0.2),
+          "foreground": imaging.get("foreground", 0.8), "seed": imaging.get("seed")}
+    if not kw["foreground"] > kw["background"]:
+        raise InputError(f"--foreground {kw['foreground']:g} must exceed --background {kw['background']:g} "
+                         "(else the stack shows no particle)")
+    return kw
+
+
 def run(args) -> int:
-    from analysis import InputError, read_particles
+    from analysis import InputError, output_set
+
+    imaging = {k: getattr(args, k) for k in _IMAGING if getattr(args, k) is not None}
+    if imaging and args.mode not in (None, "fraction"):
+        raise InputError(f"a synthetic stack renders the fraction volume; --mode {args.mode} cannot be "
+                         "combined with the imaging options (use --labels-out for labels)")
+    kw = _imaging_options(imaging) if imaging else None
+    outputs = [_output("-o", args.output), _output("--labels-out", args.labels_out)]
+    with output_set(outputs, inputs=[args.particles]):  # checked now, written together at the end
+        return _run(args, kw)
+
+
+def _run(args, kw) -> int:
+    from analysis import read_particles
     from tomocompare.imaging import synthetic_tomogram
-    from tomocompare.io import volume_format, write_volume
+    from tomocompare.io import write_volume
     from tomocompare.voxelize import voxelize
 
     table = read_particles(args.particles)
-    imaging = {k: getattr(args, k) for k in _IMAGING if getattr(args, k) is not None}
     out = args.output
-    if not imaging:
+    if kw is None:
         vol = _voxelize_to(table, out, args.mode or "binary", args)
         what = vol.kind
     else:
-        if args.mode not in (None, "fraction"):
-            raise InputError(f"a synthetic stack renders the fraction volume; --mode {args.mode} cannot be "
-                             "combined with the imaging options (use --labels-out for labels)")
-        kw = {"psf_sigma_um": imaging.get("psf_sigma", 0.0), "halo": imaging.get("halo", 0.0),
-              "noise_sigma": imaging.get("noise_sigma", 0.0), "poisson_photons": imaging.get("poisson_photons"),
-              "bit_depth": imaging.get("bit_depth", 16), "background": imaging.get("background", 0.2),
-              "foreground": imaging.get("foreground", 0.8), "seed": imaging.get("seed")}
         vkw = dict(voxel_size=args.voxel_size, box_um=args.box, margin_um=args.margin, mode="fraction",
                    supersample=args.supersample)
         if _is_chunked(out):
-            tmpdir = Path(tempfile.mkdtemp(prefix=".voxelize.", dir=Path(out).parent if Path(out).parent.exists()
-                                           else None))
+            from tomocompare.io import split_dataset_path
+
+            tmpdir = Path(tempfile.mkdtemp(prefix=".voxelize.", dir=split_dataset_path(out)[0].resolve().parent))
             try:
                 frac = voxelize(table, out=tmpdir / "fraction.zarr", **vkw)
                 vol = synthetic_tomogram(frac, **kw)
@@ -113,14 +154,12 @@ def run(args) -> int:
             finally:
                 shutil.rmtree(tmpdir, ignore_errors=True)
         else:
-            if not str(out).lower().endswith(".vti"):
-                volume_format(out)
             vol = synthetic_tomogram(voxelize(table, **vkw), **kw)
             write_volume(vol, out)
         what = f"grayscale ({vol.meta['imaging']['bit_depth']}-bit, SNR {vol.meta['imaging']['snr']:.3g})"
+    lab = _voxelize_to(table, args.labels_out, "labels", args) if args.labels_out else None
     print(f"voxelize: {len(table)} particles → {what} volume {vol.shape} (z, y, x) at "
           f"{'×'.join(f'{v:g}' for v in vol.voxel_size_um)} µm: {out}")
-    if args.labels_out:
-        lab = _voxelize_to(table, args.labels_out, "labels", args)
+    if lab is not None:
         print(f"voxelize: labels {lab.shape} (label = id + {lab.meta.get('label_offset', 0)}): {args.labels_out}")
     return 0
