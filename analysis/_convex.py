@@ -12,15 +12,16 @@ Shape codes: 0 platelet (cylinder: radius, half-thickness, axis = column 2 of R)
 
 from __future__ import annotations
 
-import numba
 import numpy as np
+
+from ._numba import njit
 
 __all__ = ["SHAPE_CODES", "overlaps", "pair_overlaps"]
 
 SHAPE_CODES = {"platelet": 0, "cube": 1, "sphere": 2}
 
 
-@numba.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def _support(kind, c, R, radius, half_t, inflate, d):
     dn = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
     out = c.copy()
@@ -53,17 +54,17 @@ def _support(kind, c, R, radius, half_t, inflate, d):
     return out
 
 
-@numba.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def _cross(a, b):
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
-@numba.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-@numba.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def _line(simplex, ao):
     """Simplex [a, b]: keep the edge or the point nearest the origin; returns (size, search direction)."""
     ab = simplex[1] - simplex[0]
@@ -72,7 +73,7 @@ def _line(simplex, ao):
     return 1, ao
 
 
-@numba.njit(cache=True, inline="always")
+@njit(cache=True, inline="always")
 def _triangle(simplex, ao):
     """Simplex [a, b, c] (a newest): reduce to the feature nearest the origin; returns (size, direction)."""
     a, b, c = simplex[0].copy(), simplex[1].copy(), simplex[2].copy()
@@ -91,7 +92,7 @@ def _triangle(simplex, ao):
     return 3, -abc
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _gjk(ka, ca, Ra, ra, ha, kb, cb, Rb, rb, hb, gap):
     """True when body A inflated by ``gap`` intersects body B (touching counts).
 
@@ -137,7 +138,7 @@ def _gjk(ka, ca, Ra, ra, ha, kb, cb, Rb, rb, hb, gap):
     return True  # no decision after many iterations: treat as touching (conservative)
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _pairs_kernel(ii, jj, kind, centers, rot, radius, half_t, gap):
     out = np.zeros(ii.size, dtype=np.bool_)
     for p in range(ii.size):

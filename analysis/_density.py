@@ -36,10 +36,10 @@ the bin.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
 from ._errors import InputError
+from ._numba import njit
 
 __all__ = ["AXES", "axis_index", "slab_volumes", "table_density_profile", "volume_layer_profile",
            "rebin_profile", "solid_mask", "MAX_BINS"]
@@ -254,7 +254,7 @@ def solid_mask(block, kind: str, threshold_value=None) -> np.ndarray:
     return (block > threshold_value).astype(np.uint8)
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _layer_counts_kernel(block, arr_axis, threshold):
     """Per-(z, layer) counts of voxels above ``threshold`` in a (nz, ny, nx) block.
 
@@ -288,7 +288,7 @@ def _layer_counts_kernel(block, arr_axis, threshold):
     return part
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _layer_values_kernel(block, arr_axis):
     """Per-(z, layer) sums of the values of a (nz, ny, nx) block."""
     nz, ny, nx = block.shape

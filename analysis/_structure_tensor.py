@@ -29,6 +29,7 @@ import numpy as np
 
 from ._density import axis_index, solid_mask
 from ._errors import InputError
+from ._numba import njit
 from ._orientation import fwhm_from_histogram
 
 __all__ = ["structure_tensor_orientation", "structure_tensor_normals"]
@@ -36,7 +37,7 @@ __all__ = ["structure_tensor_orientation", "structure_tensor_normals"]
 _STEP_DEG = 0.1
 
 
-@numba.njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True)
 def _largest_eigvec(t):  # t: (M, 6) float32 as (zz, zy, zx, yy, yx, xx) → (M, 3) float32 (z, y, x)
     """Unit eigenvector of the largest eigenvalue; NaN where it is undefined: a zero tensor (no
     gradient within the window: inside a uniform region), an isotropic one, or a repeated largest
@@ -101,7 +102,7 @@ def _gaussian_weights(sigma: float, truncate: float = 4.0) -> np.ndarray:
     return w / w.sum()
 
 
-@numba.njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True)
 def _pass_x_product(ga, gb, w, stride):
     """Smooth ``ga·gb`` along x (edge values repeated) and keep every ``stride``-th x."""
     nz, ny, nx = ga.shape
@@ -123,7 +124,7 @@ def _pass_x_product(ga, gb, w, stride):
     return out
 
 
-@numba.njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True)
 def _pass_y(a, w, stride):
     """Smooth along y (edge values repeated) and keep every ``stride``-th y."""
     nz, ny, nx = a.shape
@@ -145,7 +146,7 @@ def _pass_y(a, w, stride):
     return out
 
 
-@numba.njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True)
 def _pass_z(a, w, start, stop, stride):
     """Smooth along z (edge values repeated) and keep z = start, start + stride, … < stop."""
     nz, ny, nx = a.shape
@@ -167,7 +168,7 @@ def _pass_z(a, w, start, stop, stride):
     return out
 
 
-@numba.njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True)
 def _pass_x(a, w):
     """Correlate along x with weights ``w`` (edge values repeated)."""
     nz, ny, nx = a.shape
@@ -246,7 +247,7 @@ def _tensor_block(block, sg, sw, stride: int = 1, core: slice | None = None):
     return comps
 
 
-@numba.njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True)
 def _orient_kernel(t, ax_zyx, other_zyx):
     """Tilt (deg, to array axis ``ax_zyx``) and folded section angle (deg) of each tensor (M, 6);
     NaN where the normal is undefined (see :func:`_largest_eigvec`)."""

@@ -26,11 +26,11 @@ import itertools
 import os
 import tempfile
 
-import numba
 import numpy as np
 from scipy import ndimage as ndi
 
 from analysis import progress
+from analysis._numba import njit
 
 __all__ = ["BlockGrid", "Scratch", "label_blocks", "grow_labels_blocks", "apply_lut_blocks"]
 
@@ -99,7 +99,7 @@ class Scratch:
             self._dir.cleanup()
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True)
 def _first_occurrence(flat, n):
     out = np.full(n, -1, np.int64)
     for i in range(flat.size):
@@ -213,7 +213,7 @@ def apply_lut_blocks(src, lut, grid: BlockGrid, out, *, zero_blocks=None):
             out[core] = lut[np.asarray(src[core])]
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True)
 def _grow(labels, cls, n_iter):
     """Synchronous growth of labels into voxels with ``cls == 2`` (6-neighbours, smallest label wins).
 

@@ -24,6 +24,7 @@ import numba
 import numpy as np
 
 from analysis import InputError
+from analysis._numba import njit
 
 __all__ = ["histogram_stats", "compute_threshold", "estimate_noise_sigma", "gaussian3d", "denoise_block",
            "THRESHOLD_METHODS", "DENOISE_METHODS", "auto_gaussian_sigma", "hist_block", "class_means"]
@@ -89,7 +90,7 @@ def histogram_stats(data, *, source=None, progress_bar=None) -> dict:
             "mean": total / float(np.prod(data.shape)), "noise_sigma": noise}
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True)
 def _hist256(values, lo, hi):
     out = np.zeros(256, np.int64)
     scale = 256.0 / (hi - lo)
@@ -245,7 +246,7 @@ def gaussian_radius(sigma: float) -> int:
     return 0 if sigma <= 0 else max(1, int(np.ceil(3.0 * sigma)))
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _reflect(i, n):
     # scipy 'reflect' (d c b a | a b c d), valid for |overhang| <= n
     if i < 0:
@@ -255,7 +256,7 @@ def _reflect(i, n):
     return i
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _conv_axis0(a, w, out):
     nz, ny, nx = a.shape
     r = (w.size - 1) // 2
@@ -271,7 +272,7 @@ def _conv_axis0(a, w, out):
                     out[z, y, x] += wk * a[zz, y, x]
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _conv_axis1(a, w, out):
     nz, ny, nx = a.shape
     r = (w.size - 1) // 2
@@ -286,7 +287,7 @@ def _conv_axis1(a, w, out):
                     out[z, y, x] += wk * a[z, yy, x]
 
 
-@numba.njit(cache=True, nogil=True, parallel=True, fastmath=True, error_model="numpy")
+@njit(cache=True, nogil=True, parallel=True, fastmath=True, error_model="numpy")
 def _conv_axis2(a, w, out):
     nz, ny, nx = a.shape
     r = (w.size - 1) // 2

@@ -28,8 +28,9 @@ levels were reached (``warnings``).
 
 from __future__ import annotations
 
-import numba
 import numpy as np
+
+from analysis._numba import njit
 
 __all__ = ["grey_levels", "FAR_VOXELS", "SAMPLE_VOXELS", "MIN_LEVEL_VOXELS"]
 
@@ -49,7 +50,7 @@ SLAB_SLICES = 16
 CONVERGED = 0.01
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True)
 def _chessboard(seed, kmax):
     """Chessboard distance (voxels) to the nearest ``seed`` voxel, clamped at ``kmax + 1`` (≤ 254).
 
@@ -86,7 +87,7 @@ def _chessboard(seed, kmax):
     return d[1:-1, 1:-1, 1:-1]
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True)
 def _surface_seeds(labels):
     """Seeds of the inside distance: background voxels and voxels 6-adjacent to another label."""
     nz, ny, nx = labels.shape
@@ -108,7 +109,7 @@ def _surface_seeds(labels):
     return s
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True)
 def _shell_sums(raw, labels, d_out, d_in, z0, z1, sums_out, counts_out, sums_in, counts_in):
     """Accumulate grey sums and counts per distance shell over slices z0:z1 of the slab."""
     ny, nx = raw.shape[1], raw.shape[2]

@@ -23,15 +23,15 @@ Cost: ~1 s per 10⁸ voxels on one core; memory ``O(number of labels)``.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
 from analysis import ParticleTable, matrix_to_quaternion
+from analysis._numba import njit
 
 __all__ = ["MomentAccumulator", "moments_table", "QuarticAccumulator"]
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True)
 def _moments_kernel(labels, z0, y0, x0, cnt, s1, s2, bbmin, bbmax):
     nz, ny, nx = labels.shape
     for k in range(nz):
@@ -111,7 +111,7 @@ class MomentAccumulator:
         return cov
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True)
 def _quartic_kernel(labels, z0, y0, x0, cz, cy, cx, vz, vy, vx, exps, out):
     nz, ny, nx = labels.shape
     ne = exps.shape[0]

@@ -41,6 +41,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from analysis._numba import njit
+
 __all__ = ["FaceTensorAccumulator", "parent_labels", "dip_classes", "curvature_noise", "ThicknessPlan",
            "plan_thickness_split",
            "distance_watershed", "DIP_KAPPA", "DIP_Z"]
@@ -57,7 +59,7 @@ DIP_SPACING_SPREAD = 0.25
 MIN_PERIOD_VOXELS = 4
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _lambda_max(a, b, c, d, e, f):
     """Largest eigenvalue of the symmetric matrix [[a, d, e], [d, b, f], [e, f, c]]."""
     p1 = d * d + e * e + f * f
@@ -79,7 +81,7 @@ def _lambda_max(a, b, c, d, e, f):
     return q + 2.0 * p * np.cos(phi)
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _dip_kernel(den, smooth, threshold, tau, level, out):
     nz, ny, nx = den.shape
     for k in numba.prange(nz):
@@ -144,7 +146,7 @@ def curvature_noise(chain, noise_sigma: float, *, size: int = 40, seed: int = 0)
 
 
 # ------------------------------------------------------------------- thickness cuts
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True)
 def _face_tensor_kernel(labels, den, oz, oy, ox, vz, vy, vx, out):
     """Σ g gᵀ per label of the grey-value gradient (central differences, µm⁻¹), (zz, yy, xx, zy, zx, yx).
 
@@ -212,7 +214,7 @@ class FaceTensorAccumulator:
         return axis, non_uniaxial
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _column_of(k, j, i, c, cz, cy, cx, nrm, e1, e2, vz, vy, vx, h, umin, vmin, nu, nv, offset):
     """Voxel (k, j, i) of component ``c``: its position ``s`` along the component's normal (µm) and the
     index ``q`` of its column on the in-plane grid of spacing ``h`` (-1 outside the grid)."""
@@ -227,7 +229,7 @@ def _column_of(k, j, i, c, cz, cy, cx, nrm, e1, e2, vz, vy, vx, h, umin, vmin, n
     return s, offset[c] + iu * nv[c] + iv
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True)
 def _columns_kernel(labels, den, z0, y0, x0, slot_of, cz, cy, cx, nrm, e1, e2, vz, vy, vx, h,
                     umin, vmin, nu, nv, offset, smin, smax, slo, hb, nb, poff, psum, pcnt):
     nz, ny, nx = labels.shape
@@ -254,7 +256,7 @@ def _columns_kernel(labels, den, z0, y0, x0, slot_of, cz, cy, cx, nrm, e1, e2, v
                     pcnt[poff[c] + b] += 1
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True)
 def _cut_kernel(labels, z0, y0, x0, slot_of, cz, cy, cx, nrm, e1, e2, vz, vy, vx, h,
                 umin, vmin, nu, nv, offset, smin, smax, cut_off, cut_pos, t, width, cls, n_cut, n_slice):
     nz, ny, nx = labels.shape
@@ -522,7 +524,7 @@ class ThicknessPlan:
         self.cut_pos = np.concatenate(cuts) if cuts else np.zeros(0)
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True)
 def _parent_kernel(child, par, out):
     for i in range(child.size):
         c = child.flat[i]

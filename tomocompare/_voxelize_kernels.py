@@ -36,7 +36,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
+
+from analysis._numba import njit
 
 __all__ = ["plane_fraction", "coverage", "voxelize_slab", "KIND_CODES", "MODE_CODES"]
 

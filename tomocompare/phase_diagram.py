@@ -203,6 +203,24 @@ def run_point(point: dict, base, out_dir, *, n_procs: int = 1, measure_options: 
         return record
 
 
+def _check_measure_options(measure_options) -> None:
+    """The options every point's measurement gets, checked before any point is simulated."""
+    import inspect
+
+    profile = importlib.import_module("tomocompare.profile")
+    opts = dict(measure_options or {})
+    known = set(inspect.signature(profile.measure).parameters) - {"source"}
+    unknown = sorted(set(opts) - known)
+    if unknown:
+        raise InputError(f"unknown measure option(s) {unknown}; known: {sorted(known)}")
+    if "bins" in opts:
+        profile._check_bins(opts["bins"])
+    if "wavelength" in opts:
+        profile._wavelength_arg(opts["wavelength"])
+    if "contact_tolerance_um" in opts:
+        profile._check_tolerance(opts["contact_tolerance_um"])
+
+
 def _run_meta(run_dir: Path) -> dict:
     try:
         return read_run_json(run_dir)
@@ -282,6 +300,10 @@ def sweep(out_dir, *, radii_um=(3.0, 4.0, 5.0), velocities_um_s=(15.0, 25.0, 40.
         raise InputError(f"volume fractions must be in (0, 1), got {volume_fractions}")
     if n_procs < 1:
         raise InputError(f"n_procs must be ≥ 1, got {n_procs}")
+    if n_workers is not None and (isinstance(n_workers, bool) or not isinstance(n_workers, (int, np.integer))
+                                  or n_workers < 1):
+        raise InputError(f"n_workers must be an integer ≥ 1, got {n_workers!r}")
+    _check_measure_options(measure_options)
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError("exists and is not a directory", file=out_dir)

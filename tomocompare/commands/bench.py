@@ -164,6 +164,10 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    if args.output is not None:
+        from analysis import check_output
+
+        check_output(args.output, option="-o")
     path = run_benchmarks(args.stage or STAGES, quick=args.quick, out=args.output, execute=not args.no_run)
     print(f"wrote {path}")
     return 0

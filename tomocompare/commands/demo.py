@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from . import _options as opt
+
 
 def register(subparsers):
     p = subparsers.add_parser(
@@ -11,23 +13,20 @@ def register(subparsers):
                     "profiled and compared in DIR/report/report.html. Prints where the report is.")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="demo folder")
     p.add_argument("--quick", action="store_true", help="reduced size (a smaller scene), for tests")
-    p.add_argument("--np", dest="n_procs", type=int, default=1, help="MPI ranks of the LAMMPS run (default 1)")
-    p.add_argument("--voxel-size", type=float, default=None, metavar="UM",
+    p.add_argument("--np", dest="n_procs", type=opt.int_range(1, 1024), default=1, help="MPI ranks of the LAMMPS run (default 1)")
+    p.add_argument("--voxel-size", type=opt.positive_float, default=None, metavar="UM",
                    help="voxel size of the synthetic stack, µm (default 0.25)")
-    p.add_argument("--seed", type=int, default=7, help="seed of the imaging noise (default 7)")
+    p.add_argument("--seed", type=opt.seed, default=7, help="seed of the imaging noise, 0..2**63-1 (default 7)")
     p.add_argument("--no-render", action="store_true", help="skip the 3D renderings")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    from analysis import InputError
+    from analysis import check_output
+    from tomocompare.cli import RunError
     from tomocompare.demo import run_demo
 
-    if args.n_procs < 1:
-        raise InputError(f"--np must be >= 1, got {args.n_procs}")
-    if args.voxel_size is not None and not args.voxel_size > 0:
-        raise InputError(f"--voxel-size must be positive, got {args.voxel_size}")
-    from tomocompare.cli import RunError
+    check_output(args.output, kind="container", option="-o")
 
     try:
         res = run_demo(args.output, quick=args.quick, n_procs=args.n_procs, voxel_size_um=args.voxel_size,

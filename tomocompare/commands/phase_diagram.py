@@ -3,16 +3,30 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
+
+from . import _options as opt
 
 
 def _floats(text):
+    """Positive finite numbers separated by commas."""
     try:
         vals = [float(v) for v in text.replace(",", " ").split()]
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected numbers separated by commas, got {text!r}") from None
     if not vals:
         raise argparse.ArgumentTypeError("expected at least one number")
+    if not all(math.isfinite(v) and v > 0 for v in vals):
+        raise argparse.ArgumentTypeError(f"every value must be a finite number > 0, got {text!r}")
+    return vals
+
+
+def _fractions(text):
+    """Volume fractions in (0, 1) separated by commas."""
+    vals = _floats(text)
+    if not all(v < 1 for v in vals):
+        raise argparse.ArgumentTypeError(f"every volume fraction must be in (0, 1), got {text!r}")
     return vals
 
 
@@ -29,21 +43,24 @@ def register(subparsers):
                    help="mean platelet radii, µm (default 3,4,5)")
     p.add_argument("--velocities", type=_floats, default=[15.0, 25.0, 40.0], metavar="V1,V2,...",
                    help="front velocities, µm/s (default 15,25,40)")
-    p.add_argument("--volume-fractions", type=_floats, default=None, metavar="F1,F2,...",
+    p.add_argument("--volume-fractions", type=_fractions, default=None, metavar="F1,F2,...",
                    help="initial volume fractions (default: the base scene's)")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--preset", default="small", help="base scene preset (default small)")
     src.add_argument("--scene", default=None, metavar="SCENE.toml", help="base scene file")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="existing Dask scheduler (e.g. tcp://host:8786); default: a LocalCluster")
-    p.add_argument("--workers", type=int, default=None, help="LocalCluster worker processes (default cores // np)")
-    p.add_argument("--np", dest="n_procs", type=int, default=1, help="MPI ranks per LAMMPS run (default 1)")
-    p.add_argument("--bins", type=int, default=40, help="profile bins (default 40)")
+    p.add_argument("--workers", type=opt.int_range(1, 1024), default=None, help="LocalCluster worker processes (default cores // np)")
+    p.add_argument("--np", dest="n_procs", type=opt.int_range(1, 1024), default=1, help="MPI ranks per LAMMPS run (default 1)")
+    p.add_argument("--bins", type=opt.bins, default=40, help="profile bins (default 40)")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    from analysis import check_output
     from tomocompare.phase_diagram import sweep
+
+    check_output(args.output, kind="container", option="-o", inputs=[args.scene] if args.scene else ())
 
     result = sweep(args.output, radii_um=args.radii, velocities_um_s=args.velocities,
                    volume_fractions=args.volume_fractions or [None], base=args.scene or args.preset,

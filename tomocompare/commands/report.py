@@ -4,26 +4,16 @@ from __future__ import annotations
 
 import argparse
 
+from . import _options as opt
+
 
 def _threshold(text):
     if text == "otsu":
         return text
     try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"threshold must be 'otsu' or a number, got {text!r}") from None
-
-
-def _wavelength(text):
-    if text == "auto":
-        return text
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"wavelength must be 'auto' or a length in µm, got {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"wavelength must be positive, got {text!r}")
-    return value
+        return opt.finite_float(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"threshold must be 'otsu' or a finite number, got {text!r}") from None
 
 
 def _voxel(values):
@@ -39,8 +29,8 @@ def _seg_threshold(text):
     if text in ("otsu", "midpoint", "isodata", "li", "triangle"):
         return text
     try:
-        return float(text)
-    except ValueError:
+        return opt.finite_float(text)
+    except argparse.ArgumentTypeError:
         raise argparse.ArgumentTypeError(
             f"threshold must be otsu, midpoint, isodata, li, triangle or a grey value, got {text!r}") from None
 
@@ -57,7 +47,7 @@ def add_segment_options(parser):
                    help="how touching particles are split (default: segment's)")
     g.add_argument("--shape", choices=("platelet", "cube", "sphere"), default=None,
                    help="particle shape fitted to each segment (default: platelet)")
-    g.add_argument("--min-size", type=int, default=None, metavar="VOXELS",
+    g.add_argument("--min-size", type=opt.int_range(1), default=None, metavar="VOXELS",
                    help="smallest segment kept, voxels (default: segment's)")
     return g
 
@@ -80,25 +70,25 @@ def register(subparsers):
     p.add_argument("--experiment", required=True, metavar="E", help="run directory, particle table or stack")
     p.add_argument("-o", "--output", required=True, metavar="REPORT", help="report folder (replaced if an earlier report)")
     p.add_argument("--axis", choices=("x", "y", "z"), default="x", help="wall-normal axis (default x)")
-    p.add_argument("--bins", type=int, default=40, help="profile bins over the box along the axis (default 40)")
-    p.add_argument("--orientation-bins", type=int, default=10,
+    p.add_argument("--bins", type=opt.bins, default=40, help="profile bins over the box along the axis (default 40)")
+    p.add_argument("--orientation-bins", type=opt.int_range(1, 1000), default=10,
                    help="coarse ξ bins of the orientation-vs-thickness figure (default 10)")
-    p.add_argument("--wavelength", type=_wavelength, default=None, metavar="L|auto",
+    p.add_argument("--wavelength", type=opt.wavelength, default=None, metavar="L|auto",
                    help="structural wavelength λ in µm for both sides; 'auto' estimates it from the period of "
                         "the density profile (default: the λ recorded in the input, else estimated)")
-    p.add_argument("--model-wavelength", type=_wavelength, default=None, metavar="L|auto")
-    p.add_argument("--experiment-wavelength", type=_wavelength, default=None, metavar="L|auto")
-    p.add_argument("--voxel-size", type=float, nargs="+", default=None, metavar="V",
+    p.add_argument("--model-wavelength", type=opt.wavelength, default=None, metavar="L|auto")
+    p.add_argument("--experiment-wavelength", type=opt.wavelength, default=None, metavar="L|auto")
+    p.add_argument("--voxel-size", type=opt.positive_float, nargs="+", default=None, metavar="V",
                    help="voxel size in µm (one value, or three in z y x order) for stacks without calibration")
-    p.add_argument("--model-voxel-size", type=float, nargs="+", default=None, metavar="V",
+    p.add_argument("--model-voxel-size", type=opt.positive_float, nargs="+", default=None, metavar="V",
                    help="voxel size of the model stack only")
-    p.add_argument("--experiment-voxel-size", type=float, nargs="+", default=None, metavar="V",
+    p.add_argument("--experiment-voxel-size", type=opt.positive_float, nargs="+", default=None, metavar="V",
                    help="voxel size of the experiment stack only")
     p.add_argument("--threshold", type=_threshold, default="otsu", metavar="otsu|VALUE",
                    help="solid threshold of the voxel-count density of grayscale stacks (default otsu)")
     p.add_argument("--connectivity", type=int, choices=(6, 18, 26), default=26,
                    help="connected-region connectivity for volumes (default 26)")
-    p.add_argument("--contact-tolerance", type=float, default=None, metavar="UM",
+    p.add_argument("--contact-tolerance", type=opt.nonnegative_float, default=None, metavar="UM",
                    help="gap (µm) below which two particles touch, for networks (default: profile's)")
     p.add_argument("--no-render", action="store_true", help="skip the 3D renderings")
     p.add_argument("--title", default=None, help="report title")
@@ -107,15 +97,17 @@ def register(subparsers):
 
 
 def run(args) -> int:
+    from analysis import Output, output_set
     from tomocompare.report import build_report
 
-    out = build_report(args.model, args.experiment, args.output, axis=args.axis, bins=args.bins,
-                       wavelength=args.wavelength, model_wavelength=args.model_wavelength,
-                       experiment_wavelength=args.experiment_wavelength, voxel_size=_voxel(args.voxel_size),
-                       model_voxel_size=_voxel(args.model_voxel_size),
-                       experiment_voxel_size=_voxel(args.experiment_voxel_size),
-                       threshold=args.threshold, connectivity=args.connectivity,
-                       contact_tolerance_um=args.contact_tolerance, segment_options=segment_options(args),
-                       orientation_bins=args.orientation_bins, render=not args.no_render, title=args.title)
+    with output_set([Output("-o", args.output, "report")], inputs=[args.model, args.experiment]):
+        out = build_report(args.model, args.experiment, args.output, axis=args.axis, bins=args.bins,
+                           wavelength=args.wavelength, model_wavelength=args.model_wavelength,
+                           experiment_wavelength=args.experiment_wavelength, voxel_size=_voxel(args.voxel_size),
+                           model_voxel_size=_voxel(args.model_voxel_size),
+                           experiment_voxel_size=_voxel(args.experiment_voxel_size),
+                           threshold=args.threshold, connectivity=args.connectivity,
+                           contact_tolerance_um=args.contact_tolerance, segment_options=segment_options(args),
+                           orientation_bins=args.orientation_bins, render=not args.no_render, title=args.title)
     print(f"report: {(out / 'report.html').resolve()}")
     return 0

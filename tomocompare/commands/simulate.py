@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from . import _options as opt
+
 __all__ = ["register", "run"]
 
 
@@ -17,11 +19,11 @@ def register(subparsers) -> None:
     p.add_argument("--preset", help="a shipped scene instead of a file (see --list-presets)")
     p.add_argument("--list-presets", action="store_true", help="print the shipped presets and exit")
     p.add_argument("-o", "--output", help="run directory")
-    p.add_argument("--np", type=int, default=1, dest="n_procs",
+    p.add_argument("--np", type=opt.int_range(1, 1024), default=1, dest="n_procs",
                    help="MPI ranks (the mpich wheel's mpiexec); on an idle 2-core machine 2 ranks run the study scale "
                         "~1.5x faster than 1 (no gain when the cores are busy: benchmarks/results_simulate.md)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run from its last frame")
-    p.add_argument("--max-steps", type=int, default=None,
+    p.add_argument("--max-steps", type=opt.int_range(1), default=None,
                    help="stop after this many time steps (the run stays resumable)")
     p.set_defaults(func=run)
 
@@ -40,6 +42,9 @@ def run(args) -> int:
         raise InputError("-o RUN/ is required")
     if args.scene and args.preset:
         raise InputError("give a scene file or --preset, not both")
+    from analysis import check_output
+
+    check_output(args.output, kind="container", option="-o", inputs=[args.scene] if args.scene else ())
     if args.scene:
         scene = sim.load_scene(args.scene)
     elif args.preset:
