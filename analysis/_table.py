@@ -28,6 +28,8 @@ OPTIONAL_COLUMNS = ("qw", "qx", "qy", "qz", "engulfed", "time", "volume_um3", "t
 _QUAT = ("qw", "qx", "qy", "qz")
 _INT_COLUMNS = {"id": np.int64, "engulfed": np.int8, "touches_edge": np.int8}
 _MAX_EXACT_INT = 2**53  # largest integer a float64 column holds exactly
+#: Smallest radius or thickness accepted, µm (1 pm: far below any particle, far above float underflow).
+MIN_SIZE_UM = 1e-6
 
 
 def _row_label(i: int) -> str:
@@ -52,8 +54,8 @@ class ParticleTable:
 
     Notes
     -----
-    Validation: NaN or inf anywhere, non-positive sizes, zero normals or zero
-    quaternions, unknown shapes and duplicate ids raise :class:`InputError`
+    Validation: NaN or inf anywhere, sizes below ``MIN_SIZE_UM`` (1 pm), zero normals or zero
+    quaternions, unknown shapes, duplicate ids and integer columns beyond ±2**53 raise :class:`InputError`
     naming the source, the row (1-based data row) and the column. Non-unit
     normals are normalised. When ``qw, qx, qy, qz`` are present they are the
     authoritative orientation: the normal is recomputed from them.
@@ -115,6 +117,9 @@ class ParticleTable:
         if (radius <= 0).any():
             i = int(np.argmax(radius <= 0))
             raise self._err(f"radius must be positive, got {radius[i]!r}", i, "radius")
+        if (radius < MIN_SIZE_UM).any():
+            i = int(np.argmax(radius < MIN_SIZE_UM))
+            raise self._err(f"radius {radius[i]!r} µm is below {MIN_SIZE_UM:g} µm: not a particle size", i, "radius")
         isotropic_size = np.isin(shape, ("cube", "sphere"))
         thickness = cols.get("thickness", np.full(n, np.nan))
         thickness = np.where(isotropic_size & ~np.isfinite(thickness), 2 * radius, thickness)
@@ -128,6 +133,10 @@ class ParticleTable:
         if (thickness <= 0).any() or np.isnan(thickness).any():
             i = int(np.argmax((thickness <= 0) | np.isnan(thickness)))
             raise self._err(f"thickness must be positive, got {thickness[i]!r}", i, "thickness")
+        if (thickness < MIN_SIZE_UM).any():
+            i = int(np.argmax(thickness < MIN_SIZE_UM))
+            raise self._err(f"thickness {thickness[i]!r} µm is below {MIN_SIZE_UM:g} µm: not a particle size",
+                            i, "thickness")
         cols["thickness"] = thickness
         if has_q:
             q = np.stack([cols[k] for k in _QUAT], axis=1)

@@ -123,8 +123,8 @@ def _check_finite(data, source) -> None:
         if bad.any():
             z, y, x = (int(v[0]) for v in np.nonzero(bad))
             value = data[z0 + z, y, x]
-            raise InputError(f"{value} at voxel (z, y, x) = ({z0 + z}, {y}, {x}): a float stack must be finite",
-                             file=source, slice_=z0 + z)
+            raise InputError(f"value {value} at voxel (z, y, x) = ({z0 + z}, {y}, {x}) is not finite "
+                             "(a float stack must hold finite grey values)", file=source, slice_=z0 + z)
 
 
 def _finish(data, vs_file, voxel_size, source, meta) -> Volume:

@@ -210,6 +210,10 @@ def voxelize(table: ParticleTable, *, voxel_size, box_um=None, margin_um=None, m
             raise InputError(f"supersample must be one of {_SUPERSAMPLE_LEVELS} (sub-voxels per axis), "
                              f"got {supersample!r}")
         nsub = int(supersample)
+    if mode != "fraction" and float(table.bounding_radius_um.max()) < 0.5 * min(vs):
+        raise InputError(f"every particle is smaller than half a voxel (largest bounding radius "
+                         f"{float(table.bounding_radius_um.max()):.3g} µm, voxel {min(vs):g} µm): the {mode} volume "
+                         "would be empty; use a finer voxel size or mode='fraction'", file=source)
     origin, shape, box = _grid(table, vs, box_um, margin_um)
     kinds, rots, centers, radii, halves, ext = _particle_arrays(table, mode)
     bbox, inside = _bbox(centers, ext, origin, shape, vs)

@@ -99,7 +99,8 @@ def test_nan_in_float_stack(tmp_path, capsys):
 
 
 def test_voxel_size_zero(stack, tmp_path, capsys):
-    _assert_failed(capsys, _argv(stack[0], tmp_path, "--voxel-size", "0"), tmp_path, "stack.tif", "voxel size")
+    # refused while parsing (issue 15: option values are checked before any file is read), naming the option
+    _assert_failed(capsys, _argv(stack[0], tmp_path, "--voxel-size", "0"), tmp_path, "--voxel-size", "> 0")
 
 
 def test_unknown_output_format_is_refused_before_any_work(stack, tmp_path, capsys):

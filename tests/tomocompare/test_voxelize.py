@@ -292,7 +292,7 @@ def test_cli_synthetic_stack_and_bad_input(tmp_path, capsys):
     assert vol.kind == "grayscale" and vol.data.dtype == np.uint8
     assert main(["voxelize", str(csv), "-o", str(tmp_path / "x.tif"), "--voxel-size", "0"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "voxel size" in err[0]
+    assert len(err) == 1 and "--voxel-size" in err[0] and "> 0" in err[0]  # checked while parsing (issue 15)
     assert main(["voxelize", str(csv), "-o", str(tmp_path / "x.tif"), "--voxel-size", "0.1",
                  "--box", "5", "1", "0", "1", "0", "1"]) == 2
     assert "x1" in capsys.readouterr().err
