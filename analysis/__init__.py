@@ -26,7 +26,8 @@ from ._structure_tensor import structure_tensor_normals, structure_tensor_orient
 from ._wall import estimate_wavelength, wall_limits
 
 __all__ = [
-    "CalibrationError", "InputError", "atomic_path", "output_set", "check_output", "current_path", "Output", "split_dataset_path", "MARKER",
+    "CalibrationError", "InputError", "atomic_path", "output_set", "check_output", "current_path", "Output",
+    "split_dataset_path", "MARKER",
     "progress", "progress_enabled",
     "ParticleTable", "read_particles", "write_particles", "SHAPES", "REQUIRED_COLUMNS", "OPTIONAL_COLUMNS",
     "Volume", "validate_voxel_size",

@@ -156,7 +156,7 @@ def _check_writable(folder: Path, where: str) -> None:
         os.close(fd)
         os.unlink(name)
     except OSError as exc:
-        raise InputError(f"{where}: output folder {folder} is not writable ({exc.strerror})") from None
+        raise InputError(f"{where}: cannot create a file in the output folder {folder} ({exc.strerror})") from None
 
 
 def check_output(path, *, kind: str = "file", option: str | None = None, inputs=()) -> Path:
@@ -170,8 +170,8 @@ def check_output(path, *, kind: str = "file", option: str | None = None, inputs=
         ``"file"``, ``"container"`` or a folder output's kind (see :class:`Output`).
     option : str, optional
         The option that named it, for the message.
-    inputs : iterable of Path
-        Resolved inputs it must neither be nor hold.
+    inputs : iterable of str or Path
+        The command's inputs, which it must neither be nor hold.
 
     Raises
     ------
@@ -181,6 +181,7 @@ def check_output(path, *, kind: str = "file", option: str | None = None, inputs=
     file, _ = split_dataset_path(path)
     target = _resolve(file)
     where = f"{option} {file}" if option else str(file)
+    inputs = [_resolve(split_dataset_path(p)[0]) for p in inputs if p is not None]
     _check_target(target, None if kind == "file" else kind, where, inputs)
     _check_writable(target if kind == _CONTAINER and target.is_dir() else target.parent, where)
     return target

@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import zipfile
 from pathlib import Path
 from typing import Mapping
 
@@ -93,7 +94,7 @@ class ParticleTable:
         unknown = ~np.isin(shape, SHAPES)
         if unknown.any():
             i = int(np.argmax(unknown))
-            raise self._err(f"unknown shape {shape[i]!r}; valid: {list(SHAPES)}", i, "shape")
+            raise self._err(f"unknown shape {shape[i].item()!r}; valid: {list(SHAPES)}", i, "shape")
         for name, values in raw.items():
             if name == "shape":
                 continue
@@ -111,31 +112,32 @@ class ParticleTable:
                 nonfinite &= ~np.isin(shape, ("cube", "sphere"))  # derived below
             if nonfinite.any():
                 i = int(np.argmax(nonfinite))
-                raise self._err(f"value {arr[i]!r} is not finite", i, name)
+                raise self._err(f"value {arr[i].item()!r} is not finite", i, name)
             cols[name] = arr
         radius = cols["radius"]
         if (radius <= 0).any():
             i = int(np.argmax(radius <= 0))
-            raise self._err(f"radius must be positive, got {radius[i]!r}", i, "radius")
+            raise self._err(f"radius must be positive, got {radius[i].item()!r}", i, "radius")
         if (radius < MIN_SIZE_UM).any():
             i = int(np.argmax(radius < MIN_SIZE_UM))
-            raise self._err(f"radius {radius[i]!r} µm is below {MIN_SIZE_UM:g} µm: not a particle size", i, "radius")
+            raise self._err(f"radius {radius[i].item()!r} µm is below {MIN_SIZE_UM:g} µm: not a particle size",
+                            i, "radius")
         isotropic_size = np.isin(shape, ("cube", "sphere"))
         thickness = cols.get("thickness", np.full(n, np.nan))
         thickness = np.where(isotropic_size & ~np.isfinite(thickness), 2 * radius, thickness)
         mismatch = isotropic_size & (np.abs(thickness - 2 * radius) > 1e-6 * radius)
         if mismatch.any():
             i = int(np.argmax(mismatch))
-            raise self._err(f"{shape[i]} thickness must be 2·radius = {2 * radius[i]!r}, got {thickness[i]!r}",
+            raise self._err(f"{shape[i]} thickness must be 2·radius = {2 * radius[i].item()!r}, got {thickness[i].item()!r}",
                             i, "thickness")
         if "thickness" not in raw and not isotropic_size.all():
             raise self._err("missing required column 'thickness' (platelets need it)")
         if (thickness <= 0).any() or np.isnan(thickness).any():
             i = int(np.argmax((thickness <= 0) | np.isnan(thickness)))
-            raise self._err(f"thickness must be positive, got {thickness[i]!r}", i, "thickness")
+            raise self._err(f"thickness must be positive, got {thickness[i].item()!r}", i, "thickness")
         if (thickness < MIN_SIZE_UM).any():
             i = int(np.argmax(thickness < MIN_SIZE_UM))
-            raise self._err(f"thickness {thickness[i]!r} µm is below {MIN_SIZE_UM:g} µm: not a particle size",
+            raise self._err(f"thickness {thickness[i].item()!r} µm is below {MIN_SIZE_UM:g} µm: not a particle size",
                             i, "thickness")
         cols["thickness"] = thickness
         if has_q:
@@ -161,15 +163,15 @@ class ParticleTable:
                 v = cols[name]
                 if not np.all(v == np.round(v)):
                     i = int(np.argmax(v != np.round(v)))
-                    raise self._err(f"must be an integer, got {v[i]!r}", i, name)
+                    raise self._err(f"must be an integer, got {v[i].item()!r}", i, name)
                 if (np.abs(v) > _MAX_EXACT_INT).any():  # beyond this, float → int64 loses or overflows
                     i = int(np.argmax(np.abs(v) > _MAX_EXACT_INT))
-                    raise self._err(f"must be an integer of magnitude <= 2**53, got {v[i]!r}", i, name)
+                    raise self._err(f"must be an integer of magnitude <= 2**53, got {v[i].item()!r}", i, name)
                 cols[name] = v.astype(dtype)
         for name in ("engulfed", "touches_edge"):
             if name in cols and not np.isin(cols[name], (0, 1)).all():
                 i = int(np.argmax(~np.isin(cols[name], (0, 1))))
-                raise self._err(f"must be 0 or 1, got {cols[name][i]!r}", i, name)
+                raise self._err(f"must be 0 or 1, got {cols[name][i].item()!r}", i, name)
         ids = cols["id"]
         if np.unique(ids).size != ids.size:
             u, first, counts = np.unique(ids, return_index=True, return_counts=True)
@@ -314,7 +316,7 @@ def read_particles(path) -> ParticleTable:
             with np.load(file, allow_pickle=False) as z:
                 cols = {k: z[k] for k in z.files if k != "__meta__"}
                 meta = json.loads(str(z["__meta__"])) if "__meta__" in z.files else {}
-        except (OSError, ValueError, EOFError, KeyError) as exc:
+        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
             raise InputError(f"cannot read npz: {exc}", file=file) from None
         if not isinstance(meta, dict):
             raise InputError("__meta__ is not a JSON object", file=file)

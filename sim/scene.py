@@ -337,9 +337,14 @@ def load_scene(source, *, label: str | None = None) -> Scene:
         if not path.exists():
             raise InputError("no such scene file", file=path)
         try:
-            raw = tomllib.loads(path.read_text())
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            raw = tomllib.loads(path.read_bytes().decode("utf-8"))
+        except UnicodeDecodeError as exc:
+            raise InputError(f"not UTF-8 text (byte offset {exc.start}): a scene is a TOML text file",
+                             file=path) from None
+        except tomllib.TOMLDecodeError as exc:
             raise InputError(f"not valid TOML: {exc}", file=path) from None
+        except OSError as exc:
+            raise InputError(f"cannot read: {exc.strerror}", file=path) from None
     if not isinstance(raw, dict):
         raise InputError(f"a scene must be a table, got {type(raw).__name__}", file=label)
     return Scene(params=_validate(label, _merge(label, raw)), source=label)

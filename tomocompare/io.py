@@ -11,7 +11,9 @@ without calibration and no ``voxel_size`` is an error (never a silent 1 µm).
 
 from __future__ import annotations
 
+import contextlib
 import json
+import logging
 import os
 from pathlib import Path
 
@@ -136,11 +138,23 @@ def _finish(data, vs_file, voxel_size, source, meta) -> Volume:
     return Volume(data, vs, origin, kind if kind in Volume.KINDS else "grayscale", {"source": str(source), **meta})
 
 
+@contextlib.contextmanager
+def _quiet_tifffile():
+    """tifffile logs its complaints about a corrupt file; the InputError that follows says it in one line."""
+    logger = logging.getLogger("tifffile")
+    level = logger.level
+    logger.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
+
+
 def _read_tiff(path, key, voxel_size, lazy):
     import tifffile
 
     try:
-        with tifffile.TiffFile(path) as tf:
+        with _quiet_tifffile(), tifffile.TiffFile(path) as tf:
             vs, ij = _tiff_calibration(tf, path)
             if not tf.series:
                 raise InputError("TIFF holds no image", file=path)
@@ -174,7 +188,7 @@ def _read_folder(path, key, voxel_size, lazy):
     slices, vs = [], None
     for i, f in enumerate(files):
         try:
-            with tifffile.TiffFile(f) as tf:
+            with _quiet_tifffile(), tifffile.TiffFile(f) as tf:
                 if i == 0:
                     vs, _ = _tiff_calibration(tf, f)
                 img = tf.asarray()

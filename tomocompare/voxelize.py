@@ -50,7 +50,8 @@ def _grid(table: ParticleTable, vs, box_um, margin_um):
         box = np.array([lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]])
     for a, name in enumerate("xyz"):
         if not box[2 * a + 1] > box[2 * a]:
-            raise InputError(f"box {name}1 = {box[2 * a + 1]!r} must exceed {name}0 = {box[2 * a]!r} (µm)")
+            raise InputError(f"box {name}1 = {box[2 * a + 1].item()!r} must exceed "
+                             f"{name}0 = {box[2 * a].item()!r} (µm)")
     lo_xyz = box[0::2]
     ext_xyz = box[1::2] - lo_xyz
     vs_xyz = np.asarray(vs[::-1])
