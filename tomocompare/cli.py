@@ -50,6 +50,17 @@ def _one_line(text) -> str:
     return re.sub(r"\s*\n\s*", " ", str(text)).strip()
 
 
+def _signal_cause(exc):
+    """The Terminated or KeyboardInterrupt an exception was raised from or during, else None."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, (Terminated, KeyboardInterrupt)):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -120,6 +131,10 @@ def main(argv=None) -> int:
         print(f"{name}: interrupted", file=sys.stderr)
         return 130
     except Exception as exc:  # a bug or an environment failure: one line, the traceback on request
+        cause = _signal_cause(exc)
+        if cause is not None:  # a signal raised inside a compiled kernel comes back wrapped (SystemError)
+            print(f"{name}: {'terminated' if isinstance(cause, Terminated) else 'interrupted'}", file=sys.stderr)
+            return 143 if isinstance(cause, Terminated) else 130
         if os.environ.get("TOMOCOMPARE_TRACEBACK", "0") not in ("", "0"):
             raise
         what = "cannot read or write a file" if isinstance(exc, OSError) else "internal error"
