@@ -67,7 +67,7 @@ def test_demo_cli_rejects_a_file_as_output_in_one_line(tmp_path):
     f.write_text("x")
     proc = subprocess.run([sys.executable, "-m", "tomocompare.cli", "demo", "-o", str(f), "--quick"],
                           capture_output=True, text=True)
-    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "not a directory" in proc.stderr
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "is a file, not replaced" in proc.stderr
 
 
 def test_readme_shows_make_demo_and_make_test_first_then_every_subcommand():

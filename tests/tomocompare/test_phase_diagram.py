@@ -101,5 +101,5 @@ def test_cli_rejects_bad_values_in_one_line(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "tomocompare.cli", "phase-diagram", "-o", str(tmp_path / "x"),
                            "--radii", "3,-1"], capture_output=True, text=True)
     assert proc.returncode == 2
-    assert proc.stderr.strip().count("\n") == 0 and "radius values must be positive" in proc.stderr
+    assert proc.stderr.strip().count("\n") == 0 and "--radii" in proc.stderr and "> 0" in proc.stderr  # at parse time
     assert not (tmp_path / "x").exists()
