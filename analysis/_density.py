@@ -38,13 +38,16 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
 from ._errors import InputError
+from ._numba import njit
 
 __all__ = ["AXES", "axis_index", "slab_volumes", "table_density_profile", "volume_layer_profile",
-           "rebin_profile", "solid_mask"]
+           "rebin_profile", "solid_mask", "MAX_BINS"]
+
+#: Most profile bins accepted: more is noise, and each bin costs memory in every column.
+MAX_BINS = 100_000
 
 #: Axis names and their column index in a particle table (x, y, z).
 AXES = ("x", "y", "z")
@@ -301,7 +304,7 @@ def _threshold_for(dtype, threshold_value):
     return dtype.type(threshold_value)
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _layer_counts_kernel(block, arr_axis, threshold):
     """Per-(z, layer) counts of voxels at or above ``threshold`` in a (nz, ny, nx) block.
 
@@ -335,7 +338,7 @@ def _layer_counts_kernel(block, arr_axis, threshold):
     return part
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _layer_values_kernel(block, arr_axis):
     """Per-(z, layer) sums of the values of a (nz, ny, nx) block."""
     nz, ny, nx = block.shape

@@ -3,7 +3,8 @@ ballistic deposition of bodies onto a plane (dense, touching, jammed-like walls)
 
 from __future__ import annotations
 
-import numba
+
+from ._numba import njit
 import numpy as np
 
 from ._convex import SHAPE_CODES, _gjk
@@ -181,7 +182,7 @@ def random_packing(shape: str, *, box_um, n: int | None = None, volume_fraction:
               "generator": "random_packing"})
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _clashes(kind, i, ci, centers, rots, radii, half_t, bound):
     for j in range(i):
         dx = ci[0] - centers[j, 0]
@@ -194,7 +195,7 @@ def _clashes(kind, i, ci, centers, rots, radii, half_t, bound):
     return False
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _drop_kernel(kind, lateral, centers, rots, radii, half_t, bound, extent_x, x_floor, step, n_bisect):
     """Drop bodies one by one along −x from above the pile onto the plane ``x = x_floor``.
 

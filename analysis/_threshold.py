@@ -34,7 +34,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba
+
+from ._numba import njit
 import numpy as np
 
 from ._errors import InputError
@@ -175,7 +176,7 @@ def _bins_of_levels(levels: np.ndarray, lo: float, hi: float) -> np.ndarray:
     return np.minimum(idx, NBINS - 1)
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True)
 def _float_hist(values, lo, scale, out):
     """ImageJ's 32-bit binning (``StackStatistics.doCalculations``): ``(int)(scale·(v − min))``, last bin closed."""
     for i in range(values.size):

@@ -49,7 +49,8 @@ from __future__ import annotations
 
 import math
 
-import numba
+
+from ._numba import njit
 import numpy as np
 
 from ._density import AXES
@@ -267,7 +268,7 @@ def detect_wall_normal(amount, *, voxel_size, origin_um=(0.0, 0.0, 0.0), mask=No
 
 
 # ----------------------------------------------------------------------------- tilted binning
-@numba.njit(cache=True)
+@njit(cache=True)
 def _box_cdf(t, a, k):
     """Fraction of a box (k non-zero edge projections ``a``) below the plane ``t`` from its lowest vertex."""
     total = 0.0
@@ -297,7 +298,7 @@ def _box_cdf(t, a, k):
     return acc / denom
 
 
-@numba.njit(cache=True)
+@njit(cache=True)
 def _project_kernel(amount, mask, has_mask, z0, c0, vs, w, a, k, e0, h, solid, vol):
     """Accumulate the exact slab overlaps of every voxel of a (nz, ny, nx) block (module notes)."""
     nz, ny, nx = amount.shape

@@ -313,7 +313,7 @@ def write_page(path, *, command, acc, den, chunks, speed, voxel):
     from _common import machine
 
     m = machine()
-    out = [f"# `tomocompare segment` — accuracy and speed against ground truth", "",
+    out = ["# `tomocompare segment` — accuracy and speed against ground truth", "",
            f"Command: `{command}`. Machine: {m['cores']} cores, {m['cpu']}, Python {m['python']}, commit "
            f"{m['commit']}; written {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}. The machine is shared:"
            " absolute times are inflated by other jobs; ratios are measured in the same run.", "",

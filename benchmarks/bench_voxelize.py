@@ -219,7 +219,7 @@ def study(repeats, quick, tmpdir):
     res["floor_ones_s"] = t
     t, _ = timed(lambda: arr.__setitem__(Ellipsis, 1), repeats)
     res["floor_fill_s"] = t
-    del arr, _
+    arr = _ = None
     t, arr = timed(lambda: numpy_voxelize(table, voxel_size=v, box_um=box), 1)
     res["numpy_binary_s"] = t
     res["numpy_binary_rel_error"] = volume_of(arr, v**3) / ref - 1

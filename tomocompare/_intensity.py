@@ -14,6 +14,7 @@ import numpy as np
 
 import analysis as an
 from analysis import InputError
+from analysis._numba import njit
 
 __all__ = ["histogram_stats", "estimate_noise_sigma", "gaussian3d", "denoise_block", "DENOISE_METHODS",
            "auto_gaussian_sigma", "class_means"]
@@ -116,7 +117,7 @@ def gaussian_radius(sigma: float) -> int:
     return 0 if sigma <= 0 else max(1, int(np.ceil(3.0 * sigma)))
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _reflect(i, n):
     # scipy 'reflect' (d c b a | a b c d), valid for |overhang| <= n
     if i < 0:
@@ -126,7 +127,7 @@ def _reflect(i, n):
     return i
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _conv_axis0(a, w, out):
     nz, ny, nx = a.shape
     r = (w.size - 1) // 2
@@ -142,7 +143,7 @@ def _conv_axis0(a, w, out):
                     out[z, y, x] += wk * a[zz, y, x]
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _conv_axis1(a, w, out):
     nz, ny, nx = a.shape
     r = (w.size - 1) // 2
@@ -157,7 +158,7 @@ def _conv_axis1(a, w, out):
                     out[z, y, x] += wk * a[z, yy, x]
 
 
-@numba.njit(cache=True, nogil=True, parallel=True, fastmath=True, error_model="numpy")
+@njit(cache=True, nogil=True, parallel=True, fastmath=True, error_model="numpy")
 def _conv_axis2(a, w, out):
     nz, ny, nx = a.shape
     r = (w.size - 1) // 2

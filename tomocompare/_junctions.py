@@ -35,7 +35,8 @@ boxes of the regions split plus one 3 × 3 eigen-decomposition per voxel of them
 
 from __future__ import annotations
 
-import numba
+
+from analysis._numba import njit
 import numpy as np
 
 __all__ = ["fit_ratio", "local_normals", "orientation_regions", "split_at_junctions", "SPLIT_FIT_RATIO",
@@ -124,7 +125,7 @@ def local_normals(den, mask, *, sigma_vox: float, rho_vox: float, voxel_size_um=
     return v[:, :, 2].astype(np.float32), np.clip(coh, 0.0, 1.0).astype(np.float32)
 
 
-@numba.njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True)
 def _grow_kernel(index, shape, normals, coh, order, min_coh, cos_max, min_piece, out):
     """Regions of consistent normal over the voxels ``index`` (flat indices into ``shape``).
 

@@ -290,6 +290,9 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
     """
     t_start = time.perf_counter()
     source, thr_arg = _validate(volume, threshold, denoise, denoise_strength, separation, shape, min_size_voxels, chunks)
+    if thickness_um is not None and not (isinstance(thickness_um, (int, float, np.number))
+                                         and np.isfinite(thickness_um) and thickness_um > 0):
+        raise InputError(f"platelet thickness must be a finite length > 0 µm, got {thickness_um!r}", file=source)
     disable = (not progress) or None
     data = volume.data
     if np.dtype(data.dtype).kind == "b":
@@ -574,7 +577,7 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
                          progress_bar=lambda it: _progress(it, desc="grey levels", unit="slab", disable=disable))
     timings["grey_levels_s"] = time.perf_counter() - t0
     timings["total_s"] = time.perf_counter() - t_start
-    del lab
+    lab = None  # release the first-pass labels (the closure above is done with them)
     meta = {"source": source, "threshold_method": thr_arg if isinstance(thr_arg, str) else "value",
             "threshold": thr, "threshold_histogram": "denoised" if filtered else "raw", "background_mean": m0, "foreground_mean": m1, "noise_sigma": noise,
             "snr": float(snr), "denoise": method, "denoise_strength": strength, "separation": separation,

@@ -8,15 +8,14 @@ out-of-core volumes slab by slab.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 
-from analysis import InputError, ParticleTable, Volume, atomic_path, progress, validate_voxel_size
+from analysis import InputError, ParticleTable, Volume, atomic_path, current_path, progress, validate_voxel_size
 
 from . import _voxelize_kernels as _k
-from .io import hdf5_attributes, read_volume, split_dataset_path
+from .io import _physical_memory_bytes, hdf5_attributes, read_volume, split_dataset_path
 
 __all__ = ["voxelize", "MODES", "DEFAULT_SUPERSAMPLE"]
 
@@ -51,7 +50,8 @@ def _grid(table: ParticleTable, vs, box_um, margin_um):
         box = np.array([lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]])
     for a, name in enumerate("xyz"):
         if not box[2 * a + 1] > box[2 * a]:
-            raise InputError(f"box {name}1 = {box[2 * a + 1]!r} must exceed {name}0 = {box[2 * a]!r} (µm)")
+            raise InputError(f"box {name}1 = {box[2 * a + 1].item()!r} must exceed "
+                             f"{name}0 = {box[2 * a].item()!r} (µm)")
     lo_xyz = box[0::2]
     ext_xyz = box[1::2] - lo_xyz
     vs_xyz = np.asarray(vs[::-1])
@@ -118,13 +118,6 @@ def _slab_planes(shape, dtype) -> int:
     """z-planes per slab: at most 64 and about _SLAB_BYTES of output."""
     nz, ny, nx = shape
     return int(max(1, min(nz, 64, _SLAB_BYTES // max(1, ny * nx * np.dtype(dtype).itemsize))))
-
-
-def _physical_memory_bytes():
-    try:
-        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    except (ValueError, OSError, AttributeError):
-        return None
 
 
 def voxelize(table: ParticleTable, *, voxel_size, box_um=None, margin_um=None, mode: str = "binary",
@@ -219,6 +212,10 @@ def voxelize(table: ParticleTable, *, voxel_size, box_um=None, margin_um=None, m
             raise InputError(f"supersample must be one of {_SUPERSAMPLE_LEVELS} (sub-voxels per axis), "
                              f"got {supersample!r}")
         nsub = int(supersample)
+    if mode != "fraction" and float(table.bounding_radius_um.max()) < 0.5 * min(vs):
+        raise InputError(f"every particle is smaller than half a voxel (largest bounding radius "
+                         f"{float(table.bounding_radius_um.max()):.3g} µm, voxel {min(vs):g} µm): the {mode} volume "
+                         "would be empty; use a finer voxel size or mode='fraction'", file=source)
     origin, shape, box = _grid(table, vs, box_um, margin_um)
     kinds, rots, centers, radii, halves, ext = _particle_arrays(table, mode)
     bbox, inside = _bbox(centers, ext, origin, shape, vs)
@@ -306,7 +303,7 @@ def _voxelize_to_file(out, shape, dtype, vs, origin, mode, meta, parts, run) -> 
 
         if key is not None:
             raise InputError("out-of-core zarr output is a store.zarr without an inner array name", file=file)
-        with atomic_path(file, directory=True) as tmp:
+        with atomic_path(file, directory=True, kind="zarr") as tmp:
             arr = zarr.create_array(store=str(tmp), shape=shape, dtype=dtype, chunks=chunks, fill_value=0,
                                     overwrite=True)
             for z0, z1, view in slabs():
@@ -316,11 +313,7 @@ def _voxelize_to_file(out, shape, dtype, vs, origin, mode, meta, parts, run) -> 
         import h5py
 
         key = key or "/volume"
-        with atomic_path(file) as tmp:
-            if file.exists():  # keep the other datasets of an existing file, as io.write_volume does
-                import shutil
-
-                shutil.copyfile(file, tmp)
+        with atomic_path(file, keep=True) as tmp:  # keep the other datasets of an existing file
             with h5py.File(tmp, "a") as h:
                 if key in h:
                     del h[key]
@@ -329,7 +322,8 @@ def _voxelize_to_file(out, shape, dtype, vs, origin, mode, meta, parts, run) -> 
                     ds[z0:z1] = view
                 ds.attrs.update(hdf5_attributes(vs, mode, origin))
                 ds.attrs["meta"] = json.dumps(meta)
-    vol = read_volume(str(file) if key is None or name.endswith(".zarr") else f"{file}:{key}", lazy=True)
+    where = current_path(file)  # inside a command's output set, the staged file until all outputs are written
+    vol = read_volume(str(where) if key is None or name.endswith(".zarr") else f"{where}:{key}", lazy=True)
     vol.meta.update(meta)
     vol.meta["path"] = str(Path(out))
     return vol

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis import InputError, atomic_path, progress
+from analysis import InputError, atomic_path, check_output, progress
 
 from ._figures import make_figures
 from ._metrics import agreement_metrics
@@ -19,12 +19,8 @@ __all__ = ["build_report"]
 
 
 def _check_out_dir(out_dir: Path):
-    if out_dir.exists():
-        if not out_dir.is_dir():
-            raise InputError("exists and is not a directory", file=out_dir)
-        if any(out_dir.iterdir()) and not (out_dir / "report.json").exists():
-            raise InputError("exists, is not empty and is not an earlier report (no report.json); "
-                             "refusing to replace it", file=out_dir)
+    """The report folder may be written: missing, empty or an earlier report (never another folder)."""
+    check_output(out_dir, kind="report")
 
 
 def build_report(model, experiment, out_dir, *, axis: str = "x", bins: int = 40, wavelength=None,
@@ -100,7 +96,7 @@ def build_report(model, experiment, out_dir, *, axis: str = "x", bins: int = 40,
                       wavelength=wavelength if experiment_wavelength is None else experiment_wavelength,
                       voxel_size=voxel_size if experiment_voxel_size is None else experiment_voxel_size, **common)
         steps.update()
-        with atomic_path(out_dir, directory=True) as tmp:
+        with atomic_path(out_dir, directory=True, kind="report") as tmp:
             tmp.chmod(0o755)  # mkdtemp makes it private; a report is for sharing
             renders = renders_in_background([m, e], tmp, axis) if render else None
             metrics = agreement_metrics(m, e)

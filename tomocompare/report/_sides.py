@@ -7,13 +7,14 @@ the orientation bins and the cross-section of that side use it.
 from __future__ import annotations
 
 import importlib
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from analysis import InputError, ParticleTable, Volume, read_particles
+
+from ..io import read_run_json
 
 __all__ = ["Side", "load_side", "DENSITY_KEYS"]
 
@@ -300,7 +301,7 @@ def load_side(source, *, name: str = "model", label: str | None = None, axis: st
     path = Path(source)
     kind = _classify_path(path)
     if kind == "run":
-        run_meta = json.loads((path / "run.json").read_text())
+        run_meta = read_run_json(path)  # checked before anything else reads the run
         table = _run_table(path)
         result = profile.measure(path, **mopts)
         traj = fronts = None
@@ -340,7 +341,7 @@ def _run_table(run_dir: Path) -> ParticleTable:
         sim = importlib.import_module("sim")
         traj = sim.open_trajectory(run_dir)
         table = traj.frame(traj.n_frames - 1)
-    meta = json.loads((run_dir / "run.json").read_text())
+    meta = read_run_json(run_dir)
     extra = {k: meta[k] for k in ("box_um", "wavelength_um", "wall_axis") if k in meta and k not in table.meta}
     if extra:
         table = ParticleTable(table.to_dict(), source=table.source, meta={**table.meta, **extra})
