@@ -179,21 +179,25 @@ def _captures_summary(run_dirs) -> dict:
             "median_contact_over_limit": float(np.median(contact)) if contact else None}
 
 
-def _grid(out_dir: Path, scale, seeds, changes, *, scheduler, n_workers, shape="platelet"):
+def _grid(out_dir: Path, scale, seeds, changes, *, scheduler, n_workers, shape="platelet", only=None):
+    """Sweep the grid (or the (φ, v) points ``only``) for every seed; {(φ, v): [point record per seed]}."""
     from tomocompare.phase_diagram import sweep
 
     vs = GRID_VELOCITIES_UM_S if shape == "platelet" else CUBE_VELOCITIES_UM_S
     fs = GRID_VOLUME_FRACTIONS if shape == "platelet" else CUBE_VOLUME_FRACTIONS
+    groups = [(tuple(sorted({v for f, v in only if f == phi})), (phi,)) for phi in sorted({f for f, _ in only})] \
+        if only else [(vs, fs)]
     radius = 4.0 if shape == "platelet" else None
     points = {}
     for seed in seeds:
         base = _base(scale, seed, shape, changes)
         radii = (radius if radius is not None else base["particles"]["radius_mean_um"],)
-        pd = sweep(out_dir / f"seed{seed}", radii_um=radii, velocities_um_s=vs, volume_fractions=fs, base=base,
-                   scheduler=scheduler, n_workers=n_workers,
-                   title=f"{shape}s, scale {scale:g}, seed {seed} {changes or ''}")
-        for p in pd.points:
-            points.setdefault((p["volume_fraction"], p["front_velocity_um_s"]), []).append(dict(p, seed=seed))
+        for g_vs, g_fs in groups:
+            pd = sweep(out_dir / f"seed{seed}", radii_um=radii, velocities_um_s=g_vs, volume_fractions=g_fs,
+                       base=base, scheduler=scheduler, n_workers=n_workers,
+                       title=f"{shape}s, scale {scale:g}, seed {seed} {changes or ''}")
+            for p in pd.points:
+                points.setdefault((p["volume_fraction"], p["front_velocity_um_s"]), []).append(dict(p, seed=seed))
     return points
 
 
@@ -205,7 +209,8 @@ def _mean_sd(values):
 
 
 def validate_model(out_dir, *, scale: float = 0.5, seeds=(1, 2, 3), compare=(), cubes: bool = True,
-                   scheduler: str | None = None, n_workers: int | None = None, log=print) -> Validation:
+                   cases_only: bool = False, scheduler: str | None = None, n_workers: int | None = None,
+                   log=print) -> Validation:
     """Run the study's cases through the toolkit and write ``out_dir/VALIDATION.md``.
 
     Parameters
@@ -220,6 +225,9 @@ def validate_model(out_dir, *, scale: float = 0.5, seeds=(1, 2, 3), compare=(), 
         Scene changes (``("model.thermal_noise", "on")``), each a second platelet grid on the same seeds.
     cubes : bool
         Also the cube cases (Fig. 6).
+    cases_only : bool
+        Only the compact and slow platelet cases and the cube case φ 0.18 at 15 µm/s (a full-scale check in
+        a fraction of the grid's time); no phase-diagram verdict.
     scheduler, n_workers
         Dask scheduler address or LocalCluster size (:func:`tomocompare.phase_diagram.sweep`).
 
@@ -235,14 +243,15 @@ def validate_model(out_dir, *, scale: float = 0.5, seeds=(1, 2, 3), compare=(), 
         raise InputError("exists and is not a directory", file=out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     log(f"validate-model: platelet grid, scale {scale:g}, seeds {seeds}")
-    grid = _grid(out_dir / "grid", scale, seeds, {}, scheduler=scheduler, n_workers=n_workers)
+    only = (COMPACT_CASE, SLOW_CASE) if cases_only else None
+    grid = _grid(out_dir / "grid", scale, seeds, {}, scheduler=scheduler, n_workers=n_workers, only=only)
     compared = {}
     for key, value in compare:
         log(f"validate-model: platelet grid with {key} = {value!r}")
         compared[f"{key}={value}"] = _grid(out_dir / f"compare-{key}={value}", scale, seeds, {key: value},
-                                           scheduler=scheduler, n_workers=n_workers)
-    cube_grid = (_grid(out_dir / "cubes", scale, seeds, {}, scheduler=scheduler, n_workers=n_workers, shape="cube")
-                 if cubes else {})
+                                           scheduler=scheduler, n_workers=n_workers, only=only)
+    cube_grid = (_grid(out_dir / "cubes", scale, seeds, {}, scheduler=scheduler, n_workers=n_workers, shape="cube",
+                       only=((0.18, 15.0),) if cases_only else None) if cubes else {})
     log("validate-model: measuring the study's cases")
     cases = {name: [_case_details(Path(p["run_dir"])) for p in grid.get(pt, []) if p["status"] in ("ok", "cached")]
              for name, pt in (("compact", COMPACT_CASE), ("slow", SLOW_CASE))}
@@ -356,12 +365,14 @@ def _markdown(results, grid, compared, cube_rows, cases, travel, mechanism, figu
     defaults = sim.load_scene({"name": "d"}).params["model"]
     seeds = results["seeds"]
     n_walls = sum(all(_agrees(p.get("structure"), v) for p in ps) for (phi, v), ps in grid.items())
+    cases_only = len(grid) < len(GRID_VELOCITIES_UM_S) * len(GRID_VOLUME_FRACTIONS)
     lines = [f"# The model next to the study (scale {scale:g}, seeds {', '.join(map(str, seeds))})", "",
              f"Made by `tomocompare validate-model --scale {scale:g} --seeds {len(seeds)}"
              + "".join(f" --compare {k}" for k in compared) + "`. Model defaults: engulfment "
              f"`{defaults['engulfment']}`, thermal noise `{defaults['thermal_noise']}`, free-draining drag, side "
              "walls, structure measured at the jam frame (30 % of the particles initially present, counted there).",
-             "", f"**Phase diagram (Fig. 4): {n_walls} of {len(grid)} grid points agree with the study on every seed.**",
+             "", (f"**Phase diagram (Fig. 4): {n_walls} of {len(grid)} grid points agree with the study on every seed.**"
+                  if not cases_only else "**The study's cases only (no phase-diagram verdict).**"),
              "", "## Fig. 4 — class at every grid point (platelets, R = 4 µm)", ""]
     lines += _grid_table(grid)
     lines += ["", "Study: lamellar walls (compact or sandwich) below the critical velocity (~40 µm/s), engulfed from "

@@ -39,6 +39,9 @@ def register(subparsers):
                    help="also the grid with this scene change (an interpretation), e.g. model.thermal_noise=on; "
                         "repeatable")
     p.add_argument("--no-cubes", action="store_true", help="skip the cube cases (Fig. 6)")
+    p.add_argument("--cases-only", action="store_true",
+                   help="only the compact (φ 0.18, 15 µm/s) and slow (φ 0.18, 7 µm/s) platelet cases and the cube "
+                        "case φ 0.18 at 15 µm/s: a full-scale check without the whole grid")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="existing Dask scheduler")
     p.add_argument("--workers", type=_positive_int, default=None, help="LocalCluster worker processes")
     p.set_defaults(func=run)
@@ -49,6 +52,6 @@ def run(args) -> int:
 
     changes = [parse_change(c) for c in args.compare]
     v = validate_model(args.output, scale=args.scale, seeds=range(1, args.seeds + 1), compare=changes,
-                       cubes=not args.no_cubes, scheduler=args.scheduler, n_workers=args.workers)
+                       cubes=not args.no_cubes, cases_only=args.cases_only, scheduler=args.scheduler, n_workers=args.workers)
     print(f"validate-model: {v.report.resolve()}")
     return 0
