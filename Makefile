@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test bench venv clean chromium
+.PHONY: demo test bench venv clean chromium imagej validate
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -25,8 +25,21 @@ chromium:
 	    apt-get update -qq >/dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; } || \
 	  echo "note: chromium not installed; the HTML render test will be skipped"
 
-test: $(STAMP) chromium
+# The Fiji-equivalence tests run Debian's ImageJ headless under xvfb-run; installed here when missing, skipped
+# with the reason where it cannot be installed.
+imagej:
+	@{ command -v imagej >/dev/null 2>&1 || [ -f /usr/share/java/ij.jar ]; } && command -v xvfb-run >/dev/null 2>&1 || \
+	  { command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ] && \
+	    apt-get update -qq >/dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq imagej xvfb xauth >/dev/null; } || \
+	  echo "note: imagej/xvfb not installed; the Fiji-equivalence tests will be skipped"
+
+test: $(STAMP) chromium imagej
 	$(PY) -m pytest -q -ra
+
+# The model next to the study (VALIDATION.md): half-size box, 3 seeds, the interpretations compared.
+validate: $(STAMP)
+	$(VENV)/bin/tomocompare validate-model -o validation/ --scale 0.5 --seeds 3 \
+	  --compare model.thermal_noise=on --compare model.engulfment=sphere
 
 bench: $(STAMP)
 	$(VENV)/bin/tomocompare bench --quick
