@@ -179,12 +179,13 @@ def _captures_summary(run_dirs) -> dict:
             "median_contact_over_limit": float(np.median(contact)) if contact else None}
 
 
-def _grid(out_dir: Path, scale, seeds, changes, *, scheduler, n_workers, shape="platelet", only=None):
+def _grid(out_dir: Path, scale, seeds, changes, *, scheduler, n_workers, shape="platelet", only=None,
+          velocities=None, fractions=None):
     """Sweep the grid (or the (φ, v) points ``only``) for every seed; {(φ, v): [point record per seed]}."""
     from tomocompare.phase_diagram import sweep
 
-    vs = GRID_VELOCITIES_UM_S if shape == "platelet" else CUBE_VELOCITIES_UM_S
-    fs = GRID_VOLUME_FRACTIONS if shape == "platelet" else CUBE_VOLUME_FRACTIONS
+    vs = velocities or (GRID_VELOCITIES_UM_S if shape == "platelet" else CUBE_VELOCITIES_UM_S)
+    fs = fractions or (GRID_VOLUME_FRACTIONS if shape == "platelet" else CUBE_VOLUME_FRACTIONS)
     groups = [(tuple(sorted({v for f, v in only if f == phi})), (phi,)) for phi in sorted({f for f, _ in only})] \
         if only else [(vs, fs)]
     radius = 4.0 if shape == "platelet" else None
@@ -209,8 +210,9 @@ def _mean_sd(values):
 
 
 def validate_model(out_dir, *, scale: float = 0.5, seeds=(1, 2, 3), compare=(), cubes: bool = True,
-                   cases_only: bool = False, scheduler: str | None = None, n_workers: int | None = None,
-                   log=print) -> Validation:
+                   cases_only: bool = False, grid_velocities_um_s=GRID_VELOCITIES_UM_S,
+                   grid_volume_fractions=GRID_VOLUME_FRACTIONS, scheduler: str | None = None,
+                   n_workers: int | None = None, log=print) -> Validation:
     """Run the study's cases through the toolkit and write ``out_dir/VALIDATION.md``.
 
     Parameters
@@ -225,6 +227,8 @@ def validate_model(out_dir, *, scale: float = 0.5, seeds=(1, 2, 3), compare=(), 
         Scene changes (``("model.thermal_noise", "on")``), each a second platelet grid on the same seeds.
     cubes : bool
         Also the cube cases (Fig. 6).
+    grid_velocities_um_s, grid_volume_fractions : sequence of float
+        The platelet grid (default the study's Fig. 4 grid used here).
     cases_only : bool
         Only the compact and slow platelet cases and the cube case φ 0.18 at 15 µm/s (a full-scale check in
         a fraction of the grid's time); no phase-diagram verdict.
@@ -244,12 +248,13 @@ def validate_model(out_dir, *, scale: float = 0.5, seeds=(1, 2, 3), compare=(), 
     out_dir.mkdir(parents=True, exist_ok=True)
     log(f"validate-model: platelet grid, scale {scale:g}, seeds {seeds}")
     only = (COMPACT_CASE, SLOW_CASE) if cases_only else None
-    grid = _grid(out_dir / "grid", scale, seeds, {}, scheduler=scheduler, n_workers=n_workers, only=only)
+    grid_axes = dict(velocities=tuple(grid_velocities_um_s), fractions=tuple(grid_volume_fractions))
+    grid = _grid(out_dir / "grid", scale, seeds, {}, scheduler=scheduler, n_workers=n_workers, only=only, **grid_axes)
     compared = {}
     for key, value in compare:
         log(f"validate-model: platelet grid with {key} = {value!r}")
         compared[f"{key}={value}"] = _grid(out_dir / f"compare-{key}={value}", scale, seeds, {key: value},
-                                           scheduler=scheduler, n_workers=n_workers, only=only)
+                                           scheduler=scheduler, n_workers=n_workers, only=only, **grid_axes)
     cube_grid = (_grid(out_dir / "cubes", scale, seeds, {}, scheduler=scheduler, n_workers=n_workers, shape="cube",
                        only=((0.18, 15.0),) if cases_only else None) if cubes else {})
     log("validate-model: measuring the study's cases")
@@ -349,7 +354,8 @@ def _figures(out_dir: Path, cases: dict, grid: dict) -> list:
         ax.set_title(title, fontsize=10)
         ax.set_xlabel("reduced position ξ")
     axes[0].set_ylabel("solid fraction")
-    axes[0].legend(fontsize=8)
+    if cases["compact"]:
+        axes[0].legend(fontsize=8)
     fig.tight_layout()
     path = out_dir / "validation_profiles.png"
     with atomic_path(path) as tmp:
@@ -365,7 +371,7 @@ def _markdown(results, grid, compared, cube_rows, cases, travel, mechanism, figu
     defaults = sim.load_scene({"name": "d"}).params["model"]
     seeds = results["seeds"]
     n_walls = sum(all(_agrees(p.get("structure"), v) for p in ps) for (phi, v), ps in grid.items())
-    cases_only = len(grid) < len(GRID_VELOCITIES_UM_S) * len(GRID_VOLUME_FRACTIONS)
+    cases_only = set(grid) <= {COMPACT_CASE, SLOW_CASE}
     lines = [f"# The model next to the study (scale {scale:g}, seeds {', '.join(map(str, seeds))})", "",
              f"Made by `tomocompare validate-model --scale {scale:g} --seeds {len(seeds)}"
              + "".join(f" --compare {k}" for k in compared) + "`. Model defaults: engulfment "
