@@ -64,7 +64,10 @@ def main(argv=None):
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
     p.add_argument("--json", metavar="PATH")
     p.add_argument("--page", metavar="PATH")
+    p.add_argument("--quick", action="store_true", help="seed 1 only")
     args = p.parse_args(argv)
+    if args.quick:
+        args.seeds = args.seeds[:1]
     rows = []
     t_all = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:

@@ -166,8 +166,16 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=8)
     ap.add_argument("--study", action="store_true", help="also the full platelets-18-15 runs (~20 min)")
     ap.add_argument("--no-physics", action="store_true")
-    ap.add_argument("--json", type=Path)
+    ap.add_argument("--json", type=Path, help="rows here, and the results page beside it (results_sim_speed.md)")
+    ap.add_argument("--quick", action="store_true", help="2 seeds, no study-scale runs")
+    ap.add_argument("--page-from", type=Path, metavar="JSON", help="only write the page from earlier rows")
     a = ap.parse_args(argv)
+    if a.page_from:
+        rows = json.loads(a.page_from.read_text())["rows"]
+        (a.page_from.parent / "results_sim_speed.md").write_text(page(rows, a.baseline_commit))
+        return 0
+    if a.quick:
+        a.seeds, a.study = 2, False
     print(json.dumps({**machine(), "baseline": a.baseline_commit}), flush=True)
     rows = []
     with tempfile.TemporaryDirectory() as t:
@@ -184,7 +192,44 @@ def main(argv=None) -> int:
             subprocess.run(["git", "worktree", "remove", "--force", str(old)], cwd=ROOT, capture_output=True)
     if a.json:
         write_rows(rows, a.json)
+        (a.json.parent / "results_sim_speed.md").write_text(page(rows, a.baseline_commit))
     return 0
+
+
+def _f(v, digits=3):
+    return "—" if v is None else f"{v:.{digits}f}"
+
+
+def page(rows: list[dict], baseline: str) -> str:
+    """The results page: the physics rows (paired differences ± standard error), then the study-scale rows."""
+    lines = ["# Simulation speed against a baseline commit (issue 12)", "",
+             f"Command: `python benchmarks/bench_sim_speed.py --baseline-commit {baseline} --seeds 8 --study "
+             "--json benchmarks/results_sim_speed.json` (each run a fresh process under `/usr/bin/time -v`; the "
+             "baseline checked out in a temporary worktree; runs of the two trees alternate).", ""]
+    phys = [r for r in rows if r["case"].startswith("small")]
+    if phys:
+        lines += ["## Same physics: the reduced compacting run (`small` at 15 µm/s), paired by seed", "",
+                  "| setting | seeds | wall (mean) | ratio | max density at jam | Δ vs baseline | S | ΔS | FWHM (°) "
+                  "| ΔFWHM | engulfed at jam | Δ | jammed | peak RSS |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for r in phys:
+            def d(k):
+                return f"{r[k + '_diff']:+.3f} ± {r[k + '_diff_se']:.3f}" if r.get(k + "_diff_se") else "0"
+            lines.append(f"| {r['setting']} | {r['seeds']} | {r['time_s']:.1f} s | {r['ratio']:.2f} | "
+                         f"{_f(r['max_density'])} | {d('max_density')} | {_f(r['order_parameter_S'])} | "
+                         f"{d('order_parameter_S')} | {_f(r['orientation_fwhm_deg'], 1)} | {d('orientation_fwhm_deg')} | "
+                         f"{_f(r['engulfed_at_jam'], 2)} | {d('engulfed_at_jam')} | {r['jammed']}/{r['seeds']} | "
+                         f"{r['peak_rss_mib']:.0f} MiB |")
+    study_rows = [r for r in rows if r["case"].startswith("platelets-18-15")]
+    if study_rows:
+        lines += ["", "## Study scale: `platelets-18-15` (842 platelets, 43,326 spheres), whole run", "",
+                  "| setting | wall | ratio to baseline | steps | stop | max density at jam | engulfed at jam | "
+                  "peak RSS | load before → after |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for r in study_rows:
+            lines.append(f"| {r['setting']} | {r['time_s']:.0f} s | {r['ratio']:.2f} | {r['steps']} | "
+                         f"{r['stop_reason']} | {_f(r['max_density'])} | {_f(r['engulfed_at_jam'], 2)} | "
+                         f"{r['peak_rss_mib']:.0f} MiB | {r['load_before']:.2f} → {r['load_after']:.2f} |")
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":

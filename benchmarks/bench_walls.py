@@ -86,6 +86,7 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--json", default=None, help="write the rows here")
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--quick", action="store_true", help="accepted for `tomocompare bench --quick` (already quick)")
     args = p.parse_args(argv)
     print(json.dumps({"machine": machine()}))
     rows = run(args.seed)

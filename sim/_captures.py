@@ -14,7 +14,9 @@ bulk), the forces on the body as the model computes them (µm, s, N):
   ``capped`` (a sphere inside the force cap).
 
 ``cause`` summarises the row: ``contact`` when the contact load is at least half of the force the body
-could not bear alone (limit − N·γ·v), ``cap`` when a sphere was inside the force cap, else ``fluctuation``.
+could not bear alone (limit − N·γ·v), ``cap`` when a sphere was inside the force cap, else ``own_motion``
+(the body itself moved into the front faster than the front pushes it: a collision or, with thermal noise
+on, a kick).
 """
 
 from __future__ import annotations
@@ -78,7 +80,7 @@ def capture_rows(model, x_um: np.ndarray, v_um_us: np.ndarray, bodies: np.ndarra
         capped = bool((np.minimum(gap_lo[atoms], gap_hi[atoms]) < cap).any())
         alone = n * gamma * v
         cause = ("contact" if contact >= 0.5 * max(limit - alone, 0.0) and contact > 0 else
-                 "cap" if capped else "fluctuation")
+                 "cap" if capped else "own_motion")
         tilt = float(np.degrees(np.arccos(min(1.0, abs(normals[b, 0])))))
         rows.append({"body": int(b), "step": int(model.step), "time_s": model.time_s(), "front": "lo" if sign > 0 else "hi",
                      "n_spheres": n, "front_force_N": front * to_n, "limit_N": limit * to_n,

@@ -9,9 +9,12 @@ does not hold (no silently dropped frames).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import os
 import re
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -153,11 +156,32 @@ def h5_frame_count(path: Path) -> int:
     return n
 
 
-def h5_append_frame(path: Path, index: int, table: ParticleTable, fronts: tuple[float, float]) -> None:
-    """Append one frame, laid out exactly as :func:`analysis.write_particles` writes a group."""
+@contextlib.contextmanager
+def _h5_edit(path: Path):
+    """Edit ``trajectory.h5`` crash-safely: yield an open copy that replaces the file only when complete, so a
+    run killed at any instant leaves a readable trajectory (HDF5 itself is not safe against a kill mid-write)."""
     import h5py
 
-    with h5py.File(path, "a") as h:
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    if path.exists():
+        shutil.copyfile(path, tmp)
+    elif tmp.exists():
+        tmp.unlink()
+    try:
+        with h5py.File(tmp, "a") as h:
+            yield h
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def h5_append_frame(path: Path, index: int, table: ParticleTable, fronts: tuple[float, float]) -> None:
+    """Append one frame, laid out exactly as :func:`analysis.write_particles` writes a group."""
+    with _h5_edit(path) as h:
         key = f"/frames/{index:06d}"
         if key in h:
             del h[key]
@@ -167,8 +191,8 @@ def h5_append_frame(path: Path, index: int, table: ParticleTable, fronts: tuple[
         g.attrs["meta"] = json.dumps(table.meta, default=float)
         for name, row in (("times_s", [table.meta["time_s"]]), ("fronts_um", list(fronts))):
             ds = h[name] if name in h else h.create_dataset(
-                name, shape=(0,) if name == "times_s" else (0, 2), maxshape=(None,) if name == "times_s" else (None, 2),
-                dtype="f8")
+                name, shape=(0,) if name == "times_s" else (0, 2),
+                maxshape=(None,) if name == "times_s" else (None, 2), dtype="f8")
             ds.resize(index + 1, axis=0)
             ds[index] = row if name == "fronts_um" else row[0]
         h.attrs["n_frames"] = index + 1
@@ -176,9 +200,7 @@ def h5_append_frame(path: Path, index: int, table: ParticleTable, fronts: tuple[
 
 def h5_set_jam(path: Path, jam: dict) -> None:
     """The jam frame, its time and engulfed fraction as top-level attributes (absent when there is none)."""
-    import h5py
-
-    with h5py.File(path, "a") as h:
+    with _h5_edit(path) as h:
         for k, v in jam.items():
             if v is None:
                 h.attrs.pop(k, None)
@@ -188,11 +210,9 @@ def h5_set_jam(path: Path, jam: dict) -> None:
 
 def h5_truncate(path: Path, n_frames: int) -> None:
     """Drop frames ``n_frames`` and later (written after the checkpoint a resumed run continues from)."""
-    import h5py
-
-    if not path.exists():
+    if not Path(path).exists():
         return
-    with h5py.File(path, "a") as h:
+    with _h5_edit(path) as h:
         if "frames" in h:
             for key in list(h["frames"].keys()):
                 if int(key) >= n_frames:

@@ -17,7 +17,8 @@ from pathlib import Path
 
 from analysis import InputError, atomic_path, progress
 
-STAGES = ("voxelize", "segment", "profile", "simulate", "sim_stability", "render", "pipeline", "skip")
+STAGES = ("voxelize", "segment", "profile", "simulate", "sim_speed", "sim_stability", "render", "pipeline", "skip",
+          "walls", "roundtrip")
 
 
 def _bench_dir() -> Path:
