@@ -96,3 +96,36 @@ def test_run_json(tmp_path_factory, content):
         _check_error(exc, "run.json")
         return
     assert isinstance(meta, dict)
+
+
+GOOD_CHECKPOINT = json.dumps({"version": 2, "frame": 1, "step": 100, "restart": "restart/frame_000001.restart",
+                              "engulfed_time_s": [None, 0.002], "phi_free": [0.1, 0.12], "compression": {},
+                              "status": "running", "stop_reason": None})
+
+
+def _checkpoint_dir(root):
+    """A run directory whose restart file and two-frame trajectory back GOOD_CHECKPOINT."""
+    import h5py
+
+    (root / "restart").mkdir()
+    (root / "restart" / "frame_000001.restart").write_bytes(b"restart")
+    with h5py.File(root / "trajectory.h5", "w") as h:
+        h.create_group("frames/000000")
+        h.create_group("frames/000001")
+    return root
+
+
+@settings(**SETTINGS)
+@given(content=_inputs(GOOD_CHECKPOINT))
+def test_checkpoint(tmp_path_factory, content):
+    """``checkpoint.json`` (what ``--resume`` continues from): a validated Checkpoint or one InputError line."""
+    from sim._checkpoint import Checkpoint, read_checkpoint
+
+    run = _checkpoint_dir(tmp_path_factory.mktemp("ck"))
+    (run / "checkpoint.json").write_bytes(content)
+    try:
+        ck = read_checkpoint(run, n_bodies=2, frame_steps=100)
+    except InputError as exc:
+        _check_error(exc, "checkpoint")
+        return
+    assert isinstance(ck, Checkpoint) and ck.restart == "restart/frame_000001.restart" and ck.step == 100 * ck.frame
