@@ -49,7 +49,8 @@ defaults are the study's model, docs/contracts.md):
 
     [integration]
     mass_scale = 1000.0
-    timestep_s = 4e-5           # dt/(m·mass_scale/γ) = 0.57 (benchmarks/results_simulate.md §7b, issue 12)
+    timestep_s = 2e-5           # dt/(m·mass_scale/γ) = 0.29; 4e-5 runs 1.8x faster but raises S at the jam by
+                                # 0.09 ± 0.02 (8 seeds, benchmarks/results_sim_speed.md): accuracy first
     chunk_steps = 20            # engulfment check every chunk
     stability_check = true      # refuse dt > m/γ and more than 2δ of front travel per chunk (see sim._run)
     neighbor_skin_um = 0.3      # LAMMPS neighbour-list skin (0.1–0.5 σ cost and gave the same; results_simulate §7)
@@ -108,7 +109,7 @@ DEFAULTS: dict = {
               "front_cutoff_um": 0.5, "viscosity_Pa_s": 1.8e-3, "temperature_K": 273.0, "density_g_cm3": 2.26,
               "critical_velocity_um_s": 35.0, "side_wall_stiffness_N_m": 1.2e-4,
               "engulfment": "body", "thermal_noise": "off"},
-    "integration": {"mass_scale": 1000.0, "timestep_s": 4e-5, "chunk_steps": 20, "stability_check": True,
+    "integration": {"mass_scale": 1000.0, "timestep_s": 2e-5, "chunk_steps": 20, "stability_check": True,
                     "neighbor_skin_um": 0.3},
     "initial": {"dilute_fraction": 0.11, "compress_speed_um_s": 40.0},
     "output": {"frame_interval_s": 0.05},
