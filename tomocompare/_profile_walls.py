@@ -273,6 +273,16 @@ def measure_table_walls(table, *, mode, normal, name, wavelength, bins, box_um, 
 
 
 # ----------------------------------------------------------------------------- volumes
+def orientation_summary(st: dict, summary: dict, warnings: list):
+    """Put a structure-tensor result's whole-stack orientation into ``summary``; returns (tilt, section) samples."""
+    if st["fwhm_reason"]:
+        warnings.append(f"orientation FWHM: {st['fwhm_reason']}")
+    summary.update(orientation_mean_deg=st["section_mean_deg"], orientation_fwhm_deg=st["section_fwhm_deg"],
+                   tilt_mean_deg=st["tilt_mean_deg"], order_parameter_S=st["order_parameter_S"],
+                   cos2_mean=st["cos2_mean"])
+    return st["tilt_deg"], st["section_angle_deg"]
+
+
 def measure_volume_walls(volume, *, mode, normal, name, wavelength, bins, connectivity, thr, percolation,
                          orientation, sigma_window_um, mask, mask_info, warnings, grey=None):
     """The volume route at any wall normal within the sample mask; returns ``profile._measure_volume``'s tuple
@@ -341,12 +351,7 @@ def measure_volume_walls(volume, *, mode, normal, name, wavelength, bins, connec
         for wall in wr["walls"]:
             sel = (oc >= wall["lo_um"]) & (oc <= wall["hi_um"])
             wall["orientation_mean_deg"], wall["orientation_fwhm_deg"] = _orient_rows(hist[sel].sum(axis=0))
-        tilt, sec = st["tilt_deg"], st["section_angle_deg"]
-        if st["fwhm_reason"]:
-            warnings.append(f"orientation FWHM: {st['fwhm_reason']}")
-        s.update(orientation_mean_deg=st["section_mean_deg"], orientation_fwhm_deg=st["section_fwhm_deg"],
-                 tilt_mean_deg=st["tilt_mean_deg"], order_parameter_S=st["order_parameter_S"],
-                 cos2_mean=st["cos2_mean"])
+        tilt, sec = orientation_summary(st, s, warnings)
     labels = None
     if percolation:
         block = np.asarray(volume.data)

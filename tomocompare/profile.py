@@ -42,6 +42,7 @@ import numpy as np
 import analysis as an
 from analysis import InputError, ParticleTable, Volume, atomic_path
 
+from . import _profile_walls as pw
 from .io import read_run_json
 
 __all__ = ["ProfileResult", "measure", "measure_trajectory", "open_frames", "check_time_lapse", "PROFILE_COLUMNS", "SUMMARY_KEYS",
@@ -389,12 +390,7 @@ def _measure_volume(volume: Volume, *, axis, wavelength, bins, connectivity, thr
         st = an.structure_tensor_orientation(volume, axis=axis, edges_um=edges, sigma_window_um=sw,
                                              sigma_gradient_um=vmin, threshold_value=thr, progress_bar=an.progress)
         omean, ofwhm = st["mean_deg"], st["fwhm_deg"]
-        tilt, sec = st["tilt_deg"], st["section_angle_deg"]
-        if st["fwhm_reason"]:
-            warnings.append(f"orientation FWHM: {st['fwhm_reason']}")
-        s.update(orientation_mean_deg=st["section_mean_deg"], orientation_fwhm_deg=st["section_fwhm_deg"],
-                 tilt_mean_deg=st["tilt_mean_deg"], order_parameter_S=st["order_parameter_S"],
-                 cos2_mean=st["cos2_mean"])
+        tilt, sec = pw.orientation_summary(st, s, warnings)
     labels = None
     if percolation:
         block = np.asarray(volume.data)
@@ -630,8 +626,6 @@ def _measure_walls(data, *, mode, normal, name, wavelength, bins, connectivity, 
                    sigma_window_um, density, contact_tolerance_um, box_um, mask, fov, roi_um, flatten=None,
                    grey_levels=None):
     """Any wall normal, several walls, the sample's own boundary (:mod:`tomocompare._profile_walls`)."""
-    from . import _profile_walls as pw
-
     if isinstance(data, ParticleTable):
         if mask is not None or flatten is not None or (fov is not None and str(fov).strip().lower() != "none"):
             raise InputError("mask, fov and flatten apply to a stack; give a particle table its sample as roi_um (--roi) or box_um",
