@@ -103,3 +103,43 @@ def test_cli_rejects_bad_values_in_one_line(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "--radii" in proc.stderr and "> 0" in proc.stderr  # at parse time
     assert not (tmp_path / "x").exists()
+
+
+def test_sweep_on_a_cluster_of_separate_worker_processes(tmp_path):
+    """Several machines, as a user runs it: a `dask scheduler` and two `dask worker` processes (started here,
+    on loopback), `phase-diagram --scheduler ADDRESS`; each worker runs LAMMPS itself. Fronts at 45 µm/s >
+    v_c: every point is engulfed (no body can be pushed faster than v_c), on whichever worker ran it."""
+    import os
+    import time
+
+    exe = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
+    env = {**os.environ, "TOMOCOMPARE_PROGRESS": "0"}
+    file = tmp_path / "scheduler.json"
+    sched = subprocess.Popen(exe + ["--host", "127.0.0.1", "--port", "0", "--scheduler-file", str(file),
+                                    "--dashboard-address", ":0"], env=env, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)
+    workers = []
+    try:
+        for _ in range(100):
+            if file.exists() and file.stat().st_size:
+                break
+            time.sleep(0.1)
+        address = json.loads(file.read_text())["address"]
+        workers = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1",
+                                     "--nworkers", "1", "--no-dashboard", "--name", f"w{i}"], env=env,
+                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for i in range(2)]
+        scene = tmp_path / "tiny.toml"
+        scene.write_text('name = "tiny"\nseed = 2\n[particles]\nshape = "platelet"\nn = 6\nradius_mean_um = 2.5\n'
+                         '[box]\nsize_um = [12.0, 12.0, 12.0]\n[output]\nframe_interval_s = 0.01\n')
+        proc = subprocess.run([sys.executable, "-m", "tomocompare.cli", "phase-diagram", "-o", str(tmp_path / "pd"),
+                               "--scene", str(scene), "--radii", "2,2.5", "--velocities", "45", "--scheduler",
+                               address], env=env, capture_output=True, text=True, timeout=600)
+        assert proc.returncode == 0, proc.stderr
+        points = json.loads((tmp_path / "pd" / "phase_diagram.json").read_text())["points"]
+        assert [p["status"] for p in points] == ["ok", "ok"]
+        assert all(p["structure"] == "engulfed" for p in points)
+    finally:
+        for p in workers + [sched]:
+            p.terminate()
+        for p in workers + [sched]:
+            p.wait(timeout=30)
