@@ -95,6 +95,13 @@ def test_free_body_reaches_drag_terminal_velocity(one_body_scene, tmp_path):
     v = (x1 - x0) / 0.01  # µm/s over 500 steps of 20 µs
     assert v[0] == pytest.approx(v_target_um_s, rel=0.02)
     assert abs(v[1]) < 0.02 * v_target_um_s and abs(v[2]) < 0.02 * v_target_um_s
+    # against the Stokes value: a rigid disk of radius R moving broadside has drag 16 η R (edgewise 32/3 η R);
+    # the model's measured drag, N·F/v, is the free-draining N·6πη(σ/2): 7.2 times the broadside value for
+    # R = 4 µm (49 spheres) — the drag choice documented in docs/model.md
+    n = len(model.counts) and int(model.counts[0])
+    drag_measured = n * gamma_kg_s * v_target_um_s / v[0]
+    stokes_broadside = 16 * 1.8e-3 * 4.0e-6
+    assert n == 49 and drag_measured / stokes_broadside == pytest.approx(49 * 3 * math.pi * 1.0 / (16 * 4.0), rel=0.02)
 
 
 def test_run_json_records_the_model(one_body_scene, tmp_path):
