@@ -362,7 +362,7 @@ def execute(run_dir, *, resume: bool = False, max_steps: int | None = None, show
     if resuming:
         ck = read_checkpoint(run_dir, n_bodies=int(info["n_bodies"]), frame_steps=steps_per_frame)
         if ck.status == "complete":  # killed after its last frame: only the summary files were missing
-            return finalize(run_dir, wall0=wall0, write=_is_root())
+            return finalize(run_dir, wall0=wall0, write=_is_root())  # (every rank reads; rank 0 writes)
     model = Model(run_dir, append_log=resuming)
     root = model.rank == 0
     it = scene.params["integration"]
@@ -464,15 +464,18 @@ def execute(run_dir, *, resume: bool = False, max_steps: int | None = None, show
         raise
     finally:
         model.close()
+    if not root:  # rank 0 alone writes (and reads back) the run's files
+        return RunResult(run_dir=run_dir, status="interrupted" if stop_reason == "max_steps" else "complete",
+                         stop_reason=stop_reason, n_frames=frame + 1, steps=model.step, time_s=model.time_s(),
+                         engulfed_fraction=float(model.frozen.mean()), wall_time_s=time.perf_counter() - wall0)
     if stop_reason != "max_steps":
-        return finalize(run_dir, wall0=wall0, write=root, extra=production)
+        return finalize(run_dir, wall0=wall0, extra=production)
     last = read_frame(traj, frame)
     summary = {"status": "interrupted", "stop_reason": "max_steps", "n_frames": frame + 1,
                "steps": int(last.meta["step"]), "time_s": float(last.meta["time_s"]),
                "engulfed_fraction": float(np.mean(last["engulfed"]))}
     info.update(summary, **production)
-    if root:
-        _write_json(run_dir / "run.json", info)
+    _write_json(run_dir / "run.json", info)
     return RunResult(run_dir=run_dir, status="interrupted", stop_reason="max_steps", n_frames=frame + 1,
                      steps=summary["steps"], time_s=summary["time_s"], engulfed_fraction=summary["engulfed_fraction"],
                      wall_time_s=time.perf_counter() - wall0, meta=info, jam_frame=None)
