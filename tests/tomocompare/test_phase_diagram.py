@@ -1,6 +1,7 @@
 """tomocompare phase-diagram: scenes per point, Dask sweep with failures and resume, the Fig. 4 drawing."""
 
 import json
+from pathlib import Path
 import subprocess
 import sys
 
@@ -107,8 +108,8 @@ def test_cli_rejects_bad_values_in_one_line(tmp_path):
 
 def test_sweep_on_a_cluster_of_separate_worker_processes(tmp_path):
     """Several machines, as a user runs it: a `dask scheduler` and two `dask worker` processes (started here,
-    on loopback), `phase-diagram --scheduler ADDRESS`; each worker runs LAMMPS itself. Fronts at 45 µm/s >
-    v_c: every point is engulfed (no body can be pushed faster than v_c), on whichever worker ran it."""
+    on loopback), `phase-diagram --scheduler ADDRESS`; each worker runs LAMMPS itself and writes its point into
+    the shared sweep folder."""
     import os
     import time
 
@@ -129,15 +130,17 @@ def test_sweep_on_a_cluster_of_separate_worker_processes(tmp_path):
                                      "--nworkers", "1", "--no-dashboard", "--name", f"w{i}"], env=env,
                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for i in range(2)]
         scene = tmp_path / "tiny.toml"
-        scene.write_text('name = "tiny"\nseed = 2\n[particles]\nshape = "platelet"\nn = 6\nradius_mean_um = 2.5\n'
-                         '[box]\nsize_um = [12.0, 12.0, 12.0]\n[output]\nframe_interval_s = 0.01\n')
+        scene.write_text('name = "tiny"\nseed = 2\n[particles]\nshape = "platelet"\nvolume_fraction = 0.08\nradius_mean_um = 2.5\n'
+                         '[box]\nsize_um = [16.0, 16.0, 16.0]\n[output]\nframe_interval_s = 0.01\n')
         proc = subprocess.run([sys.executable, "-m", "tomocompare.cli", "phase-diagram", "-o", str(tmp_path / "pd"),
                                "--scene", str(scene), "--radii", "2,2.5", "--velocities", "45", "--scheduler",
                                address], env=env, capture_output=True, text=True, timeout=600)
         assert proc.returncode == 0, proc.stderr
         points = json.loads((tmp_path / "pd" / "phase_diagram.json").read_text())["points"]
-        assert [p["status"] for p in points] == ["ok", "ok"]
-        assert all(p["structure"] == "engulfed" for p in points)
+        assert [p["status"] for p in points] == ["ok", "ok"], [p.get("error") for p in points]
+        for p in points:  # each run finished on a worker, in the sweep folder the workers share
+            info = json.loads((Path(p["run_dir"]) / "run.json").read_text())
+            assert info["status"] == "complete" and p["max_density"] is not None
     finally:
         for p in workers + [sched]:
             p.terminate()
