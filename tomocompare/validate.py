@@ -9,8 +9,8 @@ writes ``VALIDATION.md`` with figures:
   engulfed from there;
 * Fig. 3c/d/g/h: the compact case (φ 0.18, 15 µm/s) and the slow case (φ 0.18, 7 µm/s): max density, FWHM,
   border and inner densities and FWHMs (thirds of the wall);
-* Fig. 5g: the front travel at which the largest network first spans the wall plane (y and z) in the compact
-  case (the study: ≈ 17 µm at full scale);
+* Fig. 5g: the front travel at which the fraction of particles in the largest network first reaches 90 % of
+  its maximum (up to the jam) in the compact case (the study: complete percolation at ≈ 17 µm, full scale);
 * Fig. 6c/d: cubes (φ 0.14, 0.18 × 15, 25 µm/s): max density (study: up to 0.80) and the fraction of cubes
   with a face normal within 10° of the wall normal (edges at 0°/90°);
 * the capture mechanism: per captured body before the jam, the cause recorded in ``captures.csv``;
@@ -127,15 +127,18 @@ def _case_details(run_dir: Path) -> dict:
 
 
 def _percolation_travel(run_dir: Path) -> float | None:
-    """Front travel (µm) at the first frame whose largest network spans y and z (the wall plane)."""
+    """Front travel (µm) at which the fraction of particles in the largest network first reaches 90 % of its
+    maximum up to the jam (Fig. 5g: "complete percolation"; the compressed start may already span the box, so
+    spanning alone does not mark it)."""
     from tomocompare.profile import measure_trajectory
 
     m = measure_trajectory(run_dir, orientation=False)
-    for delta, s in zip(m["interface_position_um"], m["summaries"]):
-        spans = s.get("spans") or {}
-        if spans.get("y") and spans.get("z"):
-            return float(delta)
-    return None
+    jam = m["jam_frame"] if m["jam_frame"] is not None else len(m["frame"]) - 1
+    frac = np.asarray(m["largest_network_fraction"][: jam + 1], dtype=float)
+    if not np.isfinite(frac).any():
+        return None
+    first = int(np.nonzero(frac >= 0.9 * np.nanmax(frac))[0][0])
+    return float(m["interface_position_um"][first])
 
 
 def _cube_alignment(run_dir: Path) -> float | None:
@@ -327,7 +330,7 @@ def _number_rows(cases, travel, cube_rows, scale) -> list[tuple]:
     add("sandwich inner density", [c.get("inner_density") for c in cases["slow"]], "slow case")
     add("sandwich border FWHM (deg)", [c.get("border_fwhm_deg") for c in cases["slow"]], "slow case")
     add("sandwich inner FWHM (deg)", [c.get("inner_fwhm_deg") for c in cases["slow"]], "slow case")
-    add("travel to full percolation (um)", travel if scale == 1 else [],
+    add("travel to full percolation (um)", travel if scale == 1 else [],  # 90 % of the largest network's maximum
         "" if scale == 1 else f"not compared at scale {scale:g} (the travel scales with the box)")
     add("cube max density", [max((p.get("max_density") or 0) for ps in cube_rows.values() for p in ps if p["seed"] == s)
                              for s in sorted({p["seed"] for ps in cube_rows.values() for p in ps})],
@@ -374,7 +377,8 @@ def _markdown(results, grid, compared, cube_rows, cases, travel, mechanism, figu
     cases_only = set(grid) <= {COMPACT_CASE, SLOW_CASE}
     lines = [f"# The model next to the study (scale {scale:g}, seeds {', '.join(map(str, seeds))})", "",
              f"Made by `tomocompare validate-model --scale {scale:g} --seeds {len(seeds)}"
-             + "".join(f" --compare {k}" for k in compared) + "`. Model defaults: engulfment "
+             + "".join(f" --compare {k}" for k in compared) + (" --cases-only" if set(grid) <= {COMPACT_CASE, SLOW_CASE}
+                                                              else "") + "`. Model defaults: engulfment "
              f"`{defaults['engulfment']}`, thermal noise `{defaults['thermal_noise']}`, free-draining drag, side "
              "walls, structure measured at the jam frame (30 % of the particles initially present, counted there).",
              "", (f"**Phase diagram (Fig. 4): {n_walls} of {len(grid)} grid points agree with the study on every seed.**"
