@@ -39,6 +39,12 @@ from ._errors import InputError
 __all__ = ["wall_limits", "estimate_wavelength", "find_walls"]
 
 
+
+def _runs(idx: np.ndarray):
+    """First and last index of each run of consecutive integers in the sorted, non-empty ``idx``."""
+    splits = np.flatnonzero(np.diff(idx) > 1)
+    return np.concatenate([[idx[0]], idx[splits + 1]]), np.concatenate([idx[splits], [idx[-1]]])
+
 def _boxcar(values, width_bins: int):
     if width_bins <= 1:
         return np.asarray(values, dtype=float)
@@ -80,11 +86,7 @@ def wall_limits(values, edges_um, *, smooth_um: float = 0.0, merge_um: float = 0
         return {**none, "reason": "no solid in the profile"}
     half = 0.5 * vmax
     above = sm >= half
-    idx = np.flatnonzero(above)
-    # runs of consecutive bins above half max
-    splits = np.flatnonzero(np.diff(idx) > 1)
-    starts = np.concatenate([[idx[0]], idx[splits + 1]])
-    ends = np.concatenate([idx[splits], [idx[-1]]])
+    starts, ends = _runs(np.flatnonzero(above))  # runs of consecutive bins above half max
     centres = 0.5 * (e[:-1] + e[1:])
     runs = [[int(starts[0]), int(ends[0])]]
     for s, t in zip(starts[1:], ends[1:]):
@@ -194,10 +196,7 @@ def find_walls(values, edges_um, *, smooth_um: float = 0.0, merge_um: float = 0.
     if not vmax > 0:
         return []
     half = 0.5 * vmax
-    idx = np.flatnonzero(sm >= half)
-    splits = np.flatnonzero(np.diff(idx) > 1)
-    starts = np.concatenate([[idx[0]], idx[splits + 1]])
-    ends = np.concatenate([idx[splits], [idx[-1]]])
+    starts, ends = _runs(np.flatnonzero(sm >= half))
     centres = 0.5 * (e[:-1] + e[1:])
     runs = [[int(starts[0]), int(ends[0])]]
     for s, t in zip(starts[1:], ends[1:]):

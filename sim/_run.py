@@ -309,6 +309,15 @@ def frame_steps(scene: Scene) -> int:
     return max(1, int(round(scene.params["output"]["frame_interval_s"] / chunk_time_s))) * it["chunk_steps"]
 
 
+def _jam_window(scene: Scene) -> int | None:
+    """Frames each front needs to advance ``[stop] jam_window_um`` (None with fronts at rest: no jamming)."""
+    v_um_s = scene.front_speed_um_s
+    if not v_um_s > 0:
+        return None
+    frame_dt_s = frame_steps(scene) * scene.params["integration"]["timestep_s"]
+    return max(1, int(math.ceil(scene.params["stop"]["jam_window_um"] / (v_um_s * frame_dt_s) - 1e-9)))
+
+
 def _end_step(model: Model, scene: Scene) -> tuple[int, str]:
     """The first check step at which the fronts have met or ``max_time_s`` is reached, and which of the two."""
     chunk = scene.params["integration"]["chunk_steps"]
@@ -403,10 +412,7 @@ def execute(run_dir, *, resume: bool = False, max_steps: int | None = None, show
         if root:
             info.update(status="running", frame_every_chunks=steps_per_frame // chunk, frame_steps=steps_per_frame)
             _write_json(run_dir / "run.json", info)
-        v_um_s = scene.front_speed_um_s
-        frame_dt_s = steps_per_frame * it["timestep_s"]
-        jam_window = (max(1, int(math.ceil(stop["jam_window_um"] / (v_um_s * frame_dt_s) - 1e-9)))
-                      if v_um_s > 0 else None)  # frames; fronts at rest: no jamming
+        jam_window = _jam_window(scene)
         end_step, end_reason = _end_step(model, scene)
         interrupt_step = (model.step + int(math.ceil(max_steps / chunk)) * chunk) if max_steps is not None else None
         bar = progress(total=max(1, (end_step - model.step) // chunk), desc=f"simulate {scene.name}", unit="chunk",
@@ -514,10 +520,7 @@ def finalize(run_dir, *, wall0: float | None = None, write: bool = True, extra: 
     ck = read_checkpoint(run_dir, n_bodies=int(info["n_bodies"]), frame_steps=frame_steps(scene))
     traj = run_dir / "trajectory.h5"
     stop = scene.params["stop"]
-    v_um_s = scene.front_speed_um_s
-    frame_dt_s = frame_steps(scene) * scene.params["integration"]["timestep_s"]
-    jam_window = (max(1, int(math.ceil(stop["jam_window_um"] / (v_um_s * frame_dt_s) - 1e-9)))
-                  if v_um_s > 0 else None)
+    jam_window = _jam_window(scene)
     jam = {"jam_frame": None, "jam_time_s": None, "engulfed_fraction_at_jam": None}
     if jam_window is not None:
         jf, confirmed = jam_state(ck.phi_free, tolerance=stop["jam_tolerance"], window_frames=jam_window,

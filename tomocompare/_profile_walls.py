@@ -182,6 +182,31 @@ def _table_grid(table, box, max_grid=128):
     return hist, (h, h, h), (box[4], box[2], box[0])
 
 
+def platelet_orientation_summary(summary: dict, table, plate, tilt, sec, warnings: list) -> None:
+    """Whole-table orientation of the platelets ``plate`` (tilt and section angles, deg) into ``summary``:
+    axial mean and FWHM of the section angle, mean tilt, S, ⟨cos²θ⟩ and the percolation estimate."""
+    fw, reason = an.fwhm_deg(sec)
+    if reason:
+        warnings.append(f"orientation FWHM: {reason}")
+    S = an.order_parameter(tilt)
+    W = float(np.mean(table["thickness"][plate]))
+    L = float(2 * np.mean(table["radius"][plate]))
+    mean = an.axial_mean_deg(sec)
+    summary.update(orientation_mean_deg=float(mean) if np.isfinite(mean) else None, orientation_fwhm_deg=fw,
+                   tilt_mean_deg=float(np.mean(tilt)), order_parameter_S=S,
+                   cos2_mean=float(np.mean(np.cos(np.radians(tilt)) ** 2)),
+                   percolation_threshold_estimate=an.percolation_threshold_estimate(S, W, L))
+
+
+def _detect_normal(amount, *, voxel_size, origin_um, warnings, mask=None):
+    """(normal, uncertainty_deg, wavelength_um) of ``--axis auto`` from a solid-amount grid; x when none is found."""
+    det = an.detect_wall_normal(amount, voxel_size=voxel_size, origin_um=origin_um, mask=mask)
+    if det["normal"] is None:
+        warnings.append(f"wall normal not detected ({det['reason']}): x used")
+        return np.array([1.0, 0.0, 0.0]), None, None
+    return det["normal"], det["uncertainty_deg"], det["wavelength_um"]
+
+
 def measure_table_walls(table, *, mode, normal, name, wavelength, bins, box_um, roi_um, percolation, orientation,
                         contact_tolerance_um):
     """The table route at any wall normal; returns the tuple of ``profile._measure_table`` plus the walls dict."""
@@ -204,12 +229,7 @@ def measure_table_walls(table, *, mode, normal, name, wavelength, bins, box_um, 
     lam_det = None
     if mode == "auto":
         amount, vs, origin = _table_grid(table, box)
-        det = an.detect_wall_normal(amount, voxel_size=vs, origin_um=origin)
-        if det["normal"] is None:
-            warnings.append(f"wall normal not detected ({det['reason']}): x used")
-            normal = np.array([1.0, 0.0, 0.0])
-        else:
-            normal, uncertainty, lam_det = det["normal"], det["uncertainty_deg"], det["wavelength_um"]
+        normal, uncertainty, lam_det = _detect_normal(amount, voxel_size=vs, origin_um=origin, warnings=warnings)
     w, u = an.wall_frame(normal, name)
     s_lo, s_hi = _s_range(box, w)
     fine_e, k = _fine_edges(s_lo, s_hi, bins)
@@ -236,20 +256,12 @@ def measure_table_walls(table, *, mode, normal, name, wavelength, bins, box_um, 
     if orientation and plate.any():
         tilt, sec = an.frame_angles(table.normals[plate], w, u)
         omean, ofwhm, _ = an.binned_orientation(pos[plate], sec, edges)
-        fw, reason = an.fwhm_deg(sec)
-        if reason:
-            warnings.append(f"orientation FWHM: {reason}")
-        S = an.order_parameter(tilt)
-        W = float(np.mean(table["thickness"][plate]))
-        L = float(2 * np.mean(table["radius"][plate]))
-        s.update(orientation_mean_deg=float(np.mean(sec)), orientation_fwhm_deg=fw, tilt_mean_deg=float(np.mean(tilt)),
-                 order_parameter_S=S, cos2_mean=float(np.mean(np.cos(np.radians(tilt)) ** 2)),
-                 percolation_threshold_estimate=an.percolation_threshold_estimate(S, W, L))
+        platelet_orientation_summary(s, table, plate, tilt, sec, warnings)
         pp = pos[plate]
         for wall in wr["walls"]:
             sel = (pp >= wall["lo_um"]) & (pp <= wall["hi_um"])
             if sel.any():
-                wall["orientation_mean_deg"] = float(np.mean(sec[sel]))
+                wall["orientation_mean_deg"] = float(an.axial_mean_deg(sec[sel]))
                 wall["orientation_fwhm_deg"] = an.fwhm_deg(sec[sel])[0]
     elif orientation and n:
         warnings.append("no platelets: orientation statistics need platelet normals")
@@ -296,12 +308,8 @@ def measure_volume_walls(volume, *, mode, normal, name, wavelength, bins, connec
     lam_det = None
     if mode == "auto":
         amount = an.solid_mask(np.asarray(volume.data), volume.kind, thr)
-        det = an.detect_wall_normal(amount, voxel_size=vs, origin_um=volume.origin_um, mask=mask)
-        if det["normal"] is None:
-            warnings.append(f"wall normal not detected ({det['reason']}): x used")
-            normal = np.array([1.0, 0.0, 0.0])
-        else:
-            normal, uncertainty, lam_det = det["normal"], det["uncertainty_deg"], det["wavelength_um"]
+        normal, uncertainty, lam_det = _detect_normal(amount, voxel_size=vs, origin_um=volume.origin_um,
+                                                      warnings=warnings, mask=mask)
     w, u = an.wall_frame(normal, name)
     s_lo, s_hi = _s_range(box, w)
     if mask is not None:  # the sample's extent along w: a coarse pass, then the edges of its non-empty slabs

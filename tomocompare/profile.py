@@ -252,16 +252,7 @@ def _measure_table(table: ParticleTable, *, axis, wavelength, bins, contact_tole
         tilt = an.tilt_deg(normals, axis=axis)
         sec = an.section_angle_deg(normals, axis=axis)
         omean, ofwhm, _ = an.binned_orientation(pos[plate], sec, edges)
-        fw, reason = an.fwhm_deg(sec)
-        if reason:
-            warnings.append(f"orientation FWHM: {reason}")
-        S = an.order_parameter(tilt)
-        W = float(np.mean(table["thickness"][plate]))
-        L = float(2 * np.mean(table["radius"][plate]))
-        s.update(orientation_mean_deg=_finite_or_none(an.axial_mean_deg(sec)), orientation_fwhm_deg=fw,
-                 tilt_mean_deg=float(np.mean(tilt)), order_parameter_S=S,
-                 cos2_mean=float(np.mean(np.cos(np.radians(tilt)) ** 2)),
-                 percolation_threshold_estimate=an.percolation_threshold_estimate(S, W, L))
+        pw.platelet_orientation_summary(s, table, plate, tilt, sec, warnings)
     elif orientation and n:
         warnings.append("no platelets: orientation statistics need platelet normals")
     labels = None
