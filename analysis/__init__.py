@@ -15,8 +15,9 @@ from ._lamellar import lamellar_packing
 from ._progress import progress, progress_enabled
 from ._table import COLUMN_UNITS, OPTIONAL_COLUMNS, REQUIRED_COLUMNS, SHAPES, ParticleTable, read_particles, write_particles
 from ._volume import Volume, validate_voxel_size
-from ._density import (AXES, MAX_BINS, axis_index, rebin_profile, slab_volumes, solid_mask, table_density_profile,
-                       volume_layer_profile)
+from ._numba import njit
+from ._density import (AXES, MAX_BINS, axis_extent, axis_index, rebin_profile, slab_volumes, solid_mask,
+                       table_density_profile, volume_layer_profile)
 from ._orientation import (FWHM_GAUSSIAN, axial_mean_deg, binned_orientation, fold_angle_deg, fwhm_deg,
                            fwhm_from_histogram, order_parameter, percolation_threshold_estimate, section_angle_deg, tilt_deg)
 from ._percolation import (CONNECTIVITY, DEFAULT_CONTACT_TOLERANCE_UM, contact_pairs, table_networks,
@@ -39,7 +40,8 @@ __all__ = [
     "quaternion_to_matrix", "matrix_to_quaternion", "normal_to_quaternion", "quaternion_to_normal",
     "random_quaternions", "random_unit_vectors",
     "random_packing", "deposited_packing", "lamellar_packing", "overlaps", "pair_overlaps",
-    "AXES", "MAX_BINS", "axis_index", "slab_volumes", "table_density_profile", "volume_layer_profile", "rebin_profile",
+    "njit", "AXES", "MAX_BINS", "axis_extent", "axis_index", "slab_volumes", "table_density_profile",
+    "volume_layer_profile", "rebin_profile",
     "solid_mask", "FWHM_GAUSSIAN", "tilt_deg", "section_angle_deg", "fold_angle_deg", "axial_mean_deg", "fwhm_deg",
     "fwhm_from_histogram", "order_parameter", "percolation_threshold_estimate", "binned_orientation",
     "CONNECTIVITY", "DEFAULT_CONTACT_TOLERANCE_UM", "contact_pairs", "table_networks", "volume_networks",

@@ -160,7 +160,7 @@ def _rot_along(rot, w, ax):
     return rot[:, ax, :] if ax is not None else np.einsum("i,mij->mj", w, rot)
 
 
-def _axis_extent(table, ax):
+def axis_extent(table, ax):
     """Half-extent (µm) of each particle along table axis ``ax`` (an index, or a unit 3-vector)."""
     w, ax = (None, ax) if isinstance(ax, (int, np.integer)) else (np.asarray(ax, float), None)
     shape, r, h = table["shape"], table["radius"], table["thickness"] / 2
@@ -202,7 +202,7 @@ def slab_volumes(table, edges_um, *, axis="x") -> tuple[np.ndarray, np.ndarray, 
     if n == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
     c = _along(table.centers_um, w, ax)
-    ext = _axis_extent(table, ax if ax is not None else w)
+    ext = axis_extent(table, ax if ax is not None else w)
     lo_e = np.searchsorted(edges, c - ext, side="right") - 1  # last edge at or below the particle start
     hi_e = np.searchsorted(edges, c + ext, side="left")  # first edge at or above the particle end
     lo_e = np.clip(lo_e, 0, edges.size - 1)

@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._convex import overlaps
-from ._density import AXES, _axis_extent
+from ._density import AXES, axis_extent
 from ._errors import InputError
 
 __all__ = ["CONNECTIVITY", "contact_pairs", "table_networks", "volume_networks", "DEFAULT_CONTACT_TOLERANCE_UM"]
@@ -92,8 +92,8 @@ def table_networks(table, *, box_um=None, contact_tolerance_um: float = DEFAULT_
     sizes, vols = sizes[order], vols[order]
     c = table.centers_um
     if box_um is None:
-        lo_all = np.stack([c[:, a] - _axis_extent(table, a) for a in range(3)], axis=1)
-        hi_all = np.stack([c[:, a] + _axis_extent(table, a) for a in range(3)], axis=1)
+        lo_all = np.stack([c[:, a] - axis_extent(table, a) for a in range(3)], axis=1)
+        hi_all = np.stack([c[:, a] + axis_extent(table, a) for a in range(3)], axis=1)
         box = np.column_stack([lo_all.min(axis=0), hi_all.max(axis=0)]).reshape(-1)
     else:
         box = np.asarray(box_um, dtype=float).reshape(-1)
@@ -102,7 +102,7 @@ def table_networks(table, *, box_um=None, contact_tolerance_um: float = DEFAULT_
     spans = {}
     tol = max(float(contact_tolerance_um), 1e-9)
     for a, name in enumerate(AXES):
-        ext = _axis_extent(table, a)
+        ext = axis_extent(table, a)
         low = c[:, a] - ext <= box[2 * a] + tol
         high = c[:, a] + ext >= box[2 * a + 1] - tol
         spans[name] = bool(np.intersect1d(labels[low], labels[high]).size)

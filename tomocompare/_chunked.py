@@ -30,7 +30,7 @@ import numpy as np
 from scipy import ndimage as ndi
 
 from analysis import progress
-from analysis._numba import njit
+from analysis import njit
 
 __all__ = ["BlockGrid", "Scratch", "label_blocks", "grow_labels_blocks", "apply_lut_blocks"]
 

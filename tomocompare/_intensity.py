@@ -14,7 +14,7 @@ import numpy as np
 
 import analysis as an
 from analysis import InputError
-from analysis._numba import njit
+from analysis import njit
 
 __all__ = ["histogram_stats", "estimate_noise_sigma", "gaussian3d", "denoise_block", "DENOISE_METHODS",
            "auto_gaussian_sigma", "class_means"]

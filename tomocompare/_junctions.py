@@ -36,7 +36,7 @@ boxes of the regions split plus one 3 × 3 eigen-decomposition per voxel of them
 from __future__ import annotations
 
 
-from analysis._numba import njit
+from analysis import njit
 import numpy as np
 
 __all__ = ["fit_ratio", "local_normals", "orientation_regions", "split_at_junctions", "SPLIT_FIT_RATIO",

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from analysis._numba import njit
+from analysis import njit
 
 __all__ = ["grey_levels", "FAR_VOXELS", "SAMPLE_VOXELS", "MIN_LEVEL_VOXELS"]
 

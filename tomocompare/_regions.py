@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from analysis import ParticleTable, matrix_to_quaternion
-from analysis._numba import njit
+from analysis import njit
 
 __all__ = ["MomentAccumulator", "moments_table", "QuarticAccumulator"]
 

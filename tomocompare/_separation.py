@@ -41,7 +41,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from analysis._numba import njit
+from analysis import njit
 
 __all__ = ["FaceTensorAccumulator", "parent_labels", "dip_classes", "curvature_noise", "ThicknessPlan",
            "plan_thickness_split",

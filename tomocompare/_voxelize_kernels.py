@@ -38,7 +38,7 @@ import math
 import numpy as np
 from numba import prange
 
-from analysis._numba import njit
+from analysis import njit
 
 __all__ = ["plane_fraction", "coverage", "voxelize_slab", "KIND_CODES", "MODE_CODES"]
 

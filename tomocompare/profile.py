@@ -213,8 +213,8 @@ def _box_of(table, box_um):
     if len(table) == 0:
         raise InputError("an empty particle table needs a box (meta box_um or box_um=)", file=table.source)
     c = table.centers_um
-    lo = np.array([(c[:, a] - an._density._axis_extent(table, a)).min() for a in range(3)])
-    hi = np.array([(c[:, a] + an._density._axis_extent(table, a)).max() for a in range(3)])
+    lo = np.array([(c[:, a] - an.axis_extent(table, a)).min() for a in range(3)])
+    hi = np.array([(c[:, a] + an.axis_extent(table, a)).max() for a in range(3)])
     return np.column_stack([lo, hi]).reshape(-1), True
 
 
