@@ -11,29 +11,16 @@ from __future__ import annotations
 
 import json
 import os
-import platform
 import statistics
-import subprocess
 import time
 from pathlib import Path
 
+from tomocompare.commands.bench import machine as _machine
+
 
 def machine() -> dict:
-    """Cores, CPU model, Python and the git commit, for the results header."""
-    model = platform.processor() or "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                                cwd=Path(__file__).parent).stdout.strip()
-    except OSError:
-        commit = ""
-    return {"cores": os.cpu_count(), "cpu": model, "python": platform.python_version(), "commit": commit}
+    """Cores, CPU model, Python and the git commit, for the results header (``tomocompare bench``'s own)."""
+    return _machine(Path(__file__).parent)
 
 
 def median_time(fn, *, repeats: int = 3, warmup: int = 1):

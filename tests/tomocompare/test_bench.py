@@ -1,13 +1,20 @@
 """`tomocompare bench`: assembling BENCHMARKS.md and the Pareto plots (nothing is run here)."""
 
+from pathlib import Path
+
 import numpy as np
+import pytest
 from matplotlib.image import imread
 
-from tomocompare.commands.bench import STAGES, pareto_front, pareto_plot, run_benchmarks
+from analysis import InputError
+from tomocompare.cli import main
+from tomocompare.commands.bench import STAGES, benchmarks_dir, pareto_front, pareto_plot, run_benchmarks
+
+BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
 
 
 def test_assembles_every_stage_page_without_running(tmp_path):
-    out = run_benchmarks(STAGES, quick=True, out=tmp_path / "BENCHMARKS.md", execute=False)
+    out = run_benchmarks(STAGES, quick=True, out=tmp_path / "BENCHMARKS.md", execute=False, benchmarks=BENCHMARKS)
     text = out.read_text()
     assert text.startswith("# Benchmarks") and "cores" in text
     for stage in STAGES:
@@ -42,3 +49,17 @@ def test_pareto_plot_draws_one_panel_per_metric_and_exact_zeros(tmp_path):
     pareto_plot(rows[:2], one, "t")
     pareto_plot(rows, two, "t")
     assert imread(two).shape[0] > 1.8 * imread(one).shape[0]  # two panels stacked
+
+
+def test_the_benchmarks_folder_is_given_or_found_in_the_current_folder(tmp_path, monkeypatch, capsys):
+    """Issue 16: the folder came from the installed source tree (``parents[2]``) and ``sys.path``."""
+    monkeypatch.chdir(BENCHMARKS.parent)
+    assert benchmarks_dir() == Path.cwd() / "benchmarks"
+    monkeypatch.chdir(tmp_path)  # not a checkout: a clear error naming the folder and the option
+    with pytest.raises(InputError, match=r"benchmarks.*--benchmarks DIR"):
+        benchmarks_dir()
+    assert main(["bench", "--no-run"]) != 0
+    assert "--benchmarks DIR" in capsys.readouterr().err
+    out = tmp_path / "B.md"
+    assert main(["bench", "--no-run", "--stage", "walls", "--benchmarks", str(BENCHMARKS), "-o", str(out)]) == 0
+    assert "| walls |" in out.read_text()

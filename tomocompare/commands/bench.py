@@ -1,15 +1,18 @@
-"""``tomocompare bench [--quick]``: every stage's benchmark → BENCHMARKS.md and Pareto plots.
+"""``tomocompare bench [--quick] [--benchmarks DIR]``: every stage's benchmark → BENCHMARKS.md and Pareto plots.
 
-Runs ``benchmarks/bench_<stage>.py`` of a source checkout one after the other
-(never in parallel: timings on 2 cores would disturb each other), each with
-``--json`` so that its rows (time, error, baseline ratio) come back, then
-writes ``BENCHMARKS.md`` (machine, command, every stage's own results page)
-and one time-against-error plot per stage under ``benchmarks/plots/``.
+Runs the ``bench_<stage>.py`` scripts of a benchmarks folder (``--benchmarks DIR``, default
+``./benchmarks`` in the current folder: the one of a source checkout, run from its root) one after
+the other (never in parallel: timings on 2 cores would disturb each other), each with ``--json``
+so that its rows (time, error, baseline ratio) come back, then writes ``BENCHMARKS.md`` beside the
+folder (machine, command, every stage's own results page) and one time-against-error plot per
+stage under ``benchmarks/plots/``. Where the package is installed does not matter.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import platform
 import subprocess
 import sys
 import time
@@ -21,13 +24,35 @@ STAGES = ("voxelize", "segment", "profile", "simulate", "sim_speed", "sim_stabil
           "walls", "roundtrip")
 
 
-def _bench_dir() -> Path:
-    root = Path(__file__).resolve().parents[2]
-    bench = root / "benchmarks"
-    if not bench.is_dir():
-        raise InputError("benchmarks/ not found: `tomocompare bench` runs from a source checkout (pip install -e .)",
-                         file=bench)
+#: The benchmarks folder when none is given, relative to the current folder.
+DEFAULT_BENCHMARKS = Path("benchmarks")
+
+
+def benchmarks_dir(path=None) -> Path:
+    """The benchmarks folder: ``path``, else ``./benchmarks``; an InputError when it has no ``bench_*.py``."""
+    bench = Path(path) if path is not None else Path.cwd() / DEFAULT_BENCHMARKS
+    if not bench.is_dir() or not any(bench.glob("bench_*.py")):
+        raise InputError("no benchmark scripts (bench_*.py) here: run `tomocompare bench` from the root of a source "
+                         "checkout, or give its folder with --benchmarks DIR", file=bench)
     return bench
+
+
+def machine(where=None) -> dict:
+    """Cores, CPU model, Python and the git commit of ``where`` (default the current folder), for results headers."""
+    model = platform.processor() or "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                                cwd=where).stdout.strip()
+    except OSError:
+        commit = ""
+    return {"cores": os.cpu_count(), "cpu": model, "python": platform.python_version(), "commit": commit}
 
 
 def pareto_front(points):
@@ -94,16 +119,16 @@ def _rows(path: Path) -> list[dict]:
     return [r for r in rows if isinstance(r, dict) and "time_s" in r and "error" in r] if isinstance(rows, list) else []
 
 
-def run_benchmarks(stages=STAGES, *, quick: bool = True, out: Path | None = None, execute: bool = True) -> Path:
+def run_benchmarks(stages=STAGES, *, quick: bool = True, out: Path | None = None, execute: bool = True,
+                   benchmarks=None) -> Path:
     """Run the stage benchmarks in turn and write BENCHMARKS.md; returns its path.
 
-    With ``execute=False`` nothing is run: BENCHMARKS.md is assembled from the results pages the
+    ``benchmarks`` is the folder of the ``bench_<stage>.py`` scripts (default ``./benchmarks``,
+    :func:`benchmarks_dir`); BENCHMARKS.md goes beside it unless ``out`` is given. With
+    ``execute=False`` nothing is run: BENCHMARKS.md is assembled from the results pages the
     scripts wrote last (each page names the command that produced it).
     """
-    sys.path.insert(0, str(_bench_dir()))
-    from _common import machine  # benchmarks/_common.py
-
-    bench = _bench_dir()
+    bench = benchmarks_dir(benchmarks)
     out = out or bench.parent / "BENCHMARKS.md"
     plots = out.parent / "benchmarks" / "plots"  # where BENCHMARKS.md's relative links point
     plots.mkdir(parents=True, exist_ok=True)
@@ -135,7 +160,7 @@ def run_benchmarks(stages=STAGES, *, quick: bool = True, out: Path | None = None
             pareto_plot(rows, plots / f"pareto_{stage}.png", f"{stage}: time against error")
             text += f"\n![{stage} Pareto plot](benchmarks/plots/pareto_{stage}.png)\n"
         sections.append("#" + text if text.startswith("# ") else text)  # each page one level below the title
-    m = machine()
+    m = machine(bench)
     head = [
         "# Benchmarks",
         "",
@@ -158,7 +183,10 @@ def register(subparsers) -> None:
                               description=__doc__)
     p.add_argument("--quick", action="store_true", help="reduced sizes (minutes, not hours)")
     p.add_argument("--stage", action="append", choices=STAGES, help="only these stages (repeatable)")
-    p.add_argument("-o", "--output", type=Path, default=None, help="BENCHMARKS.md path (default: repo root)")
+    p.add_argument("--benchmarks", type=Path, default=None, metavar="DIR",
+                   help="the folder of the bench_<stage>.py scripts (default: ./benchmarks)")
+    p.add_argument("-o", "--output", type=Path, default=None,
+                   help="BENCHMARKS.md path (default: beside the benchmarks folder)")
     p.add_argument("--no-run", action="store_true",
                    help="run nothing: assemble BENCHMARKS.md from the results pages the scripts wrote last")
     p.set_defaults(func=run)
@@ -169,6 +197,7 @@ def run(args) -> int:
         from analysis import check_output
 
         check_output(args.output, option="-o")
-    path = run_benchmarks(args.stage or STAGES, quick=args.quick, out=args.output, execute=not args.no_run)
+    path = run_benchmarks(args.stage or STAGES, quick=args.quick, out=args.output, execute=not args.no_run,
+                          benchmarks=args.benchmarks)
     print(f"wrote {path}")
     return 0
