@@ -44,7 +44,11 @@ import numpy as np
 import analysis as an
 from analysis import InputError
 
-__all__ = ["measure_table_walls", "measure_volume_walls", "walls_of_profile", "WALL_COLUMNS"]
+from ._profile_common import (ProfileResult, box_of, empty_summary, fine_factor, orientation_summary,
+                              platelet_orientation_summary, profile_columns, table_networks_into, volume_networks_into,
+                              wavelength_arg)
+
+__all__ = ["measure_table_walls", "measure_volume_walls", "walls_of_profile", "walls_dict", "WALL_COLUMNS"]
 
 #: Columns of the per-wall table (``ProfileResult.walls["table"]``, the summary's ``walls``).
 WALL_COLUMNS = ("wall", "centre_um", "lo_um", "hi_um", "thickness_um", "max_density", "mean_density",
@@ -54,9 +58,7 @@ _ORIENT_BINS = 400
 
 
 def _fine_edges(s_lo, s_hi, bins):
-    from .profile import _fine_factor
-
-    k = _fine_factor(s_hi - s_lo, bins)
+    k = fine_factor(s_hi - s_lo, bins)
     return np.linspace(s_lo, s_hi, bins * k + 1), k
 
 
@@ -85,8 +87,6 @@ def walls_of_profile(solid, sample, fine_e, *, bins, wavelength, meta, lam_hint,
         ``wavelength_um``, ``wavelength_sd_um``, ``xi_edges``, ``density`` (W_complete, bins), ``mean``,
         ``sd`` (bins,), ``main`` (index in ``walls`` of the reference wall or None), ``fine_v``, ``valid``.
     """
-    from .profile import _wavelength_arg
-
     solid = np.asarray(solid, float)
     sample = np.asarray(sample, float)
     fine_v = np.where(sample > 0, solid / np.where(sample > 0, sample, 1), np.nan)
@@ -95,7 +95,7 @@ def walls_of_profile(solid, sample, fine_e, *, bins, wavelength, meta, lam_hint,
     walls = an.find_walls(fine_v, fine_e, smooth_um=extent / bins, merge_um=0.25 * lam_hint, valid=valid)
     complete = [i for i, w in enumerate(walls) if w["complete"]]
     mean_spacing, sd_spacing = an.wall_spacing([walls[i]["centre_um"] for i in complete], lam_hint)
-    lam = _wavelength_arg(wavelength)
+    lam = wavelength_arg(wavelength)
     if lam is None and meta.get("wavelength_um") is not None:
         lam = float(meta["wavelength_um"])
     if lam is None or lam == "auto":
@@ -158,7 +158,8 @@ def _summary(w_res, coarse, bins, normal, uncertainty, warnings):
                 wall_normal_uncertainty_deg=uncertainty)
 
 
-def _walls_dict(w_res):
+def walls_dict(w_res):
+    """``ProfileResult.walls`` of a :func:`walls_of_profile` result."""
     keep = [{k: w.get(k) for k in WALL_COLUMNS} for w in w_res["walls"]]
     return dict(table=keep, xi_edges=w_res["xi_edges"], density=w_res["density"], mean=w_res["mean"],
                 sd=w_res["sd"], complete=list(w_res["complete"]))
@@ -182,22 +183,6 @@ def _table_grid(table, box, max_grid=128):
     return hist, (h, h, h), (box[4], box[2], box[0])
 
 
-def platelet_orientation_summary(summary: dict, table, plate, tilt, sec, warnings: list) -> None:
-    """Whole-table orientation of the platelets ``plate`` (tilt and section angles, deg) into ``summary``:
-    axial mean and FWHM of the section angle, mean tilt, S, ⟨cos²θ⟩ and the percolation estimate."""
-    fw, reason = an.fwhm_deg(sec)
-    if reason:
-        warnings.append(f"orientation FWHM: {reason}")
-    S = an.order_parameter(tilt)
-    W = float(np.mean(table["thickness"][plate]))
-    L = float(2 * np.mean(table["radius"][plate]))
-    mean = an.axial_mean_deg(sec)
-    summary.update(orientation_mean_deg=float(mean) if np.isfinite(mean) else None, orientation_fwhm_deg=fw,
-                   tilt_mean_deg=float(np.mean(tilt)), order_parameter_S=S,
-                   cos2_mean=float(np.mean(np.cos(np.radians(tilt)) ** 2)),
-                   percolation_threshold_estimate=an.percolation_threshold_estimate(S, W, L))
-
-
 def _detect_normal(amount, *, voxel_size, origin_um, warnings, mask=None):
     """(normal, uncertainty_deg, wavelength_um) of ``--axis auto`` from a solid-amount grid; x when none is found."""
     det = an.detect_wall_normal(amount, voxel_size=voxel_size, origin_um=origin_um, mask=mask)
@@ -209,11 +194,9 @@ def _detect_normal(amount, *, voxel_size, origin_um, warnings, mask=None):
 
 def measure_table_walls(table, *, mode, normal, name, wavelength, bins, box_um, roi_um, percolation, orientation,
                         contact_tolerance_um):
-    """The table route at any wall normal; returns the tuple of ``profile._measure_table`` plus the walls dict."""
-    from .profile import _box_of, _empty_summary
-
+    """The table route at any wall normal: a ProfileResult with ``walls``, the route's ``warnings`` in its summary."""
     warnings = []
-    box, from_bounds = _box_of(table, box_um)
+    box, from_bounds = box_of(table, box_um)
     if from_bounds:
         warnings.append("no box in the input: the particles' bounds are used as the box")
     if roi_um is not None:
@@ -243,7 +226,7 @@ def measure_table_walls(table, *, mode, normal, name, wavelength, bins, box_um, 
     centre_xyz = 0.5 * (box[0::2] + box[1::2])
     wr = walls_of_profile(solid, sample, fine_e, bins=bins, wavelength=wavelength, meta=table.meta, lam_hint=lam_hint,
                           warnings=warnings, normal=w, centre_xyz=centre_xyz)
-    s = _empty_summary()
+    s = empty_summary()
     s.update(_summary(wr, coarse, bins, w, uncertainty, warnings))
     centres = 0.5 * (edges[:-1] + edges[1:])
     pos = table.centers_um @ w if n else np.zeros(0)
@@ -267,40 +250,26 @@ def measure_table_walls(table, *, mode, normal, name, wavelength, bins, box_um, 
         warnings.append("no platelets: orientation statistics need platelet normals")
     labels = None
     if percolation:
-        net = an.table_networks(table, box_um=None if from_bounds else box, contact_tolerance_um=contact_tolerance_um)
-        labels = net["labels"]
-        s.update(largest_cluster_fraction=net["largest_cluster_fraction"], n_clusters=net["n_clusters"],
-                 largest_cluster_volume_fraction=net["largest_cluster_volume_fraction"], spans=net["spans"],
-                 n_contacts=net.get("n_contacts"))
+        labels = table_networks_into(s, table, box_um=None if from_bounds else box,
+                                     contact_tolerance_um=contact_tolerance_um)
     fv = np.where(wr["valid"], wr["fine_v"], 0.0)
     eng = an.engulfed_fraction(table)
     structure, details = an.classify_structure(engulfed_frac=eng, values=fv, edges_um=fine_e,
                                                lo_um=s["wall_lo_um"], hi_um=s["wall_hi_um"])
     centre = s["wall_centre_um"] if s["wall_centre_um"] is not None else 0.5 * (s_lo + s_hi)
     s.update(n_particles=n, volume_fraction=float(solid.sum() / sample.sum()), structure=structure, **details)
-    profile = dict(reduced_position=(centres - centre) / wr["wavelength_um"], position_um=centres, density=coarse,
-                   n_particles=counts, orientation_mean_deg=omean, orientation_fwhm_deg=ofwhm)
-    fine = dict(edges_um=fine_e, density=wr["fine_v"], solid_um3=solid, sample_um3=sample)
-    return (profile, s, warnings, tilt, sec, labels, edges, fine), _walls_dict(wr)
+    s["warnings"] = warnings
+    return ProfileResult(profile=profile_columns(centres, centre, wr["wavelength_um"], coarse, counts, omean, ofwhm),
+                         summary=s, tilt_deg=tilt, section_angle_deg=sec, network_labels=labels, edges_um=edges,
+                         fine=dict(edges_um=fine_e, density=wr["fine_v"], solid_um3=solid, sample_um3=sample),
+                         walls=walls_dict(wr))
 
 
 # ----------------------------------------------------------------------------- volumes
-def orientation_summary(st: dict, summary: dict, warnings: list):
-    """Put a structure-tensor result's whole-stack orientation into ``summary``; returns (tilt, section) samples."""
-    if st["fwhm_reason"]:
-        warnings.append(f"orientation FWHM: {st['fwhm_reason']}")
-    summary.update(orientation_mean_deg=st["section_mean_deg"], orientation_fwhm_deg=st["section_fwhm_deg"],
-                   tilt_mean_deg=st["tilt_mean_deg"], order_parameter_S=st["order_parameter_S"],
-                   cos2_mean=st["cos2_mean"])
-    return st["tilt_deg"], st["section_angle_deg"]
-
-
 def measure_volume_walls(volume, *, mode, normal, name, wavelength, bins, connectivity, thr, percolation,
                          orientation, sigma_window_um, mask, mask_info, warnings, grey=None):
-    """The volume route at any wall normal within the sample mask; returns ``profile._measure_volume``'s tuple
-    plus the walls dict."""
-    from .profile import _empty_summary
-
+    """The volume route at any wall normal within the sample mask: a ProfileResult with ``walls``, the route's
+    ``warnings`` (appended to the list given) in its summary."""
     vs = volume.voxel_size_um
     box = np.asarray(volume.box_um(), float)
     amount = None
@@ -336,7 +305,7 @@ def measure_volume_walls(volume, *, mode, normal, name, wavelength, bins, connec
         centre_xyz = 0.5 * (box[0::2] + box[1::2])
     wr = walls_of_profile(solid, sample, fine_e, bins=bins, wavelength=wavelength, meta=volume.meta,
                           lam_hint=lam_hint, warnings=warnings, normal=w, centre_xyz=centre_xyz)
-    s = _empty_summary()
+    s = empty_summary()
     s.update(_summary(wr, coarse, bins, w, uncertainty, warnings))
     solid_total = float(solid.sum() / sample.sum())
     if solid_total == 0:
@@ -362,16 +331,8 @@ def measure_volume_walls(volume, *, mode, normal, name, wavelength, bins, connec
         tilt, sec = orientation_summary(st, s, warnings)
     labels = None
     if percolation:
-        block = np.asarray(volume.data)
-        amt = amount if amount is not None else an.solid_mask(block, volume.kind, thr)
-        solid_mask = (amt >= 0.5) if volume.kind == "fraction" else amt.astype(bool)
-        if mask is not None:
-            solid_mask &= mask
-        net = an.volume_networks(solid_mask, connectivity=connectivity,
-                                 weights=amt if volume.kind == "fraction" else None)
-        labels = volume.with_data(net["labels"], kind="labels", connectivity=connectivity)
-        s.update(largest_cluster_fraction=net["largest_cluster_fraction"], n_clusters=net["n_clusters"],
-                 largest_cluster_volume_fraction=net["largest_cluster_volume_fraction"], spans=net["spans"])
+        labels = volume_networks_into(s, volume, threshold_value=thr, connectivity=connectivity, amount=amount,
+                                      mask=mask)
     fv = np.where(wr["valid"], wr["fine_v"], 0.0)
     structure, details = an.classify_structure(values=fv, edges_um=fine_e, lo_um=s["wall_lo_um"],
                                                hi_um=s["wall_hi_um"])
@@ -384,7 +345,9 @@ def measure_volume_walls(volume, *, mode, normal, name, wavelength, bins, connec
              field_of_view=(mask_info or {}).get("fov"), **details)
     for note in (mask_info or {}).get("notes", []):
         warnings.append(note)
-    profile = dict(reduced_position=(centres - centre) / wr["wavelength_um"], position_um=centres, density=coarse,
-                   n_particles=np.full(bins, np.nan), orientation_mean_deg=omean, orientation_fwhm_deg=ofwhm)
-    fine = dict(edges_um=fine_e, density=wr["fine_v"], solid_um3=solid, sample_um3=sample)
-    return (profile, s, warnings, tilt, sec, labels, edges, fine), _walls_dict(wr)
+    s["warnings"] = warnings
+    return ProfileResult(profile=profile_columns(centres, centre, wr["wavelength_um"], coarse, np.full(bins, np.nan),
+                                                 omean, ofwhm),
+                         summary=s, tilt_deg=tilt, section_angle_deg=sec, network_labels=labels, edges_um=edges,
+                         fine=dict(edges_um=fine_e, density=wr["fine_v"], solid_um3=solid, sample_um3=sample),
+                         walls=walls_dict(wr))

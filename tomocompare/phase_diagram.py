@@ -207,6 +207,8 @@ def _check_measure_options(measure_options) -> None:
     """The options every point's measurement gets, checked before any point is simulated."""
     import inspect
 
+    from ._profile_common import check_bins, check_tolerance, wavelength_arg
+
     profile = importlib.import_module("tomocompare.profile")
     opts = dict(measure_options or {})
     known = set(inspect.signature(profile.measure).parameters) - {"source"}
@@ -214,11 +216,11 @@ def _check_measure_options(measure_options) -> None:
     if unknown:
         raise InputError(f"unknown measure option(s) {unknown}; known: {sorted(known)}")
     if "bins" in opts:
-        profile._check_bins(opts["bins"])
+        check_bins(opts["bins"])
     if "wavelength" in opts:
-        profile._wavelength_arg(opts["wavelength"])
+        wavelength_arg(opts["wavelength"])
     if "contact_tolerance_um" in opts:
-        profile._check_tolerance(opts["contact_tolerance_um"])
+        check_tolerance(opts["contact_tolerance_um"])
 
 
 def _run_meta(run_dir: Path) -> dict:

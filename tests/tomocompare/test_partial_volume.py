@@ -86,7 +86,7 @@ def test_chunked_and_sampled_levels_agree_with_the_whole_volume():
 def test_grey_density_profile_matches_the_exact_profile_where_voxel_counts_do_not(monkeypatch):
     import dask.array as da
 
-    from tomocompare import profile
+    from tomocompare import _profile_volume
     from tomocompare.profile import measure
 
     img, phi = _stack(ROWS)
@@ -99,7 +99,7 @@ def test_grey_density_profile_matches_the_exact_profile_where_voxel_counts_do_no
     assert grey.summary["density_source"] == "grey" and voxels.summary["density_source"] == "voxels"
     assert rms(grey) < 0.003 < rms(voxels)
     assert grey.summary["volume_fraction"] == pytest.approx(phi, rel=0.015)
-    monkeypatch.setattr(profile, "LAZY_CHUNK_VOXELS", 64)  # a lazy stack is segmented in blocks: same levels
+    monkeypatch.setattr(_profile_volume, "LAZY_CHUNK_VOXELS", 64)  # a lazy stack is segmented in blocks: same levels
     lazy = measure(img.with_data(da.from_array(np.asarray(img.data), chunks=64)), density="grey", **kw)
     np.testing.assert_allclose(lazy.profile["density"], grey.profile["density"], rtol=1e-9)
 

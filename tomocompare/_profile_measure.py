@@ -1,0 +1,302 @@
+"""``profile``'s entry point: what an input is, how it is read, and which route measures it.
+
+:func:`measure` reads any input (:func:`load`: a table, a stack, or a run directory's wall frame),
+checks the arguments once and hands the data to one route — :mod:`tomocompare._profile_table` or
+:mod:`tomocompare._profile_volume` along a named axis over the whole box, else
+:mod:`tomocompare._profile_walls` — then completes the route's :class:`ProfileResult`.
+Conventions: :mod:`tomocompare.profile`.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+import analysis as an
+from analysis import InputError, ParticleTable, Volume
+
+from ._profile_common import (DEFAULT_THRESHOLD, ProfileResult, check_bins, check_tolerance, check_volume_options, clean,
+                              wavelength_arg)
+from ._profile_table import measure_table
+from ._profile_volume import measure_volume, stack_grey_levels, threshold_value
+from ._profile_walls import measure_table_walls, measure_volume_walls, walls_dict, walls_of_profile
+from .io import read_run_json, read_volume, split_dataset_path
+
+__all__ = ["measure", "input_kind", "load", "frame_with_meta", "open_frames", "check_time_lapse"]
+
+
+def _h5_kind(file: Path, key):
+    import h5py
+
+    try:
+        with h5py.File(file, "r") as h:
+            if key:
+                node = h[key] if key in h else None
+                if node is None:
+                    raise InputError(f"no group or dataset {key!r} (has {list(h.keys())})", file=file)
+                return "table" if isinstance(node, h5py.Group) and "id" in node else "volume"
+            if "frames" in h:
+                return "trajectory"
+            if "particles" in h and isinstance(h["particles"], h5py.Group):
+                return "table"
+            return "volume"
+    except OSError as exc:
+        raise InputError(f"cannot read HDF5: {exc}", file=file) from None
+
+
+def input_kind(path) -> str:
+    """``table``, ``volume``, ``trajectory`` or ``run`` for an input path."""
+    file, key = split_dataset_path(path)
+    if not file.exists():
+        raise InputError("no such file or folder", file=file)
+    if file.is_dir() and not file.name.lower().endswith(".zarr"):
+        if (file / "trajectory.h5").exists() or (file / "run.json").exists():
+            return "run"
+        return "volume"
+    suffix = file.suffix.lower()
+    if suffix in (".csv", ".npz"):
+        return "table"
+    if suffix in (".h5", ".hdf5"):
+        return _h5_kind(file, key)
+    return "volume"
+
+
+def load(source, voxel_size):
+    """A ParticleTable or Volume from a path / object."""
+    if isinstance(source, (ParticleTable, Volume)):
+        if isinstance(source, Volume) and voxel_size is not None:
+            return Volume(source.data, voxel_size, source.origin_um, source.kind, source.meta)
+        return source
+    kind = input_kind(source)
+    if kind == "table":
+        return an.read_particles(source)
+    if kind == "run":
+        run = Path(source)
+        final = run / "final.csv"
+        meta = read_run_json(run)  # checked before the trajectory reader sees it
+        jam = meta.get("jam_frame")
+        last = at_jam = None
+        if (run / "trajectory.h5").exists():
+            traj = open_frames(run)
+            if jam is not None and 0 <= int(jam) < traj.n_frames:  # the wall as the fronts left it at jamming
+                last = at_jam = frame_with_meta(traj, int(jam))
+            elif traj.n_frames:
+                last = frame_with_meta(traj, traj.n_frames - 1)
+        if at_jam is not None:
+            t = at_jam
+        elif final.exists():
+            t = an.read_particles(final)
+        elif last is not None:
+            t = last
+        else:
+            raise InputError("run directory has neither final.csv nor trajectory frames", file=run)
+        frame_meta = last.meta if last is not None else {}
+        t.meta = {**{k: meta[k] for k in ("wavelength_um", "box_um", "n_initial", "wall_axis") if k in meta},
+                  **frame_meta, **t.meta}
+        return t
+    if kind == "trajectory":
+        raise InputError("a trajectory has many frames: use measure_trajectory (or the CLI's time-lapse)",
+                         file=source)
+    return read_volume(source, voxel_size=voxel_size)
+
+
+def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: int = 26, voxel_size=None,
+            threshold=DEFAULT_THRESHOLD, contact_tolerance_um: float = an.DEFAULT_CONTACT_TOLERANCE_UM, box_um=None,
+            percolation: bool = True, orientation: bool = True, sigma_window_um=None,
+            density: str = "voxels", mask=None, fov=None, roi_um=None, flatten=None,
+            grey_levels=None) -> ProfileResult:
+    """Density profile, orientation, percolation and structure of one input.
+
+    Parameters
+    ----------
+    source : path, ParticleTable or Volume
+        Particle table (csv/h5/npz), stack (tiff/folder/h5/zarr), or a run directory: its jam frame
+        when run.json has one (``jam_frame``: the wall as the fronts left it when the suspension jammed,
+        so the engulfed criterion uses the fraction engulfed by then), else its ``final.csv``, else its
+        last frame; with run.json's λ and box and that frame's fronts.
+    axis : {"x", "y", "z", "auto"}, "NX,NY,NZ" or (3,) floats
+        Wall normal: a named axis, detected from the data (``auto``: the solid fraction's spectral
+        peak, refined, with an uncertainty), or a vector (x, y, z). Anything but a named axis (or a
+        mask, field of view or ROI) takes the routes of :mod:`tomocompare._profile_walls`: every
+        wall along the normal, λ as their mean spacing, densities as fractions of the sample.
+    wavelength : float (µm), "auto" or None
+        See the module notes.
+    bins : int
+        Profile bins over the box along ``axis``.
+    connectivity : {6, 18, 26}
+        Volume connected regions.
+    voxel_size : float or (z, y, x), optional
+        µm; overrides or supplies a stack's calibration.
+    threshold : str or float
+        Grayscale stacks: voxels at or above the threshold are solid (ImageJ's rule). A method of
+        :data:`analysis.THRESHOLD_METHODS` — ImageJ's Auto Threshold names (``"default"``, ``"otsu"``,
+        ``"isodata"``, ``"li"``, ``"triangle"``, ``"huang"``, ``"mean"``, ``"maxentropy"``, ...), computed
+        as ImageJ does on the 256-bin histogram of the whole raw stack with *Stack histogram* and a dark
+        background, so the value equals Fiji's — or a grey value (raw units). Default ``"otsu"``.
+        The method and the value are in the summary (``threshold_method``, ``threshold_value``).
+    density : {"voxels", "grey"}
+        Grayscale stacks: the density profile from the voxels above the threshold (default), or
+        from the grey values — each layer's mean grey value between the measured background and
+        solid levels (the partial-volume estimate of :mod:`tomocompare._partial_volume`: unbiased
+        by the threshold's position and by sub-voxel gaps). Networks and orientation use the
+        threshold either way; other inputs ignore it.
+    grey_levels : (background, solid), optional
+        ``density="grey"``: the grey values of pure matrix and pure solid (e.g. measured on reference
+        regions, or known from the imaging model) instead of measuring them on the segmentation.
+    contact_tolerance_um : float
+        Table networks: bodies closer than this touch (µm).
+    box_um : (x0, x1, y0, y1, z0, z1), optional
+        Table box (default meta ``box_um``, else the particles' bounds).
+    percolation, orientation : bool
+        Compute only what is asked.
+    sigma_window_um : float, optional
+        Structure-tensor window for volumes (default 2 voxels).
+    mask : path, Volume or ndarray, optional
+        Stacks: the sample (non-zero voxels), same shape (:func:`tomocompare._sample_mask.sample_mask`).
+    fov : {"auto", "none"}, optional
+        Stacks: ``auto`` keeps the cylindrical field of view about z (constant outside).
+    roi_um : (x0, x1, y0, y1, z0, z1), optional
+        The sample's box, µm (tables: particles whose centre is inside).
+    flatten : {"radial"}, optional
+        Grayscale stacks: remove ring artefacts and cupping about the rotation axis before the
+        threshold (:func:`tomocompare._sample_mask.radial_flatten`).
+
+    Returns
+    -------
+    ProfileResult
+
+    Raises
+    ------
+    InputError
+        Unreadable input, wrong axis, bins, wavelength, connectivity, threshold, mask, fov or roi.
+    """
+    mode, normal, axis_name = an.parse_wall_normal(axis)
+    bins = check_bins(bins)
+    wavelength_arg(wavelength)
+    an.parse_threshold(threshold)
+    contact_tolerance_um = check_tolerance(contact_tolerance_um)
+    data = load(source, voxel_size)
+    name = str(source) if not isinstance(source, (ParticleTable, Volume)) else getattr(source, "source", None)
+    if flatten not in (None, "radial"):
+        raise InputError(f"flatten must be 'radial' or None, got {flatten!r}")
+    bounded = (mask is not None or (fov is not None and str(fov).strip().lower() != "none") or roi_um is not None
+               or flatten is not None)
+    if mode == "axis" and not bounded:  # a named axis over the whole box
+        if isinstance(data, ParticleTable):
+            result = measure_table(data, axis=axis_name, wavelength=wavelength, bins=bins,
+                                   contact_tolerance_um=contact_tolerance_um, box_um=box_um, percolation=percolation,
+                                   orientation=orientation)
+        else:
+            result = measure_volume(data, axis=axis_name, wavelength=wavelength, bins=bins, connectivity=connectivity,
+                                    threshold=threshold, percolation=percolation, orientation=orientation,
+                                    sigma_window_um=sigma_window_um, density=density, grey_levels=grey_levels)
+        result.walls = _named_axis_walls(result, normal, bins)
+    else:
+        result = _measure_walls(data, mode=mode, normal=normal, name=axis_name, wavelength=wavelength, bins=bins,
+                                connectivity=connectivity, threshold=threshold, percolation=percolation,
+                                orientation=orientation, sigma_window_um=sigma_window_um, density=density,
+                                contact_tolerance_um=contact_tolerance_um, box_um=box_um, mask=mask, fov=fov,
+                                roi_um=roi_um, flatten=flatten, grey_levels=grey_levels)
+    summary = result.summary
+    summary["axis"] = axis_name if mode == "axis" else ("auto" if mode == "auto" else summary["wall_normal"])
+    summary["walls"] = result.walls["table"]
+    table = isinstance(data, ParticleTable)
+    summary.setdefault("threshold_method", None)
+    summary.setdefault("threshold_value", None)
+    summary.update(bins=bins, connectivity=None if table else connectivity,
+                   contact_tolerance_um=contact_tolerance_um if table else None,
+                   voxel_size_um=None if table else list(data.voxel_size_um))
+    summary["warnings"] = summary.pop("warnings")  # last, as the summary JSON has always shown it
+    result.summary = clean(summary)
+    result.tilt_deg, result.section_angle_deg = np.asarray(result.tilt_deg), np.asarray(result.section_angle_deg)
+    result.source = name
+    return result
+
+
+def _named_axis_walls(result: ProfileResult, normal, bins):
+    """The walls along a named axis (whole box): the per-wall keys filled from the fine profile, λ unchanged."""
+    s, fine = result.summary, result.fine
+    e = np.asarray(fine["edges_um"], float)
+    v = np.nan_to_num(np.asarray(fine["density"], float))
+    width = np.diff(e)
+    lam = s["wavelength_um"]
+    wr = walls_of_profile(v * width, width, e, bins=bins, wavelength=lam, meta={}, lam_hint=lam, warnings=[],
+                          normal=normal, centre_xyz=np.zeros(3))
+    s.update(wall_normal=[float(c) for c in normal], wall_normal_uncertainty_deg=0.0, n_walls=len(wr["walls"]),
+             wavelength_sd_um=wr["wavelength_sd_um"])
+    return walls_dict(wr)
+
+
+def _measure_walls(data, *, mode, normal, name, wavelength, bins, connectivity, threshold, percolation, orientation,
+                   sigma_window_um, density, contact_tolerance_um, box_um, mask, fov, roi_um, flatten=None,
+                   grey_levels=None):
+    """Any wall normal, several walls, the sample's own boundary (:mod:`tomocompare._profile_walls`); a ProfileResult
+    with ``walls``."""
+    if isinstance(data, ParticleTable):
+        if mask is not None or flatten is not None or (fov is not None and str(fov).strip().lower() != "none"):
+            raise InputError("mask, fov and flatten apply to a stack; give a particle table its sample as roi_um (--roi) or box_um",
+                             file=data.source)
+        return measure_table_walls(data, mode=mode, normal=normal, name=name, wavelength=wavelength, bins=bins,
+                                   box_um=box_um, roi_um=roi_um, percolation=percolation, orientation=orientation,
+                                   contact_tolerance_um=contact_tolerance_um)
+    from ._sample_mask import radial_flatten, sample_mask
+
+    check_volume_options(connectivity, density)
+    smask, info = sample_mask(data, mask=mask, fov=fov, roi_um=roi_um)
+    if flatten == "radial":
+        centre = (info.get("fov") or {}).get("centre_xy_um")
+        data = radial_flatten(data, mask=smask, centre_xy_um=centre,
+                              target=None if grey_levels is None else float(grey_levels[0]))
+    warnings = []
+    thr_method, thr = threshold_value(data, threshold, warnings)
+    grey = None
+    if density == "grey" and data.kind == "grayscale":
+        grey = stack_grey_levels(data, warnings, grey_levels)
+        if grey["volume_fraction"] is None:
+            warnings.append("grey density unavailable: voxel counts used")
+            grey = None
+    return measure_volume_walls(data, mode=mode, normal=normal, name=name, wavelength=wavelength, bins=bins,
+                                connectivity=connectivity, thr=thr, percolation=percolation, orientation=orientation,
+                                sigma_window_um=sigma_window_um, mask=smask, mask_info=info, warnings=warnings,
+                                grey=grey)
+
+
+def frame_with_meta(traj, i):
+    """Frame ``i`` with what the run knows filled into its meta (λ, box, n_initial, axis, time, fronts)."""
+    t = traj.frame(i)
+    run_meta = getattr(traj, "run_meta", {}) or {}
+    for k in ("wavelength_um", "box_um", "n_initial", "wall_axis"):
+        if t.meta.get(k) is None and run_meta.get(k) is not None:
+            t.meta[k] = run_meta[k]
+    lam = getattr(traj, "wavelength_um", None)
+    if t.meta.get("wavelength_um") is None and lam is not None and math.isfinite(lam):
+        t.meta["wavelength_um"] = float(lam)
+    times, fronts = getattr(traj, "times_s", None), getattr(traj, "fronts_um", None)
+    if t.meta.get("time_s") is None and times is not None:
+        t.meta["time_s"] = float(times[i])
+    if t.meta.get("front_lo_um") is None and fronts is not None:
+        t.meta["front_lo_um"], t.meta["front_hi_um"] = float(fronts[i][0]), float(fronts[i][1])
+    return t
+
+
+def check_time_lapse(path, kind: str, time_lapse: bool) -> None:
+    """Refuse ``time_lapse`` for inputs that have no frames (only runs and trajectories have them).
+
+    A run directory is measured at its jam frame (see :func:`measure`) unless a time-lapse is asked;
+    a trajectory file is always a time-lapse.
+    """
+    if not time_lapse:
+        return
+    if kind not in ("run", "trajectory"):
+        raise InputError(f"--time-lapse needs a run directory or a trajectory, this input is a {kind}", file=path)
+    if kind == "run" and not (Path(path) / "trajectory.h5").exists():
+        raise InputError("--time-lapse: the run directory has no trajectory.h5", file=path)
+
+
+def open_frames(path):
+    """The run's trajectory reader, :func:`sim.open_trajectory` (the one place that reads frames)."""
+    from sim import open_trajectory
+
+    return open_trajectory(path)

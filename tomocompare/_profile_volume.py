@@ -1,0 +1,138 @@
+"""``profile`` of a stack along a named axis over the whole stack, and the stack's solid threshold and
+grey levels (shared with the tilted route of :mod:`tomocompare._profile_walls`)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+import analysis as an
+from analysis import InputError, Volume
+
+from ._profile_common import (ProfileResult, check_volume_options, empty_summary, mean_in, orientation_summary,
+                              profile_columns, resolve_wavelength, volume_networks_into, wall_and_centre)
+
+__all__ = ["measure_volume", "threshold_value", "stack_grey_levels", "LAZY_CHUNK_VOXELS"]
+
+#: Block edge (voxels) of the segmentation behind ``density="grey"`` for a lazy (out-of-core) stack.
+LAZY_CHUNK_VOXELS = 256
+
+
+def threshold_value(volume, threshold, warnings):
+    """(method, value) of the solid threshold of a grayscale stack (``value >= t`` is solid); (None, None)
+    for other kinds.
+
+    A method is ImageJ's ``setAutoThreshold("<Method> dark stack")`` on the whole raw stack
+    (:func:`analysis.threshold_value`); a number is used as given. A constant stack has no automatic
+    threshold: nothing is solid then (ImageJ would select every voxel), with a warning.
+    """
+    t = an.parse_threshold(threshold)
+    if volume.kind != "grayscale":
+        return None, None
+    if not isinstance(t, str):
+        return "value", float(t)
+    hist = an.stack_histogram(volume.data, source=volume.meta.get("source"))
+    if not hist.max > hist.min:
+        warnings.append(f"constant stack (every voxel = {hist.min:g}): no {t} threshold, nothing is solid")
+        return t, float(np.nextafter(hist.max, np.inf))
+    return t, an.threshold_value(t, hist)
+
+
+def stack_grey_levels(volume: Volume, warnings, given=None) -> dict:
+    """Background and solid grey levels b, f: ``given`` (b, f), else measured where
+    :func:`tomocompare.segment.segment` (its defaults: separated particles, so that unresolved gaps
+    between stacked platelets stay out of the solid level) puts the background and the particles' interiors."""
+    if given is not None:
+        b, f = (float(v) for v in given)
+        if not f > b:
+            raise InputError(f"grey_levels must be (background, solid) with solid > background, got {given!r}")
+        return {"background": b, "foreground": f, "volume_fraction": True, "warnings": [], "given": True}
+    from .segment import segment
+
+    lazy = not isinstance(volume.data, np.ndarray)  # dask/zarr/HDF5: segmented block by block, out of core
+    levels = segment(volume, chunks=LAZY_CHUNK_VOXELS if lazy else None).meta["grey_levels"]
+    warnings.extend(f"grey density: {w}" for w in levels["warnings"])
+    return levels
+
+
+def grey_layers(volume: Volume, axis, warnings, given=None):
+    """Solid fraction per layer from the grey values: (layer mean − b)/(f − b), or None when b, f fail
+    (levels from :func:`stack_grey_levels`)."""
+    mean_grey = an.volume_layer_profile(volume.with_data(volume.data, kind="fraction"), axis=axis)
+    levels = stack_grey_levels(volume, warnings, given)
+    if levels["volume_fraction"] is None:
+        warnings.append("grey density unavailable: voxel counts used")
+        return None, levels
+    return (mean_grey - levels["background"]) / (levels["foreground"] - levels["background"]), levels
+
+
+def measure_volume(volume: Volume, *, axis, wavelength, bins, connectivity, threshold, percolation, orientation,
+                   sigma_window_um, density="voxels", grey_levels=None) -> ProfileResult:
+    """A stack along the named ``axis`` over the whole stack (layer sums, structure tensor, connected
+    regions; label volumes also count particles per bin); the summary holds the route's ``warnings``."""
+    ax = an.axis_index(axis)
+    arr_axis = 2 - ax
+    warnings = []
+    check_volume_options(connectivity, density)
+    thr_method, thr = threshold_value(volume, threshold, warnings)
+    layers = None
+    grey = {}
+    if density == "grey" and volume.kind == "grayscale":
+        layers, grey = grey_layers(volume, axis, warnings, grey_levels)
+    density_used = "grey" if layers is not None else "voxels"
+    if layers is None:
+        layers = an.volume_layer_profile(volume, axis=axis, threshold_value=thr)
+    vs = volume.voxel_size_um[arr_axis]
+    a0 = volume.origin_um[arr_axis]
+    fine_e = a0 + np.arange(layers.size + 1) * vs
+    edges = np.linspace(fine_e[0], fine_e[-1], bins + 1)
+    density = an.rebin_profile(layers, fine_e, edges)
+    extent = float(fine_e[-1] - fine_e[0])
+    lam = resolve_wavelength(wavelength, volume.meta, layers, fine_e, warnings)
+    wall, centre = wall_and_centre(layers, fine_e, extent / bins, lam, volume.meta, warnings)
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    s = empty_summary()
+    counts = np.full(bins, np.nan)
+    solid_total = float(layers.mean())
+    if solid_total == 0:
+        warnings.append("empty volume: no solid voxels")
+    elif solid_total == 1:
+        warnings.append("all-solid volume: the wall fills the box")
+    if volume.kind == "labels":
+        lab = np.asarray(volume.data)
+        coord = volume.axis_centers_um(arr_axis)
+        shape = [1, 1, 1]
+        shape[arr_axis] = -1
+        pos_grid = np.broadcast_to(coord.reshape(shape), lab.shape)
+        nlab = int(lab.max()) + 1 if lab.size else 1
+        cnt = np.bincount(lab.reshape(-1).astype(np.int64), minlength=nlab)
+        psum = np.bincount(lab.reshape(-1).astype(np.int64), weights=pos_grid.reshape(-1), minlength=nlab)
+        present = np.flatnonzero(cnt[1:] > 0) + 1
+        centroid = psum[present] / cnt[present]
+        idx = np.searchsorted(edges, centroid, side="right") - 1
+        counts = np.bincount(idx[(idx >= 0) & (idx < bins)], minlength=bins).astype(float)
+        s["n_particles"] = int(present.size)
+    omean = np.full(bins, np.nan)
+    ofwhm = np.full(bins, np.nan)
+    tilt = sec = np.zeros(0)
+    if orientation and solid_total > 0:
+        vmin = float(min(volume.voxel_size_um))
+        sw = sigma_window_um if sigma_window_um is not None else 2.0 * vmin
+        st = an.structure_tensor_orientation(volume, axis=axis, edges_um=edges, sigma_window_um=sw,
+                                             sigma_gradient_um=vmin, threshold_value=thr, progress_bar=an.progress)
+        omean, ofwhm = st["mean_deg"], st["fwhm_deg"]
+        tilt, sec = orientation_summary(st, s, warnings)
+    labels = None
+    if percolation:
+        labels = volume_networks_into(s, volume, threshold_value=thr, connectivity=connectivity)
+    structure, details = an.classify_structure(values=layers, edges_um=fine_e, lo_um=wall["lo_um"],
+                                               hi_um=wall["hi_um"])
+    s.update(volume_fraction=solid_total, max_density=float(density.max()),
+             mean_density=mean_in(layers, fine_e, wall["lo_um"], wall["hi_um"]),
+             wall_thickness_um=wall["thickness_um"], wall_lo_um=wall["lo_um"], wall_hi_um=wall["hi_um"],
+             wall_centre_um=centre, wavelength_um=lam, structure=structure, threshold_value=thr,
+             threshold_method=thr_method, density_source=density_used, grey_background=grey.get("background"),
+             grey_foreground=grey.get("foreground"), **details)
+    s["warnings"] = warnings
+    return ProfileResult(profile=profile_columns(centres, centre, lam, density, counts, omean, ofwhm), summary=s,
+                         tilt_deg=tilt, section_angle_deg=sec, network_labels=labels, edges_um=edges,
+                         fine=dict(edges_um=fine_e, density=layers))
