@@ -485,17 +485,11 @@ def _triangle(h):
 
 
 def _yen(h):
-    total = 0.0
-    for c in h:
-        total += c
-    norm = [c / total for c in h]
-    p1 = [0.0] * 256
+    norm, p1, _, _, _ = _cumulative(h)
     p1sq = [0.0] * 256
     p2sq = [0.0] * 256
-    p1[0] = norm[0]
     p1sq[0] = norm[0] * norm[0]
     for i in range(1, 256):
-        p1[i] = p1[i - 1] + norm[i]
         p1sq[i] = p1sq[i - 1] + norm[i] * norm[i]
     for i in range(254, -1, -1):
         p2sq[i] = p2sq[i + 1] + norm[i + 1] * norm[i + 1]
@@ -511,9 +505,9 @@ def _yen(h):
 
 #: Method name (ImageJ's, lower case) → level of a 256-int histogram.
 METHODS = {"default": _default, "huang": _huang, "intermodes": _intermodes, "isodata": _isodata,
-            "ij_isodata": _ij_isodata, "li": _li, "maxentropy": _maxentropy, "mean": _mean, "minerror": _minerror,
-            "minimum": _minimum, "moments": _moments, "otsu": _otsu, "percentile": _percentile,
-            "renyientropy": _renyi, "shanbhag": _shanbhag, "triangle": _triangle, "yen": _yen}
+           "ij_isodata": _ij_isodata, "li": _li, "maxentropy": _maxentropy, "mean": _mean, "minerror": _minerror,
+           "minimum": _minimum, "moments": _moments, "otsu": _otsu, "percentile": _percentile,
+           "renyientropy": _renyi, "shanbhag": _shanbhag, "triangle": _triangle, "yen": _yen}
 
 
 java_round = _jround  # the level → value rule of 16-bit stacks rounds as Java does
