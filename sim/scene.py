@@ -85,7 +85,8 @@ class Key:
 K = Key
 #: The scene schema: every key, in the order of the TOML reference and of validation.
 SCHEMA: tuple[Key, ...] = (
-    K(None, "schema_version", SCHEMA_VERSION, "integer", "layout version (written by the toolkit; absent = 1, migrated)",
+    K(None, "schema_version", SCHEMA_VERSION, "integer",
+      "layout version (written by the toolkit; absent = 1, migrated)",
       lo=1, hi=SCHEMA_VERSION),
     K(None, "name", "scene", "name", "a label for the run"),
     K(None, "seed", 1, "integer", "random placement (and noise) seed", nonneg=True),
@@ -127,20 +128,26 @@ SCHEMA: tuple[Key, ...] = (
       "model's few-kT capture barrier would lower the model's v_c) or \"on\" (the\n"
       "study's Langevin thermostat literally; docs/model.md)", choices=("on", "off")),
     K("integration", "mass_scale", 1000.0, lo=1.0),
-    K("integration", "timestep_s", 2e-5, doc="dt/(m·mass_scale/γ) = 0.29; 4e-5 runs 1.8x faster but raises S at the jam by\n"
+    K("integration", "timestep_s", 2e-5,
+      doc="dt/(m·mass_scale/γ) = 0.29; 4e-5 runs 1.8x faster but raises S at the jam by\n"
       "0.09 ± 0.02 (8 seeds, benchmarks/results_sim_speed.md): accuracy first", positive=True, hi=1e-3),
     K("integration", "chunk_steps", 20, "integer", "engulfment check every chunk", lo=1),
-    K("integration", "stability_check", True, "bool", "refuse dt > m/γ and more than 2δ of front travel per chunk (see sim._run)"),
-    K("integration", "neighbor_skin_um", 0.3, doc="LAMMPS neighbour-list skin (0.1–0.5 σ cost and gave the same; results_simulate §7)",
+    K("integration", "stability_check", True, "bool",
+      "refuse dt > m/γ and more than 2δ of front travel per chunk (see sim._run)"),
+    K("integration", "neighbor_skin_um", 0.3,
+      doc="LAMMPS neighbour-list skin (0.1–0.5 σ cost and gave the same; results_simulate §7)",
       positive=True, hi="model.sphere_diameter_um"),
-    K("initial", "dilute_fraction", 0.11, doc="RSA at ≤ this (envelope) fraction, then compressed", positive=True, hi=0.3),
+    K("initial", "dilute_fraction", 0.11, doc="RSA at ≤ this (envelope) fraction, then compressed", positive=True,
+      hi=0.3),
     K("initial", "compress_speed_um_s", 40.0, positive=True),
     K("output", "frame_interval_s", 0.05, positive=True),
     K("stop", "max_time_s", 10.0, doc="safety limit of simulated time", positive=True),
     K("stop", "min_front_gap_um", 1.0, nonneg=True),
-    K("stop", "at_jam", True, "bool", 'stop once jamming is confirmed (stop_reason "jammed"); false: run on, still record it'),
+    K("stop", "at_jam", True, "bool",
+      'stop once jamming is confirmed (stop_reason "jammed"); false: run on, still record it'),
     K("stop", "jam_tolerance", 0.02, doc='φ_free below (1 − this)·max counts as "not rising"', nonneg=True, hi=0.5),
-    K("stop", "jam_window_um", 2.5, doc="... for as many frames as each front needs to advance this far", positive=True),
+    K("stop", "jam_window_um", 2.5, doc="... for as many frames as each front needs to advance this far",
+      positive=True),
     K(None, "bodies", None, "bodies", "optional explicit bodies instead of a random packing (below)", optional=True),
 )
 del K

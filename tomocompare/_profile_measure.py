@@ -17,8 +17,8 @@ import numpy as np
 import analysis as an
 from analysis import InputError, ParticleTable, Volume
 
-from ._profile_common import (DEFAULT_THRESHOLD, ProfileResult, check_bins, check_tolerance, check_volume_options, clean,
-                              wavelength_arg)
+from ._profile_common import (DEFAULT_THRESHOLD, ProfileResult, check_bins, check_tolerance, check_volume_options,
+                              clean, wavelength_arg)
 from ._profile_table import measure_table
 from ._profile_volume import measure_volume, stack_grey_levels, threshold_value
 from ._profile_walls import measure_table_walls, measure_volume_walls, walls_dict, walls_of_profile

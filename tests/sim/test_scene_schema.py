@@ -39,7 +39,7 @@ def test_an_unknown_schema_version_is_refused(version, match):
 
 
 def test_version_1_is_migrated():
-    """Issue 16: ``thermal_noise = "auto"`` (the default of older runs) no longer validated: old runs could not resume."""
+    """Issue 16: ``thermal_noise = "auto"`` (the default of older runs) was refused: those runs could not resume."""
     old = sim.load_scene({"model": {"thermal_noise": "auto"}})
     assert old.params["model"]["thermal_noise"] == "on" and old.params["schema_version"] == S.SCHEMA_VERSION
     with pytest.raises(InputError, match="thermal_noise: must be 'on' or 'off'"):
