@@ -459,4 +459,5 @@ def scene_to_toml(scene: Scene) -> str:
     return "\n".join(lines)
 
 
-__doc__ = __doc__.replace("{reference}", schema_reference())
+if __doc__:  # None under python -OO
+    __doc__ = __doc__.replace("{reference}", schema_reference())
