@@ -180,8 +180,9 @@ def plot_profile(result: ProfileResult, directory, *, name: str = "profile") -> 
     return out
 
 
-def plot_timelapse(tl: dict, directory, *, name: str = "timelapse") -> list[Path]:
-    """PNGs: engulfed fraction vs time, largest-network fraction vs Δ, density profiles over time."""
+def plot_timelapse(tl, directory, *, name: str = "timelapse") -> list[Path]:
+    """PNGs of a :class:`tomocompare.profile.TimeLapse`: engulfed fraction vs time, largest-network fraction
+    vs Δ, density profiles over time."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -193,7 +194,7 @@ def plot_timelapse(tl: dict, directory, *, name: str = "timelapse") -> list[Path
                               ("largest_network_fraction", "interface_position_um", "interface position Δ (µm)",
                                "fraction in the largest network", "network")):
         fig, ax = plt.subplots(figsize=(5, 3.5))
-        ax.plot(tl[x], tl[y], "o-", ms=3)
+        ax.plot(getattr(tl, x), getattr(tl, y), "o-", ms=3)
         ax.set_xlabel(xl)
         ax.set_ylabel(yl)
         fig.tight_layout()
@@ -202,8 +203,8 @@ def plot_timelapse(tl: dict, directory, *, name: str = "timelapse") -> list[Path
         plt.close(fig)
     fig, ax = plt.subplots(figsize=(5, 3.5))
     cmap = plt.get_cmap("viridis")
-    nf = max(1, len(tl["profiles"]) - 1)
-    for i, prof in enumerate(tl["profiles"]):
+    nf = max(1, len(tl.profiles) - 1)
+    for i, prof in enumerate(tl.profiles):
         ax.plot(prof["position_um"], prof["density"], color=cmap(i / nf), lw=1)
     ax.set_xlabel("position (µm)")
     ax.set_ylabel("solid volume fraction")

@@ -7,6 +7,7 @@ has travelled, ``((hi₀ − lo₀) − (hi − lo)) / 2`` from the fronts of th
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -17,12 +18,72 @@ from ._profile_common import check_bins, check_tolerance, wavelength_arg
 from ._profile_measure import frame_with_meta, measure, open_frames
 from .io import read_run_json
 
-__all__ = ["measure_trajectory"]
+__all__ = ["measure_trajectory", "TimeLapse"]
+
+
+@dataclass
+class TimeLapse:
+    """What :func:`measure_trajectory` found, one entry per measured frame (MDAnalysis' ``Results`` of a
+    frame loop).
+
+    Attributes
+    ----------
+    frame : ndarray of int64, shape (F,)
+        Trajectory frame indices.
+    time_s, interface_position_um, engulfed_fraction, largest_network_fraction, max_density, n_clusters,
+    wall_thickness_um : ndarray of float, shape (F,)
+        NaN where a frame has no value; ``interface_position_um`` is Δ (module notes).
+    structure : list of str or None
+    summaries : list of dict
+        Each frame's ``ProfileResult.summary``.
+    profiles : list of dict
+        Each frame's ``ProfileResult.profile``.
+    results : list of ProfileResult
+    jam_frame : int or None
+        The trajectory frame index at which the run jammed (None when it did not or the run does not
+        record it).
+
+    ``tl["frame"]`` reads the same as ``tl.frame`` (the mapping this replaces).
+    """
+
+    frame: np.ndarray
+    time_s: np.ndarray
+    interface_position_um: np.ndarray
+    engulfed_fraction: np.ndarray
+    largest_network_fraction: np.ndarray
+    max_density: np.ndarray
+    n_clusters: np.ndarray
+    wall_thickness_um: np.ndarray
+    structure: list = field(default_factory=list)
+    summaries: list = field(default_factory=list)
+    profiles: list = field(default_factory=list)
+    results: list = field(default_factory=list)
+    jam_frame: int | None = None
+
+    def keys(self):
+        return [f.name for f in fields(self)]
+
+    def __getitem__(self, key: str):
+        if key not in self.keys():
+            raise KeyError(key)
+        return getattr(self, key)
+
+    def __contains__(self, key) -> bool:
+        return key in self.keys()
+
+    def profile_matrix(self, column: str):
+        """One profile column of every frame, shape (F, bins) (float), or None when no frame was measured."""
+        if not self.profiles:
+            return None
+        return np.array([np.asarray(p[column], float) for p in self.profiles])
+
+    def __repr__(self):
+        return f"TimeLapse(frames={self.frame.size}, jam_frame={self.jam_frame})"
 
 
 def measure_trajectory(path, *, axis=None, wavelength=None, bins: int = 40,
                        contact_tolerance_um: float = an.DEFAULT_CONTACT_TOLERANCE_UM, frames=None,
-                       percolation: bool = True, orientation: bool = True) -> dict:
+                       percolation: bool = True, orientation: bool = True) -> TimeLapse:
     """Per-frame measurements of a simulation trajectory (study Fig. 5f–h).
 
     Parameters
@@ -35,12 +96,7 @@ def measure_trajectory(path, *, axis=None, wavelength=None, bins: int = 40,
 
     Returns
     -------
-    dict
-        Arrays of shape (F,): ``frame``, ``time_s``, ``interface_position_um`` (Δ),
-        ``engulfed_fraction``, ``largest_network_fraction``, ``max_density``, ``n_clusters``,
-        ``wall_thickness_um``; lists ``structure``, ``summaries`` and ``profiles`` (ProfileResult.profile
-        dicts), and ``results`` (ProfileResult objects); ``jam_frame``: the trajectory frame index at which
-        the run jammed (int, or None when it did not or the run does not record it).
+    TimeLapse
     """
     bins = check_bins(bins)
     wavelength_arg(wavelength)
@@ -62,7 +118,7 @@ def measure_trajectory(path, *, axis=None, wavelength=None, bins: int = 40,
                  if fronts0 is not None and lo is not None and hi is not None else None)
         rows.append((i, table.meta.get("time_s"), delta, r))
     f = lambda v: np.nan if v is None else float(v)  # noqa: E731
-    return dict(
+    return TimeLapse(
         frame=np.array([r[0] for r in rows], dtype=np.int64),
         time_s=np.array([f(r[1]) for r in rows]),
         interface_position_um=np.array([f(r[2]) for r in rows]),

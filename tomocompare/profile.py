@@ -45,9 +45,9 @@ from ._profile_common import DEFAULT_THRESHOLD, DENSITY_SOURCES, PROFILE_COLUMNS
 from ._profile_measure import check_time_lapse, input_kind, measure, open_frames
 from ._profile_output import (SETTINGS_COLUMNS, plot_profile, plot_timelapse, results_row, wall_results_rows,
                               write_profile_csv, write_results_csv, write_summary_json, write_walls_csv)
-from ._timelapse import measure_trajectory
+from ._timelapse import TimeLapse, measure_trajectory
 
-__all__ = ["ProfileResult", "measure", "measure_trajectory", "open_frames", "check_time_lapse", "input_kind",
+__all__ = ["ProfileResult", "TimeLapse", "measure", "measure_trajectory", "open_frames", "check_time_lapse", "input_kind",
            "PROFILE_COLUMNS", "SUMMARY_KEYS", "DENSITY_SOURCES", "write_profile_csv", "write_summary_json",
            "write_results_csv", "plot_profile", "plot_timelapse", "results_row", "wall_results_rows", "write_walls_csv",
            "SETTINGS_COLUMNS", "DEFAULT_THRESHOLD"]

@@ -133,12 +133,12 @@ def _percolation_travel(run_dir: Path) -> float | None:
     from tomocompare.profile import measure_trajectory
 
     m = measure_trajectory(run_dir, orientation=False)
-    jam = m["jam_frame"] if m["jam_frame"] is not None else len(m["frame"]) - 1
-    frac = np.asarray(m["largest_network_fraction"][: jam + 1], dtype=float)
+    jam = m.jam_frame if m.jam_frame is not None else len(m.frame) - 1
+    frac = np.asarray(m.largest_network_fraction[: jam + 1], dtype=float)
     if not np.isfinite(frac).any():
         return None
     first = int(np.nonzero(frac >= 0.9 * np.nanmax(frac))[0][0])
-    return float(m["interface_position_um"][first])
+    return float(m.interface_position_um[first])
 
 
 def _cube_alignment(run_dir: Path) -> float | None:

@@ -241,3 +241,17 @@ def test_run_directory_is_its_jam_frame_unless_a_time_lapse_is_asked(tmp_path):
     assert [int(r["frame"]) for r in _rows(res)] == [0, 1, 2] and len(_rows(tmp_path / "tl.csv")) == 60
     table = write_particles(random_packing("platelet", box_um=BOX, n=5, seed=1), tmp_path / "t.csv")
     assert main(["profile", str(table), "-o", str(tmp_path / "x.csv"), "--time-lapse"]) == 2
+
+
+def test_timelapse_is_a_result_object(tmp_path):
+    """Issue 16: measure_trajectory returned a 14-key dict that the report read in three shapes."""
+    from tomocompare.profile import TimeLapse
+
+    tl = measure_trajectory(_trajectory(tmp_path / "trajectory.h5"), bins=20, percolation=False, orientation=False)
+    assert isinstance(tl, TimeLapse) and repr(tl) == "TimeLapse(frames=3, jam_frame=None)"
+    assert all(tl[k] is getattr(tl, k) for k in tl.keys()) and "frame" in tl and "density" not in tl
+    with pytest.raises(KeyError):
+        tl["density"]
+    dens = tl.profile_matrix("density")
+    assert dens.shape == (3, 20)
+    np.testing.assert_array_equal(dens[1], tl.results[1].profile["density"])

@@ -106,11 +106,10 @@ def _run(args, pr, vs, batch, names, targets, results) -> int:
                                        wavelength=args.wavelength, bins=args.bins,
                                        contact_tolerance_um=args.contact_tolerance, percolation=want_summary)
             jobs.append(("timelapse", name, target, tl))
-            for j, s in enumerate(tl["summaries"]):
-                rows.append(pr.results_row(s, input=str(path), frame=int(tl["frame"][j]),
-                                           time_s=tl["time_s"][j],
-                                           interface_position_um=tl["interface_position_um"][j]))
-                summaries.append({"input": str(path), "frame": int(tl["frame"][j]), **s})
+            for j, s in enumerate(tl.summaries):
+                rows.append(pr.results_row(s, input=str(path), frame=int(tl.frame[j]), time_s=tl.time_s[j],
+                                           interface_position_um=tl.interface_position_um[j]))
+                summaries.append({"input": str(path), "frame": int(tl.frame[j]), **s})
         else:
             r = pr.measure(path, **common, connectivity=args.connectivity, voxel_size=vs, threshold=args.threshold,
                            contact_tolerance_um=args.contact_tolerance, percolation=want_summary,
@@ -131,13 +130,13 @@ def _run(args, pr, vs, batch, names, targets, results) -> int:
         else:
             import numpy as np
 
-            cols = {k: np.concatenate([p[k] for p in res["profiles"]]) for k in pr.PROFILE_COLUMNS}
-            nb = len(res["profiles"][0]["density"])
-            extra = dict(frame=np.repeat(res["frame"], nb), time_s=np.repeat(res["time_s"], nb))
+            cols = {k: np.concatenate([p[k] for p in res.profiles]) for k in pr.PROFILE_COLUMNS}
+            nb = len(res.profiles[0]["density"])
+            extra = dict(frame=np.repeat(res.frame, nb), time_s=np.repeat(res.time_s, nb))
             pr.write_profile_csv(cols, target, extra=extra)
             if args.plot:
                 pr.plot_timelapse(res, args.plot, name=name)
-                pr.plot_profile(res["results"][-1], args.plot, name=f"{name}_last")
+                pr.plot_profile(res.results[-1], args.plot, name=f"{name}_last")
     if args.json:
         single = not batch and len(summaries) == 1 and jobs[0][0] == "single"
         pr.write_summary_json(summaries[0] if single else summaries, args.json)

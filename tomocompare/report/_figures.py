@@ -192,29 +192,11 @@ def _cross_section(side: Side, axis: str, voxel_um: float | None):
             "extent_um": (x0, x1, y0, y1), "cmap": "gray", "xi_extent": xi}
 
 
-def _trajectory_curves(traj: dict):
-    def arr(*keys):
-        for k in keys:
-            if k in traj and traj[k] is not None:
-                return np.asarray(traj[k], dtype=float)
-        return None
-
-    t = arr("time_s")
-    delta = arr("interface_position_um")
-    eng = arr("engulfed_fraction")
-    perc = arr("largest_network_fraction")
-    profiles = traj.get("profiles")
-    xi = dens = None
-    if isinstance(profiles, dict):
-        xi = profiles.get("reduced_position")
-        dens = profiles.get("density")
-    elif isinstance(profiles, (list, tuple)) and profiles and isinstance(profiles[0], dict):
-        xi = np.array([np.asarray(p["reduced_position"], float) for p in profiles])
-        dens = np.array([np.asarray(p["density"], float) for p in profiles])
-    if dens is None and "density" in traj:
-        dens = traj["density"]
-        xi = traj.get("reduced_position")
-    return t, delta, eng, perc, (None if xi is None else np.asarray(xi, float)), \
-        (None if dens is None else np.asarray(dens, float))
+def _trajectory_curves(tl):
+    """(time, Δ, engulfed fraction, largest-network fraction, ξ, density) of a
+    :class:`tomocompare.profile.TimeLapse`; ξ and density shape (F, bins), None without frames."""
+    return (np.asarray(tl.time_s, float), np.asarray(tl.interface_position_um, float),
+            np.asarray(tl.engulfed_fraction, float), np.asarray(tl.largest_network_fraction, float),
+            tl.profile_matrix("reduced_position"), tl.profile_matrix("density"))
 
 

@@ -51,7 +51,7 @@ class Side:
     voxel_result : ProfileResult or None
         Stacks: :func:`tomocompare.profile.measure` of the stack itself (voxel counts above the
         threshold, connected regions), on the same λ. It is the stack's density source.
-    trajectory : dict or None
+    trajectory : TimeLapse or None
         :func:`tomocompare.profile.measure_trajectory` of a run.
     fronts_um : (lo, hi) or None
         Ice-front positions along the axis at the measured frame (runs), µm.
@@ -74,7 +74,7 @@ class Side:
     volume: Volume | None = None
     labels: Volume | None = None
     voxel_result: object = None
-    trajectory: dict | None = None
+    trajectory: object = None  # a tomocompare.profile.TimeLapse
     run_meta: dict | None = None
     options: dict = field(default_factory=dict)
     fronts_um: tuple | None = None
