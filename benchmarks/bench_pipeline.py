@@ -31,7 +31,7 @@ STAGES = [
     ("voxelize", "tomocompare/voxelize.py", "voxelize"),
     ("synthetic tomogram", "tomocompare/imaging.py", "synthetic_tomogram"),
     ("segment", "tomocompare/segment.py", "segment"),
-    ("profile.measure (all calls)", "tomocompare/profile.py", "measure"),
+    ("profile.measure (all calls)", "tomocompare/_profile_measure.py", "measure"),
     ("report (build_report)", "tomocompare/report.py", "build_report"),
     ("  of which waiting for the 3D renderings (they run in a forked child)", "tomocompare/report.py", "wait"),
 ]

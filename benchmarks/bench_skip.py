@@ -343,8 +343,8 @@ def main(argv=None):
             t_full, r_full = median_time(lambda: measure(src, bins=40, wavelength=100.0))
             d = float(np.abs(r_skip.profile["density"] - r_full.profile["density"]).max())
             record("profile", f"percolation and orientation not asked, {label}",
-                   f"`measure(..., percolation=False, orientation=False)` (tomocompare/profile.py "
-                   f"`_measure_table` / `_measure_volume`): {vol_txt}", t_skip, t_full,
+                   f"`measure(..., percolation=False, orientation=False)` (tomocompare/_profile_table.py "
+                   f"`measure_table` / _profile_volume.py `measure_volume`): {vol_txt}", t_skip, t_full,
                    "density profile identical" if d == 0 else f"density max |Δ| {d:g}", d,
                    "max abs density difference per bin")
 
@@ -370,7 +370,8 @@ def main(argv=None):
                      if jf is not None else float("nan"))
                 record("profile", f"frames not needed: run dir at its jam frame vs all {tl['frame'].size} frames "
                        f"(`small` at 15 µm/s)",
-                       "`measure(run_dir)` reads and measures only the jam frame (tomocompare/profile.py `_load`); "
+                       "`measure(run_dir)` reads and measures only the jam frame "
+                       "(tomocompare/_profile_measure.py `load`); "
                        "without: `measure_trajectory` (every frame)", t_skip, t_full,
                        "jam-frame profile identical" if d == 0 else f"density max |Δ| {d:g}", d,
                        "max abs density difference per bin at the jam frame")

@@ -2,7 +2,7 @@
 
 The routes of :func:`tomocompare.profile.measure` taken when the wall normal is ``auto`` or a
 vector, or when a mask, field of view or ROI bounds the sample (the named-axis routes over the
-whole box stay in :mod:`tomocompare.profile`). The measurements are those of :mod:`analysis`
+whole box are :mod:`tomocompare._profile_table` and :mod:`tomocompare._profile_volume`). The measurements are those of :mod:`analysis`
 (``detect_wall_normal``, ``projected_profile``, ``find_walls``, ``reduced_wall_profiles``); this
 module routes them and fills the summary.
 
