@@ -39,7 +39,9 @@ from __future__ import annotations
 from analysis._numba import njit
 import numpy as np
 
-__all__ = ["fit_ratio", "local_normals", "orientation_regions", "split_at_junctions", "SPLIT_FIT_RATIO",
+from ._stacks import split_stack
+
+__all__ = ["fit_ratio", "local_normals", "orientation_regions", "split_at_junctions", "absorb_slivers", "SPLIT_FIT_RATIO",
            "MERGE_FIT_RATIO"]
 
 #: Regions whose equivalent cylinder exceeds their voxel volume by this factor are split.
@@ -304,18 +306,55 @@ def split_region(den_box, region, *, voxel_size_um, thickness_um, min_piece):
     ``den_box`` is the denoised grey values of the box with the same margin on every side as
     ``region`` (the region is False in the margin).
     """
-    from scipy import ndimage as ndi
-
     vs = np.asarray(voxel_size_um, np.float64)
     h = float(vs.min())
     t_vox = thickness_um / h
     sigma = max(0.7, 0.2 * t_vox)
     rho = max(1.0, 0.4 * t_vox)
     normals, coh = local_normals(den_box, region, sigma_vox=sigma, rho_vox=rho, voxel_size_um=vs)
+    pieces = _orientation_pieces(region, normals, coh, vs, thickness_um, min_piece)
+    if pieces is None:
+        pieces = region.astype(np.uint32)
+    pieces, n = _split_stacks(pieces, region, normals, coh, vs, thickness_um, min_piece)
+    if n < 2:
+        return None, 1
+    pieces, n = _merge_pieces(pieces, n, vs, thickness_um)
+    pieces, n = _dissolve_fragments(pieces, region, n, vs, min_piece)
+    if n < 2:
+        return None, 1
+    return pieces, n
+
+
+def _dissolve_fragments(pieces, region, n, vs, min_piece):
+    """Pieces below 4 × ``min_piece`` that are no disk (fit ratio > ``MERGE_FIT_RATIO``) go to the nearest piece."""
+    from scipy import ndimage as ndi
+
+    if n < 2:
+        return pieces, n
+    cnt, s1, s2 = _piece_moments(pieces, n, vs)
+    _, cov = _cov(cnt, s1, s2, vs)
+    ratio = fit_ratio(cnt, cov, float(np.prod(vs)))
+    keep = ~((cnt < 4 * min_piece) & (ratio > MERGE_FIT_RATIO))
+    keep[0] = False
+    if keep[1:].all() or not keep.any():
+        return pieces, n
+    lut = np.zeros(n + 1, np.uint32)
+    lut[keep] = np.arange(1, int(keep.sum()) + 1, dtype=np.uint32)
+    pieces = lut[pieces]
+    _, near = ndi.distance_transform_edt(pieces == 0, sampling=vs, return_indices=True)
+    miss = region & (pieces == 0)
+    pieces[miss] = pieces[tuple(a[miss] for a in near)]
+    return pieces, int(keep.sum())
+
+
+def _orientation_pieces(region, normals, coh, vs, thickness_um, min_piece):
+    """Pieces of consistent normal that are sheets, every voxel of ``region`` given to one; None: fewer than 2."""
+    from scipy import ndimage as ndi
+
     pieces = orientation_regions(region, normals, coh, min_piece=min_piece)
     n = int(pieces.max())
     if n < 2:
-        return None, 1
+        return None
     # pieces that are no sheet (a strip of rim: one in-plane extent about the thickness) are given up
     cnt, s1, s2 = _piece_moments(pieces, n, vs)
     _, cov = _cov(cnt, s1, s2, vs)
@@ -323,20 +362,99 @@ def split_region(den_box, region, *, voxel_size_um, thickness_um, min_piece):
     sheet = np.sqrt(12.0 * w[:, 1]) >= MIN_SHEET_EXTENT * thickness_um
     sheet[0] = False
     if sheet.sum() < 2:
-        return None, 1
+        return None
     lut = np.zeros(n + 1, np.uint32)
     lut[sheet] = np.arange(1, int(sheet.sum()) + 1, dtype=np.uint32)
     pieces = lut[pieces]
-    n = int(sheet.sum())
     # voxels of no piece → the nearest piece
     miss = region & (pieces == 0)
     if miss.any():
         _, near = ndi.distance_transform_edt(pieces == 0, sampling=vs, return_indices=True)
         pieces[miss] = pieces[tuple(a[miss] for a in near)]
-    pieces, n = _merge_pieces(pieces, n, vs, thickness_um)
-    if n < 2:
-        return None, 1
-    return pieces, n
+    return pieces
+
+
+def _split_stacks(pieces, region, normals, coh, vs, thickness_um, min_piece):
+    """Pieces thicker than ``SPLIT_THICKNESS`` platelets (or whose cylinder exceeds them) split at their faces."""
+    n = int(pieces.max())
+    cnt, s1, s2 = _piece_moments(pieces, n, vs)
+    _, cov = _cov(cnt, s1, s2, vs)
+    thick = np.sqrt(12.0 * np.maximum(np.linalg.eigvalsh(cov)[:, 0], 0.0))
+    ratio = fit_ratio(cnt, cov, float(np.prod(vs)))
+    from scipy import ndimage as ndi
+
+    in_region = pieces[region]
+    out = pieces.copy()
+    n_out = n
+    shape = np.asarray(pieces.shape)
+    for p, sl in enumerate(ndi.find_objects(pieces), start=1):
+        if sl is None or cnt[p] < 2 * min_piece:
+            continue
+        if not (thick[p] > SPLIT_THICKNESS * thickness_um or ratio[p] > SPLIT_FIT_RATIO):
+            continue
+        # the piece's box with one voxel of margin (C order within it is the order within ``region``)
+        box = tuple(slice(max(a.start - 1, 0), min(a.stop + 1, int(m))) for a, m in zip(sl, shape))
+        mask = pieces[box] == p
+        here = in_region == p
+        sub, k = split_stack(mask, normals[here], coh[here], voxel_size_um=vs, thickness_um=thickness_um,
+                             min_piece=min_piece)
+        if sub is None:
+            continue
+        o = out[box]
+        o[mask] = np.where(sub[mask] == 1, p, sub[mask] - 1 + n_out).astype(o.dtype)
+        n_out += k - 1
+    return out, n_out
+
+
+def absorb_slivers(labels, acc, *, max_voxels, voxel_size_um, min_extent_um):
+    """Slivers that touch another region join the one they touch most (in place).
+
+    Cuts leave slivers (a band of a contact, the wedge between two tilted faces) that are no
+    platelet: regions below ``max_voxels``, and, below 4 × ``max_voxels``, strips (second extent,
+    sqrt(12 × middle covariance eigenvalue), below ``min_extent_um``) and regions that are no disk
+    (:func:`fit_ratio` above ``MERGE_FIT_RATIO``: a wedge). Regions touching the volume's
+    faces are left (a platelet cut by the field of view). ``labels`` is modified and ``acc``
+    (:class:`tomocompare._regions.MomentAccumulator`) updated (moments are additive). Returns the
+    number of regions absorbed.
+    """
+    from scipy import ndimage as ndi
+
+    shape = np.asarray(labels.shape)
+    ids = np.nonzero((acc.count > 0) & (acc.count < 4 * max_voxels))[0]
+    ids = ids[ids > 0]
+    ext = np.sqrt(12.0 * np.maximum(np.linalg.eigvalsh(acc.covariance_um2(voxel_size_um)[ids])[:, 1], 0.0))
+    inner = np.all((acc.bbmin[ids] > 0) & (acc.bbmax[ids] < shape - 1), axis=1)
+    cov = acc.covariance_um2(voxel_size_um)[ids]
+    ratio = fit_ratio(acc.count[ids], cov, float(np.prod(voxel_size_um)))
+    small = ids[inner & ((acc.count[ids] < max_voxels) | (ext < min_extent_um) | (ratio > MERGE_FIT_RATIO))]
+    done = 0
+    for s in small[np.argsort(acc.count[small], kind="stable")]:
+        if acc.count[s] == 0:
+            continue
+        lo = np.maximum(acc.bbmin[s] - 1, 0)
+        hi = np.minimum(acc.bbmax[s] + 2, shape)
+        box = tuple(slice(a, b) for a, b in zip(lo, hi))
+        lab_box = np.asarray(labels[box])
+        reg = lab_box == s
+        ring = lab_box[ndi.binary_dilation(reg) & ~reg]
+        ring = ring[(ring > 0) & (ring != s)]
+        if ring.size == 0:
+            continue
+        vals, cnt = np.unique(ring, return_counts=True)
+        to = int(vals[np.argmax(cnt)])
+        out = lab_box.copy()
+        out[reg] = to
+        labels[box] = out
+        acc.count[to] += acc.count[s]
+        acc.s1[to] += acc.s1[s]
+        acc.s2[to] += acc.s2[s]
+        acc.bbmin[to] = np.minimum(acc.bbmin[to], acc.bbmin[s])
+        acc.bbmax[to] = np.maximum(acc.bbmax[to], acc.bbmax[s])
+        acc.count[s] = 0
+        acc.s1[s] = 0
+        acc.s2[s] = 0
+        done += 1
+    return done
 
 
 def split_at_junctions(labels, den, acc, *, voxel_size_um, thickness_um, min_size, margin_vox=None, log=None):
@@ -363,9 +481,13 @@ def split_at_junctions(labels, den, acc, *, voxel_size_um, thickness_um, min_siz
     """
     vs = np.asarray(voxel_size_um, np.float64)
     n = acc.n
+    # smallest piece: a disk of radius t (a platelet piece is wider than it is thick)
+    min_piece = max(int(min_size), int(np.pi * thickness_um**3 / float(np.prod(vs))))
+    n_absorbed = absorb_slivers(labels, acc, max_voxels=min_piece, voxel_size_um=vs,
+                                min_extent_um=MIN_SHEET_EXTENT * thickness_um)
     ids = np.nonzero(acc.count >= 2 * min_size)[0]
     ids = ids[ids > 0]
-    info = {"n_split_candidates": 0, "n_split": 0, "n_new_pieces": 0}
+    info = {"n_split_candidates": 0, "n_split": 0, "n_new_pieces": 0, "n_slivers_absorbed": n_absorbed}
     if ids.size == 0:
         return n, info
     cov = acc.covariance_um2(vs)[ids]
@@ -376,8 +498,6 @@ def split_at_junctions(labels, den, acc, *, voxel_size_um, thickness_um, min_siz
     t_vox = thickness_um / float(vs.min())
     margin = int(np.ceil(3 * (max(0.7, 0.2 * t_vox) + max(1.0, 0.4 * t_vox)))) + 1 if margin_vox is None else margin_vox
     shape = np.asarray(labels.shape)
-    # smallest piece: a disk of radius t (a platelet piece is wider than it is thick)
-    min_piece = max(int(min_size), int(np.pi * thickness_um**3 / float(np.prod(vs))))
     next_id = n + 1
     for lab_id in cand:
         lo = acc.bbmin[lab_id]

@@ -1,0 +1,210 @@
+"""Splitting platelets stacked face to face with no gap: the planes of their visible faces.
+
+Platelets that lie on one another at small angles (0–25°) with no gap between them show no
+grey-value dip and too small a jump of the sheet normal for :mod:`tomocompare._junctions`
+(which joins normals within 9°). What is left to see is their geometry: each platelet is a
+slab of known thickness ``t`` and at least part of each of its faces is exposed — the top
+of the stack, the bottom, the overhangs. A region thicker than one platelet is split by:
+
+1. **Face planes**: the region's surface voxels (6-neighbour outside it) with their local
+   sheet normals (the structure tensor that :func:`tomocompare._junctions.local_normals`
+   already computed) are clustered greedily into planes — seeds in order of decreasing
+   coherence; a surface voxel joins when its normal is within ``FACE_ANGLE_DEG`` of the plane's
+   and it lies within ``FACE_OFFSET`` t of it; the plane is refitted to its members (PCA) twice.
+   A plane is kept when its area is at least ``MIN_FACE_AREA`` t² and it is a sheet (second
+   in-plane extent ≥ ``MIN_FACE_EXTENT`` t): strips of rim (curved, one thickness wide) are not.
+2. **Seeds**: from every point of a face plane, a column ``SEED_DEPTH`` t deep is marched into
+   the solid along the face's inward normal (stopping where it leaves the region). The two faces
+   of one platelet give the same mid-plane (face + t/2 inward) and are joined; every other face
+   gives a platelet of its own. Voxels seeded by two platelets are left to step 3.
+3. **Growth**: the seeds' 6-connected pieces larger than a few voxels are kept; every other voxel
+   of the region goes to the nearest piece (Euclidean), so the cut falls half way between the
+   seeded depths — at the contact for two stacked platelets.
+
+The pieces then go through the same merge of coplanar pieces as the junction split.
+Cost: one pass over the region's surface per plane tried (numpy), a ``SEED_DEPTH`` t march per
+surface point, one distance transform of the region's box; no extra filtering.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["face_planes", "split_stack", "FACE_ANGLE_DEG", "FACE_OFFSET", "SEED_DEPTH"]
+
+#: Largest angle between a surface voxel's normal and its face plane's (degrees).
+FACE_ANGLE_DEG = 4.0
+#: Largest distance of a surface voxel from its face plane, in platelet thicknesses (at least 0.75 voxel).
+FACE_OFFSET = 0.3
+#: Smallest face kept, in t² (a platelet of radius 2 t shows ≥ this much of one face).
+MIN_FACE_AREA = 3.0
+#: Smallest second in-plane extent of a face (sqrt(12 × middle covariance eigenvalue)), in t.
+MIN_FACE_EXTENT = 1.5
+#: Depth of the seed columns marched in from each face, in t (< 1: a column never reaches the next platelet).
+SEED_DEPTH = 0.7
+#: Two faces whose mid-planes are within this many t (and normals within 2 × FACE_ANGLE_DEG) are one platelet.
+SAME_PLATELET = 0.35
+#: Lowest coherence of a face seed; members need half of it.
+SEED_COHERENCE = 0.6
+
+
+def _extent(points):
+    """sqrt(12 λ) of the covariance eigenvalues of ``points`` (ascending), and the eigenvectors."""
+    c = points - points.mean(axis=0)
+    w, v = np.linalg.eigh(c.T @ c / max(len(points), 1))
+    return np.sqrt(12.0 * np.maximum(w, 0.0)), v
+
+
+def face_planes(points_um, normals, coherence, *, thickness_um, h_um):
+    """Planar faces among surface points: list of (unit normal, offset µm, member indices).
+
+    Parameters
+    ----------
+    points_um : float (M, 3)
+        Surface voxel centres, µm (any origin).
+    normals, coherence : float (M, 3), (M,)
+        Local sheet normal (axial) and coherence at each point.
+    thickness_um, h_um : float
+        Platelet thickness and (smallest) voxel edge, µm.
+    """
+    p = np.asarray(points_um, np.float64)
+    nn = np.asarray(normals, np.float64)
+    coh = np.asarray(coherence, np.float64)
+    cos_max = np.cos(np.radians(FACE_ANGLE_DEG))
+    tol = max(FACE_OFFSET * thickness_um, 0.75 * h_um)
+    free = coh >= 0.5 * SEED_COHERENCE
+    seedable = free & (coh >= SEED_COHERENCE)
+    planes = []
+    for s in np.argsort(-coh, kind="stable"):
+        if not seedable[s]:
+            continue
+        n = nn[s].copy()
+        d = float(p[s] @ n)
+        sel = None
+        for _ in range(3):
+            cand = free & (np.abs(nn @ n) >= cos_max) & (np.abs(p @ n - d) <= tol)
+            if cand.sum() < 3:
+                break
+            sel = cand
+            ext, v = _extent(p[sel])
+            m = v[:, 0] if v[:, 0] @ n >= 0 else -v[:, 0]
+            if m @ n < cos_max:  # the members do not lie in a plane of this normal (a curved rim)
+                break
+            n = m
+            d = float(np.mean(p[sel] @ n))
+        seedable[s] = False
+        if sel is None:
+            continue
+        seedable[sel] = False
+        area = sel.sum() * h_um**2 / max(float(np.abs(n).sum()), 1.0)
+        ext, _ = _extent(p[sel])
+        if area < MIN_FACE_AREA * thickness_um**2 or ext[1] < MIN_FACE_EXTENT * thickness_um:
+            continue
+        free[sel] = False
+        planes.append((n, d, np.nonzero(sel)[0]))
+    return planes
+
+
+def split_stack(region, normals, coherence, *, voxel_size_um, thickness_um, min_piece):
+    """Split one region (bool mask in its box) into the platelets its faces show.
+
+    ``normals``, ``coherence``: at the voxels ``np.nonzero(region)``, in that order
+    (:func:`tomocompare._junctions.local_normals`). Returns (uint32 pieces, 0 outside the
+    region; count), or (None, 1) when the faces show one platelet only.
+    """
+    from scipy import ndimage as ndi
+
+    vs = np.asarray(voxel_size_um, np.float64)
+    h = float(vs.min())
+    t = float(thickness_um)
+    inner = ndi.binary_erosion(region, border_value=0)
+    surf = region & ~inner
+    flat_r = np.flatnonzero(region)
+    flat_s = np.flatnonzero(surf)
+    pos = np.searchsorted(flat_r, flat_s)
+    idx = np.stack(np.unravel_index(flat_s, region.shape), axis=1)
+    pts = idx * vs
+    planes = face_planes(pts, normals[pos], coherence[pos], thickness_um=t, h_um=h)
+    if len(planes) < 2:
+        return None, 1
+    shape = np.asarray(region.shape)
+    depths = np.arange(0.0, SEED_DEPTH * t + 1e-9, 0.5 * h)
+    # inward side of each member (a plane may hold the two sides of a contact plane: the underside of an
+    # overhang and the top of the platelet below it); each side with enough area is a face
+    faces = []
+    min_count = MIN_FACE_AREA * t**2 / h**2
+    for n, _, mem in planes:
+        base = idx[mem]
+        ins = []
+        for sgn in (1.0, -1.0):
+            q = np.clip(np.rint(base + sgn * n * 0.5 * t / vs).astype(np.int64), 0, shape - 1)
+            ins.append(region[tuple(q.T)])
+        for side, n_in in ((ins[0] & ~ins[1], n), (ins[1] & ~ins[0], -n)):
+            if side.sum() >= min_count:
+                m = mem[side]
+                faces.append((n_in, pts[m] + 0.5 * (t - h) * n_in, m))
+    if len(faces) < 2:
+        return None, 1
+    # faces whose mid-planes coincide belong to one platelet (its two faces, or one face cut in parts)
+    root = list(range(len(faces)))
+
+    def find(a):
+        while root[a] != a:
+            a = root[a]
+        return a
+
+    cos_same = np.cos(np.radians(2 * FACE_ANGLE_DEG))
+    for a in range(len(faces)):
+        for b in range(a):
+            na, mid_a, _ = faces[a]
+            nb, mid_b, _ = faces[b]
+            if abs(float(na @ nb)) < cos_same:
+                continue
+            if abs(float(np.mean(mid_b @ na)) - float(np.mean(mid_a @ na))) <= SAME_PLATELET * t:
+                root[find(a)] = find(b)
+    owner = [find(a) for a in range(len(faces))]
+    # seeds: columns marched in from each face
+    seed = np.zeros(region.shape, np.int32)
+    clash = np.zeros(region.shape, bool)
+    for f, (n_in, _, mem) in enumerate(faces):
+        col = idx[mem][:, None, :] + depths[None, :, None] * (n_in / vs)[None, None, :]
+        q = np.clip(np.rint(col).astype(np.int64), 0, shape - 1)
+        inside = region[q[..., 0], q[..., 1], q[..., 2]]
+        inside = np.cumprod(inside, axis=1).astype(bool)
+        q = q[inside]
+        lab = owner[f] + 1
+        cur = seed[tuple(q.T)]
+        clash[tuple(q[(cur > 0) & (cur != lab)].T)] = True
+        seed[tuple(q.T)] = lab
+    seed[clash] = 0
+    pieces = np.zeros(region.shape, np.uint32)
+    n_p = 0
+    small = max(8, int(min_piece) // 8)
+    for lab in np.unique(seed[seed > 0]):
+        comp, k = ndi.label(seed == lab)
+        sizes = np.bincount(comp.ravel(), minlength=k + 1)
+        keep = np.nonzero(sizes >= small)[0]
+        keep = keep[keep > 0]
+        lut = np.zeros(k + 1, np.uint32)
+        lut[keep] = n_p + 1 + np.arange(keep.size, dtype=np.uint32)
+        m = comp > 0
+        pieces[m] = lut[comp[m]]
+        n_p += int(keep.size)
+    for _ in range(2):  # grow; pieces that stay below the smallest platelet are given to their neighbours
+        if n_p < 2:
+            return None, 1
+        miss = region & (pieces == 0)
+        if miss.any():
+            _, near = ndi.distance_transform_edt(pieces == 0, sampling=vs, return_indices=True)
+            pieces[miss] = pieces[tuple(a[miss] for a in near)]
+        pieces[~region] = 0
+        sizes = np.bincount(pieces.ravel(), minlength=n_p + 1)
+        keep = sizes >= min_piece
+        keep[0] = False
+        if keep[1:].all():
+            break
+        lut = np.zeros(n_p + 1, np.uint32)
+        lut[keep] = np.arange(1, int(keep.sum()) + 1, dtype=np.uint32)
+        pieces = lut[pieces]
+        n_p = int(keep.sum())
+    return (pieces, n_p) if n_p >= 2 else (None, 1)
