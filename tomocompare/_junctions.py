@@ -300,11 +300,12 @@ def _merge_pieces(lab, n, vs, thickness_um):
     return lut[root][lab], int(keep.size)
 
 
-def split_region(den_box, region, *, voxel_size_um, thickness_um, min_piece):
+def split_region(den_box, region, *, voxel_size_um, thickness_um, min_piece, solid=None):
     """Split one region (bool mask in its box) at junctions; returns uint32 pieces (0 outside) and their count.
 
     ``den_box`` is the denoised grey values of the box with the same margin on every side as
-    ``region`` (the region is False in the margin).
+    ``region`` (the region is False in the margin); ``solid`` (optional, same box) every solid
+    voxel, other regions included.
     """
     vs = np.asarray(voxel_size_um, np.float64)
     h = float(vs.min())
@@ -315,7 +316,8 @@ def split_region(den_box, region, *, voxel_size_um, thickness_um, min_piece):
     pieces = _orientation_pieces(region, normals, coh, vs, thickness_um, min_piece)
     if pieces is None:
         pieces = region.astype(np.uint32)
-    pieces, n = _split_stacks(pieces, region, normals, coh, vs, thickness_um, min_piece)
+    pieces, n = _split_stacks(pieces, region, normals, coh, vs, thickness_um, min_piece,
+                              region if solid is None else (solid | region))
     if n < 2:
         return None, 1
     pieces, n = _merge_pieces(pieces, n, vs, thickness_um)
@@ -374,7 +376,7 @@ def _orientation_pieces(region, normals, coh, vs, thickness_um, min_piece):
     return pieces
 
 
-def _split_stacks(pieces, region, normals, coh, vs, thickness_um, min_piece):
+def _split_stacks(pieces, region, normals, coh, vs, thickness_um, min_piece, solid):
     """Pieces thicker than ``SPLIT_THICKNESS`` platelets (or whose cylinder exceeds them) split at their faces."""
     n = int(pieces.max())
     cnt, s1, s2 = _piece_moments(pieces, n, vs)
@@ -397,7 +399,7 @@ def _split_stacks(pieces, region, normals, coh, vs, thickness_um, min_piece):
         mask = pieces[box] == p
         here = in_region == p
         sub, k = split_stack(mask, normals[here], coh[here], voxel_size_um=vs, thickness_um=thickness_um,
-                             min_piece=min_piece)
+                             min_piece=min_piece, solid=solid[box])
         if sub is None:
             continue
         o = out[box]
@@ -508,7 +510,7 @@ def split_at_junctions(labels, den, acc, *, voxel_size_um, thickness_um, min_siz
         lab_box = np.asarray(labels[box])
         region = lab_box == lab_id
         pieces, k = split_region(np.asarray(den[box]), region, voxel_size_um=vs, thickness_um=thickness_um,
-                                 min_piece=min_piece)
+                                 min_piece=min_piece, solid=lab_box > 0)
         if pieces is None:
             continue
         # the largest piece keeps the label, the others get new ones

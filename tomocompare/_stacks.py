@@ -14,9 +14,11 @@ of the stack, the bottom, the overhangs. A region thicker than one platelet is s
    A plane is kept when its area is at least ``MIN_FACE_AREA`` t² and it is a sheet (second
    in-plane extent ≥ ``MIN_FACE_EXTENT`` t): strips of rim (curved, one thickness wide) are not.
 2. **Seeds**: from every point of a face plane, a column ``SEED_DEPTH`` t deep is marched into
-   the solid along the face's inward normal (stopping where it leaves the region). The two faces
-   of one platelet give the same mid-plane (face + t/2 inward) and are joined; every other face
-   gives a platelet of its own. Voxels seeded by two platelets are left to step 3.
+   the solid along the face's inward normal (stopping where it leaves the region). Faces of one
+   platelet are joined: parts of one plane with the same inward side, and two opposite faces
+   between 0.5 t and ``ONE_SLAB`` t apart (the outer faces of two stacked platelets are 2 t apart,
+   the two sides of a contact plane none); every other face gives a platelet of its own. Voxels
+   seeded by two platelets are left to step 3.
 3. **Growth**: the seeds' 6-connected pieces larger than a few voxels are kept; every other voxel
    of the region goes to the nearest piece (Euclidean), so the cut falls half way between the
    seeded depths — at the contact for two stacked platelets.
@@ -42,8 +44,8 @@ MIN_FACE_AREA = 3.0
 MIN_FACE_EXTENT = 1.5
 #: Depth of the seed columns marched in from each face, in t (< 1: a column never reaches the next platelet).
 SEED_DEPTH = 0.7
-#: Two faces whose mid-planes are within this many t (and normals within 2 × FACE_ANGLE_DEG) are one platelet.
-SAME_PLATELET = 0.35
+#: Two opposite faces (normals within 2 × FACE_ANGLE_DEG) at most this many t apart are one platelet.
+ONE_SLAB = 1.7
 #: Lowest coherence of a face seed; members need half of it.
 SEED_COHERENCE = 0.6
 
@@ -105,20 +107,21 @@ def face_planes(points_um, normals, coherence, *, thickness_um, h_um):
     return planes
 
 
-def split_stack(region, normals, coherence, *, voxel_size_um, thickness_um, min_piece):
+def split_stack(region, normals, coherence, *, voxel_size_um, thickness_um, min_piece, solid=None):
     """Split one region (bool mask in its box) into the platelets its faces show.
 
     ``normals``, ``coherence``: at the voxels ``np.nonzero(region)``, in that order
-    (:func:`tomocompare._junctions.local_normals`). Returns (uint32 pieces, 0 outside the
-    region; count), or (None, 1) when the faces show one platelet only.
+    (:func:`tomocompare._junctions.local_normals`). ``solid`` (bool, same box; default
+    ``region``): every solid voxel; only surface voxels next to background are faces (not those
+    against another region). Returns (uint32 pieces, 0 outside the region; count), or (None, 1)
+    when the faces show one platelet only.
     """
     from scipy import ndimage as ndi
 
     vs = np.asarray(voxel_size_um, np.float64)
     h = float(vs.min())
     t = float(thickness_um)
-    inner = ndi.binary_erosion(region, border_value=0)
-    surf = region & ~inner
+    surf = region & ~ndi.binary_erosion(region if solid is None else solid, border_value=0)
     flat_r = np.flatnonzero(region)
     flat_s = np.flatnonzero(surf)
     pos = np.searchsorted(flat_r, flat_s)
@@ -142,10 +145,12 @@ def split_stack(region, normals, coherence, *, voxel_size_um, thickness_um, min_
         for side, n_in in ((ins[0] & ~ins[1], n), (ins[1] & ~ins[0], -n)):
             if side.sum() >= min_count:
                 m = mem[side]
-                faces.append((n_in, pts[m] + 0.5 * (t - h) * n_in, m))
+                faces.append((n_in, m))
     if len(faces) < 2:
         return None, 1
-    # faces whose mid-planes coincide belong to one platelet (its two faces, or one face cut in parts)
+    # faces of one platelet: two parts of one face plane (same inward normal, offsets within t / 2), or its
+    # two faces (opposite inward normals, the second between 0.5 t and ONE_SLAB t inward of the first:
+    # the outer faces of two stacked platelets are 2 t apart, the two sides of a contact plane 0)
     root = list(range(len(faces)))
 
     def find(a):
@@ -156,17 +161,19 @@ def split_stack(region, normals, coherence, *, voxel_size_um, thickness_um, min_
     cos_same = np.cos(np.radians(2 * FACE_ANGLE_DEG))
     for a in range(len(faces)):
         for b in range(a):
-            na, mid_a, _ = faces[a]
-            nb, mid_b, _ = faces[b]
-            if abs(float(na @ nb)) < cos_same:
+            na, ma = faces[a]
+            nb, mb = faces[b]
+            c = float(na @ nb)
+            if abs(c) < cos_same:
                 continue
-            if abs(float(np.mean(mid_b @ na)) - float(np.mean(mid_a @ na))) <= SAME_PLATELET * t:
+            depth = float(np.mean(pts[mb] @ na) - np.mean(pts[ma] @ na))
+            if (c > 0 and abs(depth) <= 0.5 * t) or (c < 0 and 0.5 * t < depth + h <= ONE_SLAB * t):
                 root[find(a)] = find(b)
     owner = [find(a) for a in range(len(faces))]
     # seeds: columns marched in from each face
     seed = np.zeros(region.shape, np.int32)
     clash = np.zeros(region.shape, bool)
-    for f, (n_in, _, mem) in enumerate(faces):
+    for f, (n_in, mem) in enumerate(faces):
         col = idx[mem][:, None, :] + depths[None, :, None] * (n_in / vs)[None, None, :]
         q = np.clip(np.rint(col).astype(np.int64), 0, shape - 1)
         inside = region[q[..., 0], q[..., 1], q[..., 2]]

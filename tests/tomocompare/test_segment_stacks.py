@@ -1,0 +1,72 @@
+"""segment(): platelets lying on one another at 0–25° with no gap (tomocompare._stacks), and slivers.
+
+Ground truth: particle tables built here, voxelized in fraction mode and rendered by the
+synthetic imaging model; every reference is the table itself (analytic geometry: the tilted
+platelet's lowest rim point rests on the other's face, so there is no gap and no overlap).
+"""
+
+import numpy as np
+import pytest
+
+from tomocompare._junctions import absorb_slivers
+from tomocompare._regions import MomentAccumulator
+from tomocompare._roundtrip import match_tables
+from tomocompare._stacks import face_planes
+from tomocompare.segment import segment
+
+from test_segment_junctions import BOX, T, _image, _platelets
+
+
+def _resting(tilt_deg, shift_um):
+    """A (R 2, normal x) and B (R 1.8) tilted by ``tilt_deg`` about y, its lowest point on A's upper face."""
+    a = np.radians(tilt_deg)
+    rise = 1.8 * np.sin(a) + 0.5 * T * np.cos(a)
+    return _platelets([(3.0, 3.0, 3.0, 2.0, 1, 0, 0),
+                       (3.0 + 0.5 * T + rise, 3.0, 3.0 + shift_um, 1.8, np.cos(a), 0.0, np.sin(a))])
+
+
+@pytest.mark.parametrize("tilt_deg, shift_um", [(0.0, 0.8), (8.0, 0.3), (15.0, 0.3), (25.0, 0.3)])
+def test_platelets_resting_on_each_other_with_no_gap_are_split(tilt_deg, shift_um):
+    table = _resting(tilt_deg, shift_um)
+    res = segment(_image(table, BOX), threshold="midpoint", thickness_um=T, progress=False)
+    m = match_tables(table, res.table)
+    assert m["recall"] == 1.0 and m["precision"] == 1.0, (tilt_deg, len(res.table))
+    assert m["normal_err_p90_deg"] < 3.0
+    assert res.table["merged"].sum() == 0
+
+
+def test_face_planes_finds_the_two_faces_of_a_tilted_pair_and_not_the_rim():
+    # surface points of two planes (normals 10° apart, 1 µm apart) and of a curved strip (a rim)
+    rng = np.random.default_rng(0)
+    u = rng.uniform(-2, 2, (4000, 2))
+    n1 = np.array([1.0, 0.0, 0.0])
+    n2 = np.array([np.cos(np.radians(10)), 0.0, np.sin(np.radians(10))])
+    e = np.array([0.0, 1.0, 0.0])
+    p1 = u[:2000, :1] * e + u[:2000, 1:] * np.cross(n1, e)
+    p2 = 1.0 * n2 + u[2000:, :1] * e + u[2000:, 1:] * np.cross(n2, e)
+    phi = rng.uniform(0, np.pi, 600)
+    rim = np.stack([rng.uniform(0, 0.5, 600), 3 * np.cos(phi), 3 * np.sin(phi)], axis=1)
+    rim_n = np.stack([np.zeros(600), np.cos(phi), np.sin(phi)], axis=1)
+    pts = np.concatenate([p1, p2, rim])
+    nrm = np.concatenate([np.tile(n1, (2000, 1)), np.tile(n2, (2000, 1)), rim_n])
+    planes = face_planes(pts, nrm, np.ones(len(pts)), thickness_um=0.5, h_um=0.1)
+    assert len(planes) == 2
+    found = sorted(planes, key=lambda pl: abs(pl[0][2]))
+    for (n, _, mem), true_n, lo in zip(found, (n1, n2), (0, 2000)):
+        assert np.degrees(np.arccos(min(1.0, abs(n @ true_n)))) < 0.5
+        assert np.all((mem >= lo) & (mem < lo + 2000))
+
+
+def test_slivers_touching_a_region_are_absorbed_and_others_kept():
+    lab = np.zeros((20, 20, 20), np.uint32)
+    lab[2:15, 5:15, 5:10] = 1      # a slab (650 voxels)
+    lab[5:7, 5:7, 10:12] = 2       # a sliver on it (8 voxels)
+    lab[16:18, 16:18, 16:18] = 3   # an isolated small region
+    lab[0:2, 8:10, 6:8] = 4        # a small region on the slab, cut by the volume's face (z = 0)
+    acc = MomentAccumulator(4).add(lab)
+    n = absorb_slivers(lab, acc, max_voxels=50, voxel_size_um=(0.1, 0.1, 0.1), min_extent_um=0.0)
+    assert n == 1
+    assert not (lab == 2).any() and (lab == 1).sum() == 650 + 8
+    assert (lab == 3).sum() == 8 and (lab == 4).sum() == 8
+    assert acc.count[1] == 658 and acc.count[2] == 0
+    assert np.allclose(acc.centroid_index()[1], np.argwhere(lab == 1).mean(axis=0))
