@@ -76,6 +76,7 @@ def face_planes(points_um, normals, coherence, *, thickness_um, h_um):
     tol = max(FACE_OFFSET * thickness_um, 0.75 * h_um)
     free = coh >= 0.5 * SEED_COHERENCE
     seedable = free & (coh >= SEED_COHERENCE)
+    min_count = MIN_FACE_AREA * thickness_um**2 / h_um**2  # a face of that area holds at least as many
     planes = []
     for s in np.argsort(-coh, kind="stable"):
         if not seedable[s]:
@@ -85,7 +86,8 @@ def face_planes(points_um, normals, coherence, *, thickness_um, h_um):
         sel = None
         for _ in range(3):
             cand = free & (np.abs(nn @ n) >= cos_max) & (np.abs(p @ n - d) <= tol)
-            if cand.sum() < 3:
+            if cand.sum() < min_count:
+                seedable[cand] = False  # too few to be a face: nor is any plane seeded among them
                 break
             sel = cand
             ext, v = _extent(p[sel])
