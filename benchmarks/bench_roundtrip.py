@@ -1,23 +1,29 @@
 """Round trip on the model's own output: jam frame → voxelize → synthetic tomogram → segment → table.
 
-Walls: the jam frames of short ``sim.run`` s of ``sim.preset("small")`` (39 platelets, R ~ N(4, 1) µm,
-t = 1 µm, a 24 µm box, fronts at 25 µm/s; seeds 1 and 2, ~10 s each), voxelized in fraction mode over
-the whole box (``tomocompare.voxelize``) at 0.25 µm (4 voxels per thickness; PSF σ 0.2 µm) and
-0.1 µm (PSF σ 0.1 µm), both with a phase halo of 0.3 and Gaussian noise at SNR 5
-(``tomocompare.imaging.synthetic_tomogram``), then segmented with the defaults of
-``tomocompare.segment`` (Otsu, ``separation="oriented"``) — with the junction split and, as the
-baseline in the same run, without it (``junctions=False``, the pipeline before issue 18).
+Walls: the jam frames of ``sim.run`` s of ``sim.preset("small")`` (39 platelets, R ~ N(4, 1) µm,
+t = 1 µm, a 24 µm box, fronts at 25 µm/s; seeds 1 and 2) and of the study's cases at half scale
+(``platelets-10-15``, ``platelets-18-15``, ``cubes-18-15``: 10 % / 18 % solid, fronts at 15 µm/s,
+the 25 × 50 × 25 µm³ box, seed 1, as ``tomocompare validate-model --scale 0.5``), voxelized in
+fraction mode (``tomocompare.voxelize``) at 0.25 µm (4 voxels per thickness; PSF σ 0.2 µm) and
+0.1 µm (PSF σ 0.1 µm) over the whole box, and at 0.05 µm (PSF σ 0.05 µm) over a 16 µm cube of
+the wall (x 4–20 µm, the box's middle in y and z), all with a phase halo of 0.3 and Gaussian noise
+at SNR 5 (``tomocompare.imaging.synthetic_tomogram``), then segmented with the defaults of
+``tomocompare.segment`` (Otsu, ``separation="oriented"``; cubes ``shape="cube"``). Settings, in
+the same run: ``full`` (the defaults), ``no stacks`` (the junction split without the face-plane
+and in-plane splits of ``tomocompare._stacks``; 0.25 µm only) and ``baseline`` (``junctions=False``,
+the pipeline before issue 18; 0.25 µm, and 0.1 µm on the small frames).
 
-Scored by ``tomocompare._roundtrip``: recall over the true platelets wholly inside the box,
+Scored by ``tomocompare._roundtrip``: recall over the true particles wholly inside the imaged box,
 precision over the segmented ones not touching its faces (match: centres within R/2 and normals
-within 10°, one-to-one), median normal and radius errors of the matches, the RMS difference of
-the two tables' density profiles across x (1 µm slabs, exact slab volumes) and the maximum of the
-segmented table's profile; run time of ``segment``.
+within 10°, cubes: misorientation up to the cube's symmetry, one-to-one), median normal and radius
+errors of the matches, the RMS difference of the two tables' density profiles across x (1 µm
+slabs, exact slab volumes; whole boxes only: the tables are not clipped to a cube) and the maximum
+of the segmented table's profile; run time of ``segment`` (numba compiled beforehand).
 
 Usage::
 
     nice -n 19 python benchmarks/bench_roundtrip.py --json benchmarks/results_roundtrip.json \\
-        --page benchmarks/results_roundtrip.md
+        --page benchmarks/results_roundtrip.md [--frames DIR] [--quick]
 """
 
 from __future__ import annotations
@@ -36,88 +42,144 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _common import machine, write_rows  # noqa: E402
 
 from analysis import read_particles  # noqa: E402
+from tomocompare import _junctions  # noqa: E402
 from tomocompare._roundtrip import density_profile_rms, match_tables  # noqa: E402
 from tomocompare.imaging import synthetic_tomogram  # noqa: E402
 from tomocompare.segment import segment  # noqa: E402
 from tomocompare.voxelize import voxelize  # noqa: E402
 
-SETTINGS = [(0.25, 0.2), (0.1, 0.1)]  # voxel µm, PSF σ µm
 HALO, SNR = 0.3, 5.0
+SMALL_BOX = (0.0, 24.0, 0.0, 24.0, 0.0, 24.0)
+HALF_BOX = (0.0, 25.0, 0.0, 50.0, 0.0, 25.0)
+#: (label, preset, scale, seed, box µm, shape)
+FRAMES = [("small s1", "small", 1.0, 1, SMALL_BOX, "platelet"),
+          ("small s2", "small", 1.0, 2, SMALL_BOX, "platelet"),
+          ("platelets 10 % 15 µm/s", "platelets-10-15", 0.5, 1, HALF_BOX, "platelet"),
+          ("platelets 18 % 15 µm/s", "platelets-18-15", 0.5, 1, HALF_BOX, "platelet"),
+          ("cubes 18 % 15 µm/s", "cubes-18-15", 0.5, 1, HALF_BOX, "cube")]
+#: (voxel µm, PSF σ µm, crop: a 16 µm cube of the wall, or the whole box)
+SETTINGS = [(0.25, 0.2, False), (0.1, 0.1, False), (0.05, 0.05, True)]
+#: frames imaged at 0.05 µm (the 16 µm cube: 33 M voxels each)
+FINE = ("small s1", "platelets 18 % 15 µm/s")
 
 
-def jam_frame(seed: int, workdir: Path):
+def jam_frame(preset: str, scale: float, seed: int, frames: Path):
+    """The jam frame's table of one run, simulated into ``frames`` unless it is there already."""
     import sim
 
-    import copy
+    out = frames / f"{preset}-x{scale:g}-s{seed}"
+    if not (out / "run.json").exists():
+        scene = sim.preset(preset)
+        box = [v * scale for v in scene.params["box"]["size_um"]]
+        scene = scene.replace(seed=int(seed), box={"size_um": box}, name=out.name)
+        sim.run(scene, out, show_progress=False)
+    return read_particles(out / "jammed.csv") if (out / "jammed.csv").exists() else read_particles(out / "final.csv")
 
-    params = copy.deepcopy(sim.preset("small").params)
-    params["seed"] = int(seed)
-    scene = sim.load_scene(params, label=f"small, seed {seed}")
-    out = workdir / f"run{seed}"
-    sim.run(scene, out, show_progress=False)
-    table = read_particles(out / "jammed.csv") if (out / "jammed.csv").exists() else read_particles(out / "final.csv")
-    return table
+
+def crop_box(box):
+    """The 16 µm cube of the wall: x 4–20 µm, centred in y and z."""
+    cy, cz = 0.5 * (box[2] + box[3]), 0.5 * (box[4] + box[5])
+    return (4.0, 20.0, cy - 8.0, cy + 8.0, cz - 8.0, cz + 8.0)
+
+
+def _warm_up():
+    """Compile the numba kernels on a tiny scene, so that no timed row pays for it."""
+    from analysis import ParticleTable
+
+    t = ParticleTable({"shape": "platelet", "x": [2.0], "y": [2.0], "z": [2.0], "radius": [1.2], "thickness": [0.5],
+                       "nx": [1.0], "ny": [0.0], "nz": [0.0]})
+    img = synthetic_tomogram(voxelize(t, voxel_size=0.1, box_um=(0, 4, 0, 4, 0, 4), mode="fraction"),
+                             psf_sigma_um=0.1, halo=HALO, noise_sigma=0.6 / SNR, bit_depth=16, seed=0)
+    segment(img, progress=False)
+
+
+def _settings(label, vs):
+    yield "full", {}
+    if vs == 0.25:
+        yield "no stacks", {"_stacks": False}
+    if vs == 0.25 or (vs == 0.1 and label.startswith("small")):
+        yield "baseline", {"junctions": False}
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
     p.add_argument("--json", metavar="PATH")
     p.add_argument("--page", metavar="PATH")
-    p.add_argument("--quick", action="store_true", help="seed 1 only")
+    p.add_argument("--frames", metavar="DIR", help="keep the simulated runs here and reuse them (default: temporary)")
+    p.add_argument("--quick", action="store_true", help="the small frame of seed 1 at 0.25 and 0.1 µm only")
     args = p.parse_args(argv)
-    if args.quick:
-        args.seeds = args.seeds[:1]
+    frames = FRAMES[:1] if args.quick else FRAMES
+    settings = SETTINGS[:2] if args.quick else SETTINGS
     rows = []
     t_all = time.perf_counter()
+    _warm_up()
     with tempfile.TemporaryDirectory() as tmp:
-        for seed in args.seeds:
-            table = jam_frame(seed, Path(tmp))
-            box = (0.0, 24.0, 0.0, 24.0, 0.0, 24.0)
-            for vs, psf in SETTINGS:
-                frac = voxelize(table, voxel_size=vs, box_um=box, mode="fraction")
+        where = Path(args.frames) if args.frames else Path(tmp)
+        where.mkdir(parents=True, exist_ok=True)
+        for label, preset, scale, seed, box, shape in frames:
+            table = jam_frame(preset, scale, seed, where)
+            for vs, psf, crop in settings:
+                if crop and label not in FINE:
+                    continue
+                imaged = crop_box(box) if crop else box
+                frac = voxelize(table, voxel_size=vs, box_um=imaged, mode="fraction")
                 img = synthetic_tomogram(frac, psf_sigma_um=psf, halo=HALO, noise_sigma=0.6 / SNR, bit_depth=16,
                                          seed=seed)
                 del frac
-                for setting, kw in (("junctions", {}), ("baseline", {"junctions": False})):
+                for setting, kw in _settings(label, vs):
+                    _junctions._SPLIT_STACKS = kw.pop("_stacks", True)
                     t0 = time.perf_counter()
-                    res = segment(img, progress=False, **kw)
+                    res = segment(img, shape=shape, progress=False, **kw)
                     dt = time.perf_counter() - t0
-                    m = match_tables(table, res.table, box_um=box)
-                    d = density_profile_rms(table, res.table, box_um=box)
-                    row = dict(stage="roundtrip", case=f"jam seed {seed}", setting=setting, voxel_um=vs, psf_um=psf,
-                               halo=HALO, snr=SNR, shape=list(img.shape), time_s=dt,
+                    _junctions._SPLIT_STACKS = True
+                    m = match_tables(table, res.table, box_um=imaged)
+                    d = density_profile_rms(table, res.table, box_um=imaged) if not crop else None
+                    row = dict(stage="roundtrip", case=label, setting=setting, voxel_um=vs, psf_um=psf,
+                               box_um=list(imaged), halo=HALO, snr=SNR, shape=list(img.shape), time_s=dt,
                                junctions_s=res.meta["timings_s"].get("junctions_s", 0.0),
                                error=1.0 - m["recall"], error_metric="1 - recall",
-                               **{k: v for k, v in m.items() if k != "pairs"}, density_rms=d["rms"],
-                               density_max_true=d["max_true"], density_max_found=d["max_found"],
+                               **{k: v for k, v in m.items() if k != "pairs"},
+                               density_rms=d["rms"] if d else None, density_max_true=d["max_true"] if d else None,
+                               density_max_found=d["max_found"] if d else None,
                                n_merged=res.meta["n_merged"], warnings=res.meta["warnings"])
                     rows.append(row)
-                    print(f"seed {seed} {vs:g} µm {setting:9s} R {m['recall']:.3f} P {m['precision']:.3f} "
+                    dens = f"rms {d['rms']:.3f} max {d['max_found']:.2f}" if d else "(cube of the wall)"
+                    print(f"{label} {vs:g} µm {setting:9s} R {m['recall']:.3f} P {m['precision']:.3f} "
                           f"n {m['n_true']}/{m['n_found']} normal {m['normal_err_median_deg']:.2f}° "
-                          f"radius {m['radius_err_median']:.3f} rms {d['rms']:.3f} max {d['max_found']:.2f} "
-                          f"{dt:.1f} s", flush=True)
+                          f"radius {m['radius_err_median']:.3f} {dens} {dt:.1f} s", flush=True)
                 del img
     total = time.perf_counter() - t_all
     write_rows(rows, args.json)
     if args.page:
-        mach = machine()
-        lines = ["# Round trip on the model's own walls: jam frame → voxelize → image → segment", "",
-                 "Command: `nice -n 19 python benchmarks/bench_roundtrip.py --json benchmarks/results_roundtrip.json "
-                 f"--page benchmarks/results_roundtrip.md` (total {total:.0f} s, simulations included). Machine: "
-                 f"{mach['cores']} cores, {mach['cpu']}, Python {mach['python']}, commit {mach['commit']}; shared "
-                 "with other jobs, so times are inflated; both settings ran in the same run.", "",
-                 __doc__.split("\n\n")[1].replace("\n", " "), "",
-                 "| wall | voxel µm | PSF µm | setting | true/found | recall | precision | normal med / p90 ° | "
-                 "radius err | density RMS | max density true / found | merged | segment s (junctions s) |",
-                 "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-        for r in rows:
-            lines.append(f"| {r['case']} | {r['voxel_um']:g} | {r['psf_um']:g} | {r['setting']} | {r['n_true']}/"
-                         f"{r['n_found']} | {r['recall']:.3f} | {r['precision']:.3f} | "
-                         f"{r['normal_err_median_deg']:.2f} / {r['normal_err_p90_deg']:.2f} | "
-                         f"{r['radius_err_median']:.3f} | {r['density_rms']:.3f} | {r['density_max_true']:.2f} / "
-                         f"{r['density_max_found']:.2f} | {r['n_merged']} | {r['time_s']:.1f} ({r['junctions_s']:.1f}) |")
-        Path(args.page).write_text("\n".join(lines) + "\n")
+        Path(args.page).write_text(_page(rows, total, args.quick))
+
+
+def _f(v, fmt):
+    return "—" if v is None or v != v else format(v, fmt)
+
+
+def _page(rows, total, quick):
+    mach = machine()
+    lines = ["# Round trip on the model's own walls: jam frame → voxelize → image → segment", "",
+             "Command: `nice -n 19 python benchmarks/bench_roundtrip.py --json benchmarks/results_roundtrip.json "
+             f"--page benchmarks/results_roundtrip.md{' --quick' if quick else ''}` (total {total:.0f} s, "
+             f"simulations included). Machine: {mach['cores']} cores, {mach['cpu']}, Python {mach['python']}, "
+             f"commit {mach['commit']}; shared with other jobs, so times are inflated; all settings ran in the "
+             "same run.", "",
+             __doc__.split("\n\n")[1].replace("\n", " "), "",
+             __doc__.split("\n\n")[2].replace("\n", " "), "",
+             "| wall | voxel µm | setting | true/found | recall | precision | normal med / p90 ° | "
+             "radius err | density RMS | max density true / found | merged | segment s (junctions s) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['case']}{' (16 µm cube)' if r['density_rms'] is None else ''} | {r['voxel_um']:g} | "
+                     f"{r['setting']} | {r['n_true']}/{r['n_found']} | {_f(r['recall'], '.3f')} | "
+                     f"{_f(r['precision'], '.3f')} | {_f(r['normal_err_median_deg'], '.2f')} / "
+                     f"{_f(r['normal_err_p90_deg'], '.2f')} | {_f(r['radius_err_median'], '.3f')} | "
+                     f"{_f(r['density_rms'], '.3f')} | {_f(r['density_max_true'], '.2f')} / "
+                     f"{_f(r['density_max_found'], '.2f')} | {r['n_merged']} | {r['time_s']:.1f} "
+                     f"({r['junctions_s']:.1f}) |")
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":

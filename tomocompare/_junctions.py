@@ -39,7 +39,7 @@ from __future__ import annotations
 from analysis._numba import njit
 import numpy as np
 
-from ._stacks import split_stack
+from ._stacks import split_layer, split_stack
 
 __all__ = ["fit_ratio", "local_normals", "orientation_regions", "split_at_junctions", "absorb_slivers", "SPLIT_FIT_RATIO",
            "MERGE_FIT_RATIO"]
@@ -60,6 +60,9 @@ MIN_COHERENCE = 0.45
 MIN_SHEET_EXTENT = 1.8
 #: Largest angle between the normals of two pieces that may be merged (degrees).
 MERGE_ANGLE_DEG = 10.0
+#: Benchmark hook (benchmarks/bench_roundtrip.py): False skips the face-plane and in-plane splits of
+#: :mod:`tomocompare._stacks` (the junction split as it was before them). Not an option: leave it True.
+_SPLIT_STACKS = True
 
 
 def fit_ratio(count, cov_um2, voxel_volume_um3):
@@ -316,8 +319,11 @@ def split_region(den_box, region, *, voxel_size_um, thickness_um, min_piece, sol
     pieces = _orientation_pieces(region, normals, coh, vs, thickness_um, min_piece)
     if pieces is None:
         pieces = region.astype(np.uint32)
-    pieces, n = _split_stacks(pieces, region, normals, coh, vs, thickness_um, min_piece,
-                              region if solid is None else (solid | region))
+    if _SPLIT_STACKS:
+        pieces, n = _split_stacks(pieces, region, normals, coh, vs, thickness_um, min_piece,
+                                  region if solid is None else (solid | region))
+    else:
+        n = int(pieces.max())
     if n < 2:
         return None, 1
     pieces, n = _merge_pieces(pieces, n, vs, thickness_um)
@@ -376,23 +382,28 @@ def _orientation_pieces(region, normals, coh, vs, thickness_um, min_piece):
     return pieces
 
 
-def _split_stacks(pieces, region, normals, coh, vs, thickness_um, min_piece, solid):
-    """Pieces thicker than ``SPLIT_THICKNESS`` platelets (or whose cylinder exceeds them) split at their faces."""
-    n = int(pieces.max())
+def _thick_and_ratio(pieces, n, vs):
     cnt, s1, s2 = _piece_moments(pieces, n, vs)
     _, cov = _cov(cnt, s1, s2, vs)
     thick = np.sqrt(12.0 * np.maximum(np.linalg.eigvalsh(cov)[:, 0], 0.0))
-    ratio = fit_ratio(cnt, cov, float(np.prod(vs)))
+    return cnt, thick, fit_ratio(cnt, cov, float(np.prod(vs)))
+
+
+def _split_stacks(pieces, region, normals, coh, vs, thickness_um, min_piece, solid):
+    """Pieces thicker than ``SPLIT_THICKNESS`` platelets, or whose cylinder exceeds them, split at their faces
+    (:func:`tomocompare._stacks.split_stack`); what is then one layer and still no disk is split in its
+    plane (:func:`tomocompare._stacks.split_layer`)."""
     from scipy import ndimage as ndi
 
+    n = int(pieces.max())
+    cnt, thick, ratio = _thick_and_ratio(pieces, n, vs)
     in_region = pieces[region]
     out = pieces.copy()
     n_out = n
     shape = np.asarray(pieces.shape)
+    t_max = SPLIT_THICKNESS * thickness_um
     for p, sl in enumerate(ndi.find_objects(pieces), start=1):
-        if sl is None or cnt[p] < 2 * min_piece:
-            continue
-        if not (thick[p] > SPLIT_THICKNESS * thickness_um or ratio[p] > SPLIT_FIT_RATIO):
+        if sl is None or cnt[p] < 2 * min_piece or not (thick[p] > t_max or ratio[p] > SPLIT_FIT_RATIO):
             continue
         # the piece's box with one voxel of margin (C order within it is the order within ``region``)
         box = tuple(slice(max(a.start - 1, 0), min(a.stop + 1, int(m))) for a, m in zip(sl, shape))
@@ -401,6 +412,18 @@ def _split_stacks(pieces, region, normals, coh, vs, thickness_um, min_piece, sol
         sub, k = split_stack(mask, normals[here], coh[here], voxel_size_um=vs, thickness_um=thickness_um,
                              min_piece=min_piece, solid=solid[box])
         if sub is None:
+            sub, k = mask.astype(np.uint32), 1
+        # layers side by side: the pieces one platelet thick that are still no disk
+        c2, t2, r2 = _thick_and_ratio(sub, k, vs)
+        for q in range(1, k + 1):
+            if c2[q] < 2 * min_piece or t2[q] > t_max or r2[q] <= SPLIT_FIT_RATIO:
+                continue
+            part = sub == q
+            lay, m = split_layer(part, voxel_size_um=vs, thickness_um=thickness_um, min_piece=min_piece)
+            if lay is not None:
+                sub[part] = np.where(lay[part] == 1, q, lay[part] - 1 + k).astype(sub.dtype)
+                k += m - 1
+        if k < 2:
             continue
         o = out[box]
         o[mask] = np.where(sub[mask] == 1, p, sub[mask] - 1 + n_out).astype(o.dtype)

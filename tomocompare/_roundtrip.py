@@ -21,6 +21,22 @@ def _axial_angle_deg(a, b):
     return np.degrees(np.arccos(np.clip(np.abs(np.sum(a * b, axis=-1)), 0.0, 1.0)))
 
 
+def _cube_angle_deg(ra, rb):
+    """Misorientation of cubes up to their symmetry: the largest angle between a body axis of ``ra``
+    and the nearest body axis of ``rb``, degrees; ``ra``, ``rb`` (..., 3, 3) rotations (axes as columns)."""
+    c = np.abs(np.einsum("...ki,...kj->...ij", ra, rb))  # |cos| between axis i of a and axis j of b
+    return np.degrees(np.arccos(np.clip(c.max(axis=-1), 0.0, 1.0))).max(axis=-1)
+
+
+def _angles_deg(true, found, ti, fi):
+    """Axial normal angles (platelets), cube misorientation (both tables of cubes with quaternions)."""
+    cubes = (len(true) and np.all(np.asarray(true["shape"]) == "cube") and true.has_quaternions
+             and found.has_quaternions)
+    if cubes:
+        return _cube_angle_deg(true.rotation_matrices[ti], found.rotation_matrices[fi])
+    return _axial_angle_deg(true.normals[ti], found.normals[fi])
+
+
 def inside_box(table: ParticleTable, box_um) -> np.ndarray:
     """True where a particle's axis-aligned extent lies inside ``box_um`` (x0, x1, y0, y1, z0, z1), µm.
 
@@ -50,7 +66,9 @@ def match_tables(true: ParticleTable, found: ParticleTable, *, box_um=None, max_
         Imaged box, µm: recall counts only true particles wholly inside it; precision skips found
         particles with ``touches_edge`` = 1. None: every particle counts.
     max_normal_deg : float
-        Largest axial angle between matched normals, degrees (cubes: the ``n`` column).
+        Largest axial angle between matched normals, degrees (cubes with quaternions in both tables:
+        the misorientation up to the cube's symmetry, the largest angle between a true body axis
+        and the nearest found one).
     centre_factor : float
         Largest centre distance as a fraction of the true radius.
 
@@ -58,7 +76,7 @@ def match_tables(true: ParticleTable, found: ParticleTable, *, box_um=None, max_
     -------
     dict
         ``n_true, n_found`` (counted), ``n_matched, recall, precision``, ``normal_err_median_deg``,
-        ``normal_err_p90_deg``, ``radius_err_median`` (relative, |R_found/R_true − 1|),
+        ``normal_err_p90_deg`` (cubes: misorientation), ``radius_err_median`` (relative, |R_found/R_true − 1|),
         ``centre_err_median_um``, and ``pairs`` ((k, 2) row indices true, found).
     """
     ti = np.arange(len(true)) if box_um is None else np.nonzero(inside_box(true, box_um))[0]
@@ -70,7 +88,7 @@ def match_tables(true: ParticleTable, found: ParticleTable, *, box_um=None, max_
     pairs = []
     if len(true) and len(found):
         d = np.linalg.norm(tc[:, None, :] - fc[None, :, :], axis=2)
-        ang = _axial_angle_deg(true.normals[:, None, :], found.normals[None, :, :])
+        ang = _angles_deg(true, found, np.arange(len(true))[:, None], np.arange(len(found))[None, :])
         ok = (d < centre_factor * np.asarray(true["radius"])[:, None]) & (ang <= max_normal_deg)
         cand = np.argwhere(ok)
         order = np.argsort(d[ok], kind="stable")
@@ -89,7 +107,7 @@ def match_tables(true: ParticleTable, found: ParticleTable, *, box_um=None, max_
     precision = float(in_f.sum() / n_found) if n_found else float("nan")
     m = pairs[in_t]
     if len(m):
-        nerr = _axial_angle_deg(true.normals[m[:, 0]], found.normals[m[:, 1]])
+        nerr = _angles_deg(true, found, m[:, 0], m[:, 1])
         rerr = np.abs(np.asarray(found["radius"])[m[:, 1]] / np.asarray(true["radius"])[m[:, 0]] - 1.0)
         cerr = np.linalg.norm(tc[m[:, 0]] - fc[m[:, 1]], axis=1)
         stats = (float(np.median(nerr)), float(np.percentile(nerr, 90)), float(np.median(rerr)),

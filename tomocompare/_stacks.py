@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["face_planes", "split_stack", "FACE_ANGLE_DEG", "FACE_OFFSET", "SEED_DEPTH"]
+__all__ = ["face_planes", "split_stack", "split_layer", "FACE_ANGLE_DEG", "FACE_OFFSET", "SEED_DEPTH"]
 
 #: Largest angle between a surface voxel's normal and its face plane's (degrees).
 FACE_ANGLE_DEG = 4.0
@@ -217,3 +217,53 @@ def split_stack(region, normals, coherence, *, voxel_size_um, thickness_um, min_
         pieces = lut[pieces]
         n_p = int(keep.sum())
     return (pieces, n_p) if n_p >= 2 else (None, 1)
+
+
+def split_layer(region, *, voxel_size_um, thickness_um, min_piece):
+    """Split one layer of platelets lying side by side (rim on rim, overlapping rims) in its plane.
+
+    The region (bool mask in its box, one platelet thick) is projected onto its plane (the two
+    largest axes of its covariance) at the voxel pitch; the projection's distance map has one
+    maximum per disk, and a neck between two disks. Seeds: maxima at least ``1.5 t`` apart and
+    ``t`` deep (scikit-image ``peak_local_max``); the plane is divided by a watershed of the
+    negated distance map; each voxel takes the label of its pixel. Returns (uint32 pieces, count)
+    or (None, 1) when the projection shows one disk.
+    """
+    from scipy import ndimage as ndi
+    from skimage.feature import peak_local_max
+    from skimage.segmentation import watershed
+
+    vs = np.asarray(voxel_size_um, np.float64)
+    h = float(vs.min())
+    t = float(thickness_um)
+    idx = np.nonzero(region)
+    p = np.stack(idx, axis=1) * vs
+    _, v = _extent(p)
+    uv = (p - p.mean(axis=0)) @ v[:, 1:]
+    pix = np.floor((uv - uv.min(axis=0)) / h).astype(np.int64)
+    img = np.zeros(tuple(pix.max(axis=0) + 3), bool)
+    img[pix[:, 0] + 1, pix[:, 1] + 1] = True
+    img = ndi.binary_fill_holes(ndi.binary_closing(img, iterations=1) | img)
+    dist = ndi.distance_transform_edt(img) * h
+    peaks = peak_local_max(dist, min_distance=max(2, int(round(1.5 * t / h))), threshold_abs=t,
+                           exclude_border=False)
+    if len(peaks) < 2:
+        return None, 1
+    markers = np.zeros(img.shape, np.int32)
+    markers[tuple(peaks.T)] = np.arange(1, len(peaks) + 1)
+    lab2 = watershed(-dist, markers, mask=img)
+    pieces = np.zeros(region.shape, np.uint32)
+    pieces[idx] = lab2[pix[:, 0] + 1, pix[:, 1] + 1]
+    sizes = np.bincount(pieces[idx], minlength=len(peaks) + 1)
+    keep = sizes >= min_piece
+    keep[0] = False
+    if keep.sum() < 2:
+        return None, 1
+    if not keep[1:].all():  # pieces below the smallest platelet go to the nearest kept one
+        lut = np.zeros(len(peaks) + 1, np.uint32)
+        lut[keep] = np.arange(1, int(keep.sum()) + 1, dtype=np.uint32)
+        pieces = lut[pieces]
+        _, near = ndi.distance_transform_edt(pieces == 0, sampling=vs, return_indices=True)
+        miss = region & (pieces == 0)
+        pieces[miss] = pieces[tuple(a[miss] for a in near)]
+    return pieces, int(keep.sum())
