@@ -21,9 +21,16 @@ thicker than ``SPLIT_THICKNESS`` platelets, the split:
    sheet (a strip of rim, whose tensor normal is radial: second extent < ``MIN_SHEET_EXTENT`` t),
    are given up;
 3. gives the voxels left (junctions, rims) to the nearest piece (Euclidean distance transform);
-4. merges pieces of the same region whose normals agree, whose planes coincide and whose union
+4. splits the pieces that are still thicker than ``SPLIT_THICKNESS`` platelets or no disk —
+   platelets lying on one another at 0–25° with no gap, platelets side by side in one layer —
+   by the planes of their visible faces and in their plane (:mod:`tomocompare._stacks`);
+5. merges pieces of the same region whose normals agree, whose planes coincide and whose union
    is itself a disk (fit ratio ≤ ``MERGE_FIT_RATIO``): the two halves of a platelet crossed by
-   another in an X, or a platelet cut by a rim lying on it.
+   another in an X, or a platelet cut by a rim lying on it; small pieces that are no disk (the
+   wedge the blur fills between two tilted faces) go to their nearest neighbour.
+
+Before the split, slivers that earlier cuts left against a larger region (:func:`absorb_slivers`)
+join it.
 
 The split is decided from the labels and the denoised grey values of each region's box only,
 so the chunked and the whole-volume pipelines give the same result.
@@ -39,18 +46,13 @@ from __future__ import annotations
 from analysis._numba import njit
 import numpy as np
 
-from ._stacks import split_layer, split_stack
+from ._pieces import (MERGE_FIT_RATIO, SPLIT_FIT_RATIO, SPLIT_THICKNESS, absorb_slivers, dissolve_fragments,
+                      fit_ratio, piece_cov, piece_moments)
+from ._stacks import split_merged_pieces
 
 __all__ = ["fit_ratio", "local_normals", "orientation_regions", "split_at_junctions", "absorb_slivers", "SPLIT_FIT_RATIO",
            "MERGE_FIT_RATIO"]
 
-#: Regions whose equivalent cylinder exceeds their voxel volume by this factor are split.
-SPLIT_FIT_RATIO = 1.12
-#: ... and so are regions thicker than this many platelet thicknesses (stacks at small angles).
-SPLIT_THICKNESS = 1.4
-#: Pieces are merged only when their union's equivalent cylinder is within this factor of its voxels
-#: (two halves of a disk of radius R crossed by a platelet of thickness t: ≈ 1 / (1 − 2t/(πR))).
-MERGE_FIT_RATIO = 1.3
 #: Largest angle between a voxel's normal and its region seed's normal (degrees).
 MAX_ANGLE_DEG = 9.0
 #: Lowest coherence for a voxel to seed or join a region.
@@ -63,30 +65,6 @@ MERGE_ANGLE_DEG = 10.0
 #: Benchmark hook (benchmarks/bench_roundtrip.py): False skips the face-plane and in-plane splits of
 #: :mod:`tomocompare._stacks` (the junction split as it was before them). Not an option: leave it True.
 _SPLIT_STACKS = True
-
-
-def fit_ratio(count, cov_um2, voxel_volume_um3):
-    """Equivalent-cylinder volume over voxel volume, per region.
-
-    Parameters
-    ----------
-    count : int array (n,)
-        Voxels per region.
-    cov_um2 : float array (n, 3, 3)
-        Covariance of each region's solid, µm² (:meth:`MomentAccumulator.covariance_um2`).
-    voxel_volume_um3 : float
-
-    Returns
-    -------
-    ndarray (n,)
-        ``π R² t / V`` with ``t = sqrt(12 c_min)``, ``R = 2 sqrt(mean of the other two)``: 1 for a
-        solid cylinder of any size, > 1 for solids that are not one disk (an L, T, X of disks).
-    """
-    w = np.maximum(np.linalg.eigvalsh(cov_um2), 0.0)
-    t = np.sqrt(12.0 * w[:, 0])
-    r2 = 4.0 * 0.5 * (w[:, 1] + w[:, 2])
-    vol = np.maximum(np.asarray(count, np.float64), 1.0) * float(voxel_volume_um3)
-    return np.pi * r2 * t / vol
 
 
 def local_normals(den, mask, *, sigma_vox: float, rho_vox: float, voxel_size_um=(1.0, 1.0, 1.0)):
@@ -233,38 +211,16 @@ def orientation_regions(mask, normals, coherence, *, max_angle_deg=None, min_coh
     return lab
 
 
-def _piece_moments(lab, n, vs):
-    """count (n+1,), centroid µm (n+1, 3), second-moment sums µm² (n+1, 3, 3) about the origin."""
-    idx = np.nonzero(lab)
-    l = lab[idx]
-    p = np.stack(idx, axis=1).astype(np.float64) * np.asarray(vs)
-    cnt = np.bincount(l, minlength=n + 1).astype(np.float64)
-    s1 = np.stack([np.bincount(l, p[:, a], minlength=n + 1) for a in range(3)], axis=1)
-    s2 = np.zeros((n + 1, 3, 3))
-    for a in range(3):
-        for b in range(a, 3):
-            s2[:, a, b] = s2[:, b, a] = np.bincount(l, p[:, a] * p[:, b], minlength=n + 1)
-    return cnt, s1, s2
-
-
-def _cov(cnt, s1, s2, vs):
-    m = np.maximum(cnt, 1.0)
-    c = s1 / m[..., None]
-    cov = s2 / m[..., None, None] - c[..., :, None] * c[..., None, :]
-    cov = cov + np.diag(np.asarray(vs, np.float64) ** 2 / 12.0)
-    return c, cov
-
-
 def _merge_pieces(lab, n, vs, thickness_um):
     """Greedy merge of parallel, coplanar pieces whose union is one disk; returns relabelled ``lab``, count."""
-    cnt, s1, s2 = _piece_moments(lab, n, vs)
+    cnt, s1, s2 = piece_moments(lab, n, vs)
     vvox = float(np.prod(vs))
     parent = np.arange(n + 1)
     while True:
         groups = [g for g in range(1, n + 1) if parent[g] == g]
         if len(groups) < 2:
             break
-        c, cov = _cov(cnt[groups], s1[groups], s2[groups], vs)
+        c, cov = piece_cov(cnt[groups], s1[groups], s2[groups], vs)
         w, v = np.linalg.eigh(cov)
         nrm = v[:, :, 0]
         thick = np.sqrt(12.0 * np.maximum(w[:, 0], 0))
@@ -280,7 +236,7 @@ def _merge_pieces(lab, n, vs, thickness_um):
                 if abs(float((c[a] - c[b]) @ nm)) > tol:
                     continue
                 ga, gb = groups[a], groups[b]
-                uc, ucov = _cov(cnt[ga] + cnt[gb], s1[ga] + s1[gb], s2[ga] + s2[gb], vs)
+                uc, ucov = piece_cov(cnt[ga] + cnt[gb], s1[ga] + s1[gb], s2[ga] + s2[gb], vs)
                 ratio = float(fit_ratio(np.array([cnt[ga] + cnt[gb]]), ucov[None], vvox)[0])
                 if ratio <= MERGE_FIT_RATIO and (best is None or ratio < best[0]):
                     best = (ratio, ga, gb)
@@ -320,39 +276,17 @@ def split_region(den_box, region, *, voxel_size_um, thickness_um, min_piece, sol
     if pieces is None:
         pieces = region.astype(np.uint32)
     if _SPLIT_STACKS:
-        pieces, n = _split_stacks(pieces, region, normals, coh, vs, thickness_um, min_piece,
-                                  region if solid is None else (solid | region))
+        pieces, n = split_merged_pieces(pieces, region, normals, coh, voxel_size_um=vs, thickness_um=thickness_um,
+                                        min_piece=min_piece, solid=region if solid is None else (solid | region))
     else:
         n = int(pieces.max())
     if n < 2:
         return None, 1
     pieces, n = _merge_pieces(pieces, n, vs, thickness_um)
-    pieces, n = _dissolve_fragments(pieces, region, n, vs, min_piece)
+    pieces, n = dissolve_fragments(pieces, region, n, vs, min_piece)
     if n < 2:
         return None, 1
     return pieces, n
-
-
-def _dissolve_fragments(pieces, region, n, vs, min_piece):
-    """Pieces below 4 × ``min_piece`` that are no disk (fit ratio > ``MERGE_FIT_RATIO``) go to the nearest piece."""
-    from scipy import ndimage as ndi
-
-    if n < 2:
-        return pieces, n
-    cnt, s1, s2 = _piece_moments(pieces, n, vs)
-    _, cov = _cov(cnt, s1, s2, vs)
-    ratio = fit_ratio(cnt, cov, float(np.prod(vs)))
-    keep = ~((cnt < 4 * min_piece) & (ratio > MERGE_FIT_RATIO))
-    keep[0] = False
-    if keep[1:].all() or not keep.any():
-        return pieces, n
-    lut = np.zeros(n + 1, np.uint32)
-    lut[keep] = np.arange(1, int(keep.sum()) + 1, dtype=np.uint32)
-    pieces = lut[pieces]
-    _, near = ndi.distance_transform_edt(pieces == 0, sampling=vs, return_indices=True)
-    miss = region & (pieces == 0)
-    pieces[miss] = pieces[tuple(a[miss] for a in near)]
-    return pieces, int(keep.sum())
 
 
 def _orientation_pieces(region, normals, coh, vs, thickness_um, min_piece):
@@ -364,8 +298,8 @@ def _orientation_pieces(region, normals, coh, vs, thickness_um, min_piece):
     if n < 2:
         return None
     # pieces that are no sheet (a strip of rim: one in-plane extent about the thickness) are given up
-    cnt, s1, s2 = _piece_moments(pieces, n, vs)
-    _, cov = _cov(cnt, s1, s2, vs)
+    cnt, s1, s2 = piece_moments(pieces, n, vs)
+    _, cov = piece_cov(cnt, s1, s2, vs)
     w = np.maximum(np.linalg.eigvalsh(cov), 0.0)
     sheet = np.sqrt(12.0 * w[:, 1]) >= MIN_SHEET_EXTENT * thickness_um
     sheet[0] = False
@@ -380,106 +314,6 @@ def _orientation_pieces(region, normals, coh, vs, thickness_um, min_piece):
         _, near = ndi.distance_transform_edt(pieces == 0, sampling=vs, return_indices=True)
         pieces[miss] = pieces[tuple(a[miss] for a in near)]
     return pieces
-
-
-def _thick_and_ratio(pieces, n, vs):
-    cnt, s1, s2 = _piece_moments(pieces, n, vs)
-    _, cov = _cov(cnt, s1, s2, vs)
-    thick = np.sqrt(12.0 * np.maximum(np.linalg.eigvalsh(cov)[:, 0], 0.0))
-    return cnt, thick, fit_ratio(cnt, cov, float(np.prod(vs)))
-
-
-def _split_stacks(pieces, region, normals, coh, vs, thickness_um, min_piece, solid):
-    """Pieces thicker than ``SPLIT_THICKNESS`` platelets, or whose cylinder exceeds them, split at their faces
-    (:func:`tomocompare._stacks.split_stack`); what is then one layer and still no disk is split in its
-    plane (:func:`tomocompare._stacks.split_layer`)."""
-    from scipy import ndimage as ndi
-
-    n = int(pieces.max())
-    cnt, thick, ratio = _thick_and_ratio(pieces, n, vs)
-    in_region = pieces[region]
-    out = pieces.copy()
-    n_out = n
-    shape = np.asarray(pieces.shape)
-    t_max = SPLIT_THICKNESS * thickness_um
-    for p, sl in enumerate(ndi.find_objects(pieces), start=1):
-        if sl is None or cnt[p] < 2 * min_piece or not (thick[p] > t_max or ratio[p] > SPLIT_FIT_RATIO):
-            continue
-        # the piece's box with one voxel of margin (C order within it is the order within ``region``)
-        box = tuple(slice(max(a.start - 1, 0), min(a.stop + 1, int(m))) for a, m in zip(sl, shape))
-        mask = pieces[box] == p
-        here = in_region == p
-        sub, k = split_stack(mask, normals[here], coh[here], voxel_size_um=vs, thickness_um=thickness_um,
-                             min_piece=min_piece, solid=solid[box])
-        if sub is None:
-            sub, k = mask.astype(np.uint32), 1
-        # layers side by side: the pieces one platelet thick that are still no disk
-        c2, t2, r2 = _thick_and_ratio(sub, k, vs)
-        for q in range(1, k + 1):
-            if c2[q] < 2 * min_piece or t2[q] > t_max or r2[q] <= SPLIT_FIT_RATIO:
-                continue
-            part = sub == q
-            lay, m = split_layer(part, voxel_size_um=vs, thickness_um=thickness_um, min_piece=min_piece)
-            if lay is not None:
-                sub[part] = np.where(lay[part] == 1, q, lay[part] - 1 + k).astype(sub.dtype)
-                k += m - 1
-        if k < 2:
-            continue
-        o = out[box]
-        o[mask] = np.where(sub[mask] == 1, p, sub[mask] - 1 + n_out).astype(o.dtype)
-        n_out += k - 1
-    return out, n_out
-
-
-def absorb_slivers(labels, acc, *, max_voxels, voxel_size_um, min_extent_um):
-    """Slivers that touch another region join the one they touch most (in place).
-
-    Cuts leave slivers (a band of a contact, the wedge between two tilted faces) that are no
-    platelet: regions below ``max_voxels``, and, below 4 × ``max_voxels``, strips (second extent,
-    sqrt(12 × middle covariance eigenvalue), below ``min_extent_um``) and regions that are no disk
-    (:func:`fit_ratio` above ``MERGE_FIT_RATIO``: a wedge). Regions touching the volume's
-    faces are left (a platelet cut by the field of view). ``labels`` is modified and ``acc``
-    (:class:`tomocompare._regions.MomentAccumulator`) updated (moments are additive). Returns the
-    number of regions absorbed.
-    """
-    from scipy import ndimage as ndi
-
-    shape = np.asarray(labels.shape)
-    ids = np.nonzero((acc.count > 0) & (acc.count < 4 * max_voxels))[0]
-    ids = ids[ids > 0]
-    ext = np.sqrt(12.0 * np.maximum(np.linalg.eigvalsh(acc.covariance_um2(voxel_size_um)[ids])[:, 1], 0.0))
-    inner = np.all((acc.bbmin[ids] > 0) & (acc.bbmax[ids] < shape - 1), axis=1)
-    cov = acc.covariance_um2(voxel_size_um)[ids]
-    ratio = fit_ratio(acc.count[ids], cov, float(np.prod(voxel_size_um)))
-    small = ids[inner & ((acc.count[ids] < max_voxels) | (ext < min_extent_um) | (ratio > MERGE_FIT_RATIO))]
-    done = 0
-    for s in small[np.argsort(acc.count[small], kind="stable")]:
-        if acc.count[s] == 0:
-            continue
-        lo = np.maximum(acc.bbmin[s] - 1, 0)
-        hi = np.minimum(acc.bbmax[s] + 2, shape)
-        box = tuple(slice(a, b) for a, b in zip(lo, hi))
-        lab_box = np.asarray(labels[box])
-        reg = lab_box == s
-        ring = lab_box[ndi.binary_dilation(reg) & ~reg]
-        ring = ring[(ring > 0) & (ring != s)]
-        if ring.size == 0:
-            continue
-        vals, cnt = np.unique(ring, return_counts=True)
-        to = int(vals[np.argmax(cnt)])
-        out = lab_box.copy()
-        out[reg] = to
-        labels[box] = out
-        acc.count[to] += acc.count[s]
-        acc.s1[to] += acc.s1[s]
-        acc.s2[to] += acc.s2[s]
-        acc.bbmin[to] = np.minimum(acc.bbmin[to], acc.bbmin[s])
-        acc.bbmax[to] = np.maximum(acc.bbmax[to], acc.bbmax[s])
-        acc.count[s] = 0
-        acc.s1[s] = 0
-        acc.s2[s] = 0
-        done += 1
-    return done
 
 
 def split_at_junctions(labels, den, acc, *, voxel_size_um, thickness_um, min_size, margin_vox=None, log=None):

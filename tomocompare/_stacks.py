@@ -32,7 +32,9 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["face_planes", "split_stack", "split_layer", "FACE_ANGLE_DEG", "FACE_OFFSET", "SEED_DEPTH"]
+from ._pieces import SPLIT_FIT_RATIO, SPLIT_THICKNESS, thick_and_ratio
+
+__all__ = ["face_planes", "split_stack", "split_layer", "split_merged_pieces", "FACE_ANGLE_DEG", "FACE_OFFSET", "SEED_DEPTH"]
 
 #: Largest angle between a surface voxel's normal and its face plane's (degrees).
 FACE_ANGLE_DEG = 4.0
@@ -267,3 +269,46 @@ def split_layer(region, *, voxel_size_um, thickness_um, min_piece):
         miss = region & (pieces == 0)
         pieces[miss] = pieces[tuple(a[miss] for a in near)]
     return pieces, int(keep.sum())
+
+
+def split_merged_pieces(pieces, region, normals, coh, *, voxel_size_um, thickness_um, min_piece, solid):
+    """Pieces thicker than ``SPLIT_THICKNESS`` platelets, or whose cylinder exceeds them, split at their faces
+    (:func:`tomocompare._stacks.split_stack`); what is then one layer and still no disk is split in its
+    plane (:func:`tomocompare._stacks.split_layer`)."""
+    from scipy import ndimage as ndi
+
+    vs = np.asarray(voxel_size_um, np.float64)
+    n = int(pieces.max())
+    cnt, thick, ratio = thick_and_ratio(pieces, n, vs)
+    in_region = pieces[region]
+    out = pieces.copy()
+    n_out = n
+    shape = np.asarray(pieces.shape)
+    t_max = SPLIT_THICKNESS * thickness_um
+    for p, sl in enumerate(ndi.find_objects(pieces), start=1):
+        if sl is None or cnt[p] < 2 * min_piece or not (thick[p] > t_max or ratio[p] > SPLIT_FIT_RATIO):
+            continue
+        # the piece's box with one voxel of margin (C order within it is the order within ``region``)
+        box = tuple(slice(max(a.start - 1, 0), min(a.stop + 1, int(m))) for a, m in zip(sl, shape))
+        mask = pieces[box] == p
+        here = in_region == p
+        sub, k = split_stack(mask, normals[here], coh[here], voxel_size_um=vs, thickness_um=thickness_um,
+                             min_piece=min_piece, solid=solid[box])
+        if sub is None:
+            sub, k = mask.astype(np.uint32), 1
+        # layers side by side: the pieces one platelet thick that are still no disk
+        c2, t2, r2 = thick_and_ratio(sub, k, vs)
+        for q in range(1, k + 1):
+            if c2[q] < 2 * min_piece or t2[q] > t_max or r2[q] <= SPLIT_FIT_RATIO:
+                continue
+            part = sub == q
+            lay, m = split_layer(part, voxel_size_um=vs, thickness_um=thickness_um, min_piece=min_piece)
+            if lay is not None:
+                sub[part] = np.where(lay[part] == 1, q, lay[part] - 1 + k).astype(sub.dtype)
+                k += m - 1
+        if k < 2:
+            continue
+        o = out[box]
+        o[mask] = np.where(sub[mask] == 1, p, sub[mask] - 1 + n_out).astype(o.dtype)
+        n_out += k - 1
+    return out, n_out

@@ -8,7 +8,7 @@ platelet's lowest rim point rests on the other's face, so there is no gap and no
 import numpy as np
 import pytest
 
-from tomocompare._junctions import absorb_slivers
+from tomocompare._pieces import absorb_slivers
 from tomocompare._regions import MomentAccumulator
 from tomocompare._roundtrip import match_tables
 from tomocompare._stacks import face_planes

@@ -1,0 +1,150 @@
+"""Regions as solids: their moments, the fit ratio of their equivalent cylinder, slivers and fragments.
+
+Shared by the junction split (:mod:`tomocompare._junctions`) and the stack split
+(:mod:`tomocompare._stacks`): moments of the pieces of one region's box (``np.bincount``, one
+pass), the fit ratio that says whether a solid is one disk, and the clean-up of what cuts leave
+behind — slivers against a larger region, small fragments that are no disk.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["fit_ratio", "piece_moments", "piece_cov", "thick_and_ratio", "dissolve_fragments", "absorb_slivers",
+           "SPLIT_FIT_RATIO", "SPLIT_THICKNESS", "MERGE_FIT_RATIO"]
+
+#: Regions whose equivalent cylinder exceeds their voxel volume by this factor are split.
+SPLIT_FIT_RATIO = 1.12
+#: ... and so are regions thicker than this many platelet thicknesses (stacks at small angles).
+SPLIT_THICKNESS = 1.4
+#: Pieces are merged only when their union's equivalent cylinder is within this factor of its voxels
+#: (two halves of a disk of radius R crossed by a platelet of thickness t: ≈ 1 / (1 − 2t/(πR))).
+MERGE_FIT_RATIO = 1.3
+
+
+def fit_ratio(count, cov_um2, voxel_volume_um3):
+    """Equivalent-cylinder volume over voxel volume, per region.
+
+    Parameters
+    ----------
+    count : int array (n,)
+        Voxels per region.
+    cov_um2 : float array (n, 3, 3)
+        Covariance of each region's solid, µm² (:meth:`MomentAccumulator.covariance_um2`).
+    voxel_volume_um3 : float
+
+    Returns
+    -------
+    ndarray (n,)
+        ``π R² t / V`` with ``t = sqrt(12 c_min)``, ``R = 2 sqrt(mean of the other two)``: 1 for a
+        solid cylinder of any size, > 1 for solids that are not one disk (an L, T, X of disks).
+    """
+    w = np.maximum(np.linalg.eigvalsh(cov_um2), 0.0)
+    t = np.sqrt(12.0 * w[:, 0])
+    r2 = 4.0 * 0.5 * (w[:, 1] + w[:, 2])
+    vol = np.maximum(np.asarray(count, np.float64), 1.0) * float(voxel_volume_um3)
+    return np.pi * r2 * t / vol
+
+
+def piece_moments(lab, n, vs):
+    """count (n+1,), centroid µm (n+1, 3), second-moment sums µm² (n+1, 3, 3) about the origin."""
+    idx = np.nonzero(lab)
+    l = lab[idx]
+    p = np.stack(idx, axis=1).astype(np.float64) * np.asarray(vs)
+    cnt = np.bincount(l, minlength=n + 1).astype(np.float64)
+    s1 = np.stack([np.bincount(l, p[:, a], minlength=n + 1) for a in range(3)], axis=1)
+    s2 = np.zeros((n + 1, 3, 3))
+    for a in range(3):
+        for b in range(a, 3):
+            s2[:, a, b] = s2[:, b, a] = np.bincount(l, p[:, a] * p[:, b], minlength=n + 1)
+    return cnt, s1, s2
+
+
+def piece_cov(cnt, s1, s2, vs):
+    """Centroids µm (n+1, 3) and covariances µm² (n+1, 3, 3) from :func:`piece_moments` (voxel extent included)."""
+    m = np.maximum(cnt, 1.0)
+    c = s1 / m[..., None]
+    cov = s2 / m[..., None, None] - c[..., :, None] * c[..., None, :]
+    cov = cov + np.diag(np.asarray(vs, np.float64) ** 2 / 12.0)
+    return c, cov
+
+
+def thick_and_ratio(pieces, n, vs):
+    """Voxel counts, moment thickness ``sqrt(12 λ_min)`` (µm) and :func:`fit_ratio` of pieces 1..n (index 0 unused)."""
+    cnt, s1, s2 = piece_moments(pieces, n, vs)
+    _, cov = piece_cov(cnt, s1, s2, vs)
+    thick = np.sqrt(12.0 * np.maximum(np.linalg.eigvalsh(cov)[:, 0], 0.0))
+    return cnt, thick, fit_ratio(cnt, cov, float(np.prod(vs)))
+
+
+def dissolve_fragments(pieces, region, n, vs, min_piece):
+    """Pieces below 4 × ``min_piece`` that are no disk (fit ratio > ``MERGE_FIT_RATIO``) go to the nearest piece."""
+    from scipy import ndimage as ndi
+
+    if n < 2:
+        return pieces, n
+    cnt, s1, s2 = piece_moments(pieces, n, vs)
+    _, cov = piece_cov(cnt, s1, s2, vs)
+    ratio = fit_ratio(cnt, cov, float(np.prod(vs)))
+    keep = ~((cnt < 4 * min_piece) & (ratio > MERGE_FIT_RATIO))
+    keep[0] = False
+    if keep[1:].all() or not keep.any():
+        return pieces, n
+    lut = np.zeros(n + 1, np.uint32)
+    lut[keep] = np.arange(1, int(keep.sum()) + 1, dtype=np.uint32)
+    pieces = lut[pieces]
+    _, near = ndi.distance_transform_edt(pieces == 0, sampling=vs, return_indices=True)
+    miss = region & (pieces == 0)
+    pieces[miss] = pieces[tuple(a[miss] for a in near)]
+    return pieces, int(keep.sum())
+
+
+def absorb_slivers(labels, acc, *, max_voxels, voxel_size_um, min_extent_um):
+    """Slivers that touch another region join the one they touch most (in place).
+
+    Cuts leave slivers (a band of a contact, the wedge between two tilted faces) that are no
+    platelet: regions below ``max_voxels``, and, below 4 × ``max_voxels``, strips (second extent,
+    sqrt(12 × middle covariance eigenvalue), below ``min_extent_um``) and regions that are no disk
+    (:func:`fit_ratio` above ``MERGE_FIT_RATIO``: a wedge). Regions touching the volume's
+    faces are left (a platelet cut by the field of view). ``labels`` is modified and ``acc``
+    (:class:`tomocompare._regions.MomentAccumulator`) updated (moments are additive). Returns the
+    number of regions absorbed.
+    """
+    from scipy import ndimage as ndi
+
+    shape = np.asarray(labels.shape)
+    ids = np.nonzero((acc.count > 0) & (acc.count < 4 * max_voxels))[0]
+    ids = ids[ids > 0]
+    ext = np.sqrt(12.0 * np.maximum(np.linalg.eigvalsh(acc.covariance_um2(voxel_size_um)[ids])[:, 1], 0.0))
+    inner = np.all((acc.bbmin[ids] > 0) & (acc.bbmax[ids] < shape - 1), axis=1)
+    cov = acc.covariance_um2(voxel_size_um)[ids]
+    ratio = fit_ratio(acc.count[ids], cov, float(np.prod(voxel_size_um)))
+    small = ids[inner & ((acc.count[ids] < max_voxels) | (ext < min_extent_um) | (ratio > MERGE_FIT_RATIO))]
+    done = 0
+    for s in small[np.argsort(acc.count[small], kind="stable")]:
+        if acc.count[s] == 0:
+            continue
+        lo = np.maximum(acc.bbmin[s] - 1, 0)
+        hi = np.minimum(acc.bbmax[s] + 2, shape)
+        box = tuple(slice(a, b) for a, b in zip(lo, hi))
+        lab_box = np.asarray(labels[box])
+        reg = lab_box == s
+        ring = lab_box[ndi.binary_dilation(reg) & ~reg]
+        ring = ring[(ring > 0) & (ring != s)]
+        if ring.size == 0:
+            continue
+        vals, cnt = np.unique(ring, return_counts=True)
+        to = int(vals[np.argmax(cnt)])
+        out = lab_box.copy()
+        out[reg] = to
+        labels[box] = out
+        acc.count[to] += acc.count[s]
+        acc.s1[to] += acc.s1[s]
+        acc.s2[to] += acc.s2[s]
+        acc.bbmin[to] = np.minimum(acc.bbmin[to], acc.bbmin[s])
+        acc.bbmax[to] = np.maximum(acc.bbmax[to], acc.bbmax[s])
+        acc.count[s] = 0
+        acc.s1[s] = 0
+        acc.s2[s] = 0
+        done += 1
+    return done
