@@ -272,9 +272,14 @@ def split_layer(region, *, voxel_size_um, thickness_um, min_piece):
 
 
 def split_merged_pieces(pieces, region, normals, coh, *, voxel_size_um, thickness_um, min_piece, solid):
-    """Pieces thicker than ``SPLIT_THICKNESS`` platelets, or whose cylinder exceeds them, split at their faces
-    (:func:`tomocompare._stacks.split_stack`); what is then one layer and still no disk is split in its
-    plane (:func:`tomocompare._stacks.split_layer`)."""
+    """Split the pieces of one region that are no single platelet; returns (uint32 pieces, count).
+
+    Pieces thicker than ``SPLIT_THICKNESS`` platelets, or whose cylinder exceeds their voxels by
+    ``SPLIT_FIT_RATIO``, are split at their faces (:func:`split_stack`); what the faces show as
+    one platelet and is still no disk is split in its plane (:func:`split_layer`). ``pieces``
+    (uint32, 0 outside ``region``) come with ``normals``, ``coh`` at ``np.nonzero(region)``;
+    ``solid``: every solid voxel of the box. New pieces are numbered after the existing ones.
+    """
     from scipy import ndimage as ndi
 
     vs = np.asarray(voxel_size_um, np.float64)
@@ -296,10 +301,10 @@ def split_merged_pieces(pieces, region, normals, coh, *, voxel_size_um, thicknes
                              min_piece=min_piece, solid=solid[box])
         if sub is None:
             sub, k = mask.astype(np.uint32), 1
-        # layers side by side: the pieces one platelet thick that are still no disk
-        c2, t2, r2 = thick_and_ratio(sub, k, vs)
+        # layers side by side: the pieces that are still no disk (what the faces show as one platelet)
+        c2, _, r2 = thick_and_ratio(sub, k, vs)
         for q in range(1, k + 1):
-            if c2[q] < 2 * min_piece or t2[q] > t_max or r2[q] <= SPLIT_FIT_RATIO:
+            if c2[q] < 2 * min_piece or r2[q] <= SPLIT_FIT_RATIO:
                 continue
             part = sub == q
             lay, m = split_layer(part, voxel_size_um=vs, thickness_um=thickness_um, min_piece=min_piece)

@@ -35,6 +35,18 @@ def test_platelets_resting_on_each_other_with_no_gap_are_split(tilt_deg, shift_u
     assert res.table["merged"].sum() == 0
 
 
+@pytest.mark.parametrize("gap_um", [0.0, -0.4])
+def test_platelets_side_by_side_in_one_layer_are_split_in_their_plane(gap_um):
+    # two coplanar disks (normal x, R 2), rims touching (gap 0) or overlapping by 0.4 µm
+    table = _platelets([(3.0, 2.5, 3.0, 2.0, 1, 0, 0), (3.0, 2.5 + 4.0 + gap_um, 3.0, 2.0, 1, 0, 0)])
+    res = segment(_image(table, (0.0, 6.0, 0.0, 9.0, 0.0, 6.0)), threshold="midpoint", thickness_um=T,
+                  progress=False)
+    m = match_tables(table, res.table)
+    assert m["recall"] == 1.0 and m["precision"] == 1.0, len(res.table)
+    assert m["radius_err_median"] < 0.06
+    assert res.table["merged"].sum() == 0
+
+
 def test_face_planes_finds_the_two_faces_of_a_tilted_pair_and_not_the_rim():
     # surface points of two planes (normals 10° apart, 1 µm apart) and of a curved strip (a rim)
     rng = np.random.default_rng(0)
