@@ -107,8 +107,13 @@ def main(argv=None):
     p.add_argument("--page", metavar="PATH")
     p.add_argument("--frames", metavar="DIR", help="keep the simulated runs here and reuse them (default: temporary)")
     p.add_argument("--quick", action="store_true", help="the small frame of seed 1 at 0.25 and 0.1 µm only")
+    p.add_argument("--only", metavar="TEXT", action="append",
+                   help="only the walls whose label contains TEXT (repeatable); their rows replace those of the "
+                        "same walls in an existing --json, the others are kept")
     args = p.parse_args(argv)
     frames = FRAMES[:1] if args.quick else FRAMES
+    if args.only:
+        frames = [f for f in frames if any(o in f[0] for o in args.only)]
     settings = SETTINGS[:2] if args.quick else SETTINGS
     rows = []
     t_all = time.perf_counter()
@@ -149,23 +154,34 @@ def main(argv=None):
                           f"radius {m['radius_err_median']:.3f} {dens} {dt:.1f} s", flush=True)
                 del img
     total = time.perf_counter() - t_all
+    rerun = None
+    if args.only and args.json and Path(args.json).exists():
+        import json
+
+        done = {f[0] for f in frames}
+        before = json.loads(Path(args.json).read_text())
+        old = [r for r in before["rows"] if r["case"] not in done]
+        rerun = (f"the rows of {', '.join(sorted(done))} rerun with `--only` at commit {machine()['commit']}, the "
+                 f"others from commit {before.get('machine', {}).get('commit', '?')}")
+        rows = old + rows
+        rows.sort(key=lambda r: [f[0] for f in FRAMES].index(r["case"]) if r["case"] in [f[0] for f in FRAMES] else 99)
     write_rows(rows, args.json)
     if args.page:
-        Path(args.page).write_text(_page(rows, total, args.quick))
+        Path(args.page).write_text(_page(rows, total, args.quick, rerun))
 
 
 def _f(v, fmt):
     return "—" if v is None or v != v else format(v, fmt)
 
 
-def _page(rows, total, quick):
+def _page(rows, total, quick, rerun=None):
     mach = machine()
     lines = ["# Round trip on the model's own walls: jam frame → voxelize → image → segment", "",
              "Command: `nice -n 19 python benchmarks/bench_roundtrip.py --json benchmarks/results_roundtrip.json "
              f"--page benchmarks/results_roundtrip.md{' --quick' if quick else ''}` (total {total:.0f} s, "
              f"simulations included). Machine: {mach['cores']} cores, {mach['cpu']}, Python {mach['python']}, "
-             f"commit {mach['commit']}; shared with other jobs, so times are inflated; all settings ran in the "
-             "same run.", "",
+             f"commit {mach['commit']}; shared with other jobs, so times are inflated; all settings of a wall ran "
+             f"in the same run{'; ' + rerun if rerun else ''}.", "",
              __doc__.split("\n\n")[1].replace("\n", " "), "",
              __doc__.split("\n\n")[2].replace("\n", " "), "",
              "| wall | voxel µm | setting | true/found | recall | precision | normal med / p90 ° | "

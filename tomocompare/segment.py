@@ -269,7 +269,7 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
         Platelet thickness for the thickness cuts; default estimated from the data.
     junctions : bool
         With ``separation="oriented"``: split regions that are not one disk where the local
-        sheet normal jumps (platelets touching at angles; :mod:`tomocompare._junctions`).
+        sheet normal jumps (platelets touching at angles; :mod:`tomocompare._junctions`); platelets only.
     chunks : int or (z, y, x) ints, optional
         Block edge in voxels for out-of-core processing; None = one block.
     on_disk : bool, optional
@@ -529,7 +529,7 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
         grow_labels_blocks(core_lab, cls, grid, free, GROW_ITERATIONS, zero_blocks=empty, disable=disable)
         grown = free
         final_src, n = grown, n1
-        if junctions:
+        if junctions and shape == "platelet":
             t_j = time.perf_counter()
             acc_j = MomentAccumulator(n)
             for core in solid:
