@@ -25,7 +25,12 @@ of the stack, the bottom, the overhangs. A region thicker than one platelet is s
 
 The pieces then go through the same merge of coplanar pieces as the junction split.
 Cost: one pass over the region's surface per plane tried (numpy), a ``SEED_DEPTH`` t march per
-surface point, one distance transform of the region's box; no extra filtering.
+surface point, one distance transform of the piece's box; no extra filtering (the normals are the
+junction split's). Measured (benchmarks/results_roundtrip.md, half-scale study walls at 0.25 µm,
+2M voxels): segment 1.5 / 2.5 s against 1.1 / 1.8 s without it, recall 0.91 / 0.97 against 0.69 / 0.76.
+
+A region of k platelets stacked exactly parallel with no visible face of a middle one gives
+k − 1 pieces; platelets side by side in one layer are split in their plane by :func:`split_layer`.
 """
 
 from __future__ import annotations
