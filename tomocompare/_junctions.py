@@ -336,7 +336,8 @@ def split_at_junctions(labels, den, acc, *, voxel_size_um, thickness_um, min_siz
     Returns
     -------
     (int, dict)
-        The new number of labels, and counts ``n_split_candidates``, ``n_split``, ``n_new_pieces``.
+        The new number of labels, and counts ``n_split_candidates``, ``n_split``, ``n_new_pieces``,
+        ``n_slivers_absorbed``.
     """
     vs = np.asarray(voxel_size_um, np.float64)
     n = acc.n
