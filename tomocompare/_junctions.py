@@ -259,7 +259,7 @@ def _merge_pieces(lab, n, vs, thickness_um):
     return lut[root][lab], int(keep.size)
 
 
-def split_region(den_box, region, *, voxel_size_um, thickness_um, min_piece, solid=None, fragment_voxels=0):
+def split_region(den_box, region, *, voxel_size_um, thickness_um, min_piece, solid=None):
     """Split one region (bool mask in its box) at junctions; returns uint32 pieces (0 outside) and their count.
 
     ``den_box`` is the denoised grey values of the box with the same margin on every side as
@@ -283,7 +283,7 @@ def split_region(den_box, region, *, voxel_size_um, thickness_um, min_piece, sol
     if n < 2:
         return None, 1
     pieces, n = _merge_pieces(pieces, n, vs, thickness_um)
-    pieces, n = dissolve_fragments(pieces, region, n, vs, min_piece, fragment_voxels)
+    pieces, n = dissolve_fragments(pieces, region, n, vs, min_piece)
     if n < 2:
         return None, 1
     return pieces, n
@@ -353,11 +353,8 @@ def split_at_junctions(labels, den, acc, *, voxel_size_um, thickness_um, min_siz
     cov = acc.covariance_um2(vs)[ids]
     ratio = fit_ratio(acc.count[ids], cov, float(np.prod(vs)))
     thick = np.sqrt(12.0 * np.maximum(np.linalg.eigvalsh(cov)[:, 0], 0.0))
-    one = (ratio <= SPLIT_FIT_RATIO) & (thick <= SPLIT_THICKNESS * thickness_um)
-    cand = ids[~one]
+    cand = ids[(ratio > SPLIT_FIT_RATIO) | (thick > SPLIT_THICKNESS * thickness_um)]
     info["n_split_candidates"] = int(cand.size)
-    # fragments of a split: pieces that are no disk and smaller than half the median lone platelet
-    fragment = 0.5 * float(np.median(acc.count[ids[one]])) if one.sum() >= 3 else 0.0
     t_vox = thickness_um / float(vs.min())
     margin = int(np.ceil(3 * (max(0.7, 0.2 * t_vox) + max(1.0, 0.4 * t_vox)))) + 1 if margin_vox is None else margin_vox
     shape = np.asarray(labels.shape)
@@ -371,7 +368,7 @@ def split_at_junctions(labels, den, acc, *, voxel_size_um, thickness_um, min_siz
         lab_box = np.asarray(labels[box])
         region = lab_box == lab_id
         pieces, k = split_region(np.asarray(den[box]), region, voxel_size_um=vs, thickness_um=thickness_um,
-                                 min_piece=min_piece, solid=lab_box > 0, fragment_voxels=fragment)
+                                 min_piece=min_piece, solid=lab_box > 0)
         if pieces is None:
             continue
         # the largest piece keeps the label, the others get new ones

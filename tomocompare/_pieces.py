@@ -77,10 +77,8 @@ def thick_and_ratio(pieces, n, vs):
     return cnt, thick, fit_ratio(cnt, cov, float(np.prod(vs)))
 
 
-def dissolve_fragments(pieces, region, n, vs, min_piece, fragment_voxels=0):
-    """Fragments go to the nearest piece: pieces below 4 × ``min_piece`` that are no disk (fit ratio >
-    ``MERGE_FIT_RATIO``), and pieces below ``fragment_voxels`` (half a typical platelet) whose fit
-    ratio exceeds ``SPLIT_FIT_RATIO``."""
+def dissolve_fragments(pieces, region, n, vs, min_piece):
+    """Pieces below 4 × ``min_piece`` that are no disk (fit ratio > ``MERGE_FIT_RATIO``) go to the nearest piece."""
     from scipy import ndimage as ndi
 
     if n < 2:
@@ -88,7 +86,7 @@ def dissolve_fragments(pieces, region, n, vs, min_piece, fragment_voxels=0):
     cnt, s1, s2 = piece_moments(pieces, n, vs)
     _, cov = piece_cov(cnt, s1, s2, vs)
     ratio = fit_ratio(cnt, cov, float(np.prod(vs)))
-    keep = ~(((cnt < 4 * min_piece) & (ratio > MERGE_FIT_RATIO)) | ((cnt < fragment_voxels) & (ratio > SPLIT_FIT_RATIO)))
+    keep = ~((cnt < 4 * min_piece) & (ratio > MERGE_FIT_RATIO))
     keep[0] = False
     if keep[1:].all() or not keep.any():
         return pieces, n
