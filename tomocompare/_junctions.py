@@ -21,9 +21,16 @@ thicker than ``SPLIT_THICKNESS`` platelets, the split:
    sheet (a strip of rim, whose tensor normal is radial: second extent < ``MIN_SHEET_EXTENT`` t),
    are given up;
 3. gives the voxels left (junctions, rims) to the nearest piece (Euclidean distance transform);
-4. merges pieces of the same region whose normals agree, whose planes coincide and whose union
+4. splits the pieces that are still thicker than ``SPLIT_THICKNESS`` platelets or no disk —
+   platelets lying on one another at 0–25° with no gap, platelets side by side in one layer —
+   by the planes of their visible faces and in their plane (:mod:`tomocompare._stacks`);
+5. merges pieces of the same region whose normals agree, whose planes coincide and whose union
    is itself a disk (fit ratio ≤ ``MERGE_FIT_RATIO``): the two halves of a platelet crossed by
-   another in an X, or a platelet cut by a rim lying on it.
+   another in an X, or a platelet cut by a rim lying on it; small pieces that are no disk (the
+   wedge the blur fills between two tilted faces) go to their nearest neighbour.
+
+Before the split, slivers that earlier cuts left against a larger region (:func:`absorb_slivers`)
+join it.
 
 The split is decided from the labels and the denoised grey values of each region's box only,
 so the chunked and the whole-volume pipelines give the same result.
@@ -39,16 +46,13 @@ from __future__ import annotations
 from analysis import njit
 import numpy as np
 
-__all__ = ["fit_ratio", "local_normals", "orientation_regions", "split_at_junctions", "SPLIT_FIT_RATIO",
+from ._pieces import (MERGE_FIT_RATIO, SPLIT_FIT_RATIO, SPLIT_THICKNESS, absorb_slivers, dissolve_fragments,
+                      fit_ratio, piece_cov, piece_moments)
+from ._stacks import split_merged_pieces
+
+__all__ = ["fit_ratio", "local_normals", "orientation_regions", "split_at_junctions", "absorb_slivers", "SPLIT_FIT_RATIO",
            "MERGE_FIT_RATIO"]
 
-#: Regions whose equivalent cylinder exceeds their voxel volume by this factor are split.
-SPLIT_FIT_RATIO = 1.12
-#: ... and so are regions thicker than this many platelet thicknesses (stacks at small angles).
-SPLIT_THICKNESS = 1.4
-#: Pieces are merged only when their union's equivalent cylinder is within this factor of its voxels
-#: (two halves of a disk of radius R crossed by a platelet of thickness t: ≈ 1 / (1 − 2t/(πR))).
-MERGE_FIT_RATIO = 1.3
 #: Largest angle between a voxel's normal and its region seed's normal (degrees).
 MAX_ANGLE_DEG = 9.0
 #: Lowest coherence for a voxel to seed or join a region.
@@ -58,30 +62,9 @@ MIN_COHERENCE = 0.45
 MIN_SHEET_EXTENT = 1.8
 #: Largest angle between the normals of two pieces that may be merged (degrees).
 MERGE_ANGLE_DEG = 10.0
-
-
-def fit_ratio(count, cov_um2, voxel_volume_um3):
-    """Equivalent-cylinder volume over voxel volume, per region.
-
-    Parameters
-    ----------
-    count : int array (n,)
-        Voxels per region.
-    cov_um2 : float array (n, 3, 3)
-        Covariance of each region's solid, µm² (:meth:`MomentAccumulator.covariance_um2`).
-    voxel_volume_um3 : float
-
-    Returns
-    -------
-    ndarray (n,)
-        ``π R² t / V`` with ``t = sqrt(12 c_min)``, ``R = 2 sqrt(mean of the other two)``: 1 for a
-        solid cylinder of any size, > 1 for solids that are not one disk (an L, T, X of disks).
-    """
-    w = np.maximum(np.linalg.eigvalsh(cov_um2), 0.0)
-    t = np.sqrt(12.0 * w[:, 0])
-    r2 = 4.0 * 0.5 * (w[:, 1] + w[:, 2])
-    vol = np.maximum(np.asarray(count, np.float64), 1.0) * float(voxel_volume_um3)
-    return np.pi * r2 * t / vol
+#: Benchmark hook (benchmarks/bench_roundtrip.py): False skips the face-plane and in-plane splits of
+#: :mod:`tomocompare._stacks` (the junction split as it was before them). Not an option: leave it True.
+_SPLIT_STACKS = True
 
 
 def local_normals(den, mask, *, sigma_vox: float, rho_vox: float, voxel_size_um=(1.0, 1.0, 1.0)):
@@ -228,38 +211,16 @@ def orientation_regions(mask, normals, coherence, *, max_angle_deg=None, min_coh
     return lab
 
 
-def _piece_moments(lab, n, vs):
-    """count (n+1,), centroid µm (n+1, 3), second-moment sums µm² (n+1, 3, 3) about the origin."""
-    idx = np.nonzero(lab)
-    l = lab[idx]
-    p = np.stack(idx, axis=1).astype(np.float64) * np.asarray(vs)
-    cnt = np.bincount(l, minlength=n + 1).astype(np.float64)
-    s1 = np.stack([np.bincount(l, p[:, a], minlength=n + 1) for a in range(3)], axis=1)
-    s2 = np.zeros((n + 1, 3, 3))
-    for a in range(3):
-        for b in range(a, 3):
-            s2[:, a, b] = s2[:, b, a] = np.bincount(l, p[:, a] * p[:, b], minlength=n + 1)
-    return cnt, s1, s2
-
-
-def _cov(cnt, s1, s2, vs):
-    m = np.maximum(cnt, 1.0)
-    c = s1 / m[..., None]
-    cov = s2 / m[..., None, None] - c[..., :, None] * c[..., None, :]
-    cov = cov + np.diag(np.asarray(vs, np.float64) ** 2 / 12.0)
-    return c, cov
-
-
 def _merge_pieces(lab, n, vs, thickness_um):
     """Greedy merge of parallel, coplanar pieces whose union is one disk; returns relabelled ``lab``, count."""
-    cnt, s1, s2 = _piece_moments(lab, n, vs)
+    cnt, s1, s2 = piece_moments(lab, n, vs)
     vvox = float(np.prod(vs))
     parent = np.arange(n + 1)
     while True:
         groups = [g for g in range(1, n + 1) if parent[g] == g]
         if len(groups) < 2:
             break
-        c, cov = _cov(cnt[groups], s1[groups], s2[groups], vs)
+        c, cov = piece_cov(cnt[groups], s1[groups], s2[groups], vs)
         w, v = np.linalg.eigh(cov)
         nrm = v[:, :, 0]
         thick = np.sqrt(12.0 * np.maximum(w[:, 0], 0))
@@ -275,7 +236,7 @@ def _merge_pieces(lab, n, vs, thickness_um):
                 if abs(float((c[a] - c[b]) @ nm)) > tol:
                     continue
                 ga, gb = groups[a], groups[b]
-                uc, ucov = _cov(cnt[ga] + cnt[gb], s1[ga] + s1[gb], s2[ga] + s2[gb], vs)
+                uc, ucov = piece_cov(cnt[ga] + cnt[gb], s1[ga] + s1[gb], s2[ga] + s2[gb], vs)
                 ratio = float(fit_ratio(np.array([cnt[ga] + cnt[gb]]), ucov[None], vvox)[0])
                 if ratio <= MERGE_FIT_RATIO and (best is None or ratio < best[0]):
                     best = (ratio, ga, gb)
@@ -298,45 +259,61 @@ def _merge_pieces(lab, n, vs, thickness_um):
     return lut[root][lab], int(keep.size)
 
 
-def split_region(den_box, region, *, voxel_size_um, thickness_um, min_piece):
+def split_region(den_box, region, *, voxel_size_um, thickness_um, min_piece, solid=None):
     """Split one region (bool mask in its box) at junctions; returns uint32 pieces (0 outside) and their count.
 
     ``den_box`` is the denoised grey values of the box with the same margin on every side as
-    ``region`` (the region is False in the margin).
+    ``region`` (the region is False in the margin); ``solid`` (optional, same box) every solid
+    voxel, other regions included.
     """
-    from scipy import ndimage as ndi
-
     vs = np.asarray(voxel_size_um, np.float64)
     h = float(vs.min())
     t_vox = thickness_um / h
     sigma = max(0.7, 0.2 * t_vox)
     rho = max(1.0, 0.4 * t_vox)
     normals, coh = local_normals(den_box, region, sigma_vox=sigma, rho_vox=rho, voxel_size_um=vs)
+    pieces = _orientation_pieces(region, normals, coh, vs, thickness_um, min_piece)
+    if pieces is None:
+        pieces = region.astype(np.uint32)
+    if _SPLIT_STACKS:
+        pieces, n = split_merged_pieces(pieces, region, normals, coh, voxel_size_um=vs, thickness_um=thickness_um,
+                                        min_piece=min_piece, solid=region if solid is None else (solid | region))
+    else:
+        n = int(pieces.max())
+    if n < 2:
+        return None, 1
+    pieces, n = _merge_pieces(pieces, n, vs, thickness_um)
+    pieces, n = dissolve_fragments(pieces, region, n, vs, min_piece)
+    if n < 2:
+        return None, 1
+    return pieces, n
+
+
+def _orientation_pieces(region, normals, coh, vs, thickness_um, min_piece):
+    """Pieces of consistent normal that are sheets, every voxel of ``region`` given to one; None: fewer than 2."""
+    from scipy import ndimage as ndi
+
     pieces = orientation_regions(region, normals, coh, min_piece=min_piece)
     n = int(pieces.max())
     if n < 2:
-        return None, 1
+        return None
     # pieces that are no sheet (a strip of rim: one in-plane extent about the thickness) are given up
-    cnt, s1, s2 = _piece_moments(pieces, n, vs)
-    _, cov = _cov(cnt, s1, s2, vs)
+    cnt, s1, s2 = piece_moments(pieces, n, vs)
+    _, cov = piece_cov(cnt, s1, s2, vs)
     w = np.maximum(np.linalg.eigvalsh(cov), 0.0)
     sheet = np.sqrt(12.0 * w[:, 1]) >= MIN_SHEET_EXTENT * thickness_um
     sheet[0] = False
     if sheet.sum() < 2:
-        return None, 1
+        return None
     lut = np.zeros(n + 1, np.uint32)
     lut[sheet] = np.arange(1, int(sheet.sum()) + 1, dtype=np.uint32)
     pieces = lut[pieces]
-    n = int(sheet.sum())
     # voxels of no piece → the nearest piece
     miss = region & (pieces == 0)
     if miss.any():
         _, near = ndi.distance_transform_edt(pieces == 0, sampling=vs, return_indices=True)
         pieces[miss] = pieces[tuple(a[miss] for a in near)]
-    pieces, n = _merge_pieces(pieces, n, vs, thickness_um)
-    if n < 2:
-        return None, 1
-    return pieces, n
+    return pieces
 
 
 def split_at_junctions(labels, den, acc, *, voxel_size_um, thickness_um, min_size, margin_vox=None, log=None):
@@ -359,13 +336,18 @@ def split_at_junctions(labels, den, acc, *, voxel_size_um, thickness_um, min_siz
     Returns
     -------
     (int, dict)
-        The new number of labels, and counts ``n_split_candidates``, ``n_split``, ``n_new_pieces``.
+        The new number of labels, and counts ``n_split_candidates``, ``n_split``, ``n_new_pieces``,
+        ``n_slivers_absorbed``.
     """
     vs = np.asarray(voxel_size_um, np.float64)
     n = acc.n
+    # smallest piece: a disk of radius t (a platelet piece is wider than it is thick)
+    min_piece = max(int(min_size), int(np.pi * thickness_um**3 / float(np.prod(vs))))
+    n_absorbed = absorb_slivers(labels, acc, max_voxels=min_piece, voxel_size_um=vs,
+                                min_extent_um=MIN_SHEET_EXTENT * thickness_um)
     ids = np.nonzero(acc.count >= 2 * min_size)[0]
     ids = ids[ids > 0]
-    info = {"n_split_candidates": 0, "n_split": 0, "n_new_pieces": 0}
+    info = {"n_split_candidates": 0, "n_split": 0, "n_new_pieces": 0, "n_slivers_absorbed": n_absorbed}
     if ids.size == 0:
         return n, info
     cov = acc.covariance_um2(vs)[ids]
@@ -376,8 +358,6 @@ def split_at_junctions(labels, den, acc, *, voxel_size_um, thickness_um, min_siz
     t_vox = thickness_um / float(vs.min())
     margin = int(np.ceil(3 * (max(0.7, 0.2 * t_vox) + max(1.0, 0.4 * t_vox)))) + 1 if margin_vox is None else margin_vox
     shape = np.asarray(labels.shape)
-    # smallest piece: a disk of radius t (a platelet piece is wider than it is thick)
-    min_piece = max(int(min_size), int(np.pi * thickness_um**3 / float(np.prod(vs))))
     next_id = n + 1
     for lab_id in cand:
         lo = acc.bbmin[lab_id]
@@ -388,7 +368,7 @@ def split_at_junctions(labels, den, acc, *, voxel_size_um, thickness_um, min_siz
         lab_box = np.asarray(labels[box])
         region = lab_box == lab_id
         pieces, k = split_region(np.asarray(den[box]), region, voxel_size_um=vs, thickness_um=thickness_um,
-                                 min_piece=min_piece)
+                                 min_piece=min_piece, solid=lab_box > 0)
         if pieces is None:
             continue
         # the largest piece keeps the label, the others get new ones
