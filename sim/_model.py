@@ -170,6 +170,8 @@ class Model:
         self.step = 0
         self.s0 = 0
         self.halted = False
+        self._noise_now = False  # whether the drag fixes now in LAMMPS carry noise
+        self._rig_defined = False  # whether LAMMPS has the rigid integrator 'rig' now
 
     # ------------------------------------------------------------------ commands
     def cmd(self, text: str) -> None:
@@ -198,25 +200,51 @@ thermo_style custom step time atoms
 thermo_modify lost error
 """
 
+    def _langevin(self) -> tuple[str, str]:
+        """Temperature, damp and a seed for the Langevin fixes issued now (the seed follows the step, so an
+        uninterrupted run and a resumed one draw the same numbers)."""
+        seed = 1 + (self.scene.seed * 7919 + self.step) % 900000000
+        t, damp = _num(self.scene.params["model"]["temperature_K"]), _num(self.d["damp_micro"])
+        return f"{t} {t} {damp}", _int(seed)
+
+    def _rigid_fix(self) -> str:
+        """The rigid-body integrator on the free bodies, with the bodies' Langevin drag and noise when on.
+
+        Noise per body, not per sphere: for a rigid body of point spheres the free-draining sum of per-sphere
+        drags is -M·v/damp on the centre of mass and -I·ω/damp on the rotation, and the per-sphere random
+        forces sum to a force and a torque of the same covariances (2kT·M/damp and 2kT·I/damp per unit time):
+        what ``fix rigid``'s own Langevin applies with the same damp, at 6 random numbers per body instead of
+        3 per sphere (docs/model.md, "Drag and noise"). ``fix rigid`` rather than ``rigid/small`` here: the
+        latter's Langevin gives NaN positions at random on this LAMMPS build (measured: 2 of 3 identical
+        runs). Without noise the drag is ``fix viscous`` per sphere and the integrator ``rigid/small``."""
+        if not self._noise_now:
+            return "fix rig rigidfree rigid/small molecule"
+        if not np.any(~self.frozen & (self.counts > 1)):
+            return ""  # fix rigid refuses a group without bodies; nothing left to integrate
+        tdamp, seed = self._langevin()
+        return f"fix rig rigidfree rigid molecule langevin {tdamp} {seed}"
+
     def _drag_fixes(self, *, noise: bool | None = None) -> str:
         """Drag (with or without Langevin noise) on the free spheres; integrators on the free bodies only.
 
         Bodies frozen before the last reload have no integrator at all (they cannot move and cost no
-        rigid-body work); bodies captured since are held by ``setforce`` and a zeroed velocity until then.
+        rigid-body work); bodies captured since are held by ``setforce`` and a zeroed velocity until then
+        (with noise, the rigid integrator is redefined without them: :meth:`_freeze`).
         """
-        d, m = self.d, self.scene.params["model"]
-        if self.noise if noise is None else noise:
-            seed = 1 + (self.scene.seed * 7919 + self.step) % 900000000
-            t = _num(m["temperature_K"])
-            drag = f"fix drag mobile langevin {t} {t} {_num(d['damp_micro'])} {_int(seed)}"
+        self._noise_now = self.noise if noise is None else noise
+        if self._noise_now:
+            tdamp, seed = self._langevin()
+            drag = f"fix drag singles langevin {tdamp} {seed}"  # single spheres; bodies: _rigid_fix
         else:
-            drag = f"fix drag mobile viscous {_num(d['gamma_micro'])}"
+            drag = f"fix drag mobile viscous {_num(self.d['gamma_micro'])}"
+        rigid = self._rigid_fix()
+        self._rig_defined = bool(rigid)
         return f"""
 {drag}
 fix setf frozen setforce 0.0 0.0 0.0
 group rigidfree subtract rigidatoms frozen
 group singlesfree subtract singles frozen
-fix rig rigidfree rigid/small molecule
+{rigid}
 fix nves singlesfree nve
 """
 
@@ -405,6 +433,11 @@ thermo_modify lost error
         self.cmd(f"group frozen molecule {ids}\ngroup mobile clear\ngroup mobile subtract all frozen")
         if zero_velocity:
             self.cmd("velocity frozen set 0.0 0.0 0.0 units box")
+            if self._noise_now:  # the rigid Langevin acts on the body, past setforce: integrate without them
+                rigid = self._rigid_fix()
+                self.cmd(("unfix rig\n" if self._rig_defined else "")
+                         + "group rigidfree clear\ngroup rigidfree subtract rigidatoms frozen\n" + rigid)
+                self._rig_defined = bool(rigid)
 
     def front_force_um(self, x_um: np.ndarray):
         """Per-sphere gaps to the lower and upper front and the fronts' force on each sphere (micro units)."""

@@ -104,6 +104,46 @@ def test_free_body_reaches_drag_terminal_velocity(one_body_scene, tmp_path):
     assert n == 49 and drag_measured / stokes_broadside == pytest.approx(49 * 3 * math.pi * 1.0 / (16 * 4.0), rel=0.02)
 
 
+def test_thermal_noise_gives_a_free_body_its_stokes_einstein_diffusion(one_body_scene, tmp_path):
+    """With Langevin noise (applied per rigid body: sim._model.Model._rigid_fix) a free platelet diffuses as a
+    free-draining body must: translation D = kT/(Nγ) per axis, and its normal turns with ⟨|Δn|²⟩ = 4 D_r t,
+    D_r = kT/(γ Σ r⊥²) about an in-plane axis (r⊥ the spheres' distances from that axis). Analytic, not
+    fitted; 300 intervals of 1 ms (≫ the momentum time m/γ = 69 µs): tolerances are 3.5 standard errors."""
+    scene = one_body_scene("platelet", v_um_s=0.0, x_um=20.0, box=40.0, normal=(0.3, 0.5, 0.8), radius_um=3.0,
+                           mass_scale=1000.0, timestep_s=5e-6, temperature_K=273.0)
+    scene = scene.replace(model={"thermal_noise": "on"})
+    prepare_run(scene, tmp_path / "free")
+    model = Model(tmp_path / "free", log=False)
+    steps, n_intervals = 200, 300
+    try:
+        model.create()
+        model.noise = True
+        model.cmd("unfix drag\nunfix setf\nunfix rig\nunfix nves\n" + model._drag_fixes())
+        model.advance(2000, pre=True)  # 10 ms: velocities thermalised
+        x = [model.positions_um()]
+        for _ in range(n_intervals):
+            model.advance(steps, pre=False)
+            x.append(model.positions_um())
+    finally:
+        model.close()
+    x = np.array(x)  # (intervals + 1, N, 3) µm
+    n = x.shape[1]
+    t_s = steps * 5e-6
+    gamma = U.stokes_drag_kg_s(0.5, 1.8e-3)
+    kT = U.KB_SI * 273.0
+    com = x.mean(axis=1)
+    msd_um2 = np.mean(np.diff(com, axis=0) ** 2)  # per axis
+    assert msd_um2 == pytest.approx(2 * kT / (n * gamma) * t_s * 1e12, rel=3.5 * np.sqrt(2 / (3 * n_intervals)))
+    rel = x - com[:, None, :]
+    normals = np.array([np.linalg.svd(r, full_matrices=False)[2][-1] for r in rel])
+    normals *= np.sign(np.sum(normals * normals[0], axis=1))[:, None]
+    dn2 = np.mean(np.sum(np.diff(normals, axis=0) ** 2, axis=1))
+    in_plane = rel[0] - np.outer(rel[0] @ normals[0], normals[0])
+    sum_r_perp2_m2 = 0.5 * np.sum(in_plane ** 2) * 1e-12  # about an in-plane axis: half the in-plane Σ r²
+    d_rot = kT / (gamma * sum_r_perp2_m2)
+    assert dn2 == pytest.approx(4 * d_rot * t_s, rel=3.5 * np.sqrt(1 / n_intervals) + 0.02)
+
+
 def test_run_json_records_the_model(one_body_scene, tmp_path):
     res = sim.run(one_body_scene("sphere", v_um_s=10.0, max_time_s=0.002), tmp_path / "r")
     info = json.loads((tmp_path / "r" / "run.json").read_text())
