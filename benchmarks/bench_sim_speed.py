@@ -14,13 +14,14 @@ Sections
 physics
     The reduced compacting run of benchmarks/results_simulate.md §7: the ``small`` preset (39 platelets,
     2,087 spheres) with the fronts at 15 µm/s, seeds 1..N. Baseline defaults (dt 20 µs, 20-step chunks,
-    Langevin noise) against this checkout with ``thermal_noise = "on"`` (the same physics: only dt 40 µs and
-    the in-LAMMPS capture checks differ) and this checkout's defaults (noise off, the model choice of issue
+    Langevin noise per sphere) against this checkout with ``thermal_noise = "on"`` (the same physics: the
+    noise applied per rigid body, the in-LAMMPS capture checks, the compression at twice the step) and this
+    checkout's defaults (noise off, the model choice of issue
     11). Max density, order parameter S, FWHM and engulfed fraction at the jam frame: mean over seeds,
     paired difference to the baseline with its standard error.
 study
     ``platelets-18-15`` (842 platelets, 43,326 spheres) to its end: baseline serial, this checkout serial
-    and on 2 MPI ranks (noise on: same physics), and this checkout's default (noise off) on 2 ranks.
+    and on 2 MPI ranks, with noise (the same physics) and with its default (noise off).
 """
 
 from __future__ import annotations
@@ -137,7 +138,7 @@ def physics(old: Path, tmp: Path, seeds) -> list[dict]:
 def study(old: Path, tmp: Path) -> list[dict]:
     cases = [("baseline, 1 rank", old, {}, 1), ("noise on, 1 rank", ROOT, {"model": {"thermal_noise": "on"}}, 1),
              ("noise on, 2 ranks", ROOT, {"model": {"thermal_noise": "on"}}, 2),
-             ("default (noise off), 2 ranks", ROOT, {}, 2)]
+             ("default (noise off), 1 rank", ROOT, {}, 1), ("default (noise off), 2 ranks", ROOT, {}, 2)]
     out = []
     base_time = None
     for label, src, changes, n in cases:
@@ -157,6 +158,9 @@ def study(old: Path, tmp: Path) -> list[dict]:
     one = next(r for r in out if r["setting"] == "noise on, 1 rank")
     two = next(r for r in out if r["setting"] == "noise on, 2 ranks")
     print(f"study: 2 ranks vs 1 rank (same physics): x{one['time_s'] / two['time_s']:.2f}", flush=True)
+    one = next(r for r in out if r["setting"] == "default (noise off), 1 rank")
+    two = next(r for r in out if r["setting"] == "default (noise off), 2 ranks")
+    print(f"study: 2 ranks vs 1 rank (default): x{one['time_s'] / two['time_s']:.2f}", flush=True)
     return out
 
 

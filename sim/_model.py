@@ -314,9 +314,10 @@ read_restart {self.files(restart_name)}
                 faces.append(f"{axis}lo v_c{axis}lo {_num(eps)} 1.0 {_num(reach)} "
                              f"{axis}hi v_c{axis}hi {_num(eps)} 1.0 {_num(reach)}")
             self.cmd(f"fix cwall mobile wall/harmonic {' '.join(faces)} units box")
-            n = int(np.ceil(travel / (u * d["dt_micro"]) * 1.1))
+            dt = d.get("compress_dt_micro", d["dt_micro"])  # run.json files before the key: the production step
+            n = int(np.ceil(travel / (u * dt) * 1.1))
             t = time.perf_counter()
-            self.cmd(f"run {_int(n)}")
+            self.cmd(f"timestep {_num(dt)}\nrun {_int(n)}\ntimestep {_num(d['dt_micro'])}")
             info.update(steps=n, wall_s=time.perf_counter() - t)
             self.cmd("unfix cwall")
         self.cmd("reset_timestep 0")

@@ -119,6 +119,19 @@ class RunResult:
 
 
 # ----------------------------------------------------------------------------- derived parameters
+#: the compression's time step never exceeds this fraction of the momentum relaxation time m·mass_scale/γ:
+#: 0.58 is the production step measured stable over the study's cases (40 µs at mass_scale 1000)
+COMPRESS_TIMESTEP_OVER_RELAXATION = 0.58
+
+
+def compression_timestep(dt: float, relaxation: float, factor: float) -> float:
+    """The compression's time step: ``factor`` × the production step ``dt``, capped at
+    :data:`COMPRESS_TIMESTEP_OVER_RELAXATION` × the momentum relaxation time and never below ``dt`` (same
+    units as ``dt``). The compression only prepares a random packing at the scene's fraction; the production
+    step alone sets the physics of the fronts."""
+    return max(dt, min(factor * dt, COMPRESS_TIMESTEP_OVER_RELAXATION * relaxation))
+
+
 def derived(scene: Scene) -> dict:
     """Model constants in LAMMPS micro units, plus the public-unit values recorded in run.json."""
     m = scene.params["model"]
@@ -135,6 +148,8 @@ def derived(scene: Scene) -> dict:
         "sigma_um": sigma, "sphere_radius_um": radius, "delta_um": delta,
         "mass_micro": mass, "scaled_mass_micro": scaled_mass, "gamma_micro": gamma,
         "damp_micro": scaled_mass / gamma, "dt_micro": dt,
+        "compress_dt_micro": compression_timestep(dt, scaled_mass / gamma,
+                                                  scene.params["initial"]["compress_timestep_factor"]),
         "epsilon_micro": U.to_lammps(m["epsilon_J"], "energy_J"),
         "wall_prefactor_micro": U.to_lammps(abs(m["hamaker_front_J"]), "energy_J") * radius / 6.0,
         "side_eps_micro": U.to_lammps(m["side_wall_stiffness_N_m"], "stiffness_N_m") / 2.0,

@@ -140,6 +140,9 @@ SCHEMA: tuple[Key, ...] = (
     K("initial", "dilute_fraction", 0.11, doc="RSA at ≤ this (envelope) fraction, then compressed", positive=True,
       hi=0.3),
     K("initial", "compress_speed_um_s", 40.0, positive=True),
+    K("initial", "compress_timestep_factor", 2.0,
+      doc="compression step = this × timestep_s, ≤ 0.58 m·mass_scale/γ: it only prepares the\n"
+      "start (benchmarks/results_sim_speed.md: the same jam within seed noise)", positive=True, hi=10.0),
     K("output", "frame_interval_s", 0.05, positive=True),
     K("stop", "max_time_s", 10.0, doc="safety limit of simulated time", positive=True),
     K("stop", "min_front_gap_um", 1.0, nonneg=True),
