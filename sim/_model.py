@@ -138,7 +138,7 @@ class Model:
     Parameters
     ----------
     run_dir : Path
-        A directory written by :func:`sim._run.prepare_run`.
+        A directory written by :func:`sim._prepare.prepare_run`.
     log : bool
         Write LAMMPS's log to ``run_dir/log.lammps``.
     append_log : bool

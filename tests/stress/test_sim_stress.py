@@ -23,7 +23,8 @@ import sim
 from analysis import InputError
 from sim._bodies import body_offsets_um, min_interbody_distance_um, sphere_positions_um
 from sim import _units as U
-from sim._run import OVERLAP_TOLERANCE_SIGMA, Model, derived, prepare_run
+from sim._prepare import OVERLAP_TOLERANCE_SIGMA, derived, prepare_run
+from sim._run import Model
 
 V_C = 35.0      # µm/s, the scenes' critical velocity
 SIGMA = 1.0     # µm, sphere diameter
