@@ -9,7 +9,6 @@ Conventions: :mod:`tomocompare.profile`.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +21,8 @@ from ._profile_common import (DEFAULT_THRESHOLD, ProfileResult, check_bins, chec
 from ._profile_table import measure_table
 from ._profile_volume import measure_volume, stack_grey_levels, threshold_value
 from ._profile_walls import measure_table_walls, measure_volume_walls, walls_dict, walls_of_profile
-from .io import read_run_json, read_volume, split_dataset_path
+from ._run_dir import frame_with_meta, open_frames, run_wall_table  # noqa: F401  (re-exported)
+from .io import read_volume, split_dataset_path
 
 __all__ = ["measure", "input_kind", "load", "frame_with_meta", "open_frames", "check_time_lapse"]
 
@@ -73,29 +73,7 @@ def load(source, voxel_size):
     if kind == "table":
         return an.read_particles(source)
     if kind == "run":
-        run = Path(source)
-        final = run / "final.csv"
-        meta = read_run_json(run)  # checked before the trajectory reader sees it
-        jam = meta.get("jam_frame")
-        last = at_jam = None
-        if (run / "trajectory.h5").exists():
-            traj = open_frames(run)
-            if jam is not None and 0 <= int(jam) < traj.n_frames:  # the wall as the fronts left it at jamming
-                last = at_jam = frame_with_meta(traj, int(jam))
-            elif traj.n_frames:
-                last = frame_with_meta(traj, traj.n_frames - 1)
-        if at_jam is not None:
-            t = at_jam
-        elif final.exists():
-            t = an.read_particles(final)
-        elif last is not None:
-            t = last
-        else:
-            raise InputError("run directory has neither final.csv nor trajectory frames", file=run)
-        frame_meta = last.meta if last is not None else {}
-        t.meta = {**{k: meta[k] for k in ("wavelength_um", "box_um", "n_initial", "wall_axis") if k in meta},
-                  **frame_meta, **t.meta}
-        return t
+        return run_wall_table(source)
     if kind == "trajectory":
         raise InputError("a trajectory has many frames: use measure_trajectory (or the CLI's time-lapse)",
                          file=source)
@@ -263,24 +241,6 @@ def _measure_walls(data, *, mode, normal, name, wavelength, bins, connectivity, 
                                 grey=grey)
 
 
-def frame_with_meta(traj, i):
-    """Frame ``i`` with what the run knows filled into its meta (λ, box, n_initial, axis, time, fronts)."""
-    t = traj.frame(i)
-    run_meta = getattr(traj, "run_meta", {}) or {}
-    for k in ("wavelength_um", "box_um", "n_initial", "wall_axis"):
-        if t.meta.get(k) is None and run_meta.get(k) is not None:
-            t.meta[k] = run_meta[k]
-    lam = getattr(traj, "wavelength_um", None)
-    if t.meta.get("wavelength_um") is None and lam is not None and math.isfinite(lam):
-        t.meta["wavelength_um"] = float(lam)
-    times, fronts = getattr(traj, "times_s", None), getattr(traj, "fronts_um", None)
-    if t.meta.get("time_s") is None and times is not None:
-        t.meta["time_s"] = float(times[i])
-    if t.meta.get("front_lo_um") is None and fronts is not None:
-        t.meta["front_lo_um"], t.meta["front_hi_um"] = float(fronts[i][0]), float(fronts[i][1])
-    return t
-
-
 def check_time_lapse(path, kind: str, time_lapse: bool) -> None:
     """Refuse ``time_lapse`` for inputs that have no frames (only runs and trajectories have them).
 
@@ -293,10 +253,3 @@ def check_time_lapse(path, kind: str, time_lapse: bool) -> None:
         raise InputError(f"--time-lapse needs a run directory or a trajectory, this input is a {kind}", file=path)
     if kind == "run" and not (Path(path) / "trajectory.h5").exists():
         raise InputError("--time-lapse: the run directory has no trajectory.h5", file=path)
-
-
-def open_frames(path):
-    """The run's trajectory reader, :func:`sim.open_trajectory` (the one place that reads frames)."""
-    from sim import open_trajectory
-
-    return open_trajectory(path)

@@ -31,8 +31,9 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis import InputError, ParticleTable, atomic_path, read_particles, write_particles
+from analysis import InputError, ParticleTable, atomic_path, write_particles
 
+from ._run_dir import run_wall_table
 from .io import read_run_json
 
 __all__ = ["run_demo", "DemoResult", "DEMO_IMAGING", "quick_scene"]
@@ -100,11 +101,8 @@ def _model_from_sim(out_dir: Path, quick: bool, n_procs: int, log):
     log(f"[1/4] simulating {scene!r} with LAMMPS → {run_dir}")
     sim.run(scene, run_dir, n_procs=n_procs, resume=resume)
     meta = read_run_json(run_dir)
-    jam = meta.get("jam_frame")  # the wall as the fronts left it when the suspension jammed
-    table = read_particles(run_dir / ("final.csv" if jam is None else "jammed.csv"))
-    traj = sim.open_trajectory(run_dir)
-    last = traj.frame(traj.n_frames - 1 if jam is None else int(jam)).meta
-    fronts = (last.get("front_lo_um"), last.get("front_hi_um"))
+    table = run_wall_table(run_dir)  # the wall as the fronts left it when the suspension jammed
+    fronts = (table.meta.get("front_lo_um"), table.meta.get("front_hi_um"))
     lam = float(meta.get("wavelength_um") or scene.wavelength_um)
     box = tuple(meta.get("box_um") or scene.box_um)
     table = ParticleTable(table.to_dict(), source=table.source,

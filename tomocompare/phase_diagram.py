@@ -240,12 +240,14 @@ def _engulfed_fraction(run_dir: Path, summary: dict):
     """The summary's (profile measures the jam frame), else :func:`analysis.engulfed_fraction` of the run's wall."""
     if summary.get("engulfed_fraction") is not None:
         return float(summary["engulfed_fraction"])
-    from analysis import engulfed_fraction, read_particles
+    from analysis import engulfed_fraction
 
-    for name in ("jammed.csv", "final.csv"):
-        if (run_dir / name).exists():
-            return engulfed_fraction(read_particles(run_dir / name))
-    return None
+    from ._run_dir import run_wall_table
+
+    try:
+        return engulfed_fraction(run_wall_table(run_dir))
+    except InputError:
+        return None
 
 
 # --------------------------------------------------------------------------- the sweep

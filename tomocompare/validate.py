@@ -143,13 +143,11 @@ def _percolation_travel(run_dir: Path) -> float | None:
 
 def _cube_alignment(run_dir: Path) -> float | None:
     """Fraction of free cubes at the jam frame with a face normal within 10° of the wall normal (x)."""
-    from analysis import read_particles
+    from ._run_dir import run_wall_table
 
-    for name in ("jammed.csv", "final.csv"):
-        if (run_dir / name).exists():
-            t = read_particles(run_dir / name)
-            break
-    else:
+    try:
+        t = run_wall_table(run_dir)
+    except InputError:
         return None
     if not all(c in t for c in ("qw", "qx", "qy", "qz")):
         return None

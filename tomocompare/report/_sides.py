@@ -14,6 +14,7 @@ import numpy as np
 
 from analysis import InputError, ParticleTable, Volume, read_particles
 
+from .._run_dir import run_wall_table
 from ..io import read_run_json
 
 __all__ = ["Side", "load_side", "DENSITY_KEYS"]
@@ -153,17 +154,14 @@ def _xi_origin(summary: dict) -> float | None:
 
 # --------------------------------------------------------------------------- loading
 def _profile_module():
-    try:
-        return importlib.import_module("tomocompare.profile")
-    except ModuleNotFoundError as exc:  # pragma: no cover - only while the stage is being built
-        raise InputError(f"the profile stage is not available ({exc})") from None
+    from .. import profile  # imported when first needed: the report module loads fast
+
+    return profile
 
 
 def _segment_module():
-    try:
-        return importlib.import_module("tomocompare.segment")
-    except ModuleNotFoundError as exc:  # pragma: no cover
-        raise InputError(f"stacks need the segment stage, which is not available ({exc})") from None
+    # the module, not the function tomocompare.segment that the package exports under the same name
+    return importlib.import_module("tomocompare.segment")
 
 
 def _classify_path(path: Path) -> str:
@@ -302,21 +300,17 @@ def load_side(source, *, name: str = "model", label: str | None = None, axis: st
     kind = _classify_path(path)
     if kind == "run":
         run_meta = read_run_json(path)  # checked before anything else reads the run
-        table = _run_table(path)
+        table = run_wall_table(path)
         result = profile.measure(path, **mopts)
         traj = fronts = None
-        if (path / "trajectory.h5").exists():
-            frames = profile.open_frames(path)
-            if trajectory:
-                n_frames = frames.n_frames
-                picked = np.unique(np.round(np.linspace(0, n_frames - 1, min(n_frames, max_frames))).astype(int))
-                traj = profile.measure_trajectory(path, frames=picked.tolist(),
-                                                  **{k: v for k, v in mopts.items()
-                                                     if k in ("axis", "bins", "wavelength", "contact_tolerance_um")})
-            jam = run_meta.get("jam_frame")
-            last = frames.frame(frames.n_frames - 1 if jam is None else int(jam)).meta
-            if last.get("front_lo_um") is not None and last.get("front_hi_um") is not None:
-                fronts = (float(last["front_lo_um"]), float(last["front_hi_um"]))
+        if trajectory and (path / "trajectory.h5").exists():
+            n_frames = profile.open_frames(path).n_frames
+            picked = np.unique(np.round(np.linspace(0, n_frames - 1, min(n_frames, max_frames))).astype(int))
+            traj = profile.measure_trajectory(path, frames=picked.tolist(),
+                                              **{k: v for k, v in mopts.items()
+                                                 if k in ("axis", "bins", "wavelength", "contact_tolerance_um")})
+        if table.meta.get("front_lo_um") is not None and table.meta.get("front_hi_um") is not None:
+            fronts = (float(table.meta["front_lo_um"]), float(table.meta["front_hi_um"]))
         return Side(name, label, "run", str(path), table, result, trajectory=traj, run_meta=run_meta,
                     options=options, fronts_um=fronts)
     if kind == "trajectory":
@@ -330,22 +324,6 @@ def load_side(source, *, name: str = "model", label: str | None = None, axis: st
 
     volume = read_volume(path, voxel_size=voxel_size)
     return _load_stack(volume, name, label, str(path), mopts, options)
-
-
-def _run_table(run_dir: Path) -> ParticleTable:
-    """The run's wall: the jam frame when the run jammed (``jammed.csv``), else the last frame."""
-    final = run_dir / "jammed.csv" if (run_dir / "jammed.csv").exists() else run_dir / "final.csv"
-    if final.exists():
-        table = read_particles(final)
-    else:
-        sim = importlib.import_module("sim")
-        traj = sim.open_trajectory(run_dir)
-        table = traj.frame(traj.n_frames - 1)
-    meta = read_run_json(run_dir)
-    extra = {k: meta[k] for k in ("box_um", "wavelength_um", "wall_axis") if k in meta and k not in table.meta}
-    if extra:
-        table = ParticleTable(table.to_dict(), source=table.source, meta={**table.meta, **extra})
-    return table
 
 
 def _load_stack(volume: Volume, name, label, source, mopts, options) -> Side:
