@@ -90,9 +90,12 @@ def _stats(values):
     return m, se, len(v)
 
 
-def physics(old: Path, tmp: Path, seeds) -> list[dict]:
+def physics(old: Path, tmp: Path, seeds, *, isolate: bool = False) -> list[dict]:
     settings = {"baseline": (old, {}), "noise on": (ROOT, {"model": {"thermal_noise": "on"}}),
                 "default (noise off)": (ROOT, {})}
+    if isolate:  # which change moves the physics: the compression step or the per-body noise
+        settings = {"baseline": (old, {}), "noise on, compression at 1 × dt": (
+            ROOT, {"model": {"thermal_noise": "on"}, "initial": {"compress_timestep_factor": 1.0}})}
     rows = {k: [] for k in settings}
     for seed in seeds:
         for label, (src, model) in settings.items():
@@ -173,6 +176,8 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path, help="rows here, and the results page beside it (results_sim_speed.md)")
     ap.add_argument("--quick", action="store_true", help="2 seeds, no study-scale runs")
     ap.add_argument("--page-from", type=Path, metavar="JSON", help="only write the page from earlier rows")
+    ap.add_argument("--isolate", action="store_true",
+                    help="physics only: this checkout with noise and the compression at the production step")
     a = ap.parse_args(argv)
     if a.page_from:
         rows = json.loads(a.page_from.read_text())["rows"]
@@ -189,7 +194,7 @@ def main(argv=None) -> int:
                        capture_output=True)
         try:
             if not a.no_physics:
-                rows += physics(old, tmp, range(1, a.seeds + 1))
+                rows += physics(old, tmp, range(1, a.seeds + 1), isolate=a.isolate)
             if a.study:
                 rows += study(old, tmp)
         finally:
