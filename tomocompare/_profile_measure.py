@@ -47,7 +47,8 @@ def _h5_kind(file: Path, key):
 
 
 def input_kind(path) -> str:
-    """``table``, ``volume``, ``trajectory`` or ``run`` for an input path."""
+    """``table``, ``volume``, ``trajectory`` or ``run`` for an input path: the one resolver of inputs
+    (profile, report and the CLI ask it)."""
     file, key = split_dataset_path(path)
     if not file.exists():
         raise InputError("no such file or folder", file=file)
@@ -60,7 +61,11 @@ def input_kind(path) -> str:
         return "table"
     if suffix in (".h5", ".hdf5"):
         return _h5_kind(file, key)
-    return "volume"
+    if suffix in (".tif", ".tiff", ".zarr"):
+        return "volume"
+    known = ["run directory", "*.csv", "*.npz", "*.h5[:/group] (table or trajectory)", "*.tif/*.tiff",
+             "folder of TIFF slices", "*.h5:/dataset (stack)", "*.zarr"]
+    raise InputError(f"unknown input format {suffix!r}; known: {known}", file=file)
 
 
 def load(source, voxel_size):

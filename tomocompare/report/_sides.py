@@ -23,9 +23,6 @@ __all__ = ["Side", "load_side", "DENSITY_KEYS"]
 DENSITY_KEYS = ("volume_fraction", "max_density", "mean_density", "wall_thickness_um", "wall_lo_um", "wall_hi_um",
                 "wall_centre_um", "wavelength_um", "structure", "inner_border_ratio", "threshold_value")
 
-_TABLE_SUFFIXES = (".csv", ".npz")
-_STACK_SUFFIXES = (".tif", ".tiff", ".zarr")
-_H5_SUFFIXES = (".h5", ".hdf5")
 
 
 @dataclass
@@ -165,47 +162,10 @@ def _segment_module():
 
 
 def _classify_path(path: Path) -> str:
-    """``run``, ``table`` or ``stack`` for an input path (raises InputError when unusable)."""
-    text = str(path)
-    file = Path(text.split(".h5:")[0] + ".h5") if ".h5:" in text else Path(text.split(".hdf5:")[0] + ".hdf5") \
-        if ".hdf5:" in text else Path(text)
-    if not file.exists():
-        raise InputError("no such file or directory", file=file)
-    if file.is_dir():
-        if (file / "run.json").exists():
-            return "run"
-        if file.name.lower().endswith(".zarr"):
-            return "stack"
-        if any(p.suffix.lower() in (".tif", ".tiff") for p in file.iterdir()):
-            return "stack"
-        raise InputError("directory is neither a run directory (no run.json) nor a folder of TIFF slices",
-                         file=file)
-    suffix = file.suffix.lower()
-    if suffix in _TABLE_SUFFIXES:
-        return "table"
-    if suffix in _STACK_SUFFIXES:
-        return "stack"
-    if suffix in _H5_SUFFIXES:
-        import h5py
-
-        key = text.partition(f"{suffix}:")[2] or None
-        try:
-            with h5py.File(file, "r") as h:
-                obj = h[key] if key else None
-                if key and key not in h:
-                    raise InputError(f"no group or dataset {key!r} (has {list(h.keys())})", file=file)
-                if key is None:
-                    if "particles" in h and isinstance(h["particles"], h5py.Group):
-                        return "table"
-                    if "frames" in h:
-                        return "trajectory"
-                    return "stack"
-                return "table" if isinstance(obj, h5py.Group) else "stack"
-        except OSError as exc:
-            raise InputError(f"cannot read HDF5: {exc}", file=file) from None
-    known = ["run directory (run.json)", "*.csv", "*.npz", "*.h5[:/group] (table)", "*.tif/*.tiff",
-             "folder of TIFF slices", "*.h5:/dataset (stack)", "*.zarr"]
-    raise InputError(f"unknown input format {suffix!r}; known: {known}", file=file)
+    """``run``, ``table``, ``trajectory`` or ``stack`` for an input path: the profile's resolver
+    (:func:`tomocompare.profile.input_kind`, one place that tells inputs apart), a volume called a stack."""
+    kind = _profile_module().input_kind(path)
+    return "stack" if kind == "volume" else kind
 
 
 def _per_particle(result, table, *names):
