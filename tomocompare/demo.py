@@ -38,6 +38,12 @@ from .io import read_run_json
 
 __all__ = ["run_demo", "DemoResult", "DEMO_IMAGING", "quick_scene"]
 
+#: Front speed of the demo's run, µm/s. The ``small`` preset's 25 µm/s is in the engulfed regime in its 24 µm box
+#: (a body pushing m others is captured once (m + 1)·v > v_c = 35 µm/s, docs/model.md); at 10 µm/s the fronts
+#: compact and align a wall (measured, seeds 1 and 3 of 3: compact, max density 0.64–0.67, 15–28 % engulfed at the
+#: jam; seed 2: engulfed). The demo runs seed 1.
+DEMO_FRONT_SPEED_UM_S = 10.0
+
 #: Imaging model of the demo's synthetic stack (see :func:`tomocompare.imaging.synthetic_tomogram`).
 DEMO_IMAGING = {"psf_sigma_um": 0.1, "halo": 0.15, "noise_sigma": 0.03, "bit_depth": 16}
 
@@ -96,6 +102,8 @@ def _model_from_sim(out_dir: Path, quick: bool, n_procs: int, log):
     scene = sim.preset("small")
     if quick:
         scene = quick_scene(scene)
+    else:  # the study's phenomenon: a wall the fronts compact and align below v_c (see DEMO_FRONT_SPEED_UM_S)
+        scene = scene.replace(fronts={"speed_um_s": DEMO_FRONT_SPEED_UM_S})
     run_dir = out_dir / "run"
     resume = run_dir.exists() and (run_dir / "run.json").exists()
     log(f"[1/4] simulating {scene!r} with LAMMPS → {run_dir}")
