@@ -232,11 +232,14 @@ def page(rows: list[dict], baseline: str) -> str:
     study_rows = [r for r in rows if r["case"].startswith("platelets-18-15")]
     if study_rows:
         lines += ["", "## Study scale: `platelets-18-15` (842 platelets, 43,326 spheres), whole run", "",
-                  "| setting | wall | ratio to baseline | steps | stop | max density at jam | engulfed at jam | "
-                  "peak RSS | load before → after |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+                  "| setting | wall | ratio to baseline | steps | ms/step | ratio per step | stop | max density at jam "
+                  "| engulfed at jam | peak RSS | load before → after |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        base_ms = 1e3 * study_rows[0]["time_s"] / study_rows[0]["steps"]
         for r in study_rows:
-            lines.append(f"| {r['setting']} | {r['time_s']:.0f} s | {r['ratio']:.2f} | {r['steps']} | "
-                         f"{r['stop_reason']} | {_f(r['max_density'])} | {_f(r['engulfed_at_jam'], 2)} | "
+            ms = 1e3 * r["time_s"] / r["steps"]
+            lines.append(f"| {r['setting']} | {r['time_s']:.0f} s | {r['ratio']:.2f} | {r['steps']} | {ms:.2f} | "
+                         f"{base_ms / ms:.2f} | {r['stop_reason']} | {_f(r['max_density'])} | {_f(r['engulfed_at_jam'], 2)} | "
                          f"{r['peak_rss_mib']:.0f} MiB | {r['load_before']:.2f} → {r['load_after']:.2f} |")
     return "\n".join(lines) + "\n"
 
