@@ -14,13 +14,14 @@ Sections
 physics
     The reduced compacting run of benchmarks/results_simulate.md §7: the ``small`` preset (39 platelets,
     2,087 spheres) with the fronts at 15 µm/s, seeds 1..N. Baseline defaults (dt 20 µs, 20-step chunks,
-    Langevin noise) against this checkout with ``thermal_noise = "on"`` (the same physics: only dt 40 µs and
-    the in-LAMMPS capture checks differ) and this checkout's defaults (noise off, the model choice of issue
+    Langevin noise per sphere) against this checkout with ``thermal_noise = "on"`` (the same physics: the
+    noise applied per rigid body, the in-LAMMPS capture checks, the compression at twice the step) and this
+    checkout's defaults (noise off, the model choice of issue
     11). Max density, order parameter S, FWHM and engulfed fraction at the jam frame: mean over seeds,
     paired difference to the baseline with its standard error.
 study
     ``platelets-18-15`` (842 platelets, 43,326 spheres) to its end: baseline serial, this checkout serial
-    and on 2 MPI ranks (noise on: same physics), and this checkout's default (noise off) on 2 ranks.
+    and on 2 MPI ranks, with noise (the same physics) and with its default (noise off).
 """
 
 from __future__ import annotations
@@ -89,9 +90,12 @@ def _stats(values):
     return m, se, len(v)
 
 
-def physics(old: Path, tmp: Path, seeds) -> list[dict]:
+def physics(old: Path, tmp: Path, seeds, *, isolate: bool = False) -> list[dict]:
     settings = {"baseline": (old, {}), "noise on": (ROOT, {"model": {"thermal_noise": "on"}}),
                 "default (noise off)": (ROOT, {})}
+    if isolate:  # which change moves the physics: the compression step or the per-body noise
+        settings = {"baseline": (old, {}), "noise on, compression at 1 × dt": (
+            ROOT, {"model": {"thermal_noise": "on"}, "initial": {"compress_timestep_factor": 1.0}})}
     rows = {k: [] for k in settings}
     for seed in seeds:
         for label, (src, model) in settings.items():
@@ -137,7 +141,7 @@ def physics(old: Path, tmp: Path, seeds) -> list[dict]:
 def study(old: Path, tmp: Path) -> list[dict]:
     cases = [("baseline, 1 rank", old, {}, 1), ("noise on, 1 rank", ROOT, {"model": {"thermal_noise": "on"}}, 1),
              ("noise on, 2 ranks", ROOT, {"model": {"thermal_noise": "on"}}, 2),
-             ("default (noise off), 2 ranks", ROOT, {}, 2)]
+             ("default (noise off), 1 rank", ROOT, {}, 1), ("default (noise off), 2 ranks", ROOT, {}, 2)]
     out = []
     base_time = None
     for label, src, changes, n in cases:
@@ -157,6 +161,9 @@ def study(old: Path, tmp: Path) -> list[dict]:
     one = next(r for r in out if r["setting"] == "noise on, 1 rank")
     two = next(r for r in out if r["setting"] == "noise on, 2 ranks")
     print(f"study: 2 ranks vs 1 rank (same physics): x{one['time_s'] / two['time_s']:.2f}", flush=True)
+    one = next(r for r in out if r["setting"] == "default (noise off), 1 rank")
+    two = next(r for r in out if r["setting"] == "default (noise off), 2 ranks")
+    print(f"study: 2 ranks vs 1 rank (default): x{one['time_s'] / two['time_s']:.2f}", flush=True)
     return out
 
 
@@ -169,6 +176,8 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path, help="rows here, and the results page beside it (results_sim_speed.md)")
     ap.add_argument("--quick", action="store_true", help="2 seeds, no study-scale runs")
     ap.add_argument("--page-from", type=Path, metavar="JSON", help="only write the page from earlier rows")
+    ap.add_argument("--isolate", action="store_true",
+                    help="physics only: this checkout with noise and the compression at the production step")
     a = ap.parse_args(argv)
     if a.page_from:
         rows = json.loads(a.page_from.read_text())["rows"]
@@ -185,7 +194,7 @@ def main(argv=None) -> int:
                        capture_output=True)
         try:
             if not a.no_physics:
-                rows += physics(old, tmp, range(1, a.seeds + 1))
+                rows += physics(old, tmp, range(1, a.seeds + 1), isolate=a.isolate)
             if a.study:
                 rows += study(old, tmp)
         finally:
@@ -223,11 +232,14 @@ def page(rows: list[dict], baseline: str) -> str:
     study_rows = [r for r in rows if r["case"].startswith("platelets-18-15")]
     if study_rows:
         lines += ["", "## Study scale: `platelets-18-15` (842 platelets, 43,326 spheres), whole run", "",
-                  "| setting | wall | ratio to baseline | steps | stop | max density at jam | engulfed at jam | "
-                  "peak RSS | load before → after |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+                  "| setting | wall | ratio to baseline | steps | ms/step | ratio per step | stop | max density at jam "
+                  "| engulfed at jam | peak RSS | load before → after |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        base_ms = 1e3 * study_rows[0]["time_s"] / study_rows[0]["steps"]
         for r in study_rows:
-            lines.append(f"| {r['setting']} | {r['time_s']:.0f} s | {r['ratio']:.2f} | {r['steps']} | "
-                         f"{r['stop_reason']} | {_f(r['max_density'])} | {_f(r['engulfed_at_jam'], 2)} | "
+            ms = 1e3 * r["time_s"] / r["steps"]
+            lines.append(f"| {r['setting']} | {r['time_s']:.0f} s | {r['ratio']:.2f} | {r['steps']} | {ms:.2f} | "
+                         f"{base_ms / ms:.2f} | {r['stop_reason']} | {_f(r['max_density'])} | {_f(r['engulfed_at_jam'], 2)} | "
                          f"{r['peak_rss_mib']:.0f} MiB | {r['load_before']:.2f} → {r['load_after']:.2f} |")
     return "\n".join(lines) + "\n"
 

@@ -14,6 +14,7 @@ import numpy as np
 
 from analysis import InputError, ParticleTable, Volume, read_particles
 
+from .._run_dir import run_wall_table
 from ..io import read_run_json
 
 __all__ = ["Side", "load_side", "DENSITY_KEYS"]
@@ -22,9 +23,6 @@ __all__ = ["Side", "load_side", "DENSITY_KEYS"]
 DENSITY_KEYS = ("volume_fraction", "max_density", "mean_density", "wall_thickness_um", "wall_lo_um", "wall_hi_um",
                 "wall_centre_um", "wavelength_um", "structure", "inner_border_ratio", "threshold_value")
 
-_TABLE_SUFFIXES = (".csv", ".npz")
-_STACK_SUFFIXES = (".tif", ".tiff", ".zarr")
-_H5_SUFFIXES = (".h5", ".hdf5")
 
 
 @dataclass
@@ -153,61 +151,21 @@ def _xi_origin(summary: dict) -> float | None:
 
 # --------------------------------------------------------------------------- loading
 def _profile_module():
-    try:
-        return importlib.import_module("tomocompare.profile")
-    except ModuleNotFoundError as exc:  # pragma: no cover - only while the stage is being built
-        raise InputError(f"the profile stage is not available ({exc})") from None
+    from .. import profile  # imported when first needed: the report module loads fast
+
+    return profile
 
 
 def _segment_module():
-    try:
-        return importlib.import_module("tomocompare.segment")
-    except ModuleNotFoundError as exc:  # pragma: no cover
-        raise InputError(f"stacks need the segment stage, which is not available ({exc})") from None
+    # the module, not the function tomocompare.segment that the package exports under the same name
+    return importlib.import_module("tomocompare.segment")
 
 
 def _classify_path(path: Path) -> str:
-    """``run``, ``table`` or ``stack`` for an input path (raises InputError when unusable)."""
-    text = str(path)
-    file = Path(text.split(".h5:")[0] + ".h5") if ".h5:" in text else Path(text.split(".hdf5:")[0] + ".hdf5") \
-        if ".hdf5:" in text else Path(text)
-    if not file.exists():
-        raise InputError("no such file or directory", file=file)
-    if file.is_dir():
-        if (file / "run.json").exists():
-            return "run"
-        if file.name.lower().endswith(".zarr"):
-            return "stack"
-        if any(p.suffix.lower() in (".tif", ".tiff") for p in file.iterdir()):
-            return "stack"
-        raise InputError("directory is neither a run directory (no run.json) nor a folder of TIFF slices",
-                         file=file)
-    suffix = file.suffix.lower()
-    if suffix in _TABLE_SUFFIXES:
-        return "table"
-    if suffix in _STACK_SUFFIXES:
-        return "stack"
-    if suffix in _H5_SUFFIXES:
-        import h5py
-
-        key = text.partition(f"{suffix}:")[2] or None
-        try:
-            with h5py.File(file, "r") as h:
-                obj = h[key] if key else None
-                if key and key not in h:
-                    raise InputError(f"no group or dataset {key!r} (has {list(h.keys())})", file=file)
-                if key is None:
-                    if "particles" in h and isinstance(h["particles"], h5py.Group):
-                        return "table"
-                    if "frames" in h:
-                        return "trajectory"
-                    return "stack"
-                return "table" if isinstance(obj, h5py.Group) else "stack"
-        except OSError as exc:
-            raise InputError(f"cannot read HDF5: {exc}", file=file) from None
-    known = ["run directory (run.json)", "*.csv", "*.npz", "*.h5[:/group] (table)", "*.tif/*.tiff",
-             "folder of TIFF slices", "*.h5:/dataset (stack)", "*.zarr"]
-    raise InputError(f"unknown input format {suffix!r}; known: {known}", file=file)
+    """``run``, ``table``, ``trajectory`` or ``stack`` for an input path: the profile's resolver
+    (:func:`tomocompare.profile.input_kind`, one place that tells inputs apart), a volume called a stack."""
+    kind = _profile_module().input_kind(path)
+    return "stack" if kind == "volume" else kind
 
 
 def _per_particle(result, table, *names):
@@ -302,21 +260,17 @@ def load_side(source, *, name: str = "model", label: str | None = None, axis: st
     kind = _classify_path(path)
     if kind == "run":
         run_meta = read_run_json(path)  # checked before anything else reads the run
-        table = _run_table(path)
+        table = run_wall_table(path)
         result = profile.measure(path, **mopts)
         traj = fronts = None
-        if (path / "trajectory.h5").exists():
-            frames = profile.open_frames(path)
-            if trajectory:
-                n_frames = frames.n_frames
-                picked = np.unique(np.round(np.linspace(0, n_frames - 1, min(n_frames, max_frames))).astype(int))
-                traj = profile.measure_trajectory(path, frames=picked.tolist(),
-                                                  **{k: v for k, v in mopts.items()
-                                                     if k in ("axis", "bins", "wavelength", "contact_tolerance_um")})
-            jam = run_meta.get("jam_frame")
-            last = frames.frame(frames.n_frames - 1 if jam is None else int(jam)).meta
-            if last.get("front_lo_um") is not None and last.get("front_hi_um") is not None:
-                fronts = (float(last["front_lo_um"]), float(last["front_hi_um"]))
+        if trajectory and (path / "trajectory.h5").exists():
+            n_frames = profile.open_frames(path).n_frames
+            picked = np.unique(np.round(np.linspace(0, n_frames - 1, min(n_frames, max_frames))).astype(int))
+            traj = profile.measure_trajectory(path, frames=picked.tolist(),
+                                              **{k: v for k, v in mopts.items()
+                                                 if k in ("axis", "bins", "wavelength", "contact_tolerance_um")})
+        if table.meta.get("front_lo_um") is not None and table.meta.get("front_hi_um") is not None:
+            fronts = (float(table.meta["front_lo_um"]), float(table.meta["front_hi_um"]))
         return Side(name, label, "run", str(path), table, result, trajectory=traj, run_meta=run_meta,
                     options=options, fronts_um=fronts)
     if kind == "trajectory":
@@ -330,22 +284,6 @@ def load_side(source, *, name: str = "model", label: str | None = None, axis: st
 
     volume = read_volume(path, voxel_size=voxel_size)
     return _load_stack(volume, name, label, str(path), mopts, options)
-
-
-def _run_table(run_dir: Path) -> ParticleTable:
-    """The run's wall: the jam frame when the run jammed (``jammed.csv``), else the last frame."""
-    final = run_dir / "jammed.csv" if (run_dir / "jammed.csv").exists() else run_dir / "final.csv"
-    if final.exists():
-        table = read_particles(final)
-    else:
-        sim = importlib.import_module("sim")
-        traj = sim.open_trajectory(run_dir)
-        table = traj.frame(traj.n_frames - 1)
-    meta = read_run_json(run_dir)
-    extra = {k: meta[k] for k in ("box_um", "wavelength_um", "wall_axis") if k in meta and k not in table.meta}
-    if extra:
-        table = ParticleTable(table.to_dict(), source=table.source, meta={**table.meta, **extra})
-    return table
 
 
 def _load_stack(volume: Volume, name, label, source, mopts, options) -> Side:
