@@ -52,13 +52,17 @@ def density_figure(sides, path, *, title="Packing density across the wall") -> P
     Parameters
     ----------
     sides : list of dict
-        ``{"name", "label", "xi", "density"}``; ``xi`` and ``density`` shape (B,).
+        ``{"name", "label", "xi", "density"}``; ``xi`` and ``density`` shape (B,); optional
+        ``density_sd`` (B,): a ± sd band (e.g. across the walls of a multi-wall stack).
     """
     fig = _figure()
     ax = fig.add_subplot()
     for i, s in enumerate(sides):
         st = _style(s["name"], i)
         ax.plot(s["xi"], s["density"], "-", marker=st["marker"], ms=3, color=st["color"], label=s["label"])
+        if s.get("density_sd") is not None and np.isfinite(np.asarray(s["density_sd"], float)).any():
+            y, sd = np.asarray(s["density"], float), np.asarray(s["density_sd"], float)
+            ax.fill_between(s["xi"], y - sd, y + sd, color=st["color"], alpha=0.2, lw=0)
     ax.set_xlabel("reduced position ξ = (x − wall centre) / λ")
     ax.set_ylabel("solid volume fraction")
     ax.set_ylim(bottom=0)

@@ -11,7 +11,7 @@ import argparse
 import math
 
 __all__ = ["positive_float", "nonnegative_float", "finite_float", "unit_float", "int_range", "seed",
-           "wavelength", "threshold_value", "bins", "MAX_SEED"]
+           "wavelength", "threshold_value", "bins", "wall_axis", "add_axis_option", "AXIS_HELP", "MAX_SEED"]
 #: Seeds are non-negative 63-bit integers (numpy's SeedSequence accepts them all).
 MAX_SEED = 2**63 - 1
 
@@ -103,3 +103,29 @@ def threshold_value(text):
     if not math.isfinite(v):
         raise argparse.ArgumentTypeError(f"a grey value must be finite, got {text!r}")
     return v
+
+
+#: What ``--axis`` accepts, in words (``profile`` and ``report`` share the option: :func:`add_axis_option`).
+AXIS_HELP = ("wall normal: axis x, y or z, 'auto' (detected from the data: spectral peak of the solid fraction, "
+             "refined, with an uncertainty) or a vector NX,NY,NZ (x, y, z order)")
+
+
+def wall_axis(text) -> str:
+    """``x``, ``y``, ``z``, ``auto`` or a normal ``NX,NY,NZ`` (checked by :func:`analysis.parse_wall_normal`)."""
+    from analysis import InputError, parse_wall_normal
+
+    try:
+        parse_wall_normal(str(text))
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return str(text).strip().lower()
+
+
+def add_axis_option(parser, *flags, default=None, default_text: str = "x", more: str = ""):
+    """The one ``--axis`` option (:data:`AXIS_HELP`, type :func:`wall_axis`) on ``parser``.
+
+    ``flags``: the option strings (default ``--axis``); ``default_text`` says what the default means;
+    ``more`` is appended to the help.
+    """
+    return parser.add_argument(*(flags or ("--axis",)), type=wall_axis, default=default, metavar="x|y|z|auto|NX,NY,NZ",
+                               help=f"{AXIS_HELP} (default {default_text}){'. ' + more if more else ''}")

@@ -21,10 +21,8 @@ def register(subparsers):
     p.add_argument("inputs", nargs="+", metavar="INPUT",
                    help="stack (tif/folder/h5/zarr), particle table (csv/h5/npz), run dir or trajectory.h5")
     p.add_argument("-o", "--output", required=True, metavar="PROFILE.csv", help="profile CSV (batch: stem_NAME.csv)")
-    p.add_argument("--axis", default=None, metavar="x|y|z|auto|NX,NY,NZ",
-                   help="wall normal: axis x, y or z, 'auto' (detected from the data: spectral peak of the solid "
-                        "fraction, refined, with an uncertainty) or a vector NX,NY,NZ (default x; for a trajectory "
-                        "the run's wall_axis). Every wall along it is measured (one Results row per wall)")
+    opt.add_axis_option(p, default_text="x; for a trajectory the run's wall_axis",
+                        more="Every wall along it is measured (one Results row per wall)")
     p.add_argument("--wavelength", type=opt.wavelength, default=None, metavar="L|auto",
                    help="structural wavelength λ in µm, or 'auto' (period of the profile); "
                         "default: the input's metadata, else auto")

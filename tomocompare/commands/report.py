@@ -69,7 +69,12 @@ def register(subparsers):
     p.add_argument("--model", required=True, metavar="M", help="run directory, particle table or stack")
     p.add_argument("--experiment", required=True, metavar="E", help="run directory, particle table or stack")
     p.add_argument("-o", "--output", required=True, metavar="REPORT", help="report folder (replaced if an earlier report)")
-    p.add_argument("--axis", choices=("x", "y", "z"), default="x", help="wall-normal axis (default x)")
+    opt.add_axis_option(p, default="x", default_text="x",
+                        more="Each side is measured along its own normal (auto: a run's recorded wall_axis, else "
+                             "detected); with 'auto', a vector or several walls on a side, both sides are compared "
+                             "on the mean reduced profile of their walls, ξ about each wall's own centre")
+    opt.add_axis_option(p, "--model-axis", default=None, default_text="--axis", more="the model only")
+    opt.add_axis_option(p, "--experiment-axis", default=None, default_text="--axis", more="the experiment only")
     p.add_argument("--bins", type=opt.bins, default=40, help="profile bins over the box along the axis (default 40)")
     p.add_argument("--orientation-bins", type=opt.int_range(1, 1000), default=10,
                    help="coarse ξ bins of the orientation-vs-thickness figure (default 10)")
@@ -101,7 +106,8 @@ def run(args) -> int:
     from tomocompare.report import build_report
 
     with output_set([Output("-o", args.output, "report")], inputs=[args.model, args.experiment]):
-        out = build_report(args.model, args.experiment, args.output, axis=args.axis, bins=args.bins,
+        out = build_report(args.model, args.experiment, args.output, axis=args.axis, model_axis=args.model_axis,
+                           experiment_axis=args.experiment_axis, bins=args.bins,
                            wavelength=args.wavelength, model_wavelength=args.model_wavelength,
                            experiment_wavelength=args.experiment_wavelength, voxel_size=_voxel(args.voxel_size),
                            model_voxel_size=_voxel(args.model_voxel_size),

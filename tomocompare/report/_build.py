@@ -13,9 +13,21 @@ from ._metrics import agreement_metrics
 from ._page import assemble, write_report
 from ._provenance import provenance
 from ._renders import renders_in_background
-from ._sides import load_side
+from ._sides import axis_text, load_side
 
-__all__ = ["build_report"]
+__all__ = ["build_report", "align_on_walls"]
+
+
+def align_on_walls(*sides) -> bool:
+    """Compare ``sides`` on their walls' mean reduced profiles when any side is tilted or multi-wall.
+
+    Sets :attr:`Side.per_wall` on every side with a complete wall when some side's normal is not a
+    named axis or holds more than one complete wall; returns whether the walls are lined up.
+    """
+    wanted = any(s.tilted or s.n_complete_walls > 1 for s in sides)
+    for s in sides:
+        s.per_wall = bool(wanted and s.n_complete_walls > 0)
+    return wanted
 
 
 def _check_out_dir(out_dir: Path):
@@ -23,7 +35,8 @@ def _check_out_dir(out_dir: Path):
     check_output(out_dir, kind="report")
 
 
-def build_report(model, experiment, out_dir, *, axis: str = "x", bins: int = 40, wavelength=None,
+def build_report(model, experiment, out_dir, *, axis="x", model_axis=None, experiment_axis=None,
+                 bins: int = 40, wavelength=None,
                  model_wavelength=None, experiment_wavelength=None, voxel_size=None, model_voxel_size=None,
                  experiment_voxel_size=None, threshold="otsu", connectivity: int = 26,
                  contact_tolerance_um=None, segment_options: dict | None = None,
@@ -39,10 +52,17 @@ def build_report(model, experiment, out_dir, *, axis: str = "x", bins: int = 40,
         stacks are segmented with ``segment_options``.
     out_dir : str or Path
         Report folder (created; an earlier report there is replaced).
-    axis : {"x", "y", "z"}
-        Wall-normal axis, both sides.
+    axis : {"x", "y", "z", "auto"}, "NX,NY,NZ" or (3,) floats
+        Wall normal of both sides unless ``model_axis`` / ``experiment_axis`` is given: a named
+        axis, a vector (x, y, z) or ``auto`` (detected from the data; a run's recorded
+        ``wall_axis``). Each side's orientation is measured relative to its own normal. When a
+        side's normal is not a named axis, or a side holds several complete walls, both sides are
+        compared on their walls' mean reduced profile (ξ about each wall's own centre, scaled by
+        λ; :func:`align_on_walls`).
+    model_axis, experiment_axis : optional
+        The normal of one side, as ``axis``.
     bins : int
-        Profile bins, both sides.
+        Profile bins, both sides (with several walls: over one period ξ ∈ [−½, ½) of each wall).
     wavelength : float, "auto" or None
         λ in µm for both sides unless ``model_wavelength`` / ``experiment_wavelength`` is given
         (``None``: recorded in the input, else estimated; ``"auto"``: estimated).
@@ -84,18 +104,20 @@ def build_report(model, experiment, out_dir, *, axis: str = "x", bins: int = 40,
     if isinstance(orientation_bins, bool) or not isinstance(orientation_bins, (int, np.integer)) \
             or orientation_bins < 1:
         raise InputError(f"orientation_bins must be a positive integer, got {orientation_bins!r}")
-    common = {"axis": axis, "bins": bins, "threshold": threshold, "connectivity": connectivity,
+    common = {"bins": bins, "threshold": threshold, "connectivity": connectivity,
               "contact_tolerance_um": contact_tolerance_um, "segment_options": segment_options}
     steps = progress(total=5, desc="report", unit="step")
     try:
-        m = load_side(model, name="model", label=model_label,
+        m = load_side(model, name="model", label=model_label, axis=axis if model_axis is None else model_axis,
                       wavelength=wavelength if model_wavelength is None else model_wavelength,
                       voxel_size=voxel_size if model_voxel_size is None else model_voxel_size, **common)
         steps.update()
         e = load_side(experiment, name="experiment", label=experiment_label,
+                      axis=axis if experiment_axis is None else experiment_axis,
                       wavelength=wavelength if experiment_wavelength is None else experiment_wavelength,
                       voxel_size=voxel_size if experiment_voxel_size is None else experiment_voxel_size, **common)
         steps.update()
+        align_on_walls(m, e)
         with atomic_path(out_dir, directory=True, kind="report") as tmp:
             tmp.chmod(0o755)  # mkdtemp makes it private; a report is for sharing
             renders = renders_in_background([m, e], tmp, axis) if render else None
@@ -105,7 +127,8 @@ def build_report(model, experiment, out_dir, *, axis: str = "x", bins: int = 40,
             steps.update()
             rendered, render_note = renders() if renders is not None else ([], None)
             steps.update()
-            prov = provenance(m, e, {"axis": axis, "bins": bins, "section_voxel_um": section_voxel_um,
+            prov = provenance(m, e, {"axis": axis_text(axis), "model_axis": axis_text(model_axis),
+                                     "experiment_axis": axis_text(experiment_axis), "bins": bins, "section_voxel_um": section_voxel_um,
                                      "orientation_bins": orientation_bins})
             report = assemble(m, e, metrics, made + rendered, curves, trajectory, provenance=prov,
                               notes=[render_note], title=title)

@@ -32,8 +32,8 @@ REPORT_FIGURES = {
     "experiment_tilt.png": "{experiment}, 3D: particles coloured by tilt.",
     "experiment_volume.png": "{experiment}, 3D: isosurface of the solid in the stack.",
     "model_volume.png": "{model}, 3D: isosurface of the solid in the stack.",
-    "cross_sections.png": "Matching x–y cross-sections through the middle of z (study Fig. 1b–d); wall normal "
-                          "horizontal.",
+    "cross_sections.png": "Matching cross-sections through the middle of the box (study Fig. 1b–d); wall normal "
+                          "horizontal (a tilted normal: the axis nearest to it).",
     "percolation.png": "Fraction of particles in the largest network vs interface position Δ (study Fig. 5g).",
     "density_timelapse.png": "Density profile time-lapse through the wall thickness (study Fig. 5h).",
     "engulfed.png": "Fraction of the initially present particles engulfed by the fronts vs time (study Fig. 5f).",
@@ -70,6 +70,9 @@ def make_figures(sides, tmp: Path, metrics: dict, *, axis: str, orientation_bins
                 label += f" ⚠ peak {peak:.3g} > 1: overlapping fits"
             dens_curves.append({"name": f"{s.name}_particles", "label": label, "xi": pp["reduced_position"],
                                 "density": pp["density"]})
+    for c, s in zip(curves, sides):
+        if s.per_wall:
+            c["label"] = f"{s.label}: mean ± sd of {s.n_complete_walls} wall{'s' if s.n_complete_walls > 1 else ''}"
     _figures.density_figure(dens_curves, tmp / "density.png")
     made.append("density.png")
     if any(np.isfinite(c["mean_deg"]).any() for c in curves):
@@ -83,7 +86,7 @@ def make_figures(sides, tmp: Path, metrics: dict, *, axis: str, orientation_bins
         _figures.orientation_histogram_figure(curves, tmp / "tilt_hist.png", key="tilt_deg", range_deg=(0, 90),
                                               bins=18, xlabel="tilt θ (deg)", title=_ks_title("tilt", metrics["tilt"]))
         made.append("tilt_hist.png")
-    panels = [_cross_section(s, axis, section_voxel_um) for s in sides if s.table is not None or s.volume]
+    panels = [_cross_section(s, s.named_axis, section_voxel_um) for s in sides if s.table is not None or s.volume]
     _figures.cross_section_figure(panels, tmp / "cross_sections.png")
     made.append("cross_sections.png")
     traj_json = None
@@ -121,7 +124,7 @@ def _side_curves(side: Side, orientation_bins: int) -> dict:
     p = side.profile
     o = orientation_profile(side, bins=orientation_bins)
     return {"name": side.name, "label": side.label, "xi": p["reduced_position"], "density": p["density"],
-            "orientation": o, "mean_deg": o["mean_deg"], "fwhm_deg": o["fwhm_deg"],
+            "density_sd": p.get("density_sd"), "orientation": o, "mean_deg": o["mean_deg"], "fwhm_deg": o["fwhm_deg"],
             "section_angle_deg": _angles(side.result, "section_angle_deg"),
             "tilt_deg": _angles(side.result, "tilt_deg")}
 
@@ -141,6 +144,8 @@ def _section_window(side: Side, axis: str):
     u, v = k, (k + 1) % 3
     w = 3 - u - v
     lam, xc = side.wavelength_um, side.xi_origin_um
+    if side.tilted:  # ξ is along a normal that is no axis of the section: the whole slice
+        lam = None
     a0, a1 = box[2 * u], box[2 * u + 1]
     if lam and xc is not None:
         a0, a1 = max(a0, xc - lam / 2), min(a1, xc + lam / 2)

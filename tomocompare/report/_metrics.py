@@ -17,6 +17,13 @@ Metrics (model − experiment where a difference is given)
     distribution into the other). Section angles are axial: both samples are first re-centred on
     their pooled axial mean (folded into (−90°, 90°] about it), so two populations near ±90° are
     not measured as 180° apart;
+``walls``
+    per side: the wall normal (x, y, z), its uncertainty (deg; 0 when given), how it was found
+    (``named axis``, ``given`` or ``detected``), the walls found and complete, λ and its sd across
+    the walls' spacings; ``aligned_on_walls``: both sides compared on their walls' mean reduced
+    profile (ξ about each wall's own centre; :func:`~tomocompare.report.align_on_walls`), and
+    ``normal_angle_deg``, the angle between the two normals (for the record: each side's
+    orientation is measured relative to its own);
 ``structure``
     the one structure comparison: both classes (compact / sandwich / engulfed) when both sides
     record engulfment, else the wall's shape alone (compact / sandwich from the density profile; a
@@ -30,7 +37,7 @@ import numpy as np
 
 from ._sides import Side, _angles, _per_particle
 
-__all__ = ["common_grid_rms", "agreement_metrics", "orientation_profile", "structure_comparison"]
+__all__ = ["common_grid_rms", "agreement_metrics", "orientation_profile", "structure_comparison", "wall_record"]
 
 
 def common_grid_rms(xi_a, y_a, xi_b, y_b, *, n: int = 101) -> float | None:
@@ -98,6 +105,22 @@ def _num(v):
 
 
 
+def wall_record(side: Side) -> dict:
+    """The walls of one side (see ``walls`` in the module notes)."""
+    s = side.density_result.summary
+    asked = str(side.options.get("axis") or "x").strip().lower()
+    how = "named axis" if not side.tilted else "detected" if s.get("axis") == "auto" else "given"
+    if asked == "auto" and not side.tilted:
+        how = "recorded wall axis" if side.kind == "run" else how
+    return {"wall_normal": [float(v) for v in side.wall_normal], "normal_from": how,
+            "wall_normal_uncertainty_deg": _num(s.get("wall_normal_uncertainty_deg"))
+            if s.get("wall_normal_uncertainty_deg") is not None else None,
+            "n_walls": s.get("n_walls"), "n_walls_complete": side.n_complete_walls,
+            "wavelength_um": side.wavelength_um, "wavelength_sd_um": _num(s.get("wavelength_sd_um"))
+            if s.get("wavelength_sd_um") is not None else None,
+            "per_wall": side.per_wall}
+
+
 def agreement_metrics(model: Side, experiment: Side) -> dict:
     """The agreement metrics of the module docstring, as a JSON-ready dict."""
     pm, pe = model.profile, experiment.profile
@@ -121,6 +144,11 @@ def agreement_metrics(model: Side, experiment: Side) -> dict:
     out["section_angle"] = _distances(_angles(model.result, "section_angle_deg"),
                                       _angles(experiment.result, "section_angle_deg"), axial=True)
     out["tilt"] = _distances(_angles(model.result, "tilt_deg"), _angles(experiment.result, "tilt_deg"))
+    out["walls"] = {side.name: wall_record(side) for side in (model, experiment)}
+    out["aligned_on_walls"] = bool(model.per_wall or experiment.per_wall)
+    from analysis import axial_angle_deg
+
+    out["normal_angle_deg"] = float(axial_angle_deg(model.wall_normal, experiment.wall_normal))
     out.update(structure_comparison(sm, se))
     # a stack's density is its voxels'; how far its segmented particles are from them (and from the
     # other side) says how much the particle fits add or lose
@@ -175,7 +203,8 @@ def orientation_profile(side: "Side", *, bins: int = 10) -> dict:
 
     The profile's own bins are too thin for an orientation distribution of a few tens of
     platelets; these bins span the same ξ range, about the side's one ξ origin
-    (:attr:`Side.xi_origin_um`). Uses :func:`analysis.binned_orientation`
+    (:attr:`Side.xi_origin_um`), positions taken along the side's own normal; with
+    :attr:`Side.per_wall`, ξ ∈ [−½, ½) about the complete wall nearest each platelet. Uses :func:`analysis.binned_orientation`
     (FWHM from half-maximum crossings of a smoothed histogram; NaN where a bin has too few).
 
     Returns
@@ -191,9 +220,15 @@ def orientation_profile(side: "Side", *, bins: int = 10) -> dict:
     sec = _per_particle(side.result, side.table, "section_angle_deg")
     if sec is None or not lam or centre is None or edges_um.size < 2:
         return {"xi": nan.copy(), "mean_deg": nan.copy(), "fwhm_deg": nan.copy(), "count": np.zeros(bins, int)}
-    k = "xyz".index(side.summary.get("axis") or side.options.get("axis", "x"))
-    xi_edges = np.linspace(edges_um[0] - centre, edges_um[-1] - centre, bins + 1) / lam
     ok = np.isfinite(sec)
-    xi = (side.table.centers_um[ok, k] - centre) / lam
+    pos = side.table.centers_um[ok] @ side.wall_normal
+    if side.per_wall:  # every platelet onto its nearest complete wall, one period about it
+        centres = side.complete_wall_centres_um
+        near = centres[np.argmin(np.abs(pos[:, None] - centres[None, :]), axis=1)]
+        xi = (pos - near) / lam
+        xi_edges = np.linspace(-0.5, 0.5, bins + 1)
+    else:
+        xi_edges = np.linspace(edges_um[0] - centre, edges_um[-1] - centre, bins + 1) / lam
+        xi = (pos - centre) / lam
     mean, fwhm, count = binned_orientation(xi, sec[ok], xi_edges)
     return {"xi": 0.5 * (xi_edges[:-1] + xi_edges[1:]), "mean_deg": mean, "fwhm_deg": fwhm, "count": count}

@@ -17,7 +17,7 @@ from ._provenance import provenance_rows
 from ._sides import Side
 from ._verdict import impossible, regime, verdict
 
-__all__ = ["assemble", "write_report", "fmt"]
+__all__ = ["assemble", "write_report", "fmt", "walls_sentence"]
 
 _MINUS = "−"
 
@@ -68,6 +68,51 @@ def _fwhm_cell(summary, v):
     return f"no FWHM ({reason})" if reason else None
 
 
+def _normal_text(w: dict) -> str:
+    n = ", ".join(fmt(v, 3) for v in w["wall_normal"])
+    u = w.get("wall_normal_uncertainty_deg")
+    unc = f" ± {u:.1f}°" if _finite(u) and w["normal_from"] == "detected" else ""
+    return f"({n}){unc}, {w['normal_from']}"
+
+
+def _wall_rows(met: dict) -> list:
+    """Wall normal, walls found and λ ± sd of both sides (:func:`~tomocompare.report.wall_record`)."""
+    wm, we = met["walls"]["model"], met["walls"]["experiment"]
+    ang = met.get("normal_angle_deg")
+    rows = [["wall normal (x, y, z)", _normal_text(wm), _normal_text(we),
+             None if not _finite(ang) else f"{ang:.1f}° apart (orientation: each side relative to its own)"],
+            ["walls found (complete)", *(f"{w['n_walls']} ({w['n_walls_complete']})" if w.get("n_walls") is not None
+                                         else None for w in (wm, we)),
+             "profiles: mean of the walls, ξ about each wall's centre" if met.get("aligned_on_walls") else None]]
+    sds = [w.get("wavelength_sd_um") for w in (wm, we)]
+    if any(_finite(v) for v in sds):
+        d = _decimals([w.get("wavelength_um") for w in (wm, we)])
+        rows.append(["λ ± sd of the wall spacings",
+                     *(None if not _finite(w.get("wavelength_um")) else
+                       fmt(w["wavelength_um"], d) + (f" ± {fmt(w['wavelength_sd_um'], d)}"
+                                                     if _finite(w.get("wavelength_sd_um")) else "") + " µm"
+                       for w in (wm, we)), None])
+    return rows
+
+
+def walls_sentence(met: dict, labels: dict) -> str | None:
+    """How the walls were lined up, in words (None when the report compares one wall per side along an axis)."""
+    if not met.get("aligned_on_walls"):
+        return None
+    parts = []
+    for side in ("model", "experiment"):
+        w = met["walls"][side]
+        lam = w.get("wavelength_um")
+        lam_text = "" if not _finite(lam) else f", λ = {lam:.3g}" + (
+            f" ± {w['wavelength_sd_um']:.2g}" if _finite(w.get("wavelength_sd_um")) else "") + " µm"
+        k = w["n_walls_complete"]
+        what = (f"the mean ± sd of its {k} complete walls (of {w['n_walls']} found)" if w["per_wall"] and k > 1 else
+                f"its one complete wall (of {w['n_walls']} found)" if w["per_wall"] else "its profile along the normal (no complete wall)")
+        parts.append(f"{labels[side]}: {what} along the normal {_normal_text(w)}{lam_text}")
+    return ("Walls lined up in ξ: each wall's reduced profile is taken about its own centre (midpoint of its "
+            "half-maximum limits) and scaled by λ; " + "; ".join(parts) + ".")
+
+
 def _rows(met: dict, m: Side, e: Side, labels: dict) -> list:
     pair = lambda k: (met[k]["model"], met[k]["experiment"], met[k]["difference"])  # noqa: E731
     rows = [["density RMS difference (common ξ grid)", None, None,
@@ -77,6 +122,7 @@ def _rows(met: dict, m: Side, e: Side, labels: dict) -> list:
             _row("wall thickness", *pair("wall_thickness_um"), unit=" µm"),
             _row("wall thickness / λ", *pair("reduced_wall_thickness"), kind="ratio"),
             _row("wavelength λ", m.wavelength_um, e.wavelength_um, unit=" µm")]
+    rows += _wall_rows(met)
     fw = met["orientation_fwhm_deg"]
     rows += [_row("section angle, axial mean", *pair("orientation_mean_deg"), kind="deg"),
              ["section angle, FWHM", _fwhm_cell(m.summary, fw["model"]), _fwhm_cell(e.summary, fw["experiment"]),
@@ -124,6 +170,7 @@ def assemble(m: Side, e: Side, metrics: dict, made: list, curves: list, trajecto
         "metrics": metrics,
         "summary": {"model": m.summary, "experiment": e.summary},
         "profile": profiles,
+        "profile_along_normal": {s.name: s.profile_along_normal for s in (m, e) if s.per_wall},
         "orientation_profile": {c["name"]: c["orientation"] for c in curves},
         "trajectory": trajectory,
         "notes": [n for n in notes if n],
@@ -144,7 +191,8 @@ def _sections(report: dict, m: Side, e: Side, tmp: Path) -> list:
     sections = [{"title": "Measurements side by side",
                  "table": {"header": ["quantity", m.label, e.label, "difference / distance"],
                            "rows": _rows(report["metrics"], m, e, labels)}, "note": note},
-                {"title": "Packing density across the wall", "images": imgs("density.png")},
+                {"title": "Packing density across the wall", "images": imgs("density.png"),
+                 "note": walls_sentence(report["metrics"], labels)},
                 {"title": "Orientation", "images": imgs("orientation.png", "section_angle_hist.png", "tilt_hist.png")},
                 {"title": "3D views", "images": imgs("model_network.png", "experiment_network.png", "model_tilt.png",
                                                      "experiment_tilt.png", "model_volume.png", "experiment_volume.png"),

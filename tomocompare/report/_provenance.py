@@ -123,9 +123,9 @@ def _lammps_words(v) -> str:
     return f"LAMMPS {v}"
 
 
-_MEASURE = (("axis", "wall-normal axis", ""), ("bins", "bins", ""), ("orientation_bins", "orientation bins", ""),
+_MEASURE = (("axis", "wall normal asked", ""), ("bins", "bins", ""), ("orientation_bins", "orientation bins", ""),
             ("section_voxel_um", "section pixel", "µm"))
-_SIDE = (("wavelength", "λ", "µm"), ("connectivity", "connectivity", ""),
+_SIDE = (("axis", "wall normal asked", ""), ("wavelength", "λ", "µm"), ("connectivity", "connectivity", ""),
          ("contact_tolerance_um", "contact tolerance", "µm"), ("threshold", "density threshold", ""),
          ("voxel_size", "voxel size given", "µm"))
 _SEGMENT = (("threshold_method", "threshold", ""), ("threshold", "at grey value", ""), ("denoise", "denoise", ""),

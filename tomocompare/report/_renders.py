@@ -15,6 +15,7 @@ def _render_side(side: Side, tmp: Path, axis: str, made: list):
 
     if side.table is None or len(side.table) == 0:
         return
+    axis = side.named_axis  # each side along its own normal (a tilted one: the axis nearest to it)
     nets = _per_particle(side.result, side.table, "network_labels")
     tilt = _per_particle(side.result, side.table, "tilt_deg")
     fronts = side.fronts_um

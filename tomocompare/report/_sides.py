@@ -2,6 +2,15 @@
 
 A side's ξ origin is decided once, when it is measured (:attr:`Side.xi_origin_um`): every profile,
 the orientation bins and the cross-section of that side use it.
+
+Each side is measured along its own wall normal (:attr:`Side.wall_normal`): the axis asked for
+(``x``, ``y``, ``z``, a vector, or ``auto``: a run's recorded ``wall_axis``, else detected from the
+data). When a side's normal is not a named axis or it holds several complete walls, the report
+lines the walls up (:attr:`Side.per_wall`, set for both sides at once by
+:func:`~tomocompare.report.build_report`): a side's profile is then the mean ± sd across its
+complete walls of their reduced profiles, ξ about each wall's own centre, scaled by λ
+(:mod:`tomocompare._profile_walls`), and its orientation bins fold every platelet onto the nearest
+complete wall.
 """
 
 from __future__ import annotations
@@ -16,11 +25,13 @@ from analysis import InputError, ParticleTable, Volume, read_particles
 
 from ..io import read_run_json
 
-__all__ = ["Side", "load_side", "DENSITY_KEYS"]
+__all__ = ["Side", "load_side", "DENSITY_KEYS", "axis_text"]
 
 #: Summary keys that describe the density profile (taken from the voxels of a stack).
 DENSITY_KEYS = ("volume_fraction", "max_density", "mean_density", "wall_thickness_um", "wall_lo_um", "wall_hi_um",
-                "wall_centre_um", "wavelength_um", "structure", "inner_border_ratio", "threshold_value")
+                "wall_centre_um", "wavelength_um", "structure", "inner_border_ratio", "threshold_value",
+                "wall_normal", "wall_normal_uncertainty_deg", "n_walls", "n_walls_complete", "wavelength_sd_um",
+                "walls")
 
 _TABLE_SUFFIXES = (".csv", ".npz")
 _STACK_SUFFIXES = (".tif", ".tiff", ".zarr")
@@ -59,6 +70,10 @@ class Side:
         The one ξ origin of this side, µm along the axis: the midpoint of the half-maximum wall
         limits of its density profile (else the profile's own wall centre). Decided when the side is
         made; ``ξ = (position − xi_origin_um) / λ`` in every profile, bin and section of the side.
+        With :attr:`per_wall`, each wall's own centre instead (the reference wall's is this one).
+    per_wall : bool
+        Profiles are the walls' mean reduced profile (module notes); set by the report for both
+        sides at once, and only where the side has a complete wall.
     run_meta : dict or None
         ``run.json`` of a run.
     options : dict
@@ -79,6 +94,7 @@ class Side:
     options: dict = field(default_factory=dict)
     fronts_um: tuple | None = None
     xi_origin_um: float | None = None
+    per_wall: bool = False
 
     def __post_init__(self):
         if self.xi_origin_um is None:
@@ -100,7 +116,49 @@ class Side:
             out["particle_density"] = {k: self.result.summary.get(k) for k in DENSITY_KEYS}
         else:
             out["density_source"] = "particles"
+        if self.per_wall:  # like with like: the peak of the walls' mean reduced profile on both sides
+            mean = np.asarray(self.walls.get("mean", []), float)
+            if np.isfinite(mean).any():
+                out["max_density"] = float(np.nanmax(mean))
         return out
+
+    @property
+    def walls(self) -> dict:
+        """The walls along the normal of :attr:`density_result` (``ProfileResult.walls``)."""
+        return getattr(self.density_result, "walls", None) or {}
+
+    @property
+    def n_complete_walls(self) -> int:
+        return len(self.walls.get("complete") or [])
+
+    @property
+    def wall_normal(self) -> np.ndarray:
+        """Unit wall normal of this side (x, y, z), as measured or given."""
+        n = self.density_result.summary.get("wall_normal")
+        if n is None:
+            return np.eye(3)["xyz".index(self.named_axis)]
+        return np.asarray(n, float)
+
+    @property
+    def named_axis(self) -> str:
+        """The measured axis when it is x, y or z; else the axis nearest the wall normal (sections, renders)."""
+        a = self.density_result.summary.get("axis")
+        if isinstance(a, str) and a in ("x", "y", "z"):
+            return a
+        n = self.density_result.summary.get("wall_normal")
+        return "xyz"[int(np.argmax(np.abs(n)))] if n is not None else "x"
+
+    @property
+    def tilted(self) -> bool:
+        """The wall normal is not a named axis (given as a vector or detected)."""
+        a = self.density_result.summary.get("axis")
+        return not (isinstance(a, str) and a in ("x", "y", "z"))
+
+    @property
+    def complete_wall_centres_um(self) -> np.ndarray:
+        """Centres (µm along the normal) of the complete walls, in increasing position."""
+        table = self.walls.get("table") or []
+        return np.array([table[i]["centre_um"] for i in self.walls.get("complete") or []], float)
 
     @property
     def comparison_centre_um(self) -> float | None:
@@ -125,15 +183,33 @@ class Side:
             prof["reduced_position"] = (np.asarray(prof["position_um"], float) - c) / lam
         return prof
 
+    @staticmethod
+    def _reduced(walls: dict) -> dict:
+        xi = np.asarray(walls["xi_edges"], float)
+        dens = np.asarray(walls["density"], float).reshape(-1, xi.size - 1)
+        return {"reduced_position": 0.5 * (xi[:-1] + xi[1:]), "density": np.asarray(walls["mean"], float),
+                "density_sd": np.asarray(walls["sd"], float), "n_walls": np.isfinite(dens).sum(axis=0)}
+
     @property
     def profile(self) -> dict:
-        """The density profile (the profile CSV columns of docs/contracts.md) of :attr:`density_result`,
-        ξ about :attr:`xi_origin_um`."""
+        """The density profile of :attr:`density_result`: with :attr:`per_wall` the walls' mean reduced
+        profile (``reduced_position``, ``density`` = mean, ``density_sd``, ``n_walls`` per bin), else the
+        profile CSV columns of docs/contracts.md with ξ about :attr:`xi_origin_um`."""
+        if self.per_wall:
+            return self._reduced(self.walls)
+        return self.profile_along_normal
+
+    @property
+    def profile_along_normal(self) -> dict:
+        """The profile CSV columns of docs/contracts.md along the whole normal, ξ about :attr:`xi_origin_um`."""
         return self._recentred(self.density_result.profile)
 
     @property
     def particle_profile(self) -> dict:
-        """The profile of the particles (for stacks: of the segmented particles), ξ as :attr:`profile`."""
+        """The profile of the particles (for stacks: of the segmented particles), as :attr:`profile`."""
+        walls = getattr(self.result, "walls", None) or {}
+        if self.per_wall and walls.get("complete"):
+            return self._reduced(walls)
         return self._recentred(self.result.profile)
 
     @property
@@ -152,6 +228,13 @@ def _xi_origin(summary: dict) -> float | None:
 
 
 # --------------------------------------------------------------------------- loading
+def axis_text(axis):
+    """An ``axis`` argument as text (a vector as ``NX,NY,NZ``), for the provenance; None stays None."""
+    if axis is None or isinstance(axis, str):
+        return axis
+    return ",".join(f"{float(v):.6g}" for v in np.asarray(axis, float).reshape(-1))
+
+
 def _profile_module():
     try:
         return importlib.import_module("tomocompare.profile")
@@ -254,10 +337,11 @@ def load_side(source, *, name: str = "model", label: str | None = None, axis: st
         or an in-memory table / volume.
     name : {"model", "experiment"}
         Which side (sets colours and file names).
-    axis : {"x", "y", "z"}
-        Wall-normal axis.
+    axis : {"x", "y", "z", "auto"}, "NX,NY,NZ" or (3,) floats
+        Wall normal (:func:`tomocompare.profile.measure`); ``auto`` for a run is its recorded
+        ``wall_axis`` (the run knows it), else detected like any other input.
     bins : int
-        Profile bins over the box along the axis.
+        Profile bins over the box along the axis (with several walls: over one period of each).
     wavelength : float, "auto" or None
         Structural wavelength λ in µm; ``None``: the one recorded in a run / table / stack meta,
         else estimated from the period of the density profile; ``"auto"``: always estimated.
@@ -289,7 +373,7 @@ def load_side(source, *, name: str = "model", label: str | None = None, axis: st
     mopts = {"axis": axis, "bins": bins, "wavelength": wavelength, "connectivity": connectivity}
     if contact_tolerance_um is not None:
         mopts["contact_tolerance_um"] = float(contact_tolerance_um)
-    options = {"axis": axis, "bins": bins, "wavelength": wavelength, "connectivity": connectivity,
+    options = {"axis": axis_text(axis), "bins": bins, "wavelength": wavelength, "connectivity": connectivity,
                "contact_tolerance_um": contact_tolerance_um, "threshold": threshold,
                "voxel_size": voxel_size, "segment_options": dict(segment_options or {})}
     label = label or name
@@ -302,6 +386,8 @@ def load_side(source, *, name: str = "model", label: str | None = None, axis: st
     kind = _classify_path(path)
     if kind == "run":
         run_meta = read_run_json(path)  # checked before anything else reads the run
+        if isinstance(axis, str) and axis.strip().lower() == "auto" and run_meta.get("wall_axis"):
+            mopts["axis"] = run_meta["wall_axis"]
         table = _run_table(path)
         result = profile.measure(path, **mopts)
         traj = fronts = None
@@ -364,7 +450,10 @@ def _load_stack(volume: Volume, name, label, source, mopts, options) -> Side:
     meta = dict(table.meta)
     meta.setdefault("box_um", tuple(volume.box_um()))
     table = ParticleTable(table.to_dict(), source=table.source, meta=meta)
-    result = profile.measure(table, **dict(mopts, wavelength=lam if lam is not None else mopts["wavelength"]))
+    tmo = dict(mopts, wavelength=lam if lam is not None else mopts["wavelength"])
+    if voxel_result.summary.get("axis") not in ("x", "y", "z"):  # the particles along the stack's own normal
+        tmo["axis"] = voxel_result.summary["wall_normal"]
+    result = profile.measure(table, **tmo)
     options = dict(options, segmentation={k: v for k, v in seg.meta.items() if not isinstance(v, (dict, list))}
                    if isinstance(seg.meta, dict) else {})
     return Side(name, label, "stack", source, table, result, volume=volume, labels=seg.labels,

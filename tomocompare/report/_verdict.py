@@ -147,7 +147,12 @@ def _percolation(met, labels, spans):
 
 
 def _spans_wall_plane(summary: dict):
+    """The largest network spans the box along the axes of the wall plane (a tilted normal: every axis
+    but the one nearest to it); None when unknown."""
     sp, axis = summary.get("spans") or {}, summary.get("axis") or "x"
+    if axis not in ("x", "y", "z"):
+        n = summary.get("wall_normal") or [1.0, 0.0, 0.0]
+        axis = "xyz"[max(range(3), key=lambda i: abs(float(n[i])))]
     vals = [sp.get(a) for a in "xyz" if a != axis]
     return None if any(v is None for v in vals) else bool(all(vals))
 

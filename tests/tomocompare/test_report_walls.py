@@ -1,0 +1,146 @@
+"""report with tilted multi-wall stacks: the walls lined up in ξ against a run (issue 14, small sizes).
+
+The experiment is a lamellar sample (analysis.lamellar_packing: λ = 11 µm, walls T = 5 µm, platelets
+R = 3 µm, t = 1.5 µm, normals tilted from the wall normal by |N(0, 8°)|) with its wall normal at 30°
+in the x–y plane, voxelized at 0.5 µm (72³) and imaged (PSF 0.25 µm, noise 0.04); the model is a
+run directory (run.json + final.csv, wall_axis x) holding one wall of the same construction in a
+box one λ long. Every assertion is against the tables' construction: the true normal, λ, the wall
+centres c_k and per-wall solid fractions of their slabs (table meta).
+"""
+
+import json
+import re
+
+import numpy as np
+import pytest
+
+import analysis as an
+from tomocompare.cli import main
+from tomocompare.imaging import synthetic_tomogram
+from tomocompare.io import write_volume
+from tomocompare.report import build_report
+from tomocompare.voxelize import voxelize
+
+L = 36.0
+BOX = (0.0, L, 0.0, L, 0.0, L)
+LAM, T, R, THICK = 11.0, 5.0, 3.0, 1.5
+NORMAL = np.array([np.cos(np.radians(30)), np.sin(np.radians(30)), 0.0])
+_KW = dict(wavelength_um=LAM, thickness_um=THICK, radius_mean_um=R, radius_sd_um=0.3, spread_deg=8)
+
+
+def _run_dir(path, wall_thickness_um=T, seed=2):
+    """A run directory with one wall along x in the middle of a box one λ long."""
+    box = (0.0, LAM, 0.0, L, 0.0, L)
+    table = an.lamellar_packing(box_um=box, normal=[1, 0, 0], wall_thickness_um=wall_thickness_um, seed=seed, **_KW)
+    path.mkdir()
+    an.write_particles(table, path / "final.csv")
+    (path / "run.json").write_text(json.dumps({"wavelength_um": LAM, "box_um": list(box), "wall_axis": "x"}))
+    return path, table
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    d = tmp_path_factory.mktemp("walls_report")
+    table = an.lamellar_packing(box_um=BOX, normal=NORMAL, wall_thickness_um=T, seed=1, margin_um=R + 1, **_KW)
+    frac = voxelize(table, voxel_size=0.5, box_um=BOX, mode="fraction")
+    tif = write_volume(synthetic_tomogram(frac, psf_sigma_um=0.25, noise_sigma=0.04, seed=11), d / "stack.tif")
+    run, run_table = _run_dir(d / "run")
+    out = build_report(run, tif, d / "report", axis="auto", bins=20, render=False)
+    return dict(dir=d, table=table, tif=tif, run=run, run_table=run_table, out=out,
+                report=json.loads((out / "report.json").read_text()))
+
+
+def _complete_truth(table, margin_um=LAM / 4):
+    """Centres and slab fractions of the true walls inside the box along the normal, ``margin_um`` clear
+    of its ends (a wall in a corner, where the box's cross-section vanishes, may be cut)."""
+    corners = np.array([[x, y, z] for x in BOX[:2] for y in BOX[2:4] for z in BOX[4:]]) @ NORMAL
+    c = np.asarray(table.meta["wall_centres_um"])
+    vf = np.asarray(table.meta["wall_volume_fractions"])
+    inside = (c - T / 2 - margin_um > corners.min()) & (c + T / 2 + margin_um < corners.max())
+    return c[inside], vf[inside]
+
+
+def test_experiment_walls_are_found_along_the_detected_normal(scene):
+    w = scene["report"]["metrics"]["walls"]["experiment"]
+    centres, _ = _complete_truth(scene["table"])
+    assert w["normal_from"] == "detected" and w["per_wall"]
+    assert an.axial_angle_deg(w["wall_normal"], NORMAL) < 2.0
+    assert w["wavelength_um"] == pytest.approx(LAM, rel=0.03)
+    assert len(centres) <= w["n_walls_complete"] <= len(_complete_truth(scene["table"], 0.0)[0])
+    assert len(centres) >= 3
+    found = np.array([x["centre_um"] for x in scene["report"]["summary"]["experiment"]["walls"] if x["complete"]])
+    # each wall about its own centre: every true wall clear of the ends found, every complete wall a true one
+    true_all = np.asarray(scene["table"].meta["wall_centres_um"])
+    assert np.abs(found[:, None] - true_all[None, :]).min(axis=1).max() < 0.5
+    assert np.abs(centres[:, None] - found[None, :]).min(axis=1).max() < 0.5
+
+
+def test_both_reduced_profiles_share_xi_and_hold_the_walls_solid(scene):
+    rep = scene["report"]
+    pe, pm = rep["profile"]["experiment"], rep["profile"]["model"]
+    xi = np.asarray(pe["reduced_position"], float)
+    np.testing.assert_allclose(xi, np.asarray(pm["reduced_position"], float))  # the same ξ bins on both sides
+    assert xi.min() > -0.5 and xi.max() < 0.5 and len(xi) == 20
+    _, vf = _complete_truth(scene["table"])
+    for prof, frac in ((pe, float(np.mean(vf))), (pm, scene["run_table"].meta["wall_volume_fractions"][0])):
+        rho = np.nan_to_num(np.asarray(prof["density"], float))
+        # solid per unit wall area over one period = the slab's fraction × T (the voxel count: within 10 %)
+        assert rho.sum() * LAM / len(rho) == pytest.approx(frac * T, rel=0.10)
+        assert abs(float((xi * rho).sum() / rho.sum())) < 0.03  # centred on ξ = 0
+    sd = np.asarray(pe["density_sd"], float)
+    assert np.isfinite(sd[np.abs(xi) < 0.2]).all()  # mean ± sd across the walls
+    assert rep["metrics"]["aligned_on_walls"] and rep["metrics"]["normal_angle_deg"] == pytest.approx(30, abs=2)
+
+
+def test_orientation_is_relative_to_each_sides_own_normal(scene):
+    s = scene["report"]["summary"]
+    for side in ("model", "experiment"):
+        # platelets tilted |N(0, 8°)| from their wall's normal: a mean tilt of 8·√(2/π) = 6.4° (fits add a
+        # few degrees); measured against x the experiment's would be about 30°
+        assert s[side]["tilt_mean_deg"] < 12.0
+        assert abs(s[side]["orientation_mean_deg"]) < 5.0
+    o = scene["report"]["orientation_profile"]["experiment"]
+    # every platelet folded onto its nearest complete wall: most fall within half a period of one
+    assert np.sum(o["count"]) > 0.5 * s["experiment"]["n_particles"]
+    v = scene["report"]["verdict"]
+    assert {c["key"]: c["status"] for c in v["comparisons"]}["orientation"] == "agree"
+
+
+def test_same_walls_agree_and_thicker_run_walls_disagree(scene, tmp_path):
+    status = {c["key"]: c["status"] for c in scene["report"]["verdict"]["comparisons"]}
+    assert status["density"] == "agree"
+    run, _ = _run_dir(tmp_path / "thick", wall_thickness_um=9.0, seed=4)
+    out = build_report(run, scene["tif"], tmp_path / "r", axis="auto", bins=20, render=False)
+    rep = json.loads((out / "report.json").read_text())
+    assert {c["key"]: c["status"] for c in rep["verdict"]["comparisons"]}["density"] == "disagree"
+    rw = rep["metrics"]["reduced_wall_thickness"]
+    assert rw["model"] > rw["experiment"] + 0.15  # 9/11 against 5/11 of a period
+
+
+def test_html_states_the_normal_the_walls_and_lambda(scene):
+    html = (scene["out"] / "report.html").read_text()
+    text = re.sub(r"<[^>]+>", " ", html)
+    centres, _ = _complete_truth(scene["table"])
+    m = re.search(r"experiment: the mean ± sd of its (\d+) complete walls \(of (\d+) found\) along the normal \(([^)]*)\)", text)
+    assert m, "the walls sentence is missing"
+    assert len(centres) <= int(m.group(1)) <= len(_complete_truth(scene["table"], 0.0)[0])
+    normal = [float(v.replace("−", "-")) for v in m.group(3).split(",")]
+    assert an.axial_angle_deg(normal, NORMAL) < 2.0
+    lam = re.search(r"experiment: the mean[^;]*?along the normal \([^)]*\)[^;]*?λ = ([0-9.]+) ± ([0-9.]+) µm", text)
+    assert lam and float(lam.group(1)) == pytest.approx(LAM, rel=0.03) and float(lam.group(2)) < 0.5
+
+
+def test_cli_report_and_profile_share_the_axis_option(scene, tmp_path, capsys):
+    out = tmp_path / "cli"
+    given = ",".join(f"{v:.6f}" for v in NORMAL)
+    assert main(["report", "--model", str(scene["run"]), "--experiment", str(scene["tif"]), "-o", str(out),
+                 "--experiment-axis", given, "--bins", "20", "--no-render"]) == 0
+    w = json.loads((out / "report.json").read_text())["metrics"]["walls"]
+    assert w["experiment"]["normal_from"] == "given" and w["experiment"]["wall_normal_uncertainty_deg"] == 0
+    assert an.axial_angle_deg(w["experiment"]["wall_normal"], NORMAL) < 1e-3
+    assert w["model"]["normal_from"] == "named axis" and w["experiment"]["per_wall"]
+    for cmd in (["report", "--model", "a", "--experiment", "b", "-o", str(tmp_path / "x")],
+                ["profile", "a", "-o", str(tmp_path / "x.csv")]):
+        assert main(cmd + ["--axis", "1,2"]) == 2
+        err = capsys.readouterr().err
+        assert "argument --axis" in err and "NX,NY,NZ" in err
