@@ -18,6 +18,7 @@ import analysis as an
 from tomocompare.cli import main
 from tomocompare.imaging import synthetic_tomogram
 from tomocompare.io import write_volume
+from tomocompare.profile import measure
 from tomocompare.report import build_report
 from tomocompare.voxelize import voxelize
 
@@ -144,3 +145,61 @@ def test_cli_report_and_profile_share_the_axis_option(scene, tmp_path, capsys):
         assert main(cmd + ["--axis", "1,2"]) == 2
         err = capsys.readouterr().err
         assert "argument --axis" in err and "NX,NY,NZ" in err
+
+
+def test_reconstruction_artefacts_8bit_rings_cupping_cylindrical_fov(tmp_path):
+    """A 45° sample imaged as a reconstruction: 8-bit, rings, cupping, a cylindrical field of view; the
+    report keeps the field of view, flattens, and takes the density from the grey values (imaging
+    levels 0.2, 0.8 → 51, 204 of 255)."""
+    n = np.array([np.sqrt(0.5), np.sqrt(0.5), 0.0])
+    table = an.lamellar_packing(box_um=BOX, normal=n, wall_thickness_um=T, seed=1, margin_um=R + 1, **_KW)
+    frac = voxelize(table, voxel_size=0.5, box_um=BOX, mode="fraction")
+    stack = synthetic_tomogram(frac, psf_sigma_um=0.25, noise_sigma=0.04, bit_depth=8, rings=0.02, cupping=0.05,
+                               fov_radius_um=L / 2 - 0.5, seed=11)
+    tif = write_volume(stack, tmp_path / "stack.tif")
+    run, run_table = _run_dir(tmp_path / "run")
+    out = build_report(run, tif, tmp_path / "r", axis="auto", bins=20, render=False, fov="auto", flatten="radial",
+                       threshold=127.5, density="grey", grey_levels=(51, 204))
+    rep = json.loads((out / "report.json").read_text())
+    w = rep["metrics"]["walls"]["experiment"]
+    assert an.axial_angle_deg(w["wall_normal"], n) < 2.0 and w["wavelength_um"] == pytest.approx(LAM, rel=0.03)
+    # the exact reference: the table's slab volumes along the true normal (tests/tomocompare/test_profile_walls.py)
+    ref = measure(table, axis=n, bins=20, percolation=False, orientation=False, roi_um=BOX).summary
+    assert rep["metrics"]["max_density"]["experiment"] == pytest.approx(ref["max_density"], abs=0.03)
+    status = {c["key"]: c["status"] for c in rep["verdict"]["comparisons"]}
+    assert status["density"] == "agree" and status["orientation"] == "agree"
+    assert rep["summary"]["experiment"]["field_of_view"]["radius_um"] == pytest.approx(L / 2 - 0.5, abs=0.5)
+    assert rep["provenance"]["parameters"]["experiment"]["fov"] == "auto"
+
+
+def test_time_lapse_with_auto_normal(tmp_path):
+    """profile --axis auto on every frame of a trajectory of tilted walls (frames: walls shifted along the normal)."""
+    import h5py
+
+    from tomocompare.profile import measure_trajectory
+
+    n = np.array([np.cos(np.radians(30)), np.sin(np.radians(30)), 0.0])
+    box = (0.0, 30.0, 0.0, 30.0, 0.0, 15.0)
+    traj = tmp_path / "trajectory.h5"
+    for k in range(2):
+        t = an.lamellar_packing(box_um=box, normal=n, wall_thickness_um=4.0, seed=k, offset_um=1.5 * k,
+                                wavelength_um=9.0, thickness_um=1.0, radius_mean_um=2.0, radius_sd_um=0.2)
+        t.meta.update(time_s=2.0 * k, box_um=list(box))
+        t.meta.pop("wavelength_um")  # λ from the walls, not from the construction
+        an.write_particles(t, f"{traj}:/frames/{k:06d}")
+    with h5py.File(traj, "a") as h:
+        h["times_s"] = np.array([0.0, 2.0])
+        h["fronts_um"] = np.array([[0.0, 30.0]] * 2)
+    tl = measure_trajectory(traj, axis="auto", bins=20, percolation=False)
+    assert len(tl["summaries"]) == 2
+    for k, s in enumerate(tl["summaries"]):
+        assert an.axial_angle_deg(s["wall_normal"], n) < 2.0
+        assert s["wavelength_um"] == pytest.approx(9.0, rel=0.03)
+        c = [w["centre_um"] for w in s["walls"] if w["complete"]]
+        # the walls moved by the offset: every complete wall at s0 + 1.5 k + j λ
+        s0 = 0.5 * np.array([box[1], box[3], box[5]]) @ n + 1.5 * k
+        assert np.abs((np.asarray(c) - s0 + 4.5) % 9.0 - 4.5).max() < 0.5
+    out = tmp_path / "tl.csv"
+    assert main(["profile", str(traj), "-o", str(out), "--axis", "auto", "--results", str(tmp_path / "res.csv"),
+                 "--bins", "20"]) == 0
+    assert len(out.read_text().splitlines()) == 1 + 2 * 20

@@ -95,6 +95,14 @@ def register(subparsers):
                    help="connected-region connectivity for volumes (default 26)")
     p.add_argument("--contact-tolerance", type=opt.nonnegative_float, default=None, metavar="UM",
                    help="gap (µm) below which two particles touch, for networks (default: profile's)")
+    p.add_argument("--fov", default=None, choices=("auto", "none"),
+                   help="stacks: 'auto' keeps the cylindrical field of view about z (constant outside), as profile")
+    p.add_argument("--flatten", default=None, choices=("radial",),
+                   help="stacks: remove ring artefacts and cupping about the rotation axis first, as profile")
+    p.add_argument("--density", default="voxels", choices=("voxels", "grey"),
+                   help="stacks: density from the voxels above --threshold (default) or from the grey values, as profile")
+    p.add_argument("--grey-levels", type=float, nargs=2, default=None, metavar=("B", "F"),
+                   help="--density grey: grey values of pure matrix and pure solid (default: measured)")
     p.add_argument("--no-render", action="store_true", help="skip the 3D renderings")
     p.add_argument("--title", default=None, help="report title")
     add_segment_options(p)
@@ -114,6 +122,7 @@ def run(args) -> int:
                            experiment_voxel_size=_voxel(args.experiment_voxel_size),
                            threshold=args.threshold, connectivity=args.connectivity,
                            contact_tolerance_um=args.contact_tolerance, segment_options=segment_options(args),
-                           orientation_bins=args.orientation_bins, render=not args.no_render, title=args.title)
+                           orientation_bins=args.orientation_bins, render=not args.no_render, title=args.title,
+                           fov=args.fov, flatten=args.flatten, density=args.density, grey_levels=args.grey_levels)
     print(f"report: {(out / 'report.html').resolve()}")
     return 0

@@ -42,7 +42,8 @@ def build_report(model, experiment, out_dir, *, axis="x", model_axis=None, exper
                  contact_tolerance_um=None, segment_options: dict | None = None,
                  model_label: str = "model", experiment_label: str = "experiment",
                  section_voxel_um: float | None = None, orientation_bins: int = 10, render: bool = True,
-                 title: str | None = None) -> Path:
+                 title: str | None = None, fov=None, flatten=None, density: str = "voxels",
+                 grey_levels=None) -> Path:
     """Measure a model and an experiment the same way and write the comparison report.
 
     Parameters
@@ -87,6 +88,12 @@ def build_report(model, experiment, out_dir, *, axis="x", model_axis=None, exper
         The one name of each side, used everywhere in the report (verdict, tables, legends, captions).
     title : str, optional
         Report title (default ``"tomocompare report: MODEL_LABEL vs EXPERIMENT_LABEL"``).
+    fov, flatten : optional
+        Stacks (either side), as :func:`tomocompare.profile.measure`: ``fov="auto"`` keeps the
+        cylindrical field of view, ``flatten="radial"`` removes rings and cupping first.
+    density, grey_levels : optional
+        Stacks: ``density="grey"`` takes the density from the grey values between ``grey_levels``
+        (background, solid; else measured), as :func:`tomocompare.profile.measure`.
 
     Returns
     -------
@@ -105,7 +112,8 @@ def build_report(model, experiment, out_dir, *, axis="x", model_axis=None, exper
             or orientation_bins < 1:
         raise InputError(f"orientation_bins must be a positive integer, got {orientation_bins!r}")
     common = {"bins": bins, "threshold": threshold, "connectivity": connectivity,
-              "contact_tolerance_um": contact_tolerance_um, "segment_options": segment_options}
+              "contact_tolerance_um": contact_tolerance_um, "segment_options": segment_options, "fov": fov,
+              "flatten": flatten, "density": density, "grey_levels": grey_levels}
     steps = progress(total=5, desc="report", unit="step")
     try:
         m = load_side(model, name="model", label=model_label, axis=axis if model_axis is None else model_axis,

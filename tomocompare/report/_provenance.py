@@ -127,7 +127,8 @@ _MEASURE = (("axis", "wall normal asked", ""), ("bins", "bins", ""), ("orientati
             ("section_voxel_um", "section pixel", "µm"))
 _SIDE = (("axis", "wall normal asked", ""), ("wavelength", "λ", "µm"), ("connectivity", "connectivity", ""),
          ("contact_tolerance_um", "contact tolerance", "µm"), ("threshold", "density threshold", ""),
-         ("voxel_size", "voxel size given", "µm"))
+         ("voxel_size", "voxel size given", "µm"), ("fov", "field of view", ""), ("flatten", "flatten", ""),
+         ("density", "stack density from", ""), ("grey_levels", "grey levels", ""))
 _SEGMENT = (("threshold_method", "threshold", ""), ("threshold", "at grey value", ""), ("denoise", "denoise", ""),
             ("denoise_strength", "strength", ""), ("separation", "separation", ""),
             ("min_size_voxels", "smallest segment", "voxels"), ("snr", "SNR", ""),

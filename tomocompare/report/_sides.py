@@ -31,7 +31,7 @@ __all__ = ["Side", "load_side", "DENSITY_KEYS", "axis_text"]
 DENSITY_KEYS = ("volume_fraction", "max_density", "mean_density", "wall_thickness_um", "wall_lo_um", "wall_hi_um",
                 "wall_centre_um", "wavelength_um", "structure", "inner_border_ratio", "threshold_value",
                 "wall_normal", "wall_normal_uncertainty_deg", "n_walls", "n_walls_complete", "wavelength_sd_um",
-                "walls")
+                "walls", "field_of_view", "sample_fraction")
 
 _TABLE_SUFFIXES = (".csv", ".npz")
 _STACK_SUFFIXES = (".tif", ".tiff", ".zarr")
@@ -326,7 +326,8 @@ def _angles(result, name):
 def load_side(source, *, name: str = "model", label: str | None = None, axis: str = "x", bins: int = 40,
               wavelength=None, voxel_size=None, threshold="otsu", connectivity: int = 26,
               contact_tolerance_um=None, segment_options: dict | None = None,
-              trajectory: bool = True, max_frames: int = 24) -> Side:
+              trajectory: bool = True, max_frames: int = 24, fov=None, flatten=None, density: str = "voxels",
+              grey_levels=None) -> Side:
     """Load one input and measure it.
 
     Parameters
@@ -359,6 +360,14 @@ def load_side(source, *, name: str = "model", label: str | None = None, axis: st
         Measure the trajectory of a run (for the dynamics figures).
     max_frames : int
         At most this many frames of the trajectory are measured, evenly spaced, first and last included.
+    fov : {"auto", "none"}, optional
+        Stacks: ``auto`` keeps the cylindrical field of view about z (densities are fractions of it).
+    flatten : {"radial"}, optional
+        Grayscale stacks: ring artefacts and cupping removed (:func:`tomocompare._sample_mask.radial_flatten`)
+        before the density threshold and the segmentation.
+    density : {"voxels", "grey"}
+        Grayscale stacks: the density from the voxels above ``threshold`` or from the grey values
+        (partial volume; ``grey_levels`` = (background, solid) grey values, else measured).
 
     Returns
     -------
@@ -375,7 +384,9 @@ def load_side(source, *, name: str = "model", label: str | None = None, axis: st
         mopts["contact_tolerance_um"] = float(contact_tolerance_um)
     options = {"axis": axis_text(axis), "bins": bins, "wavelength": wavelength, "connectivity": connectivity,
                "contact_tolerance_um": contact_tolerance_um, "threshold": threshold,
-               "voxel_size": voxel_size, "segment_options": dict(segment_options or {})}
+               "voxel_size": voxel_size, "segment_options": dict(segment_options or {}), "fov": fov,
+               "flatten": flatten, "density": density, "grey_levels": None if grey_levels is None else
+               [float(v) for v in grey_levels]}
     label = label or name
     if isinstance(source, ParticleTable):
         result = profile.measure(source, **mopts)
@@ -438,12 +449,21 @@ def _load_stack(volume: Volume, name, label, source, mopts, options) -> Side:
     """Measure a stack twice on one λ: its voxels (density, connected regions) and its segmented particles."""
     profile = _profile_module()
     segment = _segment_module()
-    vopts = dict(mopts)
+    vopts = dict(mopts, fov=options.get("fov"), flatten=options.get("flatten"), density=options.get("density", "voxels"),
+                 grey_levels=options.get("grey_levels"))
     if volume.kind == "grayscale":
         vopts["threshold"] = options["threshold"]
     voxel_result = profile.measure(volume, orientation=False, **vopts)
     lam = voxel_result.summary.get("wavelength_um")
-    seg = segment.segment(volume, **options["segment_options"])
+    to_segment = volume
+    if options.get("flatten") == "radial" and volume.kind == "grayscale":  # segment what was measured
+        from .._sample_mask import radial_flatten, sample_mask
+
+        smask, info = sample_mask(volume, fov=options.get("fov"))
+        gl = options.get("grey_levels")
+        to_segment = radial_flatten(volume, mask=smask, centre_xy_um=(info.get("fov") or {}).get("centre_xy_um"),
+                                    target=None if gl is None else float(gl[0]))
+    seg = segment.segment(to_segment, **options["segment_options"])
     table = seg.table
     if len(table) == 0:
         raise InputError("segmentation found no particles (try --seg-threshold or --min-size)", file=source)

@@ -95,6 +95,8 @@ def _density(met, labels):
              if (f := impossible("density", md.get(s)))]
     detail = (f"RMS difference {rms:.2g} on the common ξ grid, {_pct(rel)} of the peak density "
               f"{max(peaks):.3g}" + ("; " + "; ".join(flags) if flags else ""))
+    if met.get("aligned_on_walls"):
+        detail += "; walls lined up: each side's mean reduced wall profile, ξ about each wall's own centre"
     return _entry("density", "density profile", AGREE if rel <= DENSITY_RMS_TOLERANCE and not flags else DISAGREE,
                   detail, tol)
 
