@@ -5,11 +5,15 @@ For each wall normal (0°, 30°, 45° in the x–y plane, and 20° / 35° out of
 voxelized at 0.5 µm (112³) and rendered as an 8-bit reconstruction with PSF 0.25 µm, noise 0.04, rings
 (sd 0.02), cupping 0.05 and a cylindrical field of view. The stack is measured with the normal
 detected, the field of view detected, rings and cupping flattened, density from the grey values
-(levels 51, 204), orientation with a 4 µm structure-tensor window; the reference is the exact table
+(levels 51, 204), orientation with the default structure-tensor window (4 voxels = 2 µm); the reference is the exact table
 route along the true normal over the box. Errors: normal angle (deg), λ relative error, max density
 and FWHM differences. Baseline in the same run: the same stack thresholded at mid-grey (voxel counts).
 
     python benchmarks/bench_walls.py [--json benchmarks/results_walls.json]
+
+``--windows 1,2,3,4,6`` instead sweeps the structure-tensor window σ (µm) on the same scenes (``--size``
+sets the box edge, µm, default 56; ``--cases`` picks scenes by index): the stack's FWHM against the
+table's, and the orientation time, per window.
 """
 
 from __future__ import annotations
@@ -57,7 +61,7 @@ def run(seed: int = 1) -> list[dict]:
         ref = measure(table, axis=n, bins=20, percolation=False, roi_um=BOX).summary
         t4 = time.perf_counter()
         got = measure(stack, axis="auto", bins=20, percolation=False, fov="auto", threshold=127.5, flatten="radial",
-                      density="grey", grey_levels=(51, 204), sigma_window_um=4.0).summary
+                      density="grey", grey_levels=(51, 204)).summary  # default structure-tensor window
         t5 = time.perf_counter()
         base = measure(stack, axis="auto", bins=20, percolation=False, orientation=False, fov="auto",
                        threshold=127.5).summary
@@ -82,14 +86,56 @@ def run(seed: int = 1) -> list[dict]:
     return rows
 
 
+def _scene(a, b, seed, size_um):
+    box = (0, size_um, 0, size_um, 0, size_um)
+    n = _normal(a, b)
+    table = an.lamellar_packing(box_um=box, normal=n, wavelength_um=11.0, wall_thickness_um=5.0, seed=seed,
+                                margin_um=4.0, thickness_um=1.5, radius_mean_um=3.0, radius_sd_um=0.3, spread_deg=8)
+    frac = voxelize(table, voxel_size=0.5, box_um=box, mode="fraction")
+    stack = synthetic_tomogram(frac, psf_sigma_um=0.25, noise_sigma=0.04, bit_depth=8, rings=0.02, cupping=0.05,
+                               fov_radius_um=size_um / 2 - 0.5, seed=seed + 10)
+    return n, box, table, stack
+
+
+def window_sweep(windows, *, seed: int = 1, size_um: float = L, cases=CASES) -> list[dict]:
+    """FWHM of the stack (structure tensor, window σ each of ``windows`` µm) against the exact table's."""
+    rows = []
+    for a, b in cases:
+        n, box, table, stack = _scene(a, b, seed, size_um)
+        ref = measure(table, axis=n, bins=20, percolation=False, roi_um=box).summary
+        for w in windows:
+            t0 = time.perf_counter()
+            got = measure(stack, axis=n, bins=20, percolation=False, fov="auto", threshold=127.5, flatten="radial",
+                          density="grey", grey_levels=(51, 204), sigma_window_um=w).summary
+            t1 = time.perf_counter()
+            err = got["orientation_fwhm_deg"] - ref["orientation_fwhm_deg"]
+            rows.append(dict(stage="walls-window", case=f"normal {a}° in-plane, {b}° out, box {size_um:g} µm",
+                             setting=f"window {w:g} µm ({w / 0.5:g} voxels, {w / 3.0:.2f} R, {w / 1.5:.2f} t)",
+                             sigma_window_um=w, time_s=t1 - t0, error=err, error_metric="FWHM − table (deg)",
+                             fwhm_deg=got["orientation_fwhm_deg"], fwhm_table_deg=ref["orientation_fwhm_deg"],
+                             orientation_mean_deg=got["orientation_mean_deg"], tilt_mean_deg=got["tilt_mean_deg"],
+                             tilt_mean_table_deg=ref["tilt_mean_deg"]))
+            print(json.dumps(rows[-1]), flush=True)
+    return rows
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--json", default=None, help="write the rows here")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--quick", action="store_true", help="accepted for `tomocompare bench --quick` (already quick)")
+    p.add_argument("--windows", default=None, metavar="W1,W2,...",
+                   help="sweep the structure-tensor window σ (µm) instead of the main table")
+    p.add_argument("--size", type=float, default=L, help="box edge, µm, of the window sweep (default 56)")
+    p.add_argument("--cases", default=None, metavar="I,J", help="window sweep: scene indices into 0°, 30°, 45°, oblique")
     args = p.parse_args(argv)
     print(json.dumps({"machine": machine()}))
-    rows = run(args.seed)
+    if args.windows:
+        cases = CASES if args.cases is None else [CASES[int(i)] for i in args.cases.split(",")]
+        rows = window_sweep([float(w) for w in args.windows.split(",")], seed=args.seed, size_um=args.size,
+                            cases=cases)
+    else:
+        rows = run(args.seed)
     if args.json:
         write_rows(rows, args.json)
 

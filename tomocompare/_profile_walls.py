@@ -44,12 +44,18 @@ import numpy as np
 import analysis as an
 from analysis import InputError
 
-__all__ = ["measure_table_walls", "measure_volume_walls", "walls_of_profile", "WALL_COLUMNS"]
+__all__ = ["measure_table_walls", "measure_volume_walls", "walls_of_profile", "WALL_COLUMNS", "WINDOW_VOXELS"]
 
 #: Columns of the per-wall table (``ProfileResult.walls["table"]``, the summary's ``walls``).
 WALL_COLUMNS = ("wall", "centre_um", "lo_um", "hi_um", "thickness_um", "max_density", "mean_density",
                 "orientation_mean_deg", "orientation_fwhm_deg", "complete", "centre_xyz_um")
 _MIN_SUPPORT = 0.05
+#: Default structure-tensor window σ of volumes, voxels (every route). It has to lie between the
+#: platelets' thickness and their radius: a smaller window sees their rims and broadens the FWHM,
+#: a larger one averages neighbouring platelets and narrows it. On the scenes of
+#: benchmarks/bench_walls.py (t = 3 voxels, R = 6 voxels; ``--windows``) the FWHM error against the
+#: exact table is +2.7…+5.0° at 2 voxels, +0.4…+1.6° at 4, −1.2…+1.1° at 8, −1.5…−4.7° at 12.
+WINDOW_VOXELS = 4.0
 _ORIENT_BINS = 400
 
 
@@ -346,7 +352,7 @@ def measure_volume_walls(volume, *, mode, normal, name, wavelength, bins, connec
     tilt = sec = np.zeros(0)
     if orientation and solid_total > 0:
         vmin = float(min(vs))
-        sw = sigma_window_um if sigma_window_um is not None else 2.0 * vmin
+        sw = sigma_window_um if sigma_window_um is not None else WINDOW_VOXELS * vmin
         m = max(1, min(8, _ORIENT_BINS // bins))
         o_edges = np.linspace(edges[0], edges[-1], bins * m + 1)
         st = an.structure_tensor_orientation(volume, edges_um=o_edges, sigma_window_um=sw, sigma_gradient_um=vmin,

@@ -20,7 +20,7 @@ Conventions
 * ``n_particles`` per bin counts particle centres (tables) or label centroids (label volumes).
 * Orientation from tables uses the platelets only; from volumes the structure tensor
   (:func:`analysis.structure_tensor_orientation`, Gaussian derivatives of 1 voxel, window
-  ``sigma_window_um``, default 2 voxels), weighted by the solid fraction. Fraction volumes are
+  ``sigma_window_um``, default :data:`tomocompare._profile_walls.WINDOW_VOXELS` voxels), weighted by the solid fraction. Fraction volumes are
   solid for percolation where ≥ 0.5.
 * Memory: the volume profile streams z-slabs; the structure tensor works on slabs of about
   32 M voxels (≈ 1.2 GB peak); connected regions load the solid mask (1 B a voxel) and the labels
@@ -377,7 +377,7 @@ def _measure_volume(volume: Volume, *, axis, wavelength, bins, connectivity, thr
     tilt = sec = np.zeros(0)
     if orientation and solid_total > 0:
         vmin = float(min(volume.voxel_size_um))
-        sw = sigma_window_um if sigma_window_um is not None else 2.0 * vmin
+        sw = sigma_window_um if sigma_window_um is not None else pw.WINDOW_VOXELS * vmin
         st = an.structure_tensor_orientation(volume, axis=axis, edges_um=edges, sigma_window_um=sw,
                                              sigma_gradient_um=vmin, threshold_value=thr, progress_bar=an.progress)
         omean, ofwhm = st["mean_deg"], st["fwhm_deg"]
@@ -535,7 +535,7 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
     percolation, orientation : bool
         Compute only what is asked.
     sigma_window_um : float, optional
-        Structure-tensor window for volumes (default 2 voxels).
+        Structure-tensor window for volumes (default ``_profile_walls.WINDOW_VOXELS`` = 4 voxels).
     mask : path, Volume or ndarray, optional
         Stacks: the sample (non-zero voxels), same shape (:func:`tomocompare._sample_mask.sample_mask`).
     fov : {"auto", "none"}, optional

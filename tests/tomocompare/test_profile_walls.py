@@ -7,8 +7,8 @@ reference is the exact table route (slab volumes of the particles over the box, 
 Stacks: ring artefacts and cupping flattened (flatten="radial"), density from the grey values with
 the imaging levels (0.2, 0.8 → 51, 204 of 255: the partial-volume estimate; a threshold loses about
 8 % of platelets 3 voxels thick, their blurred rims), networks and orientation thresholded at
-mid-grey (127.5), structure-tensor window 4 µm (1.3 platelet radii: smaller windows see the rims
-and broaden the FWHM).
+mid-grey (127.5), the default structure-tensor window (4 voxels = 2 µm, between the platelets'
+thickness and radius: smaller windows see the rims and broaden the FWHM, larger ones narrow it).
 """
 
 import csv
@@ -50,7 +50,7 @@ def test_multiwall_stack_matches_exact_table(in_plane, out):
     assert stack.data.dtype == np.uint8
     ref = measure(table, axis=n, bins=20, percolation=False, roi_um=BOX).summary
     got = measure(stack, axis="auto", bins=20, percolation=False, fov="auto", threshold=127.5, flatten="radial",
-                  density="grey", grey_levels=(51, 204), sigma_window_um=4.0).summary
+                  density="grey", grey_levels=(51, 204)).summary  # the default structure-tensor window
     assert got["n_walls"] >= 4
     assert an.axial_angle_deg(got["wall_normal"], n) < 2.0
     assert got["wall_normal_uncertainty_deg"] is not None and got["wall_normal_uncertainty_deg"] < 2.0
