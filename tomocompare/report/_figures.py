@@ -72,7 +72,8 @@ def make_figures(sides, tmp: Path, metrics: dict, *, axis: str, orientation_bins
                                 "density": pp["density"]})
     for c, s in zip(curves, sides):
         if s.per_wall:
-            c["label"] = f"{s.label}: mean ± sd of {s.n_complete_walls} wall{'s' if s.n_complete_walls > 1 else ''}"
+            k = s.n_complete_walls
+            c["label"] = f"{s.label}: mean ± sd of {k} walls" if k > 1 else f"{s.label}: its one complete wall"
     _figures.density_figure(dens_curves, tmp / "density.png")
     made.append("density.png")
     if any(np.isfinite(c["mean_deg"]).any() for c in curves):
