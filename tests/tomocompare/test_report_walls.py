@@ -203,3 +203,22 @@ def test_time_lapse_with_auto_normal(tmp_path):
     assert main(["profile", str(traj), "-o", str(out), "--axis", "auto", "--results", str(tmp_path / "res.csv"),
                  "--bins", "20"]) == 0
     assert len(out.read_text().splitlines()) == 1 + 2 * 20
+
+
+def test_oblique_normal_out_of_the_xy_plane(tmp_path):
+    """Walls whose normal leaves the x–y plane (20° in it, 35° out): the report detects it and lines the
+    walls up the same way; the run's wall agrees with them."""
+    a, b = np.radians(20), np.radians(35)
+    n = np.array([np.cos(a) * np.cos(b), np.sin(a) * np.cos(b), np.sin(b)])
+    table = an.lamellar_packing(box_um=BOX, normal=n, wall_thickness_um=T, seed=1, margin_um=R + 1, **_KW)
+    frac = voxelize(table, voxel_size=0.5, box_um=BOX, mode="fraction")
+    tif = write_volume(synthetic_tomogram(frac, psf_sigma_um=0.25, noise_sigma=0.04, seed=11), tmp_path / "s.tif")
+    run, _ = _run_dir(tmp_path / "run")
+    rep = json.loads((build_report(run, tif, tmp_path / "r", axis="auto", bins=20, render=False)
+                      / "report.json").read_text())
+    w = rep["metrics"]["walls"]["experiment"]
+    assert an.axial_angle_deg(w["wall_normal"], n) < 2.0 and w["wavelength_um"] == pytest.approx(LAM, rel=0.03)
+    assert w["n_walls_complete"] >= 3 and rep["metrics"]["aligned_on_walls"]
+    status = {c["key"]: c["status"] for c in rep["verdict"]["comparisons"]}
+    assert status["density"] == "agree" and status["orientation"] == "agree"
+    assert rep["summary"]["experiment"]["tilt_mean_deg"] < 12.0  # relative to its own, oblique, normal
