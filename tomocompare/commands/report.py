@@ -73,8 +73,8 @@ def register(subparsers):
                         more="Each side is measured along its own normal (auto: a run's recorded wall_axis, else "
                              "detected); with 'auto', a vector or several walls on a side, both sides are compared "
                              "on the mean reduced profile of their walls, ξ about each wall's own centre")
-    opt.add_axis_option(p, "--model-axis", default=None, default_text="--axis", more="the model only")
-    opt.add_axis_option(p, "--experiment-axis", default=None, default_text="--axis", more="the experiment only")
+    opt.add_axis_option(p, "--model-axis", default=None, default_text="--axis", more="The model only")
+    opt.add_axis_option(p, "--experiment-axis", default=None, default_text="--axis", more="The experiment only")
     p.add_argument("--bins", type=opt.bins, default=40, help="profile bins over the box along the axis (default 40)")
     p.add_argument("--orientation-bins", type=opt.int_range(1, 1000), default=10,
                    help="coarse ξ bins of the orientation-vs-thickness figure (default 10)")
