@@ -3,7 +3,9 @@
 ``build_report(model, experiment, out_dir)`` loads each side — a simulation run directory, a
 particle table or an image stack (segmented on the fly with :func:`tomocompare.segment.segment`)
 — measures both with :func:`tomocompare.profile.measure` on the same reduced coordinate
-ξ = (x − wall centre)/λ and the same number of bins, and writes
+ξ = (x − wall centre)/λ and the same number of bins — each along its own wall normal (``axis``:
+x, y, z, a vector or ``auto``); a tilted or multi-wall side puts both sides on their walls' mean
+reduced profile, ξ about each wall's own centre (:func:`align_on_walls`) — and writes
 
 * ``report.html``: self-contained (images embedded as base64), opens offline; its first screen is
   the verdict — density profile, orientation, structure and percolation, each agree / disagree
@@ -25,13 +27,13 @@ The report folder is written into a temporary folder beside ``out_dir`` and rena
 an existing ``out_dir`` is replaced only when it is an earlier report (has ``report.json``) or empty.
 """
 
-from ._build import build_report
+from ._build import align_on_walls, build_report
 from ._figures import REPORT_FIGURES
-from ._metrics import agreement_metrics, common_grid_rms, orientation_profile, structure_comparison
+from ._metrics import agreement_metrics, common_grid_rms, orientation_profile, structure_comparison, wall_record
 from ._sides import Side, load_side
 from ._verdict import (DENSITY_RMS_TOLERANCE, ORIENTATION_W1_TOLERANCE_DEG, PERCOLATION_FRACTION_TOLERANCE, regime,
                        verdict)
 
-__all__ = ["build_report", "load_side", "agreement_metrics", "orientation_profile", "Side", "common_grid_rms",
+__all__ = ["build_report", "align_on_walls", "load_side", "agreement_metrics", "orientation_profile", "Side", "common_grid_rms",
            "REPORT_FIGURES", "structure_comparison", "verdict", "regime", "DENSITY_RMS_TOLERANCE",
-           "ORIENTATION_W1_TOLERANCE_DEG", "PERCOLATION_FRACTION_TOLERANCE"]
+           "ORIENTATION_W1_TOLERANCE_DEG", "PERCOLATION_FRACTION_TOLERANCE", "wall_record"]
