@@ -222,3 +222,31 @@ def test_oblique_normal_out_of_the_xy_plane(tmp_path):
     status = {c["key"]: c["status"] for c in rep["verdict"]["comparisons"]}
     assert status["density"] == "agree" and status["orientation"] == "agree"
     assert rep["summary"]["experiment"]["tilt_mean_deg"] < 12.0  # relative to its own, oblique, normal
+
+
+def test_run_with_a_trajectory_keeps_its_dynamics_and_its_own_axis(scene, tmp_path):
+    """A run directory with trajectory.h5 (two frames, fronts closing in): with --axis auto the run is
+    measured along its recorded wall_axis, frames included, while the stack's walls are detected."""
+    import h5py
+
+    run = tmp_path / "run"
+    run.mkdir()
+    box = (0.0, LAM, 0.0, L, 0.0, L)
+    traj = run / "trajectory.h5"
+    for k, (lo, hi) in enumerate([(1.0, 10.0), (2.5, 8.5)]):
+        t = an.lamellar_packing(box_um=box, normal=[1, 0, 0], wall_thickness_um=T, seed=5 + k, **_KW)
+        t = t.with_columns(engulfed=np.zeros(len(t), int))
+        t.meta.update(time_s=2.0 * k, front_lo_um=lo, front_hi_um=hi, wall_axis="x", box_um=list(box))
+        an.write_particles(t, f"{traj}:/frames/{k:06d}")
+    with h5py.File(traj, "a") as h:
+        h["times_s"] = np.array([0.0, 2.0])
+        h["fronts_um"] = np.array([[1.0, 10.0], [2.5, 8.5]])
+    (run / "run.json").write_text(json.dumps({"wavelength_um": LAM, "box_um": list(box), "wall_axis": "x",
+                                              "n_initial": len(t)}))
+    rep = json.loads((build_report(run, scene["tif"], tmp_path / "r", axis="auto", bins=20, render=False)
+                      / "report.json").read_text())
+    w = rep["metrics"]["walls"]
+    assert w["model"]["normal_from"] == "recorded wall axis" and w["model"]["wall_normal"] == [1.0, 0.0, 0.0]
+    assert an.axial_angle_deg(w["experiment"]["wall_normal"], NORMAL) < 2.0
+    assert {"percolation.png", "density_timelapse.png", "engulfed.png"} <= set(rep["figures"])
+    np.testing.assert_allclose(rep["trajectory"]["interface_position_um"], [0.0, 1.5])  # (9 − 6) / 2
