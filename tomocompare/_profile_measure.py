@@ -135,7 +135,7 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
     percolation, orientation : bool
         Compute only what is asked.
     sigma_window_um : float, optional
-        Structure-tensor window for volumes (default 2 voxels).
+        Structure-tensor window for volumes (default :data:`tomocompare._profile_walls.WINDOW_VOXELS` = 4 voxels).
     mask : path, Volume or ndarray, optional
         Stacks: the sample (non-zero voxels), same shape (:func:`tomocompare._sample_mask.sample_mask`).
     fov : {"auto", "none"}, optional

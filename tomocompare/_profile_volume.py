@@ -10,6 +10,7 @@ from analysis import InputError, Volume
 
 from ._profile_common import (ProfileResult, check_volume_options, empty_summary, mean_in, orientation_summary,
                               profile_columns, resolve_wavelength, volume_networks_into, wall_and_centre)
+from ._profile_walls import WINDOW_VOXELS
 
 __all__ = ["measure_volume", "threshold_value", "stack_grey_levels", "LAZY_CHUNK_VOXELS"]
 
@@ -116,7 +117,7 @@ def measure_volume(volume: Volume, *, axis, wavelength, bins, connectivity, thre
     tilt = sec = np.zeros(0)
     if orientation and solid_total > 0:
         vmin = float(min(volume.voxel_size_um))
-        sw = sigma_window_um if sigma_window_um is not None else 2.0 * vmin
+        sw = sigma_window_um if sigma_window_um is not None else WINDOW_VOXELS * vmin
         st = an.structure_tensor_orientation(volume, axis=axis, edges_um=edges, sigma_window_um=sw,
                                              sigma_gradient_um=vmin, threshold_value=thr, progress_bar=an.progress)
         omean, ofwhm = st["mean_deg"], st["fwhm_deg"]

@@ -30,7 +30,7 @@ Conventions
 * ``n_particles`` per bin counts particle centres (tables) or label centroids (label volumes).
 * Orientation from tables uses the platelets only; from volumes the structure tensor
   (:func:`analysis.structure_tensor_orientation`, Gaussian derivatives of 1 voxel, window
-  ``sigma_window_um``, default 2 voxels), weighted by the solid fraction. Fraction volumes are
+  ``sigma_window_um``, default :data:`tomocompare._profile_walls.WINDOW_VOXELS` voxels), weighted by the solid fraction. Fraction volumes are
   solid for percolation where ≥ 0.5.
 * Memory: the volume profile streams z-slabs; the structure tensor works on slabs of about
   32 M voxels (≈ 1.2 GB peak); connected regions load the solid mask (1 B a voxel) and the labels

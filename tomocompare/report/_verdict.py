@@ -95,6 +95,8 @@ def _density(met, labels):
              if (f := impossible("density", md.get(s)))]
     detail = (f"RMS difference {rms:.2g} on the common ξ grid, {_pct(rel)} of the peak density "
               f"{max(peaks):.3g}" + ("; " + "; ".join(flags) if flags else ""))
+    if met.get("aligned_on_walls"):
+        detail += "; walls lined up: each side's mean reduced wall profile, ξ about each wall's own centre"
     return _entry("density", "density profile", AGREE if rel <= DENSITY_RMS_TOLERANCE and not flags else DISAGREE,
                   detail, tol)
 
@@ -147,7 +149,12 @@ def _percolation(met, labels, spans):
 
 
 def _spans_wall_plane(summary: dict):
+    """The largest network spans the box along the axes of the wall plane (a tilted normal: every axis
+    but the one nearest to it); None when unknown."""
     sp, axis = summary.get("spans") or {}, summary.get("axis") or "x"
+    if axis not in ("x", "y", "z"):
+        n = summary.get("wall_normal") or [1.0, 0.0, 0.0]
+        axis = "xyz"[max(range(3), key=lambda i: abs(float(n[i])))]
     vals = [sp.get(a) for a in "xyz" if a != axis]
     return None if any(v is None for v in vals) else bool(all(vals))
 
