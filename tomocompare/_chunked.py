@@ -15,8 +15,8 @@ True) can be declared to :func:`label_blocks`, and blocks known to hold only lab
 per-voxel pass (or not at all), with the same result.
 
 The source may be any array that slices to numpy (numpy, dask, zarr, h5py);
-intermediates are numpy arrays, or ``numpy.memmap`` files in a temporary folder when
-``on_disk`` (out-of-core). This plays the part of ``dask.array.map_overlap`` with a
+intermediates are numpy arrays, or files in a temporary folder when ``on_disk``
+(out-of-core; :class:`tomocompare._diskarray.FileArray`, which maps only what one access needs). This plays the part of ``dask.array.map_overlap`` with a
 deterministic block order and exact label merging, which map_overlap does not provide.
 """
 
@@ -31,6 +31,8 @@ from scipy import ndimage as ndi
 
 from analysis import progress
 from analysis._numba import njit
+
+from ._diskarray import FileArray
 
 __all__ = ["BlockGrid", "Scratch", "label_blocks", "grow_labels_blocks", "apply_lut_blocks"]
 
@@ -80,7 +82,9 @@ class BlockGrid:
 
 
 class Scratch:
-    """Allocates intermediate arrays in memory or as memmaps in one temporary folder."""
+    """Allocates intermediate arrays in memory, or on disk as :class:`tomocompare._diskarray.FileArray`
+    files in one temporary folder (mapped only for the duration of each access: the process's
+    resident memory does not grow with them)."""
 
     def __init__(self, on_disk: bool = False):
         self.on_disk = on_disk
@@ -88,11 +92,11 @@ class Scratch:
         self._n = 0
 
     def empty(self, shape, dtype):
+        """A zero-filled array (numpy, or a sparse file on disk)."""
         if not self.on_disk:
             return np.zeros(shape, dtype)
         self._n += 1
-        return np.lib.format.open_memmap(os.path.join(self._dir.name, f"a{self._n}.npy"), mode="w+",
-                                         dtype=dtype, shape=tuple(shape))
+        return FileArray(os.path.join(self._dir.name, f"a{self._n}.raw"), shape, dtype, create=True)
 
     def close(self):
         if self._dir is not None:

@@ -207,6 +207,14 @@ def gaussian3d(a: np.ndarray, sigma: float) -> np.ndarray:
     return t1
 
 
+def denoise_window(data, window, *, method: str, strength: float, noise_sigma: float) -> np.ndarray:
+    """The denoised core of one block: ``window`` = (outer slices, core slices within them)
+    of :meth:`tomocompare._chunked.BlockGrid.padded`; ``data`` any sliceable array (picklable: Dask workers
+    run it)."""
+    outer, inner = window
+    return denoise_block(np.asarray(data[outer]), method, strength, noise_sigma)[inner]
+
+
 def denoise_block(block: np.ndarray, method: str, strength: float, noise_sigma: float) -> np.ndarray:
     """Denoise one block (float32 out).
 

@@ -15,6 +15,7 @@ import contextlib
 import json
 import logging
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -162,8 +163,10 @@ def _read_tiff(path, key, voxel_size, lazy):
             if series.keyframe.samplesperpixel > 1:
                 raise InputError(f"RGB/multi-channel TIFF ({series.keyframe.samplesperpixel} samples per pixel):"
                                  " convert to one grayscale channel", file=path)
-            _check_fits(series.shape, series.dtype, path, lazy_hint=False)
-            data = series.asarray()
+            data = _lazy_tiff(tf, series, path) if lazy else None
+            if data is None:
+                _check_fits(series.shape, series.dtype, path, lazy_hint=False)
+                data = series.asarray()
     except InputError:
         raise
     except Exception as exc:  # tifffile raises many types for corrupt files
@@ -180,6 +183,29 @@ def _read_tiff(path, key, voxel_size, lazy):
     if origin is not None and "origin_um" not in meta.get("tomocompare", {}):
         meta.setdefault("tomocompare", {})["origin_um"] = origin
     return _finish(data, vs, voxel_size, path, meta)
+
+
+def _lazy_tiff(tf, series, path):
+    """A TIFF series read page by page: uncompressed contiguous data as a
+    :class:`tomocompare._diskarray.FileArray` (mapped one access at a time), else tifffile's zarr
+    interface; None when the series is not 3-D."""
+    shape = tuple(int(s) for s in series.shape if s != 1) if len(series.shape) > 3 else tuple(series.shape)
+    if len(shape) != 3:
+        return None
+    offset = series.dataoffset
+    if offset is not None:
+        from ._diskarray import FileArray
+
+        return FileArray(path, shape, series.dtype, offset=offset)
+    import tifffile
+    import zarr
+
+    keep = tifffile.TiffFile(path)  # stays open with the store (``tf`` closes when the reader returns)
+    arr = zarr.open(keep.series[0].aszarr(), mode="r")
+    if arr.ndim != 3:
+        keep.close()
+        return None
+    return arr
 
 
 def _imagej_origin_um(ij: dict, vs):
@@ -272,8 +298,11 @@ def _read_hdf5(path, key, voxel_size, lazy):
 
 def _zarr_arrays(group, prefix=""):
     """Paths of every array in a zarr group, nested ones as ``a/b``."""
-    out = [f"{prefix}{k}" for k, _ in group.arrays()]
-    for k, g in group.groups():
+    with warnings.catch_warnings():  # the output marker of analysis.atomic_path is no zarr node
+        warnings.filterwarnings("ignore", message=".*not recognized as a component of a Zarr hierarchy.*")
+        out = [f"{prefix}{k}" for k, _ in group.arrays()]
+        groups = list(group.groups())
+    for k, g in groups:
         out += _zarr_arrays(g, f"{prefix}{k}/")
     return out
 
@@ -427,6 +456,8 @@ def _imagej_metadata(volume, data) -> dict:
 def _write_tiff(volume, path, key, compression):
     import tifffile
 
+    if not isinstance(volume.data, np.ndarray):
+        return _write_tiff_slabs(volume, path, compression)
     data = _imagej_dtype(np.asarray(volume.data))
     if volume.kind == "binary":
         data = _binary_255(data)
@@ -441,8 +472,47 @@ def _write_tiff(volume, path, key, compression):
                          metadata=_imagej_metadata(volume, data), compression=compression, extratags=extratags)
 
 
+def _write_tiff_slabs(volume, path, compression):
+    """A lazy or on-disk volume written page by page (:func:`tomocompare._stream_io.write_slabs`)."""
+    from ._stream_io import iter_slabs, value_range, write_slabs
+
+    data = volume.data
+    dtype = np.dtype(data.dtype)
+    lo, hi = value_range(data) if dtype.kind in "iu" and dtype not in (np.uint8, np.uint16) else (0, 0)
+    if volume.kind == "binary" or dtype == np.bool_:
+        out = np.dtype(np.uint8)
+    elif dtype in (np.uint8, np.uint16, np.float32):
+        out = dtype
+    elif dtype.kind in "iu" and lo >= 0 and hi <= 65535:
+        out = np.dtype(np.uint16)
+    elif dtype.kind == "f" or (dtype.kind in "iu" and max(abs(int(lo)), abs(int(hi))) < 2**24):
+        out = np.dtype(np.float32)
+    else:
+        raise InputError(f"cannot store {dtype} values up to {hi} in an ImageJ TIFF; use HDF5 or zarr")
+
+    def slabs():
+        for z0, slab in iter_slabs(data):
+            yield z0, _binary_255(slab) if volume.kind == "binary" else slab.astype(out, copy=False)
+
+    probe = np.zeros((1, 1, 1), out)
+    if volume.kind == "labels":
+        probe[0, 0, 0] = value_range(data)[1] if hi == 0 else hi
+    meta = _imagej_metadata(volume, probe)
+    extratags = [(320, "H", 768, (label_lut().astype(np.uint16) * 257).ravel(), True)] if volume.kind == "labels" else []
+    vz, vy, vx = volume.voxel_size_um
+    write_slabs(path, None, volume.shape, out, slabs(),
+                tiff={"resolution": (1.0 / vx, 1.0 / vy), "metadata": meta, "compression": compression,
+                      "extratags": extratags})
+
+
 def _binary_255(data):
     """A mask as ImageJ's binary image: uint8, 0 and 255 (any non-zero voxel is solid; dask stays lazy)."""
+    if not isinstance(data, np.ndarray) and not hasattr(data, "compute"):  # a file array: lazily, by slabs
+        import dask.array as da
+
+        from ._stream_io import slab_planes_for
+
+        data = da.from_array(data, chunks=(slab_planes_for(data.shape, data.dtype),) + tuple(data.shape[1:]))
     if hasattr(data, "compute"):
         return (data != 0).astype(np.uint8) * np.uint8(255)
     return np.where(np.asarray(data) != 0, np.uint8(255), np.uint8(0))
@@ -475,8 +545,13 @@ def _write_hdf5(volume, path, key, compression):
 
 
 def _store_blocks(data, target):
-    """Copy ``data`` (numpy or dask) into ``target`` slab by slab along z (bounded memory for dask)."""
-    if hasattr(data, "compute"):
+    """Copy ``data`` (numpy, dask or any sliceable array) into ``target`` slab by slab along z (bounded memory)."""
+    if not isinstance(data, np.ndarray) and not hasattr(data, "compute"):
+        from ._stream_io import iter_slabs
+
+        for z0, slab in iter_slabs(data):
+            target[z0:z0 + len(slab)] = slab
+    elif hasattr(data, "compute"):
         import dask.array as da
 
         da.store(data, target, lock=True)

@@ -26,7 +26,7 @@ Pipeline (each step a private module, run block by block with halos):
 
 With ``chunks`` the stack is processed in blocks (:mod:`tomocompare._chunked`): the labels
 and the table are identical to the whole-volume result (tested), and a lazy (dask/zarr/
-HDF5) source is never loaded whole; intermediates then live in temporary memmaps.
+HDF5) source is never loaded whole; intermediates then live in temporary files.
 
 Empty blocks: a block whose denoised core never reaches the threshold is class 0 throughout
 (a voxel's class is 0 exactly where its denoised value is < the threshold, contacts included:
@@ -41,13 +41,19 @@ skipped.
 
 Peak memory, whole volume: input + 1 B/voxel classes + 2 × 4 B/voxel labels + 3 × 4 B/voxel
 float32 filter buffers (≈ 21 B/voxel: 2.8 GB for 512³); chunked: the same per block plus
-9 B/voxel on disk.
+16 B/voxel on disk. A memory budget (``memory_limit``) picks the path: the whole volume when
+:data:`WHOLE_BYTES_PER_VOXEL` fits it, else blocks whose padded volume ×
+:data:`BLOCK_BYTES_PER_VOXEL` fits it, with the intermediates on disk (files mapped one access at
+a time, so that they never count in the resident memory). The stack is read block by block
+(lazy TIFF, HDF5, zarr, dask); peak resident memory stays about the budget plus the interpreter,
+whatever the stack's size (benchmarks/results_memory.md).
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
@@ -55,6 +61,8 @@ import analysis as an
 from analysis import SHAPES, InputError, ParticleTable, Volume, progress as _progress
 
 from . import _intensity as _int
+from ._blocks_dask import client_for, map_blocks
+from ._budget import plan_blocks
 from ._chunked import BlockGrid, Scratch, apply_lut_blocks, grow_labels_blocks, label_blocks
 from ._partial_volume import grey_levels
 from ._regions import MomentAccumulator, QuarticAccumulator, moments_table
@@ -87,6 +95,12 @@ DENSITY_SLACK = 0.01
 #: Benchmark hook (benchmarks/bench_skip.py): False processes blocks without foreground like any other
 #: block (same result, for measuring what the skip saves). Not an option: leave it True.
 _SKIP_EMPTY_BLOCKS = True
+#: Peak bytes per voxel of the whole-volume path (beside the input).
+WHOLE_BYTES_PER_VOXEL = 24
+#: Peak bytes per voxel of one halo-padded block (filters, Hessian, classes, labels of the block).
+BLOCK_BYTES_PER_VOXEL = 64
+#: Bytes per voxel of the intermediates (denoised, classes ×2, labels ×2, output labels).
+SCRATCH_BYTES_PER_VOXEL = 16
 
 
 def _physical_fit(table, acc, labels, grid, zero, vs, origin_um, shape):
@@ -232,7 +246,7 @@ def _validate(volume, threshold, denoise, denoise_strength, separation, shape, m
 def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto", denoise_strength: float | None = None,
             separation: str = "oriented", shape: str = "platelet", min_size_voxels: int | None = None,
             fill_holes: bool = True, thickness_um: float | None = None, junctions: bool = True, chunks=None,
-            on_disk: bool | None = None, progress: bool = True) -> SegmentResult:
+            on_disk: bool | None = None, memory_limit=None, scheduler=None, progress: bool = True) -> SegmentResult:
     """Segment a grey-value stack into particles.
 
     Parameters
@@ -271,10 +285,18 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
         With ``separation="oriented"``: split regions that are not one disk where the local
         sheet normal jumps (platelets touching at angles; :mod:`tomocompare._junctions`).
     chunks : int or (z, y, x) ints, optional
-        Block edge in voxels for out-of-core processing; None = one block.
+        Block edge in voxels for out-of-core processing; None = one block, unless the
+        whole-volume path would exceed ``memory_limit`` (then blocks sized from it).
     on_disk : bool, optional
-        Keep intermediates in temporary memmaps (default: when chunked and the data are
-        not a numpy array).
+        Keep intermediates in temporary files (:class:`tomocompare._diskarray.FileArray`),
+        default: when chunked and the data are not a numpy array, or when the intermediates
+        (:data:`SCRATCH_BYTES_PER_VOXEL`) would exceed ``memory_limit``.
+    memory_limit : int or str, optional
+        Budget in bytes (or ``"4G"``, ``"25%"``: :func:`tomocompare._budget.parse_memory_limit`);
+        default :func:`tomocompare._budget.default_memory_limit`. The result does not depend on it.
+    scheduler : str, optional
+        Address of a Dask scheduler: the denoising pass (the bulk of the filtering) runs on its
+        workers, block by block in the same plan; the result is identical.
     progress : bool
         Progress bars on stderr.
 
@@ -337,13 +359,17 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
 
     halo_d = _int.denoise_radius(method, strength)
     halo_h = _int.gaussian_radius(extra) + 1 if oriented else 0
+    try:
+        chunks, on_disk = plan_blocks(shape_zyx, data, chunks, on_disk, memory_limit, halo=max(halo_d, halo_h, GROW_ITERATIONS),
+                                      whole=WHOLE_BYTES_PER_VOXEL, block=BLOCK_BYTES_PER_VOXEL,
+                                      scratch=SCRATCH_BYTES_PER_VOXEL, whole_only=separation == "watershed")
+    except InputError as exc:
+        raise InputError(str(exc), file=source) from None
     grid = BlockGrid(shape_zyx, chunks)
     try:
         grid.min_chunk(max(halo_d, halo_h, GROW_ITERATIONS))
     except ValueError as exc:
         raise InputError(str(exc), file=source) from None
-    if on_disk is None:
-        on_disk = chunks is not None and not isinstance(data, np.ndarray)
     scratch = Scratch(on_disk=on_disk)
 
     # 3: denoise, and the threshold on the histogram of the stack thresholded (as one thresholds a
@@ -353,11 +379,14 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
     block_max = np.empty(grid.n_blocks, np.float32)  # denoised maximum of each core
     block_min = np.empty(grid.n_blocks, np.float32)
     cores = list(grid.cores())
-    for blk, core in enumerate(_progress(cores, desc="denoising", unit="block", disable=disable)):
-        outer, inner = grid.padded(core, halo_d)
-        d = den_block(np.asarray(data[outer]))[inner]
-        den_all[core] = d
-        block_max[blk], block_min[blk] = d.max(), d.min()
+    windows = [grid.padded(core, halo_d) for core in cores]
+    with client_for(scheduler) as client:
+        src = client.scatter(data, broadcast=True) if client is not None and isinstance(data, np.ndarray) else data
+        work = partial(_int.denoise_window, src, method=method, strength=strength, noise_sigma=noise)
+        done = map_blocks(work, windows, client=client)
+        for blk, (core, d) in enumerate(zip(_progress(cores, desc="denoising", unit="block", disable=disable), done)):
+            den_all[core] = d
+            block_max[blk], block_min[blk] = d.max(), d.min()
     filtered = method != "none" and strength > 0
     hist = (an.stack_histogram(den_all, value_range=(float(block_min.min()), float(block_max.max())))
             if filtered else stats["hist"])

@@ -207,7 +207,9 @@ def test_chunked_lazy_source_uses_disk_scratch():
     frac, img = _image(table, (0, 6.5, 0, 5, 0, 5), voxel=0.125, snr=8)
     lazy = img.with_data(da.from_array(img.data, chunks=20))
     res = segment(lazy, threshold="midpoint", chunks=20, progress=False)
-    assert isinstance(res.labels.data, np.memmap)
+    from tomocompare._diskarray import FileArray
+
+    assert isinstance(res.labels.data, FileArray)  # on disk, mapped one access at a time
     ref = segment(img, threshold="midpoint", progress=False)
     assert np.array_equal(np.asarray(res.labels.data), np.asarray(ref.labels.data))
     assert len(ref.table) == 2

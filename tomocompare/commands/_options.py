@@ -11,7 +11,7 @@ import argparse
 import math
 
 __all__ = ["positive_float", "nonnegative_float", "finite_float", "unit_float", "int_range", "seed",
-           "wavelength", "threshold_value", "bins", "MAX_SEED"]
+           "wavelength", "threshold_value", "bins", "memory_size", "MAX_SEED"]
 #: Seeds are non-negative 63-bit integers (numpy's SeedSequence accepts them all).
 MAX_SEED = 2**63 - 1
 
@@ -103,3 +103,26 @@ def threshold_value(text):
     if not math.isfinite(v):
         raise argparse.ArgumentTypeError(f"a grey value must be finite, got {text!r}")
     return v
+
+
+def memory_size(text) -> int:
+    """A memory budget: ``512M``, ``4G``, ``2.5GiB``, bytes, or ``25%`` of RAM (at least 1 MiB)."""
+    from analysis import InputError
+    from tomocompare._budget import parse_memory_limit
+
+    try:
+        return parse_memory_limit(text)
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_scale_options(parser) -> None:
+    """``--memory-limit`` and ``--scheduler``: the options of the stages that run large stacks."""
+    from tomocompare._budget import DEFAULT_FRACTION
+
+    parser.add_argument("--memory-limit", type=memory_size, default=None, metavar="SIZE",
+                        help="memory budget, e.g. 4G, 512M or 25%% (default %d%% of RAM): larger stacks are processed "
+                             "block by block from disk, with the same result" % round(100 * DEFAULT_FRACTION))
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="run the blocks on an existing Dask scheduler (e.g. tcp://host:8786); the same block "
+                             "plan and result as on this machine")

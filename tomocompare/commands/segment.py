@@ -45,7 +45,9 @@ def register(subparsers) -> None:
                    help="known platelet thickness in µm for the thickness cuts (default: estimated)")
     p.add_argument("--no-fill-holes", action="store_true", help="do not fill enclosed cavities")
     p.add_argument("--chunks", type=opt.int_range(8), metavar="N",
-                   help="process in blocks of N³ voxels (out of core; same result as whole-volume)")
+                   help="process in blocks of N³ voxels (out of core; same result as whole-volume; default: "
+                        "from --memory-limit)")
+    opt.add_scale_options(p)
     p.set_defaults(func=run)
 
 
@@ -72,12 +74,13 @@ def _run(args, table_file, labels_file) -> int:
     voxel_size = None
     if args.voxel_size is not None:
         voxel_size = args.voxel_size[0] if len(args.voxel_size) == 1 else tuple(args.voxel_size)
-    volume = read_volume(args.stack, voxel_size=voxel_size, lazy=args.chunks is not None)
+    volume = read_volume(args.stack, voxel_size=voxel_size, lazy=True)  # read block by block
     if volume.kind not in ("grayscale", "fraction", "binary"):
         raise InputError(f"expected a grey-value stack, got a {volume.kind} volume", file=args.stack)
     result = segment(volume, threshold=args.threshold, denoise=args.denoise, denoise_strength=args.denoise_strength,
                      separation=args.separation, shape=args.shape, min_size_voxels=args.min_size,
-                     fill_holes=not args.no_fill_holes, thickness_um=args.thickness_um, chunks=args.chunks)
+                     fill_holes=not args.no_fill_holes, thickness_um=args.thickness_um, chunks=args.chunks,
+                     memory_limit=args.memory_limit, scheduler=args.scheduler)
     if labels_file is not None:
         write_volume(result.labels, args.labels)
     write_particles(result.table, args.output)  # both are committed together when both are written

@@ -1,0 +1,69 @@
+"""The same block plan on a Dask cluster: ``--scheduler ADDRESS`` of voxelize, segment and profile.
+
+:func:`map_blocks` applies a picklable function to each item of a block plan, here (``scheduler``
+None) or on the workers of an existing ``dask.distributed`` scheduler, and yields the results in
+the plan's order, so that what is done with them (written, merged, accumulated) is the same in
+both cases and the outputs are identical bit for bit. Work items name their input by a path or
+a picklable lazy array (:class:`tomocompare._diskarray.FileArray`, zarr, HDF5 through dask): the
+workers read their blocks themselves; at most ``window`` results are in flight, so the client's
+memory stays bounded.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections import deque
+
+__all__ = ["map_blocks", "client_for"]
+
+
+@contextlib.contextmanager
+def client_for(scheduler):
+    """A ``dask.distributed.Client`` connected to ``scheduler`` (None: yields None)."""
+    if scheduler is None:
+        yield None
+        return
+    from distributed import Client
+
+    from analysis import InputError
+
+    try:
+        client = Client(scheduler, timeout="20s", set_as_default=False)
+    except (OSError, TimeoutError) as exc:
+        raise InputError(f"cannot reach the Dask scheduler {scheduler!r} ({type(exc).__name__}: {exc})") from None
+    try:
+        yield client
+    finally:
+        client.close()
+
+
+def map_blocks(fn, items, *, client=None, window: int = 4):
+    """Yield ``fn(item)`` for each item, in order; on ``client``'s workers when given.
+
+    Parameters
+    ----------
+    fn : callable
+        Picklable (a module-level function or a ``functools.partial`` of one) when ``client`` is given.
+    items : iterable
+    client : dask.distributed.Client, optional
+    window : int
+        Most results computed ahead of the one yielded (bounds the memory of the client).
+    """
+    if client is None:
+        for item in items:
+            yield fn(item)
+        return
+    pending = deque()
+    it = iter(items)
+    for item in it:
+        pending.append(client.submit(fn, item, pure=False))
+        if len(pending) >= window:
+            break
+    while pending:
+        fut = pending.popleft()
+        result = fut.result()
+        fut.release()
+        for item in it:
+            pending.append(client.submit(fn, item, pure=False))
+            break
+        yield result

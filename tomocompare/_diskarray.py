@@ -1,0 +1,158 @@
+"""Arrays in raw files read and written through short-lived memory maps: bounded resident memory.
+
+A ``numpy.memmap`` held open keeps every page it has touched in the process's resident set
+(VmRSS counts mapped file pages), so a 4 GB memmap written once makes a 4 GB process. A
+:class:`FileArray` maps only the z-planes one access needs, at most ``max_map_bytes`` at a time,
+and unmaps them before returning: the pages stay in the kernel's page cache (which the kernel
+reclaims at will) and the process's peak resident memory stays at the size of one access.
+
+Used for the out-of-core intermediates of :mod:`tomocompare.segment` (:class:`tomocompare._chunked.Scratch`)
+and for reading uncompressed contiguous TIFF stacks (:func:`tomocompare.io.read_volume` with ``lazy``).
+Zero writes onto a region never written are skipped (the file is created sparse), so the
+intermediates of empty blocks cost no disk.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+__all__ = ["FileArray", "MAX_MAP_BYTES"]
+
+#: Largest mapping of one access (bytes); an access spanning more planes is done in batches.
+MAX_MAP_BYTES = 32 * 2**20
+#: Edge (voxels) of the tiles of the written-region map that lets zero writes onto clean files be skipped.
+_TILE = 16
+
+
+class FileArray:
+    """A C-ordered 3-D array in a file, sliced like numpy (basic indexing: ints and unit-step slices).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file. With ``create`` it is created (sparse, all zeros) or truncated.
+    shape : tuple of 3 int
+    dtype : numpy dtype
+        The file's dtype (may be non-native byte order); reads return native-order arrays.
+    offset : int
+        Byte offset of element (0, 0, 0) in the file.
+    writable : bool
+    create : bool
+    """
+
+    def __init__(self, path, shape, dtype, *, offset: int = 0, writable: bool = False, create: bool = False):
+        self.path = str(path)
+        self.shape = tuple(int(s) for s in shape)
+        self._file_dtype = np.dtype(dtype)
+        self.dtype = self._file_dtype.newbyteorder("=")
+        self.offset = int(offset)
+        self.writable = bool(writable or create)
+        self._plane = self.shape[1] * self.shape[2] * self._file_dtype.itemsize
+        self._clean = None
+        if create:
+            with open(self.path, "wb") as f:
+                f.truncate(self.offset + self.nbytes)
+            self._clean = np.ones([-(-s // _TILE) for s in self.shape], bool)
+
+    ndim = 3
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.shape))
+
+    @property
+    def nbytes(self) -> int:
+        return self.size * self._file_dtype.itemsize
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def __repr__(self) -> str:
+        return f"FileArray({self.path!r}, shape={self.shape}, dtype={self.dtype})"
+
+    def _key(self, key):
+        """(slices (3), axes to drop) of a basic index."""
+        if not isinstance(key, tuple):
+            key = (key,)
+        if any(k is Ellipsis for k in key):
+            i = next(i for i, k in enumerate(key) if k is Ellipsis)
+            key = key[:i] + (slice(None),) * (3 - len(key) + 1) + key[i + 1:]
+        key = key + (slice(None),) * (3 - len(key))
+        if len(key) != 3:
+            raise IndexError(f"too many indices for a 3-D array: {key!r}")
+        out, drop = [], []
+        for a, (k, n) in enumerate(zip(key, self.shape)):
+            if isinstance(k, slice):
+                start, stop, step = k.indices(n)
+                if step != 1:
+                    raise IndexError("FileArray takes unit-step slices only")
+                out.append(slice(start, max(start, stop)))
+            else:
+                i = int(k)
+                i = i + n if i < 0 else i
+                if not 0 <= i < n:
+                    raise IndexError(f"index {k} out of range for axis {a} of size {n}")
+                out.append(slice(i, i + 1))
+                drop.append(a)
+        return tuple(out), tuple(drop)
+
+    def _batches(self, zs):
+        step = max(1, MAX_MAP_BYTES // max(1, self._plane))
+        for b0 in range(zs.start, zs.stop, step):
+            yield b0, min(zs.stop, b0 + step)
+
+    def _map(self, b0, b1, mode):
+        return np.memmap(self.path, dtype=self._file_dtype, mode=mode, offset=self.offset + b0 * self._plane,
+                         shape=(b1 - b0,) + self.shape[1:])
+
+    def __getitem__(self, key):
+        sl, drop = self._key(key)
+        zs, ys, xs = sl
+        out = np.empty([s.stop - s.start for s in sl], self.dtype)
+        if out.size:
+            for b0, b1 in self._batches(zs):
+                m = self._map(b0, b1, "r")
+                out[b0 - zs.start:b1 - zs.start] = m[:, ys, xs]
+                del m
+        if drop:
+            out = out.reshape([n for a, n in enumerate(out.shape) if a not in drop])
+            if out.ndim == 0:
+                return out[()]
+        return out
+
+    def __setitem__(self, key, value):
+        if not self.writable:
+            raise ValueError(f"{self.path} is opened read-only")
+        sl, drop = self._key(key)
+        shape = tuple(s.stop - s.start for s in sl)
+        if not all(shape):
+            return
+        value = np.asarray(value)
+        if drop and value.ndim == 3 - len(drop):
+            value = np.expand_dims(value, drop)
+        value = np.broadcast_to(value, shape)
+        tiles = None
+        if self._clean is not None:
+            tiles = tuple(slice(s.start // _TILE, -(-s.stop // _TILE)) for s in sl)
+            if self._clean[tiles].all() and not value.any():
+                return  # zeros onto a region never written: the sparse file already reads 0
+        zs, ys, xs = sl
+        for b0, b1 in self._batches(zs):
+            m = self._map(b0, b1, "r+")
+            m[:, ys, xs] = value[b0 - zs.start:b1 - zs.start]
+            del m
+        if tiles is not None:
+            self._clean[tiles] = False
+
+    def __array__(self, dtype=None, copy=None):
+        a = self[...]
+        return a if dtype is None else a.astype(dtype, copy=False)
+
+    def remove(self) -> None:
+        """Delete the file (a scratch array's end)."""
+        try:
+            os.unlink(self.path)
+        except FileNotFoundError:
+            pass
