@@ -11,13 +11,17 @@ volume's size.
 
 from __future__ import annotations
 
+import json
 import warnings
 
 import numpy as np
 
-from analysis import atomic_path
+from analysis import InputError, Volume, atomic_path, split_dataset_path
 
-__all__ = ["iter_slabs", "slab_planes_for", "value_range", "write_slabs", "ome_zarr_attrs", "SLAB_BYTES"]
+from . import io as _io
+
+__all__ = ["iter_slabs", "slab_planes_for", "value_range", "write_slabs", "write_volume_slabs", "write_tiff_slabs",
+           "lazy_tiff", "ome_zarr_attrs", "SLAB_BYTES"]
 
 #: Size of one slab read or written (bytes of the stored type).
 SLAB_BYTES = 32 * 2**20
@@ -146,3 +150,101 @@ def write_slabs(path, key, shape, dtype, slabs, *, attrs=None, tiff=None, chunks
                 target[z0:z0 + len(slab)] = slab
             target.attrs.update(attrs)
     return path
+
+
+def write_tiff_slabs(volume, path, compression):
+    """A lazy or on-disk volume written page by page (:func:`write_volume_slabs`)."""
+    data = volume.data
+    dtype = np.dtype(data.dtype)
+    hi = None
+    if dtype.kind in "iu" and dtype not in (np.uint8, np.uint16) or volume.kind == "labels":
+        lo, hi = value_range(data)
+        if lo < 0 and dtype.kind == "i" and max(-int(lo), int(hi)) >= 2**24:
+            raise InputError(f"cannot store {dtype} values down to {lo} in an ImageJ TIFF; use HDF5 or zarr")
+    slabs = ((z0, _io._binary_255(s)) for z0, s in iter_slabs(data)) if volume.kind == "binary" else iter_slabs(data)
+    write_volume_slabs(path, volume.shape, np.uint8 if volume.kind == "binary" else dtype, slabs,
+                       voxel_size_um=volume.voxel_size_um, kind=volume.kind, origin_um=volume.origin_um,
+                       max_value=hi, compression=compression)
+
+
+def _tiff_dtype(dtype, max_value):
+    """ImageJ's type for values of ``dtype`` up to ``max_value`` (uint8, uint16, float32)."""
+    dtype = np.dtype(dtype)
+    if dtype == np.bool_:
+        return np.dtype(np.uint8)
+    if dtype in (np.uint8, np.uint16, np.float32):
+        return dtype
+    if dtype.kind in "iu" and max_value is not None and 0 <= max_value <= 65535:
+        return np.dtype(np.uint16)
+    if dtype.kind == "f" or (dtype.kind in "iu" and max_value is not None and abs(max_value) < 2**24):
+        return np.dtype(np.float32)
+    raise InputError(f"cannot store {dtype} values up to {max_value} in an ImageJ TIFF; use HDF5 or zarr")
+
+
+def write_volume_slabs(path, shape, dtype, slabs, *, voxel_size_um, kind: str, origin_um=(0.0, 0.0, 0.0),
+                       max_value=None, meta=None, compression=None):
+    """Write a volume given as z-slabs, with the attributes of :func:`write_volume`; one slab resident.
+
+    Parameters
+    ----------
+    path : str or Path
+        ``*.tif`` (ImageJ hyperstack, BigTIFF beyond 4 GB, pages written as they come),
+        ``file.h5[:/dataset]`` (chunked) or ``store.zarr`` (OME-Zarr: a multiscale group, the array at
+        ``0``; ``store.zarr:/name``: a zarr array at that name).
+    shape, dtype :
+        Of the volume (TIFF converts to ImageJ's types: wider labels to float32, exact below 2**24).
+    slabs : iterable of (z0, ndarray)
+        In increasing z; planes never given are 0.
+    kind : str
+        ``Volume.kind`` (binary slabs must hold ImageJ's 0/255 already).
+    max_value : number, optional
+        Largest value (labels: the TIFF display range; integer types wider than 16 bits: the TIFF type).
+    meta : dict, optional
+        HDF5: stored as the JSON attribute ``meta``.
+    """
+    file, key = split_dataset_path(path)
+    fmt = _io.volume_format(file)
+    vs = tuple(float(v) for v in voxel_size_um)
+    if fmt == "tiff":
+        out = _tiff_dtype(dtype, max_value)
+        probe = np.full((1, 1, 1), max_value if max_value is not None else 0, out)
+        info = Volume(probe, vs, origin_um, kind)
+        extratags = [(320, "H", 768, (_io.label_lut().astype(np.uint16) * 257).ravel(), True)] if kind == "labels" else []
+        conv = ((z0, np.asarray(s).astype(out, copy=False)) for z0, s in slabs)
+        return write_slabs(file, None, shape, out, conv, tiff={
+            "resolution": (1.0 / vs[2], 1.0 / vs[1]), "metadata": _io._imagej_metadata(info, probe),
+            "compression": compression, "extratags": extratags})
+    if fmt == "hdf5":
+        attrs = _io.hdf5_attributes(vs, kind, origin_um)
+        if meta is not None:
+            attrs["meta"] = json.dumps(meta)
+        return write_slabs(file, key or "/volume", shape, dtype, slabs, attrs=attrs,
+                           hdf5_compression="gzip" if compression else None)
+    if fmt == "zarr":
+        attrs = {"voxel_size_um": list(vs), "kind": kind, "origin_um": [float(v) for v in origin_um]}
+        return write_slabs(file, (key or "").strip("/") or None, shape, dtype, slabs, attrs=attrs,
+                           compressors=_io._zarr_compressors(compression, file))
+    raise InputError(f"cannot write format {fmt!r} slab by slab; writable: tiff, hdf5, zarr", file=file)
+
+
+def lazy_tiff(tf, series, path):
+    """A TIFF series read page by page: uncompressed contiguous data as a
+    :class:`tomocompare._diskarray.FileArray` (mapped one access at a time), else tifffile's zarr
+    interface; None when the series is not 3-D."""
+    shape = tuple(int(s) for s in series.shape if s != 1) if len(series.shape) > 3 else tuple(series.shape)
+    if len(shape) != 3:
+        return None
+    offset = series.dataoffset
+    if offset is not None:
+        from ._diskarray import FileArray
+
+        return FileArray(path, shape, series.dtype, offset=offset)
+    import tifffile
+    import zarr
+
+    keep = tifffile.TiffFile(path)  # stays open with the store (``tf`` closes when the reader returns)
+    arr = zarr.open(keep.series[0].aszarr(), mode="r")
+    if arr.ndim != 3:
+        keep.close()
+        return None
+    return arr

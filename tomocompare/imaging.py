@@ -36,22 +36,25 @@ Signal-to-noise ratio, recorded in ``meta["snr"]``: ``(foreground − background
 ``I_mid = (foreground + background)/2`` (the Poisson term only with ``poisson_photons``); ``inf``
 when there is no noise.
 
-Large volumes: when ``fraction.data`` is a dask array (``read_volume(..., lazy=True)`` or an
-out-of-core ``voxelize``), the filters run block by block with ``map_overlap`` (halos of 4 σ, plus
-the halo scale) and the noise per block from seeds spawned from ``seed`` and the block index, so
-the result is a lazy dask array reproducible for a given seed and chunking (its noise differs from
-the in-memory result's; the noise-free part agrees).
+Large volumes, and the same stack whatever the blocks: the model runs z-slab by z-slab
+(:func:`render_slabs`), each slab read with a halo of z-planes as wide as the widest kernel (PSF
+and halo Gaussians, 4 σ), so every voxel sees the same neighbours as in the whole volume (the
+y and x passes cover whole planes) and is computed by the same operations. The noise of plane
+``k`` comes from its own stream, spawned from ``seed`` and ``k``, so a seed gives the same stack
+bit for bit whatever the slab size, in memory, from dask blocks (``read_volume(..., lazy=True)``:
+a lazy result) or streamed to a file (``tomocompare voxelize`` with imaging options).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from analysis import InputError, Volume
 
-__all__ = ["synthetic_tomogram", "BIT_DEPTHS"]
+__all__ = ["synthetic_tomogram", "imaging_model", "render_slabs", "BIT_DEPTHS"]
 
 BIT_DEPTHS = (8, 16, 32)
 
@@ -135,11 +138,165 @@ def _noise_and_quantise(img, rng, noise_sigma, photons, bit_depth, add=None, out
     return q.astype(np.uint8 if bit_depth == 8 else np.uint16)
 
 
+#: Peak bytes per voxel of rendering one slab (contrast, blur, Laplacian passes, noise in float64).
+RENDER_BYTES_PER_VOXEL = 40
+
+
+@dataclass
+class _Model:
+    """The imaging model's parameters, prepared once for a grid; renders any z-slab of it."""
+
+    shape: tuple
+    vs: tuple
+    sigma_vox: tuple
+    halo: float
+    halo_vox: tuple
+    halo_scale_um: float
+    bg: float
+    fg: float
+    noise: float
+    photons: float | None
+    bit_depth: int
+    entropy: object
+    add: np.ndarray | None
+    outside: np.ndarray | None
+    outside_value: float
+    axis_xy: tuple
+    snr: float
+
+    @classmethod
+    def build(cls, shape, vs, org, *, psf, halo, noise, photons, bit_depth, bg, fg, seed, rings, cupping, fov,
+              outside_value, rotation_axis_um):
+        nz_, ny_, nx_ = (int(v) for v in shape)
+        if rotation_axis_um is None:
+            axis_xy = (org[2] + 0.5 * nx_ * vs[2], org[1] + 0.5 * ny_ * vs[1])
+        else:
+            axis_xy = tuple(float(v) for v in np.asarray(rotation_axis_um, float).reshape(2))
+        entropy = seed.entropy if isinstance(seed, np.random.SeedSequence) else seed
+        if entropy is None:
+            entropy = np.random.SeedSequence().entropy  # fresh, then the same for every plane
+        ring_rng = np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=(2**31,)))
+        add, outside = (_radial_maps((ny_, nx_), vs, org, axis_xy, fov, cupping, rings, ring_rng)
+                        if (rings or cupping or fov is not None) else (None, None))
+        halo_scale_um = max(psf, max(vs)) if halo != 0.0 else 0.0
+        mid = 0.5 * (bg + fg)
+        var = noise**2 + (mid / photons if photons is not None else 0.0)
+        return cls(tuple(int(v) for v in shape), tuple(vs), tuple(psf / v for v in vs), halo,
+                   tuple(halo_scale_um / v for v in vs), halo_scale_um, bg, fg, noise, photons, int(bit_depth),
+                   entropy, add, outside, outside_value, axis_xy, (fg - bg) / math.sqrt(var) if var > 0 else math.inf)
+
+    @property
+    def out_dtype(self):
+        return np.dtype(np.float32 if self.bit_depth == 32 else (np.uint8 if self.bit_depth == 8 else np.uint16))
+
+    @property
+    def reach(self) -> int:
+        """Halo (z-planes) of a slab: the radius of the widest z-kernel (``int(4 σ + 0.5)``, scipy's)."""
+        return max(int(4.0 * self.sigma_vox[0] + 0.5) if self.sigma_vox[0] > 0 else 0,
+                   int(4.0 * self.halo_vox[0] + 0.5) if self.halo != 0.0 else 0)
+
+    def windows(self, planes: int):
+        """(z0, z1, lo, hi): each output slab z0..z1 and the fraction planes lo..hi it reads."""
+        nz, h = self.shape[0], self.reach
+        for z0 in range(0, nz, planes):
+            z1 = min(nz, z0 + planes)
+            yield z0, z1, max(0, z0 - h), min(nz, z1 + h)
+
+    def render(self, frac, lo: int, z0: int, z1: int, binary: bool = False) -> np.ndarray:
+        """Quantised planes z0..z1 from fraction planes ``lo .. lo + len(frac)`` (they include the halo)."""
+        if binary:
+            frac = (np.asarray(frac) != 0).astype(np.float32)
+        img = _blur_and_halo(np.asarray(frac), self.sigma_vox, self.halo, self.halo_vox, self.vs, self.halo_scale_um,
+                             self.bg, self.fg)[z0 - lo:z1 - lo]
+        out = np.empty(img.shape, self.out_dtype)
+        for k in range(z1 - z0):
+            rng = np.random.default_rng(np.random.SeedSequence(self.entropy, spawn_key=(z0 + k,)))
+            out[k] = _noise_and_quantise(img[k], rng, self.noise, self.photons, self.bit_depth, self.add, self.outside,
+                                         self.outside_value)
+        return out
+
+
+def _slab_for(model, memory_limit) -> int:
+    from ._budget import parse_memory_limit, slab_planes
+
+    return slab_planes(model.shape[1] * model.shape[2], RENDER_BYTES_PER_VOXEL, parse_memory_limit(memory_limit),
+                       halo=model.reach)
+
+
+def render_slabs(get_fraction, model, *, memory_limit=None, binary: bool = False):
+    """Yield ``(z0, quantised slab)`` of the stack, reading fraction planes through ``get_fraction(lo, hi)``.
+
+    Each plane is read once: a slab's halo planes are kept for the next slab. The slabs are
+    those :func:`synthetic_tomogram` computes, value for value.
+    """
+    planes = _slab_for(model, memory_limit)
+    buf, b0 = None, 0
+    for z0, z1, lo, hi in model.windows(planes):
+        if buf is None or lo >= b0 + len(buf):
+            buf, b0 = np.asarray(get_fraction(lo, hi)), lo
+        else:
+            keep = buf[lo - b0:]
+            buf = np.concatenate([keep, np.asarray(get_fraction(b0 + len(buf), hi))]) if hi > b0 + len(buf) else keep
+            b0 = lo
+        yield z0, model.render(buf, lo, z0, z1, binary)
+
+
+def imaging_model(shape, voxel_size_um, origin_um, *, psf_sigma_um=0.0, halo=0.0, noise_sigma=0.0,
+                  poisson_photons=None, bit_depth=16, background=0.2, foreground=0.8, seed=None, rings=0.0,
+                  cupping=0.0, fov_radius_um=None, outside_value=0.0, rotation_axis_um=None):
+    """The validated model of :func:`synthetic_tomogram` for a grid, and its ``meta["imaging"]`` entry.
+
+    Returns
+    -------
+    (model, dict)
+        ``model.render`` renders any z-slab (see :func:`render_slabs`); the dict is the record.
+    """
+    psf = _check("psf_sigma_um", psf_sigma_um)
+    halo = _check("halo", halo, low=-math.inf)
+    noise = _check("noise_sigma", noise_sigma)
+    photons = _check("poisson_photons", poisson_photons, allow_none=True)
+    if photons is not None and photons <= 0:
+        raise InputError(f"poisson_photons must be positive, got {poisson_photons!r}")
+    if bit_depth not in BIT_DEPTHS:
+        raise InputError(f"bit_depth must be one of {BIT_DEPTHS}, got {bit_depth!r}")
+    bg, fg = _check("background", background, low=-math.inf), _check("foreground", foreground, low=-math.inf)
+    if not fg > bg:
+        raise InputError(f"foreground ({foreground}) must exceed background ({background})")
+    if bit_depth != 32 and not (0.0 <= bg and fg <= 1.0):
+        raise InputError(f"background ({background}) and foreground ({foreground}) must lie in [0, 1]: a "
+                         f"{bit_depth}-bit stack maps [0, 1] onto its full range and clips the rest")
+    vs = tuple(float(v) for v in voxel_size_um)
+    extent_um = max(n * v for n, v in zip(shape, vs))
+    if psf > extent_um:
+        raise InputError(f"psf_sigma_um = {psf:g} µm exceeds the volume's largest extent ({extent_um:g} µm): "
+                         "the blur would erase every particle")
+    rings = _check("rings", rings)
+    cupping = _check("cupping", cupping, low=-math.inf)
+    fov = _check("fov_radius_um", fov_radius_um, allow_none=True)
+    if fov is not None and fov <= 0:
+        raise InputError(f"fov_radius_um must be positive, got {fov_radius_um!r}")
+    outside_value = _check("outside_value", outside_value, low=-math.inf)
+    model = _Model.build(shape, vs, origin_um, psf=psf, halo=halo, noise=noise, photons=photons, bit_depth=bit_depth,
+                         bg=bg, fg=fg, seed=seed, rings=rings, cupping=cupping, fov=fov, outside_value=outside_value,
+                         rotation_axis_um=rotation_axis_um)
+    axis_xy = model.axis_xy
+    imaging = {"model": "contrast + gaussian psf + LoG halo + cupping + rings + poisson + gaussian noise + "
+                        "quantisation + cylindrical field of view",
+               "psf_sigma_um": psf, "halo": halo, "halo_scale_um": model.halo_scale_um, "noise_sigma": noise,
+               "poisson_photons": photons, "bit_depth": int(bit_depth), "background": bg, "foreground": fg,
+               "seed": None if seed is None else (int(seed) if np.isscalar(seed) else str(seed)),
+               "intensity_scale": float(2**bit_depth - 1) if bit_depth != 32 else 1.0,
+               "snr": model.snr, "lazy": False, "rings": rings, "cupping": cupping,
+               "noise_streams": "one per z-plane (seed, plane)", "fov_radius_um": fov, "outside_value": outside_value,
+               "rotation_axis_um": [float(axis_xy[0]), float(axis_xy[1])]}
+    return model, imaging
+
+
 def synthetic_tomogram(fraction: Volume, *, psf_sigma_um: float = 0.0, halo: float = 0.0,
                        noise_sigma: float = 0.0, poisson_photons: float | None = None, bit_depth: int = 16,
                        background: float = 0.2, foreground: float = 0.8, seed=None, rings: float = 0.0,
                        cupping: float = 0.0, fov_radius_um: float | None = None, outside_value: float = 0.0,
-                       rotation_axis_um=None) -> Volume:
+                       rotation_axis_um=None, memory_limit=None) -> Volume:
     """Render a grayscale holo-tomography-like stack from a partial-volume fraction volume.
 
     The model (contrast, Gaussian PSF, phase-contrast halo, Poisson and Gaussian noise,
@@ -176,6 +333,8 @@ def synthetic_tomogram(fraction: Volume, *, psf_sigma_um: float = 0.0, halo: flo
         Intensity outside the field of view, normalised scale.
     rotation_axis_um : (x, y), optional
         Where the rotation axis (parallel to z) crosses the x–y plane, µm (default the centre of the box).
+    memory_limit : int or str, optional
+        Budget of the slabs (:func:`tomocompare._budget.parse_memory_limit`); the result does not depend on it.
 
     Returns
     -------
@@ -190,85 +349,29 @@ def synthetic_tomogram(fraction: Volume, *, psf_sigma_um: float = 0.0, halo: flo
     """
     if not isinstance(fraction, Volume):
         raise InputError(f"expected a Volume of solid fraction, got {type(fraction).__name__}")
-    psf = _check("psf_sigma_um", psf_sigma_um)
-    halo = _check("halo", halo, low=-math.inf)
-    noise = _check("noise_sigma", noise_sigma)
-    photons = _check("poisson_photons", poisson_photons, allow_none=True)
-    if photons is not None and photons <= 0:
-        raise InputError(f"poisson_photons must be positive, got {poisson_photons!r}")
-    if bit_depth not in BIT_DEPTHS:
-        raise InputError(f"bit_depth must be one of {BIT_DEPTHS}, got {bit_depth!r}")
-    bg, fg = _check("background", background, low=-math.inf), _check("foreground", foreground, low=-math.inf)
-    if not fg > bg:
-        raise InputError(f"foreground ({foreground}) must exceed background ({background})")
-    if bit_depth != 32 and not (0.0 <= bg and fg <= 1.0):
-        raise InputError(f"background ({background}) and foreground ({foreground}) must lie in [0, 1]: a "
-                         f"{bit_depth}-bit stack maps [0, 1] onto its full range and clips the rest")
     vs = fraction.voxel_size_um
-    extent_um = max(n * v for n, v in zip(fraction.shape, vs))
-    if psf > extent_um:
-        raise InputError(f"psf_sigma_um = {psf:g} µm exceeds the volume's largest extent ({extent_um:g} µm): "
-                         "the blur would erase every particle")
-    rings = _check("rings", rings)
-    cupping = _check("cupping", cupping, low=-math.inf)
-    fov = _check("fov_radius_um", fov_radius_um, allow_none=True)
-    if fov is not None and fov <= 0:
-        raise InputError(f"fov_radius_um must be positive, got {fov_radius_um!r}")
-    outside_value = _check("outside_value", outside_value, low=-math.inf)
-    vs = fraction.voxel_size_um
-    org = fraction.origin_um
-    nz_, ny_, nx_ = fraction.data.shape
-    if rotation_axis_um is None:
-        axis_xy = (org[2] + 0.5 * nx_ * vs[2], org[1] + 0.5 * ny_ * vs[1])
-    else:
-        axis_xy = tuple(float(v) for v in np.asarray(rotation_axis_um, float).reshape(2))
-    entropy = seed.entropy if isinstance(seed, np.random.SeedSequence) else seed
-    ring_rng = np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=(2**31,)))
-    add, outside = (_radial_maps((ny_, nx_), vs, org, axis_xy, fov, cupping, rings, ring_rng)
-                    if (rings or cupping or fov is not None) else (None, None))
-    sigma_vox = tuple(psf / v for v in vs)
-    halo_scale_um = max(psf, max(vs)) if halo != 0.0 else 0.0
-    halo_vox = tuple(halo_scale_um / v for v in vs)
-    mid = 0.5 * (bg + fg)
-    var = noise**2 + (mid / photons if photons is not None else 0.0)
-    snr = (fg - bg) / math.sqrt(var) if var > 0 else math.inf
+    model, imaging = imaging_model(fraction.shape, vs, fraction.origin_um, psf_sigma_um=psf_sigma_um, halo=halo,
+                                   noise_sigma=noise_sigma, poisson_photons=poisson_photons, bit_depth=bit_depth,
+                                   background=background, foreground=foreground, seed=seed, rings=rings,
+                                   cupping=cupping, fov_radius_um=fov_radius_um, outside_value=outside_value,
+                                   rotation_axis_um=rotation_axis_um)
     data = fraction.data
-    if fraction.kind == "binary":  # 0/255 (ImageJ's binary) or 0/1: any non-zero voxel is solid
-        data = (data != 0).astype(np.float32)
+    binary = fraction.kind == "binary"  # 0/255 (ImageJ's binary) or 0/1: any non-zero voxel is solid
+    planes = _slab_for(model, memory_limit)
     if hasattr(data, "map_overlap"):
-        reach = [int(math.ceil(4.0 * max(s, h))) + 1 for s, h in zip(sigma_vox, halo_vox)]
-        depth = {a: min(reach[a], max(0, data.shape[a] - 1)) for a in range(3)}
-        blurred = data.map_overlap(_blur_and_halo, depth=depth, boundary="nearest", dtype=np.float32,
-                                   sigma_vox=sigma_vox, halo=halo, halo_vox=halo_vox, vs=vs,
-                                   halo_scale_um=halo_scale_um, background=bg, foreground=fg)
-        seeds = np.random.SeedSequence(seed)
-        n_blocks = int(np.prod(blurred.numblocks))
-        children = seeds.spawn(n_blocks)
-        numblocks = blurred.numblocks
-        out_dtype = np.float32 if bit_depth == 32 else (np.uint8 if bit_depth == 8 else np.uint16)
+        import dask
+        import dask.array as da
 
-        def finish(block, block_id=None, block_info=None):
-            flat = int(np.ravel_multi_index(block_id, numblocks))
-            loc = block_info[0]["array-location"] if block_info else None
-            cut = (slice(*loc[1]), slice(*loc[2])) if loc else (slice(None), slice(None))
-            return _noise_and_quantise(block, np.random.default_rng(children[flat]), noise, photons, bit_depth,
-                                       None if add is None else add[cut], None if outside is None else outside[cut],
-                                       outside_value)
-
-        out = blurred.map_blocks(finish, dtype=out_dtype)
+        parts = []
+        for z0, z1, lo, hi in model.windows(planes):
+            block = dask.delayed(model.render)(data[lo:hi], lo, z0, z1, binary)
+            parts.append(da.from_delayed(block, shape=(z1 - z0,) + data.shape[1:], dtype=model.out_dtype))
+        out = da.concatenate(parts, axis=0)
     else:
-        rng = np.random.default_rng(seed)
-        img = _blur_and_halo(np.asarray(data), sigma_vox, halo, halo_vox, vs, halo_scale_um, bg, fg)
-        out = _noise_and_quantise(img, rng, noise, photons, bit_depth, add, outside, outside_value)
-    imaging = {"model": "contrast + gaussian psf + LoG halo + cupping + rings + poisson + gaussian noise + "
-                        "quantisation + cylindrical field of view",
-               "psf_sigma_um": psf, "halo": halo, "halo_scale_um": halo_scale_um, "noise_sigma": noise,
-               "poisson_photons": photons, "bit_depth": int(bit_depth), "background": bg, "foreground": fg,
-               "seed": None if seed is None else (int(seed) if np.isscalar(seed) else str(seed)),
-               "intensity_scale": float(2**bit_depth - 1) if bit_depth != 32 else 1.0,
-               "snr": snr, "lazy": hasattr(data, "map_overlap"), "rings": rings, "cupping": cupping,
-               "fov_radius_um": fov, "outside_value": outside_value,
-               "rotation_axis_um": [float(axis_xy[0]), float(axis_xy[1])]}
+        out = np.empty(data.shape, model.out_dtype)
+        for z0, z1, lo, hi in model.windows(planes):
+            out[z0:z1] = model.render(np.asarray(data[lo:hi]), lo, z0, z1, binary)
+    imaging["lazy"] = hasattr(data, "map_overlap")
     meta = {k: v for k, v in fraction.meta.items() if not k.startswith("_")}
     meta["imaging"] = imaging
     if "_h5file" in fraction.meta:

@@ -163,7 +163,11 @@ def _read_tiff(path, key, voxel_size, lazy):
             if series.keyframe.samplesperpixel > 1:
                 raise InputError(f"RGB/multi-channel TIFF ({series.keyframe.samplesperpixel} samples per pixel):"
                                  " convert to one grayscale channel", file=path)
-            data = _lazy_tiff(tf, series, path) if lazy else None
+            data = None
+            if lazy:
+                from ._stream_io import lazy_tiff
+
+                data = lazy_tiff(tf, series, path)
             if data is None:
                 _check_fits(series.shape, series.dtype, path, lazy_hint=False)
                 data = series.asarray()
@@ -183,29 +187,6 @@ def _read_tiff(path, key, voxel_size, lazy):
     if origin is not None and "origin_um" not in meta.get("tomocompare", {}):
         meta.setdefault("tomocompare", {})["origin_um"] = origin
     return _finish(data, vs, voxel_size, path, meta)
-
-
-def _lazy_tiff(tf, series, path):
-    """A TIFF series read page by page: uncompressed contiguous data as a
-    :class:`tomocompare._diskarray.FileArray` (mapped one access at a time), else tifffile's zarr
-    interface; None when the series is not 3-D."""
-    shape = tuple(int(s) for s in series.shape if s != 1) if len(series.shape) > 3 else tuple(series.shape)
-    if len(shape) != 3:
-        return None
-    offset = series.dataoffset
-    if offset is not None:
-        from ._diskarray import FileArray
-
-        return FileArray(path, shape, series.dtype, offset=offset)
-    import tifffile
-    import zarr
-
-    keep = tifffile.TiffFile(path)  # stays open with the store (``tf`` closes when the reader returns)
-    arr = zarr.open(keep.series[0].aszarr(), mode="r")
-    if arr.ndim != 3:
-        keep.close()
-        return None
-    return arr
 
 
 def _imagej_origin_um(ij: dict, vs):
@@ -457,7 +438,9 @@ def _write_tiff(volume, path, key, compression):
     import tifffile
 
     if not isinstance(volume.data, np.ndarray):
-        return _write_tiff_slabs(volume, path, compression)
+        from ._stream_io import write_tiff_slabs
+
+        return write_tiff_slabs(volume, path, compression)
     data = _imagej_dtype(np.asarray(volume.data))
     if volume.kind == "binary":
         data = _binary_255(data)
@@ -470,39 +453,6 @@ def _write_tiff(volume, path, key, compression):
     with atomic_path(path) as tmp:
         tifffile.imwrite(tmp, data, imagej=True, resolution=(1.0 / vx, 1.0 / vy),
                          metadata=_imagej_metadata(volume, data), compression=compression, extratags=extratags)
-
-
-def _write_tiff_slabs(volume, path, compression):
-    """A lazy or on-disk volume written page by page (:func:`tomocompare._stream_io.write_slabs`)."""
-    from ._stream_io import iter_slabs, value_range, write_slabs
-
-    data = volume.data
-    dtype = np.dtype(data.dtype)
-    lo, hi = value_range(data) if dtype.kind in "iu" and dtype not in (np.uint8, np.uint16) else (0, 0)
-    if volume.kind == "binary" or dtype == np.bool_:
-        out = np.dtype(np.uint8)
-    elif dtype in (np.uint8, np.uint16, np.float32):
-        out = dtype
-    elif dtype.kind in "iu" and lo >= 0 and hi <= 65535:
-        out = np.dtype(np.uint16)
-    elif dtype.kind == "f" or (dtype.kind in "iu" and max(abs(int(lo)), abs(int(hi))) < 2**24):
-        out = np.dtype(np.float32)
-    else:
-        raise InputError(f"cannot store {dtype} values up to {hi} in an ImageJ TIFF; use HDF5 or zarr")
-
-    def slabs():
-        for z0, slab in iter_slabs(data):
-            yield z0, _binary_255(slab) if volume.kind == "binary" else slab.astype(out, copy=False)
-
-    probe = np.zeros((1, 1, 1), out)
-    if volume.kind == "labels":
-        probe[0, 0, 0] = value_range(data)[1] if hi == 0 else hi
-    meta = _imagej_metadata(volume, probe)
-    extratags = [(320, "H", 768, (label_lut().astype(np.uint16) * 257).ravel(), True)] if volume.kind == "labels" else []
-    vz, vy, vx = volume.voxel_size_um
-    write_slabs(path, None, volume.shape, out, slabs(),
-                tiff={"resolution": (1.0 / vx, 1.0 / vy), "metadata": meta, "compression": compression,
-                      "extratags": extratags})
 
 
 def _binary_255(data):
@@ -581,7 +531,8 @@ def _zarr_compressors(compression, path):
 
 
 def _write_zarr(volume, path, key, compression):
-    """Write a zarr store: the array at the root, or at ``key`` (``store.zarr:/name``) beside the
+    """Write a zarr store: OME-Zarr (a multiscale group, the array at ``0``:
+    :func:`tomocompare._stream_io.write_slabs`), or the array at ``key`` (``store.zarr:/name``) beside the
     store's other arrays (an existing store is copied, then the array replaced, then renamed back)."""
     import shutil
 
@@ -589,6 +540,12 @@ def _write_zarr(volume, path, key, compression):
 
     key = (key or "").strip("/") or None
     compressors = _zarr_compressors(compression, path)
+    if key is None:
+        from ._stream_io import iter_slabs, write_volume_slabs
+
+        return write_volume_slabs(path, volume.shape, volume.data.dtype, iter_slabs(volume.data),
+                                  voxel_size_um=volume.voxel_size_um, kind=volume.kind, origin_um=volume.origin_um,
+                                  compression=compression)
     with atomic_path(path, directory=True, kind="zarr") as tmp:
         if key is not None and Path(path).is_dir():
             shutil.copytree(path, tmp, dirs_exist_ok=True)

@@ -7,15 +7,14 @@ out-of-core volumes slab by slab.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
-from analysis import InputError, ParticleTable, Volume, atomic_path, current_path, progress, validate_voxel_size
+from analysis import InputError, ParticleTable, Volume, current_path, progress, validate_voxel_size
 
 from . import _voxelize_kernels as _k
-from .io import _physical_memory_bytes, hdf5_attributes, read_volume, split_dataset_path
+from .io import _physical_memory_bytes, read_volume, split_dataset_path
 
 __all__ = ["voxelize", "MODES", "DEFAULT_SUPERSAMPLE"]
 
@@ -121,7 +120,7 @@ def _slab_planes(shape, dtype) -> int:
 
 
 def voxelize(table: ParticleTable, *, voxel_size, box_um=None, margin_um=None, mode: str = "binary",
-             supersample: int | None = None, out=None) -> Volume:
+             supersample: int | None = None, out=None, memory_limit=None) -> Volume:
     """Voxelize a particle table on a regular grid.
 
     Platelets are cylinders (``radius``, ``thickness``, normal), cubes have half-edge ``radius``
@@ -167,11 +166,14 @@ def voxelize(table: ParticleTable, *, voxel_size, box_um=None, margin_um=None, m
         or diameter), so that bodies smaller than a voxel keep their volume (up to 2**20).
         Ignored in binary mode.
     out : str or Path, optional
-        ``file.h5[:/dataset]`` or ``store.zarr``: voxelize out-of-core, slab by slab along z
-        (only the particles meeting each slab are visited), written chunk-aligned with the
-        attributes of :func:`tomocompare.io.write_volume` (``voxel_size_um``, ``element_size_um``,
-        ``kind``, ``origin_um``). Peak memory is about one slab (≤ 256 MiB of output, twice that
-        in labels mode) plus the particle table. Written atomically: an error leaves nothing.
+        ``stack.tif``, ``file.h5[:/dataset]`` or ``store.zarr``: voxelize out-of-core, slab by slab
+        along z (only the particles meeting each slab are visited), written as it goes
+        (:func:`tomocompare._stream_io.write_volume_slabs`: TIFF page by page, BigTIFF beyond 4 GB;
+        HDF5 chunked; OME-Zarr) with the attributes of :func:`tomocompare.io.write_volume`. Peak
+        memory is about one slab (within ``memory_limit``) plus the particle table. Written
+        atomically: an error leaves nothing.
+    memory_limit : int or str, optional
+        Budget of the out-of-core slabs (:func:`tomocompare._budget.parse_memory_limit`).
 
     Returns
     -------
@@ -216,115 +218,102 @@ def voxelize(table: ParticleTable, *, voxel_size, box_um=None, margin_um=None, m
         raise InputError(f"every particle is smaller than half a voxel (largest bounding radius "
                          f"{float(table.bounding_radius_um.max()):.3g} µm, voxel {min(vs):g} µm): the {mode} volume "
                          "would be empty; use a finer voxel size or mode='fraction'", file=source)
-    origin, shape, box = _grid(table, vs, box_um, margin_um)
-    kinds, rots, centers, radii, halves, ext = _particle_arrays(table, mode)
-    bbox, inside = _bbox(centers, ext, origin, shape, vs)
-    if not inside.any():
-        raise InputError(f"the box {box} µm contains no particle (of {len(table)}): nothing to voxelize",
-                         file=source)
-    mode_code = _k.MODE_CODES[mode]
-    if mode == "labels":
-        labels, offset, dtype = _labels_of(table)
-    else:
-        labels, offset = np.zeros(len(table), np.int64), None
-        dtype = np.uint8 if mode == "binary" else np.float32
-    sel = np.nonzero(inside)[0]
-    levels_p = _levels(nsub, kinds[sel], radii[sel], halves[sel], max(vs))
-    parts = (kinds[sel], centers[sel], rots[sel], radii[sel], halves[sel], labels[sel], bbox[sel])
-    origin_xyz = np.asarray(origin[::-1], dtype=np.float64)
-    vs_xyz = np.asarray(vs[::-1], dtype=np.float64)
-    meta = {"mode": mode, "supersample": nsub if mode != "binary" else None, "box_um": list(box),
-            "n_particles": len(table), "n_particles_in_box": int(sel.size),
-            "particle_volume_um3": float(table.volumes_um3.sum())}
-    if source is not None:
-        meta["source"] = source
-    if offset is not None:
-        meta["label_offset"] = offset
-
-    def run(buf, best, z0, part_mask=None):
-        k_, c_, r_, ra_, h_, l_, b_ = parts if part_mask is None else (p[part_mask] for p in parts)
-        lv_ = levels_p if part_mask is None else levels_p[part_mask]
-        _k.voxelize_slab(buf, best, z0, k_, c_, r_, ra_, h_, l_, b_, origin_xyz, vs_xyz, mode_code, lv_)
-
+    grid = _Grid(table, vs, box_um, margin_um, mode, nsub, source)
     if out is None:
-        nbytes = int(np.prod(shape)) * (np.dtype(dtype).itemsize + (4 if mode == "labels" else 0))
+        nbytes = int(np.prod(grid.shape)) * (np.dtype(grid.dtype).itemsize + (4 if mode == "labels" else 0))
         mem = _physical_memory_bytes()
         if mem is not None and nbytes > mem // 2:
-            raise InputError(f"the volume {shape} needs {nbytes / 2**30:.1f} GiB, more than half this machine's "
-                             f"memory: give out=file.h5 or store.zarr to voxelize out-of-core")
-        data = np.zeros(shape, dtype)
-        best = _k.empty_best(shape, mode_code)
-        slab = _slab_planes(shape, dtype)
-        bbox_z = parts[6][:, :2]
-        starts = range(0, shape[0], slab)
+            raise InputError(f"the volume {grid.shape} needs {nbytes / 2**30:.1f} GiB, more than half this machine's "
+                             f"memory: give out=stack.tif, file.h5 or store.zarr to voxelize out-of-core")
+        data = np.zeros(grid.shape, grid.dtype)
+        planes = _slab_planes(grid.shape, grid.dtype)
+        starts = range(0, grid.shape[0], planes)
         for z0 in progress(starts, desc=f"voxelize ({mode})", unit="slab", disable=None if len(starts) > 4 else True):
-            z1 = min(shape[0], z0 + slab)
-            hit = (bbox_z[:, 1] >= z0) & (bbox_z[:, 0] < z1)
-            if hit.any():
-                run(data[z0:z1], best[z0:z1] if mode == "labels" else best, z0, hit)
-        return Volume(data, vs, origin, mode, meta)
-    return _voxelize_to_file(out, shape, dtype, vs, origin, mode, meta, parts, run)
+            grid.fill(data[z0:z0 + planes], z0)
+        return Volume(data, vs, grid.origin, mode, grid.meta)
+    return _voxelize_to_file(out, grid, memory_limit)
 
 
-def _voxelize_to_file(out, shape, dtype, vs, origin, mode, meta, parts, run) -> Volume:
-    """Slab-by-slab voxelization into an HDF5 dataset or a zarr array (attributes as io.write_volume)."""
+class _Grid:
+    """A table laid out on a grid: shape, origin, the per-particle arrays; voxelizes any z-slab."""
+
+    def __init__(self, table, vs, box_um, margin_um, mode, nsub, source):
+        self.vs, self.mode = vs, mode
+        self.origin, self.shape, self.box = _grid(table, vs, box_um, margin_um)
+        kinds, rots, centers, radii, halves, ext = _particle_arrays(table, mode)
+        bbox, inside = _bbox(centers, ext, self.origin, self.shape, vs)
+        if not inside.any():
+            raise InputError(f"the box {self.box} µm contains no particle (of {len(table)}): nothing to voxelize",
+                             file=source)
+        self.mode_code = _k.MODE_CODES[mode]
+        offset = None
+        if mode == "labels":
+            labels, offset, dtype = _labels_of(table)
+            self.dtype = np.dtype(dtype)
+        else:
+            labels = np.zeros(len(table), np.int64)
+            self.dtype = np.dtype(np.uint8 if mode == "binary" else np.float32)
+        sel = np.nonzero(inside)[0]
+        self.max_label = int(labels[sel].max()) if mode == "labels" else None
+        self.levels_p = _levels(nsub, kinds[sel], radii[sel], halves[sel], max(vs))
+        self.parts = (kinds[sel], centers[sel], rots[sel], radii[sel], halves[sel], labels[sel], bbox[sel])
+        self.origin_xyz = np.asarray(self.origin[::-1], dtype=np.float64)
+        self.vs_xyz = np.asarray(vs[::-1], dtype=np.float64)
+        self.meta = {"mode": mode, "supersample": nsub if mode != "binary" else None, "box_um": list(self.box),
+                     "n_particles": len(table), "n_particles_in_box": int(sel.size),
+                     "particle_volume_um3": float(table.volumes_um3.sum())}
+        if source is not None:
+            self.meta["source"] = source
+        if offset is not None:
+            self.meta["label_offset"] = offset
+
+    def hits(self, z0: int, z1: int):
+        """Particles whose box meets planes z0..z1 (bool per particle)."""
+        bz = self.parts[6][:, :2]
+        return (bz[:, 1] >= z0) & (bz[:, 0] < z1)
+
+    def fill(self, buf, z0: int) -> bool:
+        """Voxelize planes ``z0 .. z0 + len(buf)`` into the zeroed ``buf``; False when no particle meets them."""
+        hit = self.hits(z0, z0 + len(buf))
+        if not hit.any():
+            return False
+        best = _k.empty_best(buf.shape, self.mode_code)
+        k_, c_, r_, ra_, h_, l_, b_ = (p[hit] for p in self.parts)
+        _k.voxelize_slab(buf, best, z0, k_, c_, r_, ra_, h_, l_, b_, self.origin_xyz, self.vs_xyz, self.mode_code,
+                         self.levels_p[hit])
+        return True
+
+    def planes(self, z0: int, z1: int) -> np.ndarray:
+        """Planes z0..z1 as a new array."""
+        buf = np.zeros((z1 - z0,) + tuple(self.shape[1:]), self.dtype)
+        self.fill(buf, z0)
+        return buf
+
+
+def _voxelize_to_file(out, grid, memory_limit=None) -> Volume:
+    """Slab-by-slab voxelization into a TIFF, an HDF5 dataset or a zarr store (attributes as io.write_volume);
+    slabs that meet no particle are never written (HDF5 and zarr read them back as 0)."""
+    from ._budget import parse_memory_limit, slab_planes
+    from ._stream_io import write_volume_slabs
+
     file, key = split_dataset_path(out)
     name = file.name.lower()
-    if not name.endswith((".h5", ".hdf5", ".zarr")):
-        raise InputError("out-of-core output must be file.h5[:/dataset] or store.zarr", file=file)
-    nz, ny, nx = shape
-    slab = _slab_planes(shape, dtype)
-    chunks = (slab, min(ny, 256), min(nx, 256))
-    bbox_z = parts[6][:, :2]
-    attrs = {"voxel_size_um": list(vs), "kind": mode, "origin_um": list(origin)}
-    mode_code = _k.MODE_CODES[mode]
-    buf = np.zeros((slab,) + shape[1:], dtype)
-    best = _k.empty_best(buf.shape, mode_code)
-    starts = range(0, nz, slab)
+    if not name.endswith((".h5", ".hdf5", ".zarr", ".tif", ".tiff")):
+        raise InputError("out-of-core output must be stack.tif, file.h5[:/dataset] or store.zarr", file=file)
+    nz, ny, nx = grid.shape
+    per_voxel = 2 * (grid.dtype.itemsize + (4 if grid.mode == "labels" else 0))
+    planes = min(_slab_planes(grid.shape, grid.dtype), slab_planes(ny * nx, per_voxel, parse_memory_limit(memory_limit)))
 
     def slabs():
-        """Slabs that hold a particle; the others are never written (the stores read them back as 0)."""
-        for z0 in progress(starts, desc=f"voxelize ({mode}) → {file.name}", unit="slab"):
-            z1 = min(nz, z0 + slab)
-            hit = (bbox_z[:, 1] >= z0) & (bbox_z[:, 0] < z1)
-            if not hit.any():
-                continue
-            view = buf[: z1 - z0]
-            view[...] = 0
-            bview = best
-            if mode == "labels":
-                bview = best[: z1 - z0]
-                bview[...] = 0
-            run(view, bview, z0, hit)
-            yield z0, z1, view
+        for z0 in progress(range(0, nz, planes), desc=f"voxelize ({grid.mode}) → {file.name}", unit="slab"):
+            z1 = min(nz, z0 + planes)
+            if grid.hits(z0, z1).any():
+                yield z0, grid.planes(z0, z1)
 
-    if name.endswith(".zarr"):
-        import zarr
-
-        if key is not None:
-            raise InputError("out-of-core zarr output is a store.zarr without an inner array name", file=file)
-        with atomic_path(file, directory=True, kind="zarr") as tmp:
-            arr = zarr.create_array(store=str(tmp), shape=shape, dtype=dtype, chunks=chunks, fill_value=0,
-                                    overwrite=True)
-            for z0, z1, view in slabs():
-                arr[z0:z1] = view
-            arr.attrs.update(attrs)
-    else:
-        import h5py
-
-        key = key or "/volume"
-        with atomic_path(file, keep=True) as tmp:  # keep the other datasets of an existing file
-            with h5py.File(tmp, "a") as h:
-                if key in h:
-                    del h[key]
-                ds = h.create_dataset(key, shape=shape, dtype=dtype, chunks=chunks, fillvalue=0)
-                for z0, z1, view in slabs():
-                    ds[z0:z1] = view
-                ds.attrs.update(hdf5_attributes(vs, mode, origin))
-                ds.attrs["meta"] = json.dumps(meta)
+    write_volume_slabs(out, grid.shape, grid.dtype, slabs(), voxel_size_um=grid.vs, kind=grid.mode,
+                       origin_um=grid.origin, max_value=grid.max_label, meta=grid.meta)
     where = current_path(file)  # inside a command's output set, the staged file until all outputs are written
     vol = read_volume(str(where) if key is None or name.endswith(".zarr") else f"{where}:{key}", lazy=True)
-    vol.meta.update(meta)
+    vol.meta.update(grid.meta)
     vol.meta["path"] = str(Path(out))
     return vol
-

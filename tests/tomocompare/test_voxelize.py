@@ -242,13 +242,13 @@ def test_out_of_core_writes_only_slabs_that_hold_particles(tmp_path, monkeypatch
         assert 0 < ds.id.get_num_chunks() < n_chunks / 4  # the empty slabs were never written
     zr = voxelize(tab, voxel_size=0.1, box_um=box, mode="fraction", out=tmp_path / "v.zarr")
     np.testing.assert_array_equal(np.asarray(zr.data), mem.data)
-    assert zarr.open_array(str(tmp_path / "v.zarr")).nchunks_initialized < n_chunks / 4
+    assert zarr.open_array(str(tmp_path / "v.zarr" / "0")).nchunks_initialized < n_chunks / 4  # OME-Zarr level 0
 
 
 def test_out_of_core_error_leaves_nothing(tmp_path):
     tab = scene(np.arange(1, 4))
     with pytest.raises(InputError):
-        voxelize(tab, voxel_size=0.1, out=tmp_path / "v.tif")
+        voxelize(tab, voxel_size=0.1, out=tmp_path / "v.vti")  # out-of-core: TIFF, HDF5 or zarr
     with pytest.raises(InputError):
         voxelize(tab, voxel_size=0.1, box_um=(100, 101, 0, 1, 0, 1), out=tmp_path / "v.h5")
     assert list(tmp_path.iterdir()) == []
