@@ -120,7 +120,7 @@ def _slab_planes(shape, dtype) -> int:
 
 
 def voxelize(table: ParticleTable, *, voxel_size, box_um=None, margin_um=None, mode: str = "binary",
-             supersample: int | None = None, out=None, memory_limit=None) -> Volume:
+             supersample: int | None = None, out=None, memory_limit=None, imaging: dict | None = None) -> Volume:
     """Voxelize a particle table on a regular grid.
 
     Platelets are cylinders (``radius``, ``thickness``, normal), cubes have half-edge ``radius``
@@ -174,6 +174,12 @@ def voxelize(table: ParticleTable, *, voxel_size, box_um=None, margin_um=None, m
         atomically: an error leaves nothing.
     memory_limit : int or str, optional
         Budget of the out-of-core slabs (:func:`tomocompare._budget.parse_memory_limit`).
+    imaging : dict, optional
+        Keyword arguments of :func:`tomocompare.imaging.synthetic_tomogram` (fraction mode only):
+        the result is the synthetic grayscale stack of the fraction volume. With ``out`` it is
+        rendered slab by slab as the fractions are made (:func:`tomocompare.imaging.render_slabs`,
+        each fraction plane voxelized once) and written as it goes; the stack is the same, bit for
+        bit, as ``synthetic_tomogram(voxelize(...), **imaging)``.
 
     Returns
     -------
@@ -218,7 +224,11 @@ def voxelize(table: ParticleTable, *, voxel_size, box_um=None, margin_um=None, m
         raise InputError(f"every particle is smaller than half a voxel (largest bounding radius "
                          f"{float(table.bounding_radius_um.max()):.3g} µm, voxel {min(vs):g} µm): the {mode} volume "
                          "would be empty; use a finer voxel size or mode='fraction'", file=source)
+    if imaging is not None and mode != "fraction":
+        raise InputError(f"a synthetic stack renders the fraction volume, not mode {mode!r}")
     grid = _Grid(table, vs, box_um, margin_um, mode, nsub, source)
+    if imaging is not None and out is not None:
+        return _render_to_file(out, grid, imaging, memory_limit)
     if out is None:
         nbytes = int(np.prod(grid.shape)) * (np.dtype(grid.dtype).itemsize + (4 if mode == "labels" else 0))
         mem = _physical_memory_bytes()
@@ -230,7 +240,12 @@ def voxelize(table: ParticleTable, *, voxel_size, box_um=None, margin_um=None, m
         starts = range(0, grid.shape[0], planes)
         for z0 in progress(starts, desc=f"voxelize ({mode})", unit="slab", disable=None if len(starts) > 4 else True):
             grid.fill(data[z0:z0 + planes], z0)
-        return Volume(data, vs, grid.origin, mode, grid.meta)
+        vol = Volume(data, vs, grid.origin, mode, grid.meta)
+        if imaging is not None:
+            from .imaging import synthetic_tomogram
+
+            return synthetic_tomogram(vol, memory_limit=memory_limit, **imaging)
+        return vol
     return _voxelize_to_file(out, grid, memory_limit)
 
 
@@ -315,5 +330,26 @@ def _voxelize_to_file(out, grid, memory_limit=None) -> Volume:
     where = current_path(file)  # inside a command's output set, the staged file until all outputs are written
     vol = read_volume(str(where) if key is None or name.endswith(".zarr") else f"{where}:{key}", lazy=True)
     vol.meta.update(grid.meta)
+    vol.meta["path"] = str(Path(out))
+    return vol
+
+
+def _render_to_file(out, grid, imaging: dict, memory_limit=None) -> Volume:
+    """Fraction slabs → synthetic grayscale slabs → the file, one slab (plus its halo) resident."""
+    from ._stream_io import write_volume_slabs
+    from .imaging import imaging_model, render_slabs
+
+    file, key = split_dataset_path(out)
+    if not file.name.lower().endswith((".h5", ".hdf5", ".zarr", ".tif", ".tiff")):
+        raise InputError("out-of-core output must be stack.tif, file.h5[:/dataset] or store.zarr", file=file)
+    model, record = imaging_model(grid.shape, grid.vs, grid.origin, **imaging)
+    meta = {**grid.meta, "imaging": record}
+    slabs = render_slabs(grid.planes, model, memory_limit=memory_limit)
+    shown = progress(slabs, desc=f"voxelize + imaging → {file.name}", unit="slab")
+    write_volume_slabs(out, grid.shape, model.out_dtype, shown, voxel_size_um=grid.vs, kind="grayscale",
+                       origin_um=grid.origin, meta=meta)
+    where = current_path(file)
+    vol = read_volume(str(where) if key is None or file.name.lower().endswith(".zarr") else f"{where}:{key}", lazy=True)
+    vol.meta.update(meta)
     vol.meta["path"] = str(Path(out))
     return vol

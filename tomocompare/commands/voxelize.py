@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import shutil
-import tempfile
 from pathlib import Path
 
 from . import _options as opt
@@ -70,24 +68,26 @@ def register(subparsers):
     g.add_argument("--fov-radius", type=opt.positive_float, default=None, metavar="UM",
                    help="cylindrical field of view of this radius (µm) about the rotation axis; outside it the "
                         "stack is 0 (default: the whole box)")
+    opt.add_scale_options(p)
     p.set_defaults(func=run)
 
 
-def _is_chunked(path) -> bool:
+def _streams(path) -> bool:
+    """TIFF, HDF5 and zarr outputs are written slab by slab (out of core); .vti in memory."""
     from tomocompare.io import split_dataset_path
 
     file, _ = split_dataset_path(path)
-    return file.name.lower().endswith((".h5", ".hdf5", ".zarr"))
+    return file.name.lower().endswith((".h5", ".hdf5", ".zarr", ".tif", ".tiff"))
 
 
-def _voxelize_to(table, path, mode, args):
-    """Voxelize to ``path``: out-of-core for HDF5/zarr, in memory then write_volume otherwise."""
+def _voxelize_to(table, path, mode, args, imaging=None):
+    """Voxelize (and image) to ``path``: slab by slab for TIFF/HDF5/zarr, in memory then write_volume for .vti."""
     from tomocompare.io import write_volume
     from tomocompare.voxelize import voxelize
 
     kw = dict(voxel_size=args.voxel_size, box_um=args.box, margin_um=args.margin, mode=mode,
-              supersample=args.supersample)
-    if _is_chunked(path):
+              supersample=args.supersample, memory_limit=args.memory_limit, imaging=imaging)
+    if _streams(path):
         return voxelize(table, out=path, **kw)
     vol = voxelize(table, **kw)
     write_volume(vol, path)
@@ -143,8 +143,6 @@ def run(args) -> int:
 
 def _run(args, kw) -> int:
     from analysis import read_particles
-    from tomocompare.imaging import synthetic_tomogram
-    from tomocompare.io import write_volume
     from tomocompare.voxelize import voxelize
 
     table = read_particles(args.particles)
@@ -153,21 +151,7 @@ def _run(args, kw) -> int:
         vol = _voxelize_to(table, out, args.mode or "binary", args)
         what = vol.kind
     else:
-        vkw = dict(voxel_size=args.voxel_size, box_um=args.box, margin_um=args.margin, mode="fraction",
-                   supersample=args.supersample)
-        if _is_chunked(out):
-            from tomocompare.io import split_dataset_path
-
-            tmpdir = Path(tempfile.mkdtemp(prefix=".voxelize.", dir=split_dataset_path(out)[0].resolve().parent))
-            try:
-                frac = voxelize(table, out=tmpdir / "fraction.zarr", **vkw)
-                vol = synthetic_tomogram(frac, **kw)
-                write_volume(vol, out)
-            finally:
-                shutil.rmtree(tmpdir, ignore_errors=True)
-        else:
-            vol = synthetic_tomogram(voxelize(table, **vkw), **kw)
-            write_volume(vol, out)
+        vol = _voxelize_to(table, out, "fraction", args, imaging=kw)
         what = f"grayscale ({vol.meta['imaging']['bit_depth']}-bit, SNR {vol.meta['imaging']['snr']:.3g})"
     lab = _voxelize_to(table, args.labels_out, "labels", args) if args.labels_out else None
     print(f"voxelize: {len(table)} particles → {what} volume {vol.shape} (z, y, x) at "
