@@ -36,7 +36,6 @@ from ._diskarray import FileArray
 
 __all__ = ["BlockGrid", "Scratch", "label_blocks", "grow_labels_blocks", "apply_lut_blocks"]
 
-_STRUCT6 = ndi.generate_binary_structure(3, 1)
 
 
 class BlockGrid:
@@ -120,8 +119,30 @@ def _first_index(lab_block, n, core, shape):
     return np.ravel_multi_index(glob, shape)
 
 
-def label_blocks(get_mask, grid: BlockGrid, out, *, uniform=None, desc="labelling", disable=None) -> int:
-    """Label 6-connected components of a mask block by block, merged across borders.
+def _face_shifts(connectivity: int):
+    """In-plane offsets (d0, d1) of the neighbours across a face: 6 → the voxel opposite, 18 → and its
+    4 edge neighbours, 26 → and the 4 corner neighbours too."""
+    if connectivity == 6:
+        return [(0, 0)]
+    edge = [(0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)]
+    return edge if connectivity == 18 else edge + [(1, 1), (1, -1), (-1, 1), (-1, -1)]
+
+
+def _shifted(a, b, d0, d1):
+    """``a[i, j]`` and ``b[i + d0, j + d1]`` where both exist (flattened views)."""
+    n0, n1 = a.shape
+    sa = (slice(max(0, -d0), n0 - max(0, d0)), slice(max(0, -d1), n1 - max(0, d1)))
+    sb = (slice(max(0, d0), n0 + min(0, d0)), slice(max(0, d1), n1 + min(0, d1)))
+    return a[sa].ravel(), b[sb].ravel()
+
+
+def label_blocks(get_mask, grid: BlockGrid, out, *, uniform=None, desc="labelling", disable=None,
+                 connectivity: int = 6) -> int:
+    """Label 6- (18-, 26-) connected components of a mask block by block, merged across borders.
+
+    Across each block face, a voxel is joined to its neighbours on the other side within the
+    connectivity; since the faces are whole planes of the volume, the pairs across block edges
+    and corners are among them.
 
     Parameters
     ----------
@@ -141,6 +162,8 @@ def label_blocks(get_mask, grid: BlockGrid, out, *, uniform=None, desc="labellin
     int
         N, the number of components.
     """
+    structure = ndi.generate_binary_structure(3, {6: 1, 18: 2, 26: 3}[connectivity])
+    shifts = _face_shifts(connectivity)
     total = 0
     firsts = []
     full = {}  # block index -> its one provisional label, for uniform all-True blocks
@@ -157,7 +180,7 @@ def label_blocks(get_mask, grid: BlockGrid, out, *, uniform=None, desc="labellin
                 firsts.append(np.array([np.ravel_multi_index([s.start for s in core], grid.shape)], np.int64))
             total += 1
             continue
-        lab, n = ndi.label(get_mask(core), structure=_STRUCT6, output=np.uint32)
+        lab, n = ndi.label(get_mask(core), structure=structure, output=np.uint32)
         if n and grid.n_blocks > 1:
             firsts.append(_first_index(lab, n, core, grid.shape))
             lab[lab > 0] += np.uint32(total)
@@ -175,12 +198,14 @@ def label_blocks(get_mask, grid: BlockGrid, out, *, uniform=None, desc="labellin
             idx_a = [slice(None)] * 3
             idx_b = [slice(None)] * 3
             idx_a[axis], idx_b[axis] = s - 1, s
-            a = np.asarray(out[tuple(idx_a)]).ravel()
-            b = np.asarray(out[tuple(idx_b)]).ravel()
-            both = (a > 0) & (b > 0)
-            if both.any():  # distinct pairs as one key each, < total² ≤ 2⁶⁴ (a 1-D sort, not a row sort)
-                ka, kb = a[both].astype(np.uint64) - np.uint64(1), b[both].astype(np.uint64) - np.uint64(1)
-                pairs.append(np.unique(ka * np.uint64(total) + kb))
+            plane_a = np.asarray(out[tuple(idx_a)])
+            plane_b = np.asarray(out[tuple(idx_b)])
+            for d0, d1 in shifts:
+                a, b = _shifted(plane_a, plane_b, d0, d1)
+                both = (a > 0) & (b > 0)
+                if both.any():  # distinct pairs as one key each, < total² ≤ 2⁶⁴ (a 1-D sort, not a row sort)
+                    ka, kb = a[both].astype(np.uint64) - np.uint64(1), b[both].astype(np.uint64) - np.uint64(1)
+                    pairs.append(np.unique(ka * np.uint64(total) + kb))
     if pairs:
         from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import connected_components

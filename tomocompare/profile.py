@@ -42,6 +42,7 @@ import numpy as np
 import analysis as an
 from analysis import InputError, ParticleTable, Volume, atomic_path
 
+from . import _profile_blocks as _blocks
 from . import _profile_walls as pw
 from .io import read_run_json
 
@@ -61,6 +62,8 @@ DEFAULT_THRESHOLD = "otsu"
 DENSITY_SOURCES = ("voxels", "grey")
 #: Block edge (voxels) of the segmentation behind ``density="grey"`` for a lazy (out-of-core) stack.
 LAZY_CHUNK_VOXELS = 256
+#: Peak bytes per voxel of a structure-tensor slab (analysis: ≈ 1.2 GB for 32 M voxels).
+_ST_BYTES_PER_VOXEL = 40
 _FINE_WIDTH_UM = 0.25
 _MAX_FINE = 4000
 
@@ -325,8 +328,17 @@ def _grey_layers(volume: Volume, axis, warnings, given=None):
     return (mean_grey - levels["background"]) / (levels["foreground"] - levels["background"]), levels
 
 
+def _st_chunk_z(volume, memory_limit):
+    """z-slices per structure-tensor slab within the budget (None: the default ≈ 32 M voxels, 1.2 GB)."""
+    from ._budget import parse_memory_limit
+
+    plane = int(volume.shape[1]) * int(volume.shape[2])
+    fit = parse_memory_limit(memory_limit) // (_ST_BYTES_PER_VOXEL * plane)
+    return None if fit * plane >= 32 * 2**20 else int(max(1, fit))
+
+
 def _measure_volume(volume: Volume, *, axis, wavelength, bins, connectivity, threshold, percolation, orientation,
-                    sigma_window_um, density="voxels", grey_levels=None):
+                    sigma_window_um, density="voxels", grey_levels=None, memory_limit=None):
     ax = an.axis_index(axis)
     arr_axis = 2 - ax
     warnings = []
@@ -358,15 +370,8 @@ def _measure_volume(volume: Volume, *, axis, wavelength, bins, connectivity, thr
         warnings.append("empty volume: no solid voxels")
     elif solid_total == 1:
         warnings.append("all-solid volume: the wall fills the box")
-    if volume.kind == "labels":
-        lab = np.asarray(volume.data)
-        coord = volume.axis_centers_um(arr_axis)
-        shape = [1, 1, 1]
-        shape[arr_axis] = -1
-        pos_grid = np.broadcast_to(coord.reshape(shape), lab.shape)
-        nlab = int(lab.max()) + 1 if lab.size else 1
-        cnt = np.bincount(lab.reshape(-1).astype(np.int64), minlength=nlab)
-        psum = np.bincount(lab.reshape(-1).astype(np.int64), weights=pos_grid.reshape(-1), minlength=nlab)
+    if volume.kind == "labels":  # slab by slab (tomocompare._profile_blocks)
+        cnt, psum = _blocks.label_counts_blocks(volume.data, volume.axis_centers_um(arr_axis), arr_axis, memory_limit)
         present = np.flatnonzero(cnt[1:] > 0) + 1
         centroid = psum[present] / cnt[present]
         idx = np.searchsorted(edges, centroid, side="right") - 1
@@ -379,16 +384,14 @@ def _measure_volume(volume: Volume, *, axis, wavelength, bins, connectivity, thr
         vmin = float(min(volume.voxel_size_um))
         sw = sigma_window_um if sigma_window_um is not None else 2.0 * vmin
         st = an.structure_tensor_orientation(volume, axis=axis, edges_um=edges, sigma_window_um=sw,
-                                             sigma_gradient_um=vmin, threshold_value=thr, progress_bar=an.progress)
+                                             sigma_gradient_um=vmin, threshold_value=thr, progress_bar=an.progress,
+                                             chunk_z=_st_chunk_z(volume, memory_limit))
         omean, ofwhm = st["mean_deg"], st["fwhm_deg"]
         tilt, sec = pw.orientation_summary(st, s, warnings)
     labels = None
-    if percolation:
-        block = np.asarray(volume.data)
-        amount = an.solid_mask(block, volume.kind, thr)
-        mask = (amount >= 0.5) if volume.kind == "fraction" else amount.astype(bool)
-        net = an.volume_networks(mask, connectivity=connectivity,
-                                 weights=amount if volume.kind == "fraction" else None)
+    if percolation:  # block by block beyond the memory budget (tomocompare._profile_blocks)
+        net = _blocks.volume_networks_blocks(volume, connectivity=connectivity, threshold_value=thr,
+                                             memory_limit=memory_limit)
         labels = volume.with_data(net["labels"], kind="labels", connectivity=connectivity)
         s.update(largest_cluster_fraction=net["largest_cluster_fraction"], n_clusters=net["n_clusters"],
                  largest_cluster_volume_fraction=net["largest_cluster_volume_fraction"], spans=net["spans"])
@@ -444,8 +447,8 @@ def input_kind(path) -> str:
     return "volume"
 
 
-def _load(source, voxel_size):
-    """A ParticleTable or Volume from a path / object."""
+def _load(source, voxel_size, memory_limit=None):
+    """A ParticleTable or Volume from a path / object (a stack beyond a quarter of the budget stays on disk)."""
     if isinstance(source, (ParticleTable, Volume)):
         if isinstance(source, Volume) and voxel_size is not None:
             return Volume(source.data, voxel_size, source.origin_um, source.kind, source.meta)
@@ -480,16 +483,20 @@ def _load(source, voxel_size):
     if kind == "trajectory":
         raise InputError("a trajectory has many frames: use measure_trajectory (or the CLI's time-lapse)",
                          file=source)
+    from ._budget import parse_memory_limit
     from .io import read_volume
 
-    return read_volume(source, voxel_size=voxel_size)
+    vol = read_volume(source, voxel_size=voxel_size, lazy=True)
+    if not isinstance(vol.data, np.ndarray) and 4 * int(vol.data.nbytes) <= parse_memory_limit(memory_limit):
+        vol = vol.with_data(np.asarray(vol.data))
+    return vol
 
 
 def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: int = 26, voxel_size=None,
             threshold=DEFAULT_THRESHOLD, contact_tolerance_um: float = an.DEFAULT_CONTACT_TOLERANCE_UM, box_um=None,
             percolation: bool = True, orientation: bool = True, sigma_window_um=None,
             density: str = "voxels", mask=None, fov=None, roi_um=None, flatten=None,
-            grey_levels=None) -> ProfileResult:
+            grey_levels=None, memory_limit=None) -> ProfileResult:
     """Density profile, orientation, percolation and structure of one input.
 
     Parameters
@@ -528,6 +535,9 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
     grey_levels : (background, solid), optional
         ``density="grey"``: the grey values of pure matrix and pure solid (e.g. measured on reference
         regions, or known from the imaging model) instead of measuring them on the segmentation.
+    memory_limit : int or str, optional
+        Budget (:func:`tomocompare._budget.parse_memory_limit`): a stack beyond a quarter of it is
+        read slab by slab and its networks labelled block by block (:mod:`tomocompare._profile_blocks`).
     contact_tolerance_um : float
         Table networks: bodies closer than this touch (µm).
     box_um : (x0, x1, y0, y1, z0, z1), optional
@@ -560,7 +570,7 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
     _wavelength_arg(wavelength)
     an.parse_threshold(threshold)
     contact_tolerance_um = _check_tolerance(contact_tolerance_um)
-    data = _load(source, voxel_size)
+    data = _load(source, voxel_size, memory_limit)
     name = str(source) if not isinstance(source, (ParticleTable, Volume)) else getattr(source, "source", None)
     if flatten not in (None, "radial"):
         raise InputError(f"flatten must be 'radial' or None, got {flatten!r}")
@@ -574,7 +584,8 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
         else:
             out = _measure_volume(data, axis=axis_name, wavelength=wavelength, bins=bins, connectivity=connectivity,
                                   threshold=threshold, percolation=percolation, orientation=orientation,
-                                  sigma_window_um=sigma_window_um, density=density, grey_levels=grey_levels)
+                                  sigma_window_um=sigma_window_um, density=density, grey_levels=grey_levels,
+                                  memory_limit=memory_limit)
         walls = _named_axis_walls(out, normal, bins)
     else:
         out, walls = _measure_walls(data, mode=mode, normal=normal, name=axis_name, wavelength=wavelength, bins=bins,

@@ -116,13 +116,15 @@ def memory_size(text) -> int:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def add_scale_options(parser) -> None:
-    """``--memory-limit`` and ``--scheduler``: the options of the stages that run large stacks."""
+def add_scale_options(parser, *, scheduler: bool = True) -> None:
+    """``--memory-limit`` (and ``--scheduler``): the options of the stages that run large stacks."""
     from tomocompare._budget import DEFAULT_FRACTION
 
     parser.add_argument("--memory-limit", type=memory_size, default=None, metavar="SIZE",
                         help="memory budget, e.g. 4G, 512M or 25%% (default %d%% of RAM): larger stacks are processed "
                              "block by block from disk, with the same result" % round(100 * DEFAULT_FRACTION))
+    if not scheduler:
+        return
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="run the blocks on an existing Dask scheduler (e.g. tcp://host:8786); the same block "
                              "plan and result as on this machine")
