@@ -54,7 +54,7 @@ import numpy as np
 
 from analysis import InputError, Volume
 
-__all__ = ["synthetic_tomogram", "imaging_model", "render_slabs", "BIT_DEPTHS"]
+__all__ = ["synthetic_tomogram", "imaging_model", "render_slabs", "slab_planes_for_render", "BIT_DEPTHS"]
 
 BIT_DEPTHS = (8, 16, 32)
 
@@ -216,7 +216,8 @@ class _Model:
         return out
 
 
-def _slab_for(model, memory_limit) -> int:
+def slab_planes_for_render(model, memory_limit=None) -> int:
+    """z-planes per rendered slab within the budget (:data:`RENDER_BYTES_PER_VOXEL`, the halo on both sides)."""
     from ._budget import parse_memory_limit, slab_planes
 
     return slab_planes(model.shape[1] * model.shape[2], RENDER_BYTES_PER_VOXEL, parse_memory_limit(memory_limit),
@@ -229,7 +230,7 @@ def render_slabs(get_fraction, model, *, memory_limit=None, binary: bool = False
     Each plane is read once: a slab's halo planes are kept for the next slab. The slabs are
     those :func:`synthetic_tomogram` computes, value for value.
     """
-    planes = _slab_for(model, memory_limit)
+    planes = slab_planes_for_render(model, memory_limit)
     buf, b0 = None, 0
     for z0, z1, lo, hi in model.windows(planes):
         if buf is None or lo >= b0 + len(buf):
@@ -357,7 +358,7 @@ def synthetic_tomogram(fraction: Volume, *, psf_sigma_um: float = 0.0, halo: flo
                                    rotation_axis_um=rotation_axis_um)
     data = fraction.data
     binary = fraction.kind == "binary"  # 0/255 (ImageJ's binary) or 0/1: any non-zero voxel is solid
-    planes = _slab_for(model, memory_limit)
+    planes = slab_planes_for_render(model, memory_limit)
     if hasattr(data, "map_overlap"):
         import dask
         import dask.array as da

@@ -7,6 +7,7 @@ out-of-core volumes slab by slab.
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,7 @@ import numpy as np
 from analysis import InputError, ParticleTable, Volume, current_path, progress, validate_voxel_size
 
 from . import _voxelize_kernels as _k
+from ._blocks_dask import client_for, map_blocks
 from .io import _physical_memory_bytes, read_volume, split_dataset_path
 
 __all__ = ["voxelize", "MODES", "DEFAULT_SUPERSAMPLE"]
@@ -120,7 +122,8 @@ def _slab_planes(shape, dtype) -> int:
 
 
 def voxelize(table: ParticleTable, *, voxel_size, box_um=None, margin_um=None, mode: str = "binary",
-             supersample: int | None = None, out=None, memory_limit=None, imaging: dict | None = None) -> Volume:
+             supersample: int | None = None, out=None, memory_limit=None, imaging: dict | None = None,
+             scheduler=None) -> Volume:
     """Voxelize a particle table on a regular grid.
 
     Platelets are cylinders (``radius``, ``thickness``, normal), cubes have half-edge ``radius``
@@ -180,6 +183,9 @@ def voxelize(table: ParticleTable, *, voxel_size, box_um=None, margin_um=None, m
         rendered slab by slab as the fractions are made (:func:`tomocompare.imaging.render_slabs`,
         each fraction plane voxelized once) and written as it goes; the stack is the same, bit for
         bit, as ``synthetic_tomogram(voxelize(...), **imaging)``.
+    scheduler : str, optional
+        With ``out``: address of a Dask scheduler whose workers voxelize (and image) the slabs, in
+        the same plan; the file is the same, bit for bit (:mod:`tomocompare._blocks_dask`).
 
     Returns
     -------
@@ -228,7 +234,7 @@ def voxelize(table: ParticleTable, *, voxel_size, box_um=None, margin_um=None, m
         raise InputError(f"a synthetic stack renders the fraction volume, not mode {mode!r}")
     grid = _Grid(table, vs, box_um, margin_um, mode, nsub, source)
     if imaging is not None and out is not None:
-        return _render_to_file(out, grid, imaging, memory_limit)
+        return _render_to_file(out, grid, imaging, memory_limit, scheduler)
     if out is None:
         nbytes = int(np.prod(grid.shape)) * (np.dtype(grid.dtype).itemsize + (4 if mode == "labels" else 0))
         mem = _physical_memory_bytes()
@@ -246,7 +252,7 @@ def voxelize(table: ParticleTable, *, voxel_size, box_um=None, margin_um=None, m
 
             return synthetic_tomogram(vol, memory_limit=memory_limit, **imaging)
         return vol
-    return _voxelize_to_file(out, grid, memory_limit)
+    return _voxelize_to_file(out, grid, memory_limit, scheduler)
 
 
 class _Grid:
@@ -305,7 +311,19 @@ class _Grid:
         return buf
 
 
-def _voxelize_to_file(out, grid, memory_limit=None) -> Volume:
+def _slab_task(grid, window):
+    """One slab of the plan (a Dask task): ``(z0, planes)``, planes None where no particle meets them."""
+    z0, z1 = window
+    return z0, (grid.planes(z0, z1) if grid.hits(z0, z1).any() else None)
+
+
+def _render_task(grid, model, window):
+    """One rendered slab (a Dask task): fraction planes lo..hi voxelized, then imaged."""
+    z0, z1, lo, hi = window
+    return z0, model.render(grid.planes(lo, hi), lo, z0, z1)
+
+
+def _voxelize_to_file(out, grid, memory_limit=None, scheduler=None) -> Volume:
     """Slab-by-slab voxelization into a TIFF, an HDF5 dataset or a zarr store (attributes as io.write_volume);
     slabs that meet no particle are never written (HDF5 and zarr read them back as 0)."""
     from ._budget import parse_memory_limit, slab_planes
@@ -319,14 +337,17 @@ def _voxelize_to_file(out, grid, memory_limit=None) -> Volume:
     per_voxel = 2 * (grid.dtype.itemsize + (4 if grid.mode == "labels" else 0))
     planes = min(_slab_planes(grid.shape, grid.dtype), slab_planes(ny * nx, per_voxel, parse_memory_limit(memory_limit)))
 
-    def slabs():
-        for z0 in progress(range(0, nz, planes), desc=f"voxelize ({grid.mode}) → {file.name}", unit="slab"):
-            z1 = min(nz, z0 + planes)
-            if grid.hits(z0, z1).any():
-                yield z0, grid.planes(z0, z1)
+    windows = [(z0, min(nz, z0 + planes)) for z0 in range(0, nz, planes)]
 
-    write_volume_slabs(out, grid.shape, grid.dtype, slabs(), voxel_size_um=grid.vs, kind=grid.mode,
-                       origin_um=grid.origin, max_value=grid.max_label, meta=grid.meta)
+    def slabs(client):
+        done = map_blocks(partial(_slab_task, grid), windows, client=client)
+        for z0, slab in progress(done, total=len(windows), desc=f"voxelize ({grid.mode}) → {file.name}", unit="slab"):
+            if slab is not None:
+                yield z0, slab
+
+    with client_for(scheduler) as client:
+        write_volume_slabs(out, grid.shape, grid.dtype, slabs(client), voxel_size_um=grid.vs, kind=grid.mode,
+                           origin_um=grid.origin, max_value=grid.max_label, meta=grid.meta)
     where = current_path(file)  # inside a command's output set, the staged file until all outputs are written
     vol = read_volume(str(where) if key is None or name.endswith(".zarr") else f"{where}:{key}", lazy=True)
     vol.meta.update(grid.meta)
@@ -334,20 +355,25 @@ def _voxelize_to_file(out, grid, memory_limit=None) -> Volume:
     return vol
 
 
-def _render_to_file(out, grid, imaging: dict, memory_limit=None) -> Volume:
+def _render_to_file(out, grid, imaging: dict, memory_limit=None, scheduler=None) -> Volume:
     """Fraction slabs → synthetic grayscale slabs → the file, one slab (plus its halo) resident."""
     from ._stream_io import write_volume_slabs
-    from .imaging import imaging_model, render_slabs
+    from .imaging import imaging_model, render_slabs, slab_planes_for_render
 
     file, key = split_dataset_path(out)
     if not file.name.lower().endswith((".h5", ".hdf5", ".zarr", ".tif", ".tiff")):
         raise InputError("out-of-core output must be stack.tif, file.h5[:/dataset] or store.zarr", file=file)
     model, record = imaging_model(grid.shape, grid.vs, grid.origin, **imaging)
     meta = {**grid.meta, "imaging": record}
-    slabs = render_slabs(grid.planes, model, memory_limit=memory_limit)
-    shown = progress(slabs, desc=f"voxelize + imaging → {file.name}", unit="slab")
-    write_volume_slabs(out, grid.shape, model.out_dtype, shown, voxel_size_um=grid.vs, kind="grayscale",
-                       origin_um=grid.origin, meta=meta)
+    with client_for(scheduler) as client:
+        if client is None:  # here: each fraction plane voxelized once (halo planes kept for the next slab)
+            slabs = render_slabs(grid.planes, model, memory_limit=memory_limit)
+        else:  # on the workers: each slab voxelizes its own halo planes
+            windows = list(model.windows(slab_planes_for_render(model, memory_limit)))
+            slabs = map_blocks(partial(_render_task, grid, model), windows, client=client)
+        shown = progress(slabs, desc=f"voxelize + imaging → {file.name}", unit="slab")
+        write_volume_slabs(out, grid.shape, model.out_dtype, shown, voxel_size_um=grid.vs, kind="grayscale",
+                           origin_um=grid.origin, meta=meta)
     where = current_path(file)
     vol = read_volume(str(where) if key is None or file.name.lower().endswith(".zarr") else f"{where}:{key}", lazy=True)
     vol.meta.update(meta)

@@ -239,3 +239,63 @@ def test_voxelize_and_segment_of_256_cubed_stay_in_a_32mb_budget(stack256):
     seg = _child("segment", d / "s.tif", d / "unused", limit, d / "small.tif")
     assert seg["n"] > 50
     assert seg["peak"] - seg["base"] < limit + overhead, seg
+
+
+# ---------------------------------------------------------------- the same plan on a Dask cluster
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    """A `dask scheduler` and two `dask worker` processes on loopback, started here (as a user starts them)."""
+    import time
+
+    pytest.importorskip("distributed")
+    d = tmp_path_factory.mktemp("cluster")
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "TOMOCOMPARE_PROGRESS": "0"}
+    file = d / "scheduler.json"
+    sched = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port",
+                              "0", "--scheduler-file", str(file), "--dashboard-address", ":0"], env=env,
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    workers = []
+    try:
+        for _ in range(200):
+            if file.exists() and file.stat().st_size:
+                break
+            time.sleep(0.1)
+        address = json.loads(file.read_text())["address"]
+        workers = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1",
+                                     "--nworkers", "1", "--no-dashboard", "--name", f"w{i}"], env=env,
+                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for i in range(2)]
+        from distributed import Client
+
+        with Client(address, timeout="30s") as c:
+            c.wait_for_workers(2, timeout=60)
+        yield address
+    finally:
+        for p in workers + [sched]:
+            p.terminate()
+        for p in workers + [sched]:
+            p.wait(timeout=30)
+
+
+def test_segment_and_voxelize_on_two_dask_workers_equal_the_local_run(tmp_path, stack, cluster):
+    from distributed import Client
+
+    table, box, img = stack
+    local = voxelize(table, voxel_size=0.15, box_um=box, mode="fraction", imaging=IMAGING, out=tmp_path / "a.tif",
+                     memory_limit="2M")
+    remote = voxelize(table, voxel_size=0.15, box_um=box, mode="fraction", imaging=IMAGING, out=tmp_path / "b.tif",
+                      memory_limit="2M", scheduler=cluster)
+    assert (tmp_path / "a.tif").read_bytes() == (tmp_path / "b.tif").read_bytes()
+    np.testing.assert_array_equal(np.asarray(remote.data[...]), img.data)
+    lab = voxelize(table, voxel_size=0.15, box_um=box, mode="labels", out=tmp_path / "l.h5", memory_limit="1M",
+                   scheduler=cluster)
+    np.testing.assert_array_equal(np.asarray(lab.data), voxelize(table, voxel_size=0.15, box_um=box, mode="labels").data)
+    lab.meta["_h5file"].close()
+    whole = segment(img, progress=False)
+    lazy = read_volume(tmp_path / "a.tif", lazy=True)
+    on_dask = segment(lazy, memory_limit="4M", scheduler=cluster, progress=False)
+    assert on_dask.meta["n_blocks"] > 8
+    _same_segmentation(on_dask, whole)
+    with Client(cluster) as c:  # the blocks ran on the cluster's workers
+        prefixes = c.run_on_scheduler(lambda dask_scheduler: sorted(dask_scheduler.task_prefixes))
+        assert {"render_task", "slab_task", "denoise_window"} <= set(prefixes), prefixes  # dask drops the "_"
+        assert len(c.scheduler_info()["workers"]) == 2

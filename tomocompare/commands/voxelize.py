@@ -88,7 +88,7 @@ def _voxelize_to(table, path, mode, args, imaging=None):
     kw = dict(voxel_size=args.voxel_size, box_um=args.box, margin_um=args.margin, mode=mode,
               supersample=args.supersample, memory_limit=args.memory_limit, imaging=imaging)
     if _streams(path):
-        return voxelize(table, out=path, **kw)
+        return voxelize(table, out=path, scheduler=args.scheduler, **kw)
     vol = voxelize(table, **kw)
     write_volume(vol, path)
     return vol
