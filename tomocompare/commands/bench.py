@@ -18,7 +18,7 @@ from pathlib import Path
 from analysis import InputError, atomic_path, progress
 
 STAGES = ("voxelize", "segment", "profile", "simulate", "sim_speed", "sim_stability", "render", "pipeline", "skip",
-          "walls", "roundtrip")
+          "walls", "roundtrip", "memory")
 
 
 def _bench_dir() -> Path:
