@@ -14,7 +14,8 @@ import re
 
 from analysis import InputError
 
-__all__ = ["DEFAULT_FRACTION", "default_memory_limit", "parse_memory_limit", "slab_planes", "block_edge", "plan_blocks"]
+__all__ = ["DEFAULT_FRACTION", "default_memory_limit", "parse_memory_limit", "slab_planes", "block_edge", "plan_blocks",
+           "check_scratch"]
 
 #: Default budget: this fraction of the machine's physical memory (3 GiB of 24).
 DEFAULT_FRACTION = 0.125
@@ -110,3 +111,24 @@ def plan_blocks(shape_zyx, data, chunks, on_disk, memory_limit, *, halo: int, wh
     if on_disk is None:
         on_disk = chunks is not None and (not isinstance(data, np.ndarray) or nvox * scratch > limit)
     return chunks, bool(on_disk)
+
+
+def check_scratch(shape_zyx, bytes_per_voxel: float, *, source=None) -> None:
+    """Refuse, before reading anything, a stack whose on-disk intermediates would not fit the temporary folder.
+
+    Raises
+    ------
+    InputError
+        Naming the need and the free space (GiB) of ``tempfile.gettempdir()``.
+    """
+    import shutil
+    import tempfile
+
+    import numpy as np
+
+    need = float(np.prod([float(s) for s in shape_zyx])) * bytes_per_voxel
+    where = tempfile.gettempdir()
+    free = shutil.disk_usage(where).free
+    if need > free:
+        raise InputError(f"a stack of shape {tuple(int(s) for s in shape_zyx)} needs {need / 2**30:.3g} GiB of scratch "
+                         f"disk, more than the {free / 2**30:.3g} GiB free in {where} (set TMPDIR)", file=source)

@@ -489,6 +489,10 @@ def _load(source, voxel_size, memory_limit=None):
     vol = read_volume(source, voxel_size=voxel_size, lazy=True)
     if not isinstance(vol.data, np.ndarray) and 4 * int(vol.data.nbytes) <= parse_memory_limit(memory_limit):
         vol = vol.with_data(np.asarray(vol.data))
+    elif not isinstance(vol.data, np.ndarray):  # networks block by block: 4 B/voxel of labels on disk
+        from ._budget import check_scratch
+
+        check_scratch(vol.shape, 4, source=vol.meta.get("source"))
     return vol
 
 

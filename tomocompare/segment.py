@@ -62,7 +62,7 @@ from analysis import SHAPES, InputError, ParticleTable, Volume, progress as _pro
 
 from . import _intensity as _int
 from ._blocks_dask import client_for, map_blocks
-from ._budget import plan_blocks
+from ._budget import check_scratch, plan_blocks
 from ._chunked import BlockGrid, Scratch, apply_lut_blocks, grow_labels_blocks, label_blocks
 from ._partial_volume import grey_levels
 from ._regions import MomentAccumulator, QuarticAccumulator, moments_table
@@ -317,6 +317,8 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
         raise InputError(f"platelet thickness must be a finite length > 0 µm, got {thickness_um!r}", file=source)
     disable = (not progress) or None
     data = volume.data
+    if not isinstance(data, np.ndarray):  # a lazy stack may need its intermediates on disk: refuse it now if they cannot fit
+        check_scratch(volume.shape, SCRATCH_BYTES_PER_VOXEL, source=source)
     if np.dtype(data.dtype).kind == "b":
         data = data.astype(np.uint8) if isinstance(data, np.ndarray) else data
     shape_zyx = tuple(int(s) for s in volume.shape)

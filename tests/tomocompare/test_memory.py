@@ -299,3 +299,22 @@ def test_segment_and_voxelize_on_two_dask_workers_equal_the_local_run(tmp_path, 
         prefixes = c.run_on_scheduler(lambda dask_scheduler: sorted(dask_scheduler.task_prefixes))
         assert {"render_task", "slab_task", "denoise_window"} <= set(prefixes), prefixes  # dask drops the "_"
         assert len(c.scheduler_info()["workers"]) == 2
+
+
+def test_cli_outputs_are_the_same_bytes_whatever_the_budget(tmp_path):
+    from analysis import write_particles
+    from tomocompare.cli import main
+
+    table, box = _scene(9.0, seed=5)
+    write_particles(table, tmp_path / "t.csv")
+    b = [str(v) for v in box]
+    for lim in ("1M", "2G"):
+        assert main(["voxelize", str(tmp_path / "t.csv"), "-o", str(tmp_path / f"s{lim}.tif"), "--voxel-size", "0.15",
+                     "--box", *b, "--psf-sigma", "0.15", "--halo", "0.2", "--noise-sigma", "0.05", "--seed", "3",
+                     "--memory-limit", lim, "--quiet"]) == 0
+        assert main(["segment", str(tmp_path / f"s{lim}.tif"), "-o", str(tmp_path / f"p{lim}.csv"), "--labels",
+                     str(tmp_path / f"l{lim}.tif"), "--memory-limit", lim, "--quiet"]) == 0
+        assert main(["profile", str(tmp_path / f"s{lim}.tif"), "-o", str(tmp_path / f"r{lim}.csv"), "--memory-limit",
+                     lim, "--quiet"]) == 0
+    for name in ("s{}.tif", "p{}.csv", "l{}.tif", "r{}.csv"):
+        assert (tmp_path / name.format("1M")).read_bytes() == (tmp_path / name.format("2G")).read_bytes(), name
