@@ -39,10 +39,12 @@ when there is no noise.
 Large volumes, and the same stack whatever the blocks: the model runs z-slab by z-slab
 (:func:`render_slabs`), each slab read with a halo of z-planes as wide as the widest kernel (PSF
 and halo Gaussians, 4 σ), so every voxel sees the same neighbours as in the whole volume (the
-y and x passes cover whole planes) and is computed by the same operations. The noise of plane
-``k`` comes from its own stream, spawned from ``seed`` and ``k``, so a seed gives the same stack
-bit for bit whatever the slab size, in memory, from dask blocks (``read_volume(..., lazy=True)``:
-a lazy result) or streamed to a file (``tomocompare voxelize`` with imaging options).
+y and x passes cover whole planes) and is computed by the same operations. The noise is one
+stream drawn in raster order (numpy's generators give the same values drawn at once or in
+pieces), the slabs finished in z order (a chain of tasks on dask), so a seed gives the same stack
+bit for bit whatever the slab size: in memory, from dask blocks (``read_volume(..., lazy=True)``:
+a lazy result), streamed to a file (``tomocompare voxelize`` with imaging options) or blurred on
+Dask workers. With Poisson noise the Gaussian noise has a stream of its own.
 """
 
 from __future__ import annotations
@@ -122,13 +124,14 @@ def _radial_maps(shape_yx, vs, origin, axis_xy, fov_radius, cupping, rings, ring
     return add, outside
 
 
-def _noise_and_quantise(img, rng, noise_sigma, photons, bit_depth, add=None, outside=None, outside_value=0.0):
+def _noise_and_quantise(img, rng, noise_sigma, photons, bit_depth, add=None, outside=None, outside_value=0.0, *,
+                        normal_rng=None):
     if add is not None:
         img = img + add
     if photons is not None:
         img = rng.poisson(np.clip(img, 0, None).astype(np.float64) * photons).astype(np.float32) / np.float32(photons)
     if noise_sigma > 0:
-        img = img + rng.normal(0.0, noise_sigma, img.shape).astype(np.float32)
+        img = img + (normal_rng or rng).normal(0.0, noise_sigma, img.shape).astype(np.float32)
     if outside is not None:
         img = np.where(outside, np.float32(outside_value), img)
     if bit_depth == 32:
@@ -157,7 +160,7 @@ class _Model:
     noise: float
     photons: float | None
     bit_depth: int
-    entropy: object
+    seed_seq: object
     add: np.ndarray | None
     outside: np.ndarray | None
     outside_value: float
@@ -172,9 +175,8 @@ class _Model:
             axis_xy = (org[2] + 0.5 * nx_ * vs[2], org[1] + 0.5 * ny_ * vs[1])
         else:
             axis_xy = tuple(float(v) for v in np.asarray(rotation_axis_um, float).reshape(2))
-        entropy = seed.entropy if isinstance(seed, np.random.SeedSequence) else seed
-        if entropy is None:
-            entropy = np.random.SeedSequence().entropy  # fresh, then the same for every plane
+        seed_seq = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+        entropy = seed_seq.entropy
         ring_rng = np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=(2**31,)))
         add, outside = (_radial_maps((ny_, nx_), vs, org, axis_xy, fov, cupping, rings, ring_rng)
                         if (rings or cupping or fov is not None) else (None, None))
@@ -183,7 +185,7 @@ class _Model:
         var = noise**2 + (mid / photons if photons is not None else 0.0)
         return cls(tuple(int(v) for v in shape), tuple(vs), tuple(psf / v for v in vs), halo,
                    tuple(halo_scale_um / v for v in vs), halo_scale_um, bg, fg, noise, photons, int(bit_depth),
-                   entropy, add, outside, outside_value, axis_xy, (fg - bg) / math.sqrt(var) if var > 0 else math.inf)
+                   seed_seq, add, outside, outside_value, axis_xy, (fg - bg) / math.sqrt(var) if var > 0 else math.inf)
 
     @property
     def out_dtype(self):
@@ -202,18 +204,43 @@ class _Model:
             z1 = min(nz, z0 + planes)
             yield z0, z1, max(0, z0 - h), min(nz, z1 + h)
 
-    def render(self, frac, lo: int, z0: int, z1: int, binary: bool = False) -> np.ndarray:
-        """Quantised planes z0..z1 from fraction planes ``lo .. lo + len(frac)`` (they include the halo)."""
+    def blur(self, frac, lo: int, z0: int, z1: int, binary: bool = False) -> np.ndarray:
+        """Contrast, PSF and halo (float32) of planes z0..z1 from fraction planes ``lo .. lo + len(frac)``
+        (they include the halo): the same values as in the whole volume."""
         if binary:
             frac = (np.asarray(frac) != 0).astype(np.float32)
-        img = _blur_and_halo(np.asarray(frac), self.sigma_vox, self.halo, self.halo_vox, self.vs, self.halo_scale_um,
-                             self.bg, self.fg)[z0 - lo:z1 - lo]
-        out = np.empty(img.shape, self.out_dtype)
-        for k in range(z1 - z0):
-            rng = np.random.default_rng(np.random.SeedSequence(self.entropy, spawn_key=(z0 + k,)))
-            out[k] = _noise_and_quantise(img[k], rng, self.noise, self.photons, self.bit_depth, self.add, self.outside,
-                                         self.outside_value)
-        return out
+        return _blur_and_halo(np.asarray(frac), self.sigma_vox, self.halo, self.halo_vox, self.vs, self.halo_scale_um,
+                              self.bg, self.fg)[z0 - lo:z1 - lo]
+
+    def generators(self):
+        """(Poisson, Gaussian) generators at the start of the stack: one stream drawn in raster order, so
+        that the slabs, finished in z order, draw what the whole volume draws (the Gaussian noise has a
+        stream of its own when there is Poisson noise too)."""
+        rng = np.random.default_rng(self.seed_seq)
+        if self.photons is None:
+            return rng, rng
+        own = np.random.SeedSequence(self.seed_seq.entropy, spawn_key=tuple(self.seed_seq.spawn_key) + (2**31 + 1,))
+        return rng, np.random.default_rng(own)
+
+    def finish(self, img, rngs) -> np.ndarray:
+        """Noise and quantisation of blurred planes, drawing from ``rngs`` (:meth:`generators`) in order."""
+        return _noise_and_quantise(img, rngs[0], self.noise, self.photons, self.bit_depth, self.add, self.outside,
+                                   self.outside_value, normal_rng=rngs[1])
+
+    def finish_from(self, img, states):
+        """:meth:`finish` from generator states (a Dask task of a chain); returns (slab, states after)."""
+        rngs = self.generators() if states is None else _restore(states)
+        out = self.finish(img, rngs)
+        return out, tuple(r.bit_generator.state for r in rngs) if rngs[0] is not rngs[1] else (rngs[0].bit_generator.state,)
+
+
+def _restore(states):
+    gens = []
+    for st in states:
+        bg = np.random.PCG64()
+        bg.state = st
+        gens.append(np.random.Generator(bg))
+    return (gens[0], gens[0]) if len(gens) == 1 else tuple(gens)
 
 
 def slab_planes_for_render(model, memory_limit=None) -> int:
@@ -231,6 +258,7 @@ def render_slabs(get_fraction, model, *, memory_limit=None, binary: bool = False
     those :func:`synthetic_tomogram` computes, value for value.
     """
     planes = slab_planes_for_render(model, memory_limit)
+    rngs = model.generators()
     buf, b0 = None, 0
     for z0, z1, lo, hi in model.windows(planes):
         if buf is None or lo >= b0 + len(buf):
@@ -239,7 +267,7 @@ def render_slabs(get_fraction, model, *, memory_limit=None, binary: bool = False
             keep = buf[lo - b0:]
             buf = np.concatenate([keep, np.asarray(get_fraction(b0 + len(buf), hi))]) if hi > b0 + len(buf) else keep
             b0 = lo
-        yield z0, model.render(buf, lo, z0, z1, binary)
+        yield z0, model.finish(model.blur(buf, lo, z0, z1, binary), rngs)
 
 
 def imaging_model(shape, voxel_size_um, origin_um, *, psf_sigma_um=0.0, halo=0.0, noise_sigma=0.0,
@@ -288,7 +316,7 @@ def imaging_model(shape, voxel_size_um, origin_um, *, psf_sigma_um=0.0, halo=0.0
                "seed": None if seed is None else (int(seed) if np.isscalar(seed) else str(seed)),
                "intensity_scale": float(2**bit_depth - 1) if bit_depth != 32 else 1.0,
                "snr": model.snr, "lazy": False, "rings": rings, "cupping": cupping,
-               "noise_streams": "one per z-plane (seed, plane)", "fov_radius_um": fov, "outside_value": outside_value,
+               "noise_streams": "one stream in raster order (Gaussian: its own with Poisson)", "fov_radius_um": fov, "outside_value": outside_value,
                "rotation_axis_um": [float(axis_xy[0]), float(axis_xy[1])]}
     return model, imaging
 
@@ -363,15 +391,18 @@ def synthetic_tomogram(fraction: Volume, *, psf_sigma_um: float = 0.0, halo: flo
         import dask
         import dask.array as da
 
-        parts = []
-        for z0, z1, lo, hi in model.windows(planes):
-            block = dask.delayed(model.render)(data[lo:hi], lo, z0, z1, binary)
-            parts.append(da.from_delayed(block, shape=(z1 - z0,) + data.shape[1:], dtype=model.out_dtype))
+        parts, states = [], None
+        for z0, z1, lo, hi in model.windows(planes):  # blur per slab in parallel; the noise in a chain, in z order
+            img = dask.delayed(model.blur)(data[lo:hi], lo, z0, z1, binary)
+            done = dask.delayed(model.finish_from, nout=2)(img, states)
+            states = done[1]
+            parts.append(da.from_delayed(done[0], shape=(z1 - z0,) + data.shape[1:], dtype=model.out_dtype))
         out = da.concatenate(parts, axis=0)
     else:
         out = np.empty(data.shape, model.out_dtype)
+        rngs = model.generators()
         for z0, z1, lo, hi in model.windows(planes):
-            out[z0:z1] = model.render(np.asarray(data[lo:hi]), lo, z0, z1, binary)
+            out[z0:z1] = model.finish(model.blur(np.asarray(data[lo:hi]), lo, z0, z1, binary), rngs)
     imaging["lazy"] = hasattr(data, "map_overlap")
     meta = {k: v for k, v in fraction.meta.items() if not k.startswith("_")}
     meta["imaging"] = imaging

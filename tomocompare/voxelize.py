@@ -318,9 +318,9 @@ def _slab_task(grid, window):
 
 
 def _render_task(grid, model, window):
-    """One rendered slab (a Dask task): fraction planes lo..hi voxelized, then imaged."""
+    """One blurred slab (a Dask task): fraction planes lo..hi voxelized, contrast, PSF and halo (float32)."""
     z0, z1, lo, hi = window
-    return z0, model.render(grid.planes(lo, hi), lo, z0, z1)
+    return z0, model.blur(grid.planes(lo, hi), lo, z0, z1)
 
 
 def _voxelize_to_file(out, grid, memory_limit=None, scheduler=None) -> Volume:
@@ -370,7 +370,9 @@ def _render_to_file(out, grid, imaging: dict, memory_limit=None, scheduler=None)
             slabs = render_slabs(grid.planes, model, memory_limit=memory_limit)
         else:  # on the workers: each slab voxelizes its own halo planes
             windows = list(model.windows(slab_planes_for_render(model, memory_limit)))
-            slabs = map_blocks(partial(_render_task, grid, model), windows, client=client)
+            rngs = model.generators()  # the noise here, in z order: the same stream as a local run
+            slabs = ((z0, model.finish(img, rngs))
+                     for z0, img in map_blocks(partial(_render_task, grid, model), windows, client=client))
         shown = progress(slabs, desc=f"voxelize + imaging → {file.name}", unit="slab")
         write_volume_slabs(out, grid.shape, model.out_dtype, shown, voxel_size_um=grid.vs, kind="grayscale",
                            origin_um=grid.origin, meta=meta)
