@@ -149,7 +149,13 @@ def main(argv=None):
     ap.add_argument("--workdir", default="/tmp/tomocompare-bench-memory")
     ap.add_argument("--memory-limit", default=None)
     ap.add_argument("--stages", default="voxelize+imaging,voxelize-binary,voxelize-labels,segment,profile")
+    ap.add_argument("--merge", nargs="+", default=None, metavar="JSON",
+                    help="run nothing: merge the rows of earlier runs (their --json files) into one page and plot")
+    ap.add_argument("--note", default="", help="a sentence for the page (e.g. which commit ran which rows)")
     args = ap.parse_args(argv)
+    if args.merge:
+        rows = [r for f in args.merge for r in json.loads(Path(f).read_text())["rows"]]
+        return _finish(rows, args, sorted({r["n_vox"] for r in rows}))
     sizes = [int(s) for s in (args.sizes or ("256,512" if args.quick else "256,512,1024")).split(",")]
     stages = args.stages.split(",")
     work = Path(args.workdir)
@@ -193,6 +199,11 @@ def main(argv=None):
             write_rows(rows, args.json)
         for f in ("b.tif", "l.tif"):
             (d / f).unlink(missing_ok=True)
+    _finish(rows, args, sizes)
+
+
+def _finish(rows, args, sizes):
+    write_rows(rows, args.json)
     plot(rows, HERE / "plots" / "memory_scaling.png")
     if args.md:
         m = machine()
@@ -200,11 +211,11 @@ def main(argv=None):
                  f"Machine: {m['cores']} cores, {m['cpu']}, commit {m['commit']}; one command at a time. "
                  f"Produced by `python benchmarks/bench_memory.py --sizes {','.join(map(str, sizes))}"
                  f"{' --memory-limit ' + args.memory_limit if args.memory_limit else ''} --json "
-                 "benchmarks/results_memory.json`. Peak RSS is `/usr/bin/time -v`'s maximum resident set size "
+                 "benchmarks/results_memory.json`" + (" (runs merged with `--merge`)" if args.merge else "") + ". Peak RSS is `/usr/bin/time -v`'s maximum resident set size "
                  "of the whole command (interpreter and libraries included, ≈ 0.25 GiB). Memory budget: "
                  f"{args.memory_limit or 'the default (1/8 of RAM)'}. Scene: platelets R ~ N(4, 1) µm, 1 µm "
                  "thick (4 voxels), isotropic, 5 % solid, voxel 0.25 µm; imaging PSF σ 0.25 µm, halo 0.15, "
-                 "noise σ 0.05 (16-bit).", "",
+                 "noise σ 0.05 (16-bit)." + (f" {args.note}" if args.note else ""), "",
                  "| command | stack | platelets | time (s) | peak RSS (GiB) | error | metric | status |",
                  "| --- | --- | --- | --- | --- | --- | --- | --- |"]
         for r in rows:

@@ -22,6 +22,7 @@ deterministic block order and exact label merging, which map_overlap does not pr
 
 from __future__ import annotations
 
+import functools
 import itertools
 import os
 import tempfile
@@ -95,7 +96,9 @@ class Scratch:
         if not self.on_disk:
             return np.zeros(shape, dtype)
         self._n += 1
-        return FileArray(os.path.join(self._dir.name, f"a{self._n}.raw"), shape, dtype, create=True)
+        arr = FileArray(os.path.join(self._dir.name, f"a{self._n}.raw"), shape, dtype, create=True)
+        arr.owner = self  # the folder lives as long as any of its arrays
+        return arr
 
     def close(self):
         if self._dir is not None:
@@ -136,8 +139,13 @@ def _shifted(a, b, d0, d1):
     return a[sa].ravel(), b[sb].ravel()
 
 
+def _label_task(get_mask, structure, core):
+    """ndimage's labels of one block's mask (a Dask task when :func:`label_blocks` has a client)."""
+    return ndi.label(get_mask(core), structure=structure, output=np.uint32)
+
+
 def label_blocks(get_mask, grid: BlockGrid, out, *, uniform=None, desc="labelling", disable=None,
-                 connectivity: int = 6) -> int:
+                 connectivity: int = 6, client=None) -> int:
     """Label 6- (18-, 26-) connected components of a mask block by block, merged across borders.
 
     Across each block face, a voxel is joined to its neighbours on the other side within the
@@ -156,6 +164,10 @@ def label_blocks(get_mask, grid: BlockGrid, out, *, uniform=None, desc="labellin
         throughout (the block is written 0), 1 where it is known to be True throughout (one
         label, as ``scipy.ndimage.label`` gives an all-True block), -1 elsewhere. Known blocks
         are neither passed to ``get_mask`` nor labelled voxel by voxel; the result is the same.
+    connectivity : {6, 18, 26}
+    client : dask.distributed.Client, optional
+        Label the blocks on its workers (``get_mask`` must then be picklable); the merge is here,
+        the result the same (:func:`tomocompare._blocks_dask.map_blocks`).
 
     Returns
     -------
@@ -168,6 +180,10 @@ def label_blocks(get_mask, grid: BlockGrid, out, *, uniform=None, desc="labellin
     firsts = []
     full = {}  # block index -> its one provisional label, for uniform all-True blocks
     cores = list(grid.cores())
+    todo = [core for blk, core in enumerate(cores) if uniform is None or int(uniform[blk]) == -1]
+    from ._blocks_dask import map_blocks
+
+    labelled = map_blocks(functools.partial(_label_task, get_mask, structure), todo, client=client)
     for blk, core in enumerate(progress(cores, desc=desc, unit="block", disable=disable)):
         known = -1 if uniform is None else int(uniform[blk])
         if known == 0:
@@ -180,7 +196,7 @@ def label_blocks(get_mask, grid: BlockGrid, out, *, uniform=None, desc="labellin
                 firsts.append(np.array([np.ravel_multi_index([s.start for s in core], grid.shape)], np.int64))
             total += 1
             continue
-        lab, n = ndi.label(get_mask(core), structure=structure, output=np.uint32)
+        lab, n = next(labelled)
         if n and grid.n_blocks > 1:
             firsts.append(_first_index(lab, n, core, grid.shape))
             lab[lab > 0] += np.uint32(total)

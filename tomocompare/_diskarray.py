@@ -51,6 +51,7 @@ class FileArray:
         self.writable = bool(writable or create)
         self._plane = self.shape[1] * self.shape[2] * self._file_dtype.itemsize
         self._clean = None
+        self.owner = None  # whatever must live as long as the file (a scratch folder)
         if create:
             with open(self.path, "wb") as f:
                 f.truncate(self.offset + self.nbytes)
@@ -145,6 +146,9 @@ class FileArray:
             del m
         if tiles is not None:
             self._clean[tiles] = False
+
+    def __getstate__(self):  # pickled for Dask workers: the path and layout, not the owner
+        return {**self.__dict__, "owner": None}
 
     def __array__(self, dtype=None, copy=None):
         a = self[...]

@@ -13,10 +13,13 @@ spans and fractions are the same (volumes of fraction weights are summed per blo
 
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 
 import analysis as an
 
+from ._blocks_dask import client_for
 from ._budget import parse_memory_limit, plan_blocks
 from ._chunked import BlockGrid, Scratch, label_blocks
 
@@ -34,8 +37,17 @@ def _mask_of(block, kind, thr):
     return mask, amount
 
 
-def volume_networks_blocks(volume, *, connectivity: int, threshold_value=None, memory_limit=None) -> dict:
+def _block_mask(data, kind, thr, core):
+    """The solid mask of one block (picklable: Dask workers read their blocks)."""
+    return _mask_of(np.asarray(data[core]), kind, thr)[0]
+
+
+def volume_networks_blocks(volume, *, connectivity: int, threshold_value=None, memory_limit=None,
+                           scheduler=None) -> dict:
     """:func:`analysis.volume_networks` of the solid of ``volume``, within the memory budget.
+
+    With ``scheduler`` (a Dask scheduler's address) the blocks are labelled on its workers, which
+    read them from the stack (a file array, zarr or HDF5 source); the result is the same.
 
     Returns
     -------
@@ -49,17 +61,18 @@ def volume_networks_blocks(volume, *, connectivity: int, threshold_value=None, m
     shape = tuple(int(s) for s in data.shape)
     chunks, on_disk = plan_blocks(shape, data, None, None, memory_limit, halo=0, whole=NETWORK_BYTES_PER_VOXEL,
                                   block=BLOCK_BYTES_PER_VOXEL, scratch=4)
-    if chunks is None:
+    if chunks is None and scheduler is None:
         block = np.asarray(data)
         mask, amount = _mask_of(block, kind, threshold_value)
         net = an.volume_networks(mask, connectivity=connectivity, weights=amount if kind == "fraction" else None)
         net["chunks"] = None
         return net
-    grid = BlockGrid(shape, chunks)
+    grid = BlockGrid(shape, chunks)  # one block when it fits: the same labels as scipy's
     scratch = Scratch(on_disk=on_disk)
     labels = scratch.empty(shape, np.uint32)
-    n = label_blocks(lambda core: _mask_of(data[core], kind, threshold_value)[0], grid, labels,
-                     connectivity=connectivity, disable=True)
+    with client_for(scheduler if not isinstance(data, np.ndarray) else None) as client:  # numpy: labelled here
+        n = label_blocks(partial(_block_mask, data, kind, threshold_value), grid, labels, connectivity=connectivity,
+                         disable=True, client=client)
     sizes = np.zeros(n + 1, np.int64)
     vols = np.zeros(n + 1, np.float64)
     for core in grid.cores():
@@ -80,8 +93,7 @@ def volume_networks_blocks(volume, *, connectivity: int, threshold_value=None, m
     from analysis._percolation import _summary
 
     net = _summary(sizes, vols, spans, labels)
-    net["chunks"] = grid.chunks
-    net["_scratch"] = scratch  # keeps the on-disk labels alive with the result
+    net["chunks"] = grid.chunks  # on disk, the labels keep their scratch folder alive (Scratch.empty)
     return net
 
 

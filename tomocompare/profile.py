@@ -338,7 +338,7 @@ def _st_chunk_z(volume, memory_limit):
 
 
 def _measure_volume(volume: Volume, *, axis, wavelength, bins, connectivity, threshold, percolation, orientation,
-                    sigma_window_um, density="voxels", grey_levels=None, memory_limit=None):
+                    sigma_window_um, density="voxels", grey_levels=None, memory_limit=None, scheduler=None):
     ax = an.axis_index(axis)
     arr_axis = 2 - ax
     warnings = []
@@ -391,7 +391,7 @@ def _measure_volume(volume: Volume, *, axis, wavelength, bins, connectivity, thr
     labels = None
     if percolation:  # block by block beyond the memory budget (tomocompare._profile_blocks)
         net = _blocks.volume_networks_blocks(volume, connectivity=connectivity, threshold_value=thr,
-                                             memory_limit=memory_limit)
+                                             memory_limit=memory_limit, scheduler=scheduler)
         labels = volume.with_data(net["labels"], kind="labels", connectivity=connectivity)
         s.update(largest_cluster_fraction=net["largest_cluster_fraction"], n_clusters=net["n_clusters"],
                  largest_cluster_volume_fraction=net["largest_cluster_volume_fraction"], spans=net["spans"])
@@ -500,7 +500,7 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
             threshold=DEFAULT_THRESHOLD, contact_tolerance_um: float = an.DEFAULT_CONTACT_TOLERANCE_UM, box_um=None,
             percolation: bool = True, orientation: bool = True, sigma_window_um=None,
             density: str = "voxels", mask=None, fov=None, roi_um=None, flatten=None,
-            grey_levels=None, memory_limit=None) -> ProfileResult:
+            grey_levels=None, memory_limit=None, scheduler=None) -> ProfileResult:
     """Density profile, orientation, percolation and structure of one input.
 
     Parameters
@@ -542,6 +542,9 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
     memory_limit : int or str, optional
         Budget (:func:`tomocompare._budget.parse_memory_limit`): a stack beyond a quarter of it is
         read slab by slab and its networks labelled block by block (:mod:`tomocompare._profile_blocks`).
+    scheduler : str, optional
+        Address of a Dask scheduler: the network blocks of a stack read from disk are labelled on
+        its workers; the result is the same.
     contact_tolerance_um : float
         Table networks: bodies closer than this touch (µm).
     box_um : (x0, x1, y0, y1, z0, z1), optional
@@ -589,7 +592,7 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
             out = _measure_volume(data, axis=axis_name, wavelength=wavelength, bins=bins, connectivity=connectivity,
                                   threshold=threshold, percolation=percolation, orientation=orientation,
                                   sigma_window_um=sigma_window_um, density=density, grey_levels=grey_levels,
-                                  memory_limit=memory_limit)
+                                  memory_limit=memory_limit, scheduler=scheduler)
         walls = _named_axis_walls(out, normal, bins)
     else:
         out, walls = _measure_walls(data, mode=mode, normal=normal, name=axis_name, wavelength=wavelength, bins=bins,

@@ -276,7 +276,7 @@ def cluster(tmp_path_factory):
             p.wait(timeout=30)
 
 
-def test_segment_and_voxelize_on_two_dask_workers_equal_the_local_run(tmp_path, stack, cluster):
+def test_segment_voxelize_profile_on_two_dask_workers_equal_the_local_run(tmp_path, stack, cluster):
     from distributed import Client
 
     table, box, img = stack
@@ -295,9 +295,16 @@ def test_segment_and_voxelize_on_two_dask_workers_equal_the_local_run(tmp_path, 
     on_dask = segment(lazy, memory_limit="4M", scheduler=cluster, progress=False)
     assert on_dask.meta["n_blocks"] > 8
     _same_segmentation(on_dask, whole)
+    from tomocompare.profile import measure
+
+    prof = measure(tmp_path / "a.tif", bins=10, memory_limit="1M", scheduler=cluster)
+    here = measure(tmp_path / "a.tif", bins=10, memory_limit="1M")
+    for k in ("n_clusters", "largest_cluster_fraction", "spans"):
+        assert prof.summary[k] == here.summary[k], k
+    np.testing.assert_array_equal(np.asarray(prof.network_labels.data[...]), np.asarray(here.network_labels.data[...]))
     with Client(cluster) as c:  # the blocks ran on the cluster's workers
         prefixes = c.run_on_scheduler(lambda dask_scheduler: sorted(dask_scheduler.task_prefixes))
-        assert {"render_task", "slab_task", "denoise_window"} <= set(prefixes), prefixes  # dask drops the "_"
+        assert {"render_task", "slab_task", "denoise_window", "label_task"} <= set(prefixes), prefixes  # dask drops the "_"
         assert len(c.scheduler_info()["workers"]) == 2
 
 

@@ -63,7 +63,7 @@ def register(subparsers):
                         "instead of the jam frame")
     p.add_argument("--results", default=None, metavar="RESULTS.csv",
                    help="Results table, one row per input or frame (batch default: PROFILE stem_results.csv)")
-    opt.add_scale_options(p, scheduler=False)
+    opt.add_scale_options(p)
     p.set_defaults(func=run)
 
 
@@ -116,7 +116,7 @@ def _run(args, pr, vs, batch, names, targets, results) -> int:
             r = pr.measure(path, **common, connectivity=args.connectivity, voxel_size=vs, threshold=args.threshold,
                            contact_tolerance_um=args.contact_tolerance, percolation=want_summary,
                            density=args.density, mask=args.mask, fov=args.fov, roi_um=args.roi, flatten=args.flatten,
-                           grey_levels=args.grey_levels, memory_limit=args.memory_limit)
+                           grey_levels=args.grey_levels, memory_limit=args.memory_limit, scheduler=args.scheduler)
             jobs.append(("single", name, target, r))
             wall_rows = pr.wall_results_rows(r.summary, input=str(path))
             rows.extend(wall_rows if len(wall_rows) > 1 else [pr.results_row(r.summary, input=str(path))])
