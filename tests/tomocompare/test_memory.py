@@ -280,8 +280,8 @@ def test_segment_voxelize_profile_on_two_dask_workers_equal_the_local_run(tmp_pa
     from distributed import Client
 
     table, box, img = stack
-    local = voxelize(table, voxel_size=0.15, box_um=box, mode="fraction", imaging=IMAGING, out=tmp_path / "a.tif",
-                     memory_limit="2M")
+    voxelize(table, voxel_size=0.15, box_um=box, mode="fraction", imaging=IMAGING, out=tmp_path / "a.tif",
+             memory_limit="2M")
     remote = voxelize(table, voxel_size=0.15, box_um=box, mode="fraction", imaging=IMAGING, out=tmp_path / "b.tif",
                       memory_limit="2M", scheduler=cluster)
     assert (tmp_path / "a.tif").read_bytes() == (tmp_path / "b.tif").read_bytes()
@@ -325,3 +325,14 @@ def test_cli_outputs_are_the_same_bytes_whatever_the_budget(tmp_path):
                      lim, "--quiet"]) == 0
     for name in ("s{}.tif", "p{}.csv", "l{}.tif", "r{}.csv"):
         assert (tmp_path / name.format("1M")).read_bytes() == (tmp_path / name.format("2G")).read_bytes(), name
+
+
+@pytest.mark.parametrize("command", ["voxelize", "segment", "profile"])
+def test_help_names_the_budget_and_the_scheduler(command, capsys):
+    from tomocompare.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main([command, "--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert "--memory-limit SIZE" in out and "--scheduler ADDRESS" in out and "of RAM" in out

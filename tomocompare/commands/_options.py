@@ -121,8 +121,8 @@ def add_scale_options(parser, *, scheduler: bool = True) -> None:
     from tomocompare._budget import DEFAULT_FRACTION
 
     parser.add_argument("--memory-limit", type=memory_size, default=None, metavar="SIZE",
-                        help="memory budget, e.g. 4G, 512M or 25%% (default %d%% of RAM): larger stacks are processed "
-                             "block by block from disk, with the same result" % round(100 * DEFAULT_FRACTION))
+                        help=f"memory budget, e.g. 4G, 512M or 25%% (default {100 * DEFAULT_FRACTION:g}%% of RAM): "
+                             "larger stacks are processed block by block from disk, with the same result")
     if not scheduler:
         return
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from . import _options as opt
 
@@ -27,8 +26,9 @@ def register(subparsers):
                     "holo-tomography stack rendered from the fraction volume (contrast, Gaussian PSF,\n"
                     "Laplacian-of-Gaussian edge halo, cupping and ring artefacts about the rotation axis z,\n"
                     "Poisson and Gaussian noise, quantisation, cylindrical field of view; see tomocompare.imaging).\n\n"
-                    "OUT's extension picks the format: .tif (ImageJ hyperstack, µm calibration), .h5[:/dataset]\n"
-                    "and .zarr (written slab by slab with bounded memory), .vti (ParaView).")
+                    "OUT's extension picks the format: .tif (ImageJ hyperstack, µm calibration; BigTIFF beyond\n"
+                    "4 GB), .h5[:/dataset] and .zarr (OME-Zarr), all written slab by slab (the imaging too) within\n"
+                    "--memory-limit; .vti (ParaView) in memory.")
     p.add_argument("particles", metavar="PARTICLES", help="particle table: .csv, .h5[:/group] or .npz")
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="output volume (.tif, .h5, .zarr, .vti)")
     p.add_argument("--voxel-size", required=True, type=opt.positive_float, nargs="+", metavar="V",
@@ -143,7 +143,6 @@ def run(args) -> int:
 
 def _run(args, kw) -> int:
     from analysis import read_particles
-    from tomocompare.voxelize import voxelize
 
     table = read_particles(args.particles)
     out = args.output
