@@ -331,8 +331,6 @@ def test_cli_outputs_are_the_same_bytes_whatever_the_budget(tmp_path):
 def test_help_names_the_budget_and_the_scheduler(command, capsys):
     from tomocompare.cli import main
 
-    with pytest.raises(SystemExit) as exc:
-        main([command, "--help"])
-    assert exc.value.code == 0
+    assert main([command, "--help"]) == 0  # main returns argparse's exit code
     out = capsys.readouterr().out
     assert "--memory-limit SIZE" in out and "--scheduler ADDRESS" in out and "of RAM" in out
