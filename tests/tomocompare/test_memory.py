@@ -332,5 +332,5 @@ def test_help_names_the_budget_and_the_scheduler(command, capsys):
     from tomocompare.cli import main
 
     assert main([command, "--help"]) == 0  # main returns argparse's exit code
-    out = capsys.readouterr().out
+    out = " ".join(capsys.readouterr().out.split())  # wrapped at the terminal's width
     assert "--memory-limit SIZE" in out and "--scheduler ADDRESS" in out and "of RAM" in out
