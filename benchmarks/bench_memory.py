@@ -152,6 +152,7 @@ def main(argv=None):
     ap.add_argument("--merge", nargs="+", default=None, metavar="JSON",
                     help="run nothing: merge the rows of earlier runs (their --json files) into one page and plot")
     ap.add_argument("--note", default="", help="a sentence for the page (e.g. which commit ran which rows)")
+    ap.add_argument("--footer", default="", help="a paragraph after the table (conclusions, what was not run)")
     args = ap.parse_args(argv)
     if args.merge:
         rows = [r for f in args.merge for r in json.loads(Path(f).read_text())["rows"]]
@@ -208,7 +209,8 @@ def _finish(rows, args, sizes):
     if args.md:
         m = machine()
         lines = ["# memory: peak RSS and time against stack size (issue 13)", "",
-                 f"Machine: {m['cores']} cores, {m['cpu']}, commit {m['commit']}; one command at a time. "
+                 f"Machine: {m['cores']} cores, {m['cpu']}, "
+                 f"{'page assembled at' if args.merge else ''} commit {m['commit']}; one command at a time. "
                  f"Produced by `python benchmarks/bench_memory.py --sizes {','.join(map(str, sizes))}"
                  f"{' --memory-limit ' + args.memory_limit if args.memory_limit else ''} --json "
                  "benchmarks/results_memory.json`" + (" (runs merged with `--merge`)" if args.merge else "") + ". Peak RSS is `/usr/bin/time -v`'s maximum resident set size "
@@ -223,6 +225,8 @@ def _finish(rows, args, sizes):
                          f"{r['peak_rss_gib']:.2f} | {r['error']:.3f} | {r['error_metric']} | "
                          f"{'ok' if r['ok'] else 'FAILED'} |")
         lines += ["", "![peak RSS and time against stack size](benchmarks/plots/memory_scaling.png)", ""]
+        if args.footer:
+            lines += [args.footer, ""]
         Path(args.md).write_text("\n".join(lines))
     print(json.dumps({"rows": len(rows)}))
 
