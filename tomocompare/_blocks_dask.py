@@ -37,8 +37,8 @@ def client_for(scheduler):
         client.close()
 
 
-def map_blocks(fn, items, *, client=None, window: int = 4):
-    """Yield ``fn(item)`` for each item, in order; on ``client``'s workers when given.
+def map_blocks(fn, items, *, client=None, window: int = 4, args=()):
+    """Yield ``fn(*args, item)`` for each item, in order; on ``client``'s workers when given.
 
     Parameters
     ----------
@@ -48,15 +48,18 @@ def map_blocks(fn, items, *, client=None, window: int = 4):
     client : dask.distributed.Client, optional
     window : int
         Most results computed ahead of the one yielded (bounds the memory of the client).
+    args : tuple
+        Leading arguments; futures among them (``client.scatter`` of a numpy array) reach the
+        workers as their values.
     """
     if client is None:
         for item in items:
-            yield fn(item)
+            yield fn(*args, item)
         return
     pending = deque()
     it = iter(items)
     for item in it:
-        pending.append(client.submit(fn, item, pure=False))
+        pending.append(client.submit(fn, *args, item, pure=False))
         if len(pending) >= window:
             break
     while pending:
@@ -64,6 +67,6 @@ def map_blocks(fn, items, *, client=None, window: int = 4):
         result = fut.result()
         fut.release()
         for item in it:
-            pending.append(client.submit(fn, item, pure=False))
+            pending.append(client.submit(fn, *args, item, pure=False))
             break
         yield result

@@ -384,8 +384,8 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
     windows = [grid.padded(core, halo_d) for core in cores]
     with client_for(scheduler) as client:
         src = client.scatter(data, broadcast=True) if client is not None and isinstance(data, np.ndarray) else data
-        work = partial(_int.denoise_window, src, method=method, strength=strength, noise_sigma=noise)
-        done = map_blocks(work, windows, client=client)
+        work = partial(_int.denoise_window, method=method, strength=strength, noise_sigma=noise)
+        done = map_blocks(work, windows, client=client, args=(src,))
         for blk, (core, d) in enumerate(zip(_progress(cores, desc="denoising", unit="block", disable=disable), done)):
             den_all[core] = d
             block_max[blk], block_min[blk] = d.max(), d.min()

@@ -295,6 +295,7 @@ def test_segment_voxelize_profile_on_two_dask_workers_equal_the_local_run(tmp_pa
     on_dask = segment(lazy, memory_limit="4M", scheduler=cluster, progress=False)
     assert on_dask.meta["n_blocks"] > 8
     _same_segmentation(on_dask, whole)
+    _same_segmentation(segment(img, memory_limit="4M", scheduler=cluster, progress=False), whole)  # numpy: scattered
     from tomocompare.profile import measure
 
     prof = measure(tmp_path / "a.tif", bins=10, memory_limit="1M", scheduler=cluster)
