@@ -124,6 +124,10 @@ def write_slabs(path, key, shape, dtype, slabs, *, attrs=None, tiff=None, chunks
         import zarr
 
         with atomic_path(path, directory=True, kind="zarr") as tmp:
+            if key is not None and path.is_dir():  # the store's other arrays stay (copied, then renamed back)
+                import shutil
+
+                shutil.copytree(path, tmp, dirs_exist_ok=True)
             if key is None and ome:
                 group = zarr.open_group(str(tmp), mode="w", zarr_format=2)
                 group.attrs.update(ome_zarr_attrs(attrs.get("voxel_size_um", (1, 1, 1)),

@@ -349,7 +349,7 @@ def _voxelize_to_file(out, grid, memory_limit=None, scheduler=None) -> Volume:
         write_volume_slabs(out, grid.shape, grid.dtype, slabs(client), voxel_size_um=grid.vs, kind=grid.mode,
                            origin_um=grid.origin, max_value=grid.max_label, meta=grid.meta)
     where = current_path(file)  # inside a command's output set, the staged file until all outputs are written
-    vol = read_volume(str(where) if key is None or name.endswith(".zarr") else f"{where}:{key}", lazy=True)
+    vol = read_volume(str(where) if key is None else f"{where}:{key}", lazy=True)
     vol.meta.update(grid.meta)
     vol.meta["path"] = str(Path(out))
     return vol
@@ -377,7 +377,7 @@ def _render_to_file(out, grid, imaging: dict, memory_limit=None, scheduler=None)
         write_volume_slabs(out, grid.shape, model.out_dtype, shown, voxel_size_um=grid.vs, kind="grayscale",
                            origin_um=grid.origin, meta=meta)
     where = current_path(file)
-    vol = read_volume(str(where) if key is None or file.name.lower().endswith(".zarr") else f"{where}:{key}", lazy=True)
+    vol = read_volume(str(where) if key is None else f"{where}:{key}", lazy=True)
     vol.meta.update(meta)
     vol.meta["path"] = str(Path(out))
     return vol

@@ -335,3 +335,13 @@ def test_help_names_the_budget_and_the_scheduler(command, capsys):
     assert main([command, "--help"]) == 0  # main returns argparse's exit code
     out = " ".join(capsys.readouterr().out.split())  # wrapped at the terminal's width
     assert "--memory-limit SIZE" in out and "--scheduler ADDRESS" in out and "of RAM" in out
+
+
+def test_streamed_zarr_array_by_name_keeps_the_other_arrays(tmp_path):
+    table, box = _scene(8.0, seed=4)
+    store = tmp_path / "s.zarr"
+    a = voxelize(table, voxel_size=0.2, box_um=box, mode="binary", out=f"{store}:/binary", memory_limit="1M")
+    b = voxelize(table, voxel_size=0.2, box_um=box, mode="labels", out=f"{store}:/labels", memory_limit="1M")
+    mem = voxelize(table, voxel_size=0.2, box_um=box, mode="binary")
+    np.testing.assert_array_equal(np.asarray(read_volume(f"{store}:/binary").data), mem.data)
+    assert read_volume(f"{store}:/labels").kind == "labels" and a.shape == b.shape
