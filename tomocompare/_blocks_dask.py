@@ -14,7 +14,7 @@ from __future__ import annotations
 import contextlib
 from collections import deque
 
-__all__ = ["map_blocks", "client_for"]
+__all__ = ["map_blocks", "client_for", "check_shippable"]
 
 
 @contextlib.contextmanager
@@ -70,3 +70,20 @@ def map_blocks(fn, items, *, client=None, window: int = 4, args=()):
             pending.append(client.submit(fn, *args, item, pure=False))
             break
         yield result
+
+
+def check_shippable(data, *, source=None) -> None:
+    """Refuse a stack the workers cannot read (an open HDF5 dataset does not pickle): one line, before any work."""
+    import pickle
+
+    import numpy as np
+
+    from analysis import InputError
+
+    if isinstance(data, np.ndarray):
+        return
+    try:
+        pickle.dumps(data)
+    except Exception:
+        raise InputError("--scheduler needs a stack its workers can open themselves: TIFF or zarr (an HDF5 "
+                         "dataset cannot be sent to them; convert it, or run without --scheduler)", file=source) from None

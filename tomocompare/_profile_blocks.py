@@ -19,7 +19,7 @@ import numpy as np
 
 import analysis as an
 
-from ._blocks_dask import client_for
+from ._blocks_dask import check_shippable, client_for
 from ._budget import parse_memory_limit, plan_blocks
 from ._chunked import BlockGrid, Scratch, label_blocks
 
@@ -70,6 +70,8 @@ def volume_networks_blocks(volume, *, connectivity: int, threshold_value=None, m
     grid = BlockGrid(shape, chunks)  # one block when it fits: the same labels as scipy's
     scratch = Scratch(on_disk=on_disk)
     labels = scratch.empty(shape, np.uint32)
+    if scheduler is not None:
+        check_shippable(data, source=volume.meta.get("source"))
     with client_for(scheduler if not isinstance(data, np.ndarray) else None) as client:  # numpy: labelled here
         n = label_blocks(partial(_block_mask, data, kind, threshold_value), grid, labels, connectivity=connectivity,
                          disable=True, client=client)

@@ -61,7 +61,7 @@ import analysis as an
 from analysis import SHAPES, InputError, ParticleTable, Volume, progress as _progress
 
 from . import _intensity as _int
-from ._blocks_dask import client_for, map_blocks
+from ._blocks_dask import check_shippable, client_for, map_blocks
 from ._budget import check_scratch, plan_blocks
 from ._chunked import BlockGrid, Scratch, apply_lut_blocks, grow_labels_blocks, label_blocks
 from ._partial_volume import grey_levels
@@ -382,6 +382,8 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
     block_min = np.empty(grid.n_blocks, np.float32)
     cores = list(grid.cores())
     windows = [grid.padded(core, halo_d) for core in cores]
+    if scheduler is not None:
+        check_shippable(data, source=source)
     with client_for(scheduler) as client:
         src = client.scatter(data, broadcast=True) if client is not None and isinstance(data, np.ndarray) else data
         work = partial(_int.denoise_window, method=method, strength=strength, noise_sigma=noise)

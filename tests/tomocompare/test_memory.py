@@ -345,3 +345,12 @@ def test_streamed_zarr_array_by_name_keeps_the_other_arrays(tmp_path):
     mem = voxelize(table, voxel_size=0.2, box_um=box, mode="binary")
     np.testing.assert_array_equal(np.asarray(read_volume(f"{store}:/binary").data), mem.data)
     assert read_volume(f"{store}:/labels").kind == "labels" and a.shape == b.shape
+
+
+def test_scheduler_with_an_hdf5_stack_is_a_one_line_error(tmp_path, stack):
+    _, _, img = stack
+    write_volume(img, tmp_path / "s.h5")
+    lazy = read_volume(tmp_path / "s.h5", lazy=True)
+    with pytest.raises(InputError, match="TIFF or zarr"):
+        segment(lazy, memory_limit="4M", scheduler="tcp://127.0.0.1:1", progress=False)
+    lazy.meta["_h5file"].close()
