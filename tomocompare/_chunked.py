@@ -15,13 +15,14 @@ True) can be declared to :func:`label_blocks`, and blocks known to hold only lab
 per-voxel pass (or not at all), with the same result.
 
 The source may be any array that slices to numpy (numpy, dask, zarr, h5py);
-intermediates are numpy arrays, or ``numpy.memmap`` files in a temporary folder when
-``on_disk`` (out-of-core). This plays the part of ``dask.array.map_overlap`` with a
+intermediates are numpy arrays, or files in a temporary folder when ``on_disk``
+(out-of-core; :class:`tomocompare._diskarray.FileArray`, which maps only what one access needs). This plays the part of ``dask.array.map_overlap`` with a
 deterministic block order and exact label merging, which map_overlap does not provide.
 """
 
 from __future__ import annotations
 
+import functools
 import itertools
 import os
 import tempfile
@@ -32,9 +33,10 @@ from scipy import ndimage as ndi
 from analysis import progress
 from analysis import njit
 
+from ._diskarray import FileArray
+
 __all__ = ["BlockGrid", "Scratch", "label_blocks", "grow_labels_blocks", "apply_lut_blocks"]
 
-_STRUCT6 = ndi.generate_binary_structure(3, 1)
 
 
 class BlockGrid:
@@ -80,7 +82,9 @@ class BlockGrid:
 
 
 class Scratch:
-    """Allocates intermediate arrays in memory or as memmaps in one temporary folder."""
+    """Allocates intermediate arrays in memory, or on disk as :class:`tomocompare._diskarray.FileArray`
+    files in one temporary folder (mapped only for the duration of each access: the process's
+    resident memory does not grow with them)."""
 
     def __init__(self, on_disk: bool = False):
         self.on_disk = on_disk
@@ -88,11 +92,13 @@ class Scratch:
         self._n = 0
 
     def empty(self, shape, dtype):
+        """A zero-filled array (numpy, or a sparse file on disk)."""
         if not self.on_disk:
             return np.zeros(shape, dtype)
         self._n += 1
-        return np.lib.format.open_memmap(os.path.join(self._dir.name, f"a{self._n}.npy"), mode="w+",
-                                         dtype=dtype, shape=tuple(shape))
+        arr = FileArray(os.path.join(self._dir.name, f"a{self._n}.raw"), shape, dtype, create=True)
+        arr.owner = self  # the folder lives as long as any of its arrays
+        return arr
 
     def close(self):
         if self._dir is not None:
@@ -116,8 +122,35 @@ def _first_index(lab_block, n, core, shape):
     return np.ravel_multi_index(glob, shape)
 
 
-def label_blocks(get_mask, grid: BlockGrid, out, *, uniform=None, desc="labelling", disable=None) -> int:
-    """Label 6-connected components of a mask block by block, merged across borders.
+def _face_shifts(connectivity: int):
+    """In-plane offsets (d0, d1) of the neighbours across a face: 6 → the voxel opposite, 18 → and its
+    4 edge neighbours, 26 → and the 4 corner neighbours too."""
+    if connectivity == 6:
+        return [(0, 0)]
+    edge = [(0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)]
+    return edge if connectivity == 18 else edge + [(1, 1), (1, -1), (-1, 1), (-1, -1)]
+
+
+def _shifted(a, b, d0, d1):
+    """``a[i, j]`` and ``b[i + d0, j + d1]`` where both exist (flattened views)."""
+    n0, n1 = a.shape
+    sa = (slice(max(0, -d0), n0 - max(0, d0)), slice(max(0, -d1), n1 - max(0, d1)))
+    sb = (slice(max(0, d0), n0 + min(0, d0)), slice(max(0, d1), n1 + min(0, d1)))
+    return a[sa].ravel(), b[sb].ravel()
+
+
+def _label_task(get_mask, structure, core):
+    """ndimage's labels of one block's mask (a Dask task when :func:`label_blocks` has a client)."""
+    return ndi.label(get_mask(core), structure=structure, output=np.uint32)
+
+
+def label_blocks(get_mask, grid: BlockGrid, out, *, uniform=None, desc="labelling", disable=None,
+                 connectivity: int = 6, client=None) -> int:
+    """Label 6- (18-, 26-) connected components of a mask block by block, merged across borders.
+
+    Across each block face, a voxel is joined to its neighbours on the other side within the
+    connectivity; since the faces are whole planes of the volume, the pairs across block edges
+    and corners are among them.
 
     Parameters
     ----------
@@ -131,16 +164,26 @@ def label_blocks(get_mask, grid: BlockGrid, out, *, uniform=None, desc="labellin
         throughout (the block is written 0), 1 where it is known to be True throughout (one
         label, as ``scipy.ndimage.label`` gives an all-True block), -1 elsewhere. Known blocks
         are neither passed to ``get_mask`` nor labelled voxel by voxel; the result is the same.
+    connectivity : {6, 18, 26}
+    client : dask.distributed.Client, optional
+        Label the blocks on its workers (``get_mask`` must then be picklable); the merge is here,
+        the result the same (:func:`tomocompare._blocks_dask.map_blocks`).
 
     Returns
     -------
     int
         N, the number of components.
     """
+    structure = ndi.generate_binary_structure(3, {6: 1, 18: 2, 26: 3}[connectivity])
+    shifts = _face_shifts(connectivity)
     total = 0
     firsts = []
     full = {}  # block index -> its one provisional label, for uniform all-True blocks
     cores = list(grid.cores())
+    todo = [core for blk, core in enumerate(cores) if uniform is None or int(uniform[blk]) == -1]
+    from ._blocks_dask import map_blocks
+
+    labelled = map_blocks(functools.partial(_label_task, get_mask, structure), todo, client=client)
     for blk, core in enumerate(progress(cores, desc=desc, unit="block", disable=disable)):
         known = -1 if uniform is None else int(uniform[blk])
         if known == 0:
@@ -153,7 +196,7 @@ def label_blocks(get_mask, grid: BlockGrid, out, *, uniform=None, desc="labellin
                 firsts.append(np.array([np.ravel_multi_index([s.start for s in core], grid.shape)], np.int64))
             total += 1
             continue
-        lab, n = ndi.label(get_mask(core), structure=_STRUCT6, output=np.uint32)
+        lab, n = next(labelled)
         if n and grid.n_blocks > 1:
             firsts.append(_first_index(lab, n, core, grid.shape))
             lab[lab > 0] += np.uint32(total)
@@ -171,12 +214,14 @@ def label_blocks(get_mask, grid: BlockGrid, out, *, uniform=None, desc="labellin
             idx_a = [slice(None)] * 3
             idx_b = [slice(None)] * 3
             idx_a[axis], idx_b[axis] = s - 1, s
-            a = np.asarray(out[tuple(idx_a)]).ravel()
-            b = np.asarray(out[tuple(idx_b)]).ravel()
-            both = (a > 0) & (b > 0)
-            if both.any():  # distinct pairs as one key each, < total² ≤ 2⁶⁴ (a 1-D sort, not a row sort)
-                ka, kb = a[both].astype(np.uint64) - np.uint64(1), b[both].astype(np.uint64) - np.uint64(1)
-                pairs.append(np.unique(ka * np.uint64(total) + kb))
+            plane_a = np.asarray(out[tuple(idx_a)])
+            plane_b = np.asarray(out[tuple(idx_b)])
+            for d0, d1 in shifts:
+                a, b = _shifted(plane_a, plane_b, d0, d1)
+                both = (a > 0) & (b > 0)
+                if both.any():  # distinct pairs as one key each, < total² ≤ 2⁶⁴ (a 1-D sort, not a row sort)
+                    ka, kb = a[both].astype(np.uint64) - np.uint64(1), b[both].astype(np.uint64) - np.uint64(1)
+                    pairs.append(np.unique(ka * np.uint64(total) + kb))
     if pairs:
         from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import connected_components

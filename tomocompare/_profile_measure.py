@@ -68,8 +68,8 @@ def input_kind(path) -> str:
     raise InputError(f"unknown input format {suffix!r}; known: {known}", file=file)
 
 
-def load(source, voxel_size):
-    """A ParticleTable or Volume from a path / object."""
+def load(source, voxel_size, memory_limit=None):
+    """A ParticleTable or Volume from a path / object (a stack beyond a quarter of the budget stays on disk)."""
     if isinstance(source, (ParticleTable, Volume)):
         if isinstance(source, Volume) and voxel_size is not None:
             return Volume(source.data, voxel_size, source.origin_um, source.kind, source.meta)
@@ -82,14 +82,21 @@ def load(source, voxel_size):
     if kind == "trajectory":
         raise InputError("a trajectory has many frames: use measure_trajectory (or the CLI's time-lapse)",
                          file=source)
-    return read_volume(source, voxel_size=voxel_size)
+    from ._budget import check_scratch, parse_memory_limit
+
+    vol = read_volume(source, voxel_size=voxel_size, lazy=True)
+    if not isinstance(vol.data, np.ndarray) and 4 * int(vol.data.nbytes) <= parse_memory_limit(memory_limit):
+        vol = vol.with_data(np.asarray(vol.data))
+    elif not isinstance(vol.data, np.ndarray):  # networks block by block: 4 B/voxel of labels on disk
+        check_scratch(vol.shape, 4, source=vol.meta.get("source"))
+    return vol
 
 
 def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: int = 26, voxel_size=None,
             threshold=DEFAULT_THRESHOLD, contact_tolerance_um: float = an.DEFAULT_CONTACT_TOLERANCE_UM, box_um=None,
             percolation: bool = True, orientation: bool = True, sigma_window_um=None,
             density: str = "voxels", mask=None, fov=None, roi_um=None, flatten=None,
-            grey_levels=None) -> ProfileResult:
+            grey_levels=None, memory_limit=None, scheduler=None) -> ProfileResult:
     """Density profile, orientation, percolation and structure of one input.
 
     Parameters
@@ -128,6 +135,13 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
     grey_levels : (background, solid), optional
         ``density="grey"``: the grey values of pure matrix and pure solid (e.g. measured on reference
         regions, or known from the imaging model) instead of measuring them on the segmentation.
+    memory_limit : int or str, optional
+        Budget (:func:`tomocompare._budget.parse_memory_limit`): a stack beyond a quarter of it is
+        read slab by slab and its networks labelled block by block (:mod:`tomocompare._profile_blocks`;
+        stacks along a named axis; the tilted-wall routes read the stack whole).
+    scheduler : str, optional
+        Address of a Dask scheduler: the network blocks of a stack read from disk are labelled on
+        its workers; the result is the same.
     contact_tolerance_um : float
         Table networks: bodies closer than this touch (µm).
     box_um : (x0, x1, y0, y1, z0, z1), optional
@@ -160,7 +174,7 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
     wavelength_arg(wavelength)
     an.parse_threshold(threshold)
     contact_tolerance_um = check_tolerance(contact_tolerance_um)
-    data = load(source, voxel_size)
+    data = load(source, voxel_size, memory_limit)
     name = str(source) if not isinstance(source, (ParticleTable, Volume)) else getattr(source, "source", None)
     if flatten not in (None, "radial"):
         raise InputError(f"flatten must be 'radial' or None, got {flatten!r}")
@@ -174,7 +188,8 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
         else:
             result = measure_volume(data, axis=axis_name, wavelength=wavelength, bins=bins, connectivity=connectivity,
                                     threshold=threshold, percolation=percolation, orientation=orientation,
-                                    sigma_window_um=sigma_window_um, density=density, grey_levels=grey_levels)
+                                    sigma_window_um=sigma_window_um, density=density, grey_levels=grey_levels,
+                                    memory_limit=memory_limit, scheduler=scheduler)
         result.walls = _named_axis_walls(result, normal, bins)
     else:
         result = _measure_walls(data, mode=mode, normal=normal, name=axis_name, wavelength=wavelength, bins=bins,

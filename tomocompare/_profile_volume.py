@@ -9,10 +9,14 @@ import analysis as an
 from analysis import InputError, Volume
 
 from ._profile_common import (ProfileResult, check_volume_options, empty_summary, mean_in, orientation_summary,
-                              profile_columns, resolve_wavelength, volume_networks_into, wall_and_centre)
+                              profile_columns, resolve_wavelength, wall_and_centre)
+from ._profile_blocks import label_counts_blocks, volume_networks_blocks
 from ._profile_walls import WINDOW_VOXELS
 
 __all__ = ["measure_volume", "threshold_value", "stack_grey_levels", "LAZY_CHUNK_VOXELS"]
+
+#: Peak bytes per voxel of a structure-tensor slab (analysis: ≈ 1.2 GB for 32 M voxels).
+_ST_BYTES_PER_VOXEL = 40
 
 #: Block edge (voxels) of the segmentation behind ``density="grey"`` for a lazy (out-of-core) stack.
 LAZY_CHUNK_VOXELS = 256
@@ -66,10 +70,22 @@ def grey_layers(volume: Volume, axis, warnings, given=None):
     return (mean_grey - levels["background"]) / (levels["foreground"] - levels["background"]), levels
 
 
+def _st_chunk_z(volume, memory_limit):
+    """z-slices per structure-tensor slab within the budget (None: the default ≈ 32 M voxels, 1.2 GB)."""
+    from ._budget import parse_memory_limit
+
+    plane = int(volume.shape[1]) * int(volume.shape[2])
+    fit = parse_memory_limit(memory_limit) // (_ST_BYTES_PER_VOXEL * plane)
+    return None if fit * plane >= 32 * 2**20 else int(max(1, fit))
+
+
 def measure_volume(volume: Volume, *, axis, wavelength, bins, connectivity, threshold, percolation, orientation,
-                   sigma_window_um, density="voxels", grey_levels=None) -> ProfileResult:
+                   sigma_window_um, density="voxels", grey_levels=None, memory_limit=None,
+                   scheduler=None) -> ProfileResult:
     """A stack along the named ``axis`` over the whole stack (layer sums, structure tensor, connected
-    regions; label volumes also count particles per bin); the summary holds the route's ``warnings``."""
+    regions; label volumes also count particles per bin); the summary holds the route's ``warnings``.
+    Beyond ``memory_limit`` label counts and networks go block by block (:mod:`tomocompare._profile_blocks`,
+    on the Dask ``scheduler`` when given), the structure tensor slab by slab: the same result."""
     ax = an.axis_index(axis)
     arr_axis = 2 - ax
     warnings = []
@@ -98,15 +114,8 @@ def measure_volume(volume: Volume, *, axis, wavelength, bins, connectivity, thre
         warnings.append("empty volume: no solid voxels")
     elif solid_total == 1:
         warnings.append("all-solid volume: the wall fills the box")
-    if volume.kind == "labels":
-        lab = np.asarray(volume.data)
-        coord = volume.axis_centers_um(arr_axis)
-        shape = [1, 1, 1]
-        shape[arr_axis] = -1
-        pos_grid = np.broadcast_to(coord.reshape(shape), lab.shape)
-        nlab = int(lab.max()) + 1 if lab.size else 1
-        cnt = np.bincount(lab.reshape(-1).astype(np.int64), minlength=nlab)
-        psum = np.bincount(lab.reshape(-1).astype(np.int64), weights=pos_grid.reshape(-1), minlength=nlab)
+    if volume.kind == "labels":  # slab by slab (tomocompare._profile_blocks)
+        cnt, psum = label_counts_blocks(volume.data, volume.axis_centers_um(arr_axis), arr_axis, memory_limit)
         present = np.flatnonzero(cnt[1:] > 0) + 1
         centroid = psum[present] / cnt[present]
         idx = np.searchsorted(edges, centroid, side="right") - 1
@@ -119,12 +128,17 @@ def measure_volume(volume: Volume, *, axis, wavelength, bins, connectivity, thre
         vmin = float(min(volume.voxel_size_um))
         sw = sigma_window_um if sigma_window_um is not None else WINDOW_VOXELS * vmin
         st = an.structure_tensor_orientation(volume, axis=axis, edges_um=edges, sigma_window_um=sw,
-                                             sigma_gradient_um=vmin, threshold_value=thr, progress_bar=an.progress)
+                                             sigma_gradient_um=vmin, threshold_value=thr, progress_bar=an.progress,
+                                             chunk_z=_st_chunk_z(volume, memory_limit))
         omean, ofwhm = st["mean_deg"], st["fwhm_deg"]
         tilt, sec = orientation_summary(st, s, warnings)
     labels = None
-    if percolation:
-        labels = volume_networks_into(s, volume, threshold_value=thr, connectivity=connectivity)
+    if percolation:  # block by block beyond the memory budget (tomocompare._profile_blocks)
+        net = volume_networks_blocks(volume, connectivity=connectivity, threshold_value=thr,
+                                     memory_limit=memory_limit, scheduler=scheduler)
+        labels = volume.with_data(net["labels"], kind="labels", connectivity=connectivity)
+        s.update(largest_cluster_fraction=net["largest_cluster_fraction"], n_clusters=net["n_clusters"],
+                 largest_cluster_volume_fraction=net["largest_cluster_volume_fraction"], spans=net["spans"])
     structure, details = an.classify_structure(values=layers, edges_um=fine_e, lo_um=wall["lo_um"],
                                                hi_um=wall["hi_um"])
     s.update(volume_fraction=solid_total, max_density=float(density.max()),

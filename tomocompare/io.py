@@ -15,6 +15,7 @@ import contextlib
 import json
 import logging
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -162,8 +163,14 @@ def _read_tiff(path, key, voxel_size, lazy):
             if series.keyframe.samplesperpixel > 1:
                 raise InputError(f"RGB/multi-channel TIFF ({series.keyframe.samplesperpixel} samples per pixel):"
                                  " convert to one grayscale channel", file=path)
-            _check_fits(series.shape, series.dtype, path, lazy_hint=False)
-            data = series.asarray()
+            data = None
+            if lazy:
+                from ._stream_io import lazy_tiff
+
+                data = lazy_tiff(tf, series, path)
+            if data is None:
+                _check_fits(series.shape, series.dtype, path, lazy_hint=False)
+                data = series.asarray()
     except InputError:
         raise
     except Exception as exc:  # tifffile raises many types for corrupt files
@@ -272,8 +279,11 @@ def _read_hdf5(path, key, voxel_size, lazy):
 
 def _zarr_arrays(group, prefix=""):
     """Paths of every array in a zarr group, nested ones as ``a/b``."""
-    out = [f"{prefix}{k}" for k, _ in group.arrays()]
-    for k, g in group.groups():
+    with warnings.catch_warnings():  # the output marker of analysis.atomic_path is no zarr node
+        warnings.filterwarnings("ignore", message=".*not recognized as a component of a Zarr hierarchy.*")
+        out = [f"{prefix}{k}" for k, _ in group.arrays()]
+        groups = list(group.groups())
+    for k, g in groups:
         out += _zarr_arrays(g, f"{prefix}{k}/")
     return out
 
@@ -427,6 +437,10 @@ def _imagej_metadata(volume, data) -> dict:
 def _write_tiff(volume, path, key, compression):
     import tifffile
 
+    if not isinstance(volume.data, np.ndarray):
+        from ._stream_io import write_tiff_slabs
+
+        return write_tiff_slabs(volume, path, compression)
     data = _imagej_dtype(np.asarray(volume.data))
     if volume.kind == "binary":
         data = _binary_255(data)
@@ -443,6 +457,12 @@ def _write_tiff(volume, path, key, compression):
 
 def _binary_255(data):
     """A mask as ImageJ's binary image: uint8, 0 and 255 (any non-zero voxel is solid; dask stays lazy)."""
+    if not isinstance(data, np.ndarray) and not hasattr(data, "compute"):  # a file array: lazily, by slabs
+        import dask.array as da
+
+        from ._stream_io import slab_planes_for
+
+        data = da.from_array(data, chunks=(slab_planes_for(data.shape, data.dtype),) + tuple(data.shape[1:]))
     if hasattr(data, "compute"):
         return (data != 0).astype(np.uint8) * np.uint8(255)
     return np.where(np.asarray(data) != 0, np.uint8(255), np.uint8(0))
@@ -475,8 +495,13 @@ def _write_hdf5(volume, path, key, compression):
 
 
 def _store_blocks(data, target):
-    """Copy ``data`` (numpy or dask) into ``target`` slab by slab along z (bounded memory for dask)."""
-    if hasattr(data, "compute"):
+    """Copy ``data`` (numpy, dask or any sliceable array) into ``target`` slab by slab along z (bounded memory)."""
+    if not isinstance(data, np.ndarray) and not hasattr(data, "compute"):
+        from ._stream_io import iter_slabs
+
+        for z0, slab in iter_slabs(data):
+            target[z0:z0 + len(slab)] = slab
+    elif hasattr(data, "compute"):
         import dask.array as da
 
         da.store(data, target, lock=True)
@@ -506,7 +531,8 @@ def _zarr_compressors(compression, path):
 
 
 def _write_zarr(volume, path, key, compression):
-    """Write a zarr store: the array at the root, or at ``key`` (``store.zarr:/name``) beside the
+    """Write a zarr store: OME-Zarr (a multiscale group, the array at ``0``:
+    :func:`tomocompare._stream_io.write_slabs`), or the array at ``key`` (``store.zarr:/name``) beside the
     store's other arrays (an existing store is copied, then the array replaced, then renamed back)."""
     import shutil
 
@@ -514,6 +540,12 @@ def _write_zarr(volume, path, key, compression):
 
     key = (key or "").strip("/") or None
     compressors = _zarr_compressors(compression, path)
+    if key is None:
+        from ._stream_io import iter_slabs, write_volume_slabs
+
+        return write_volume_slabs(path, volume.shape, volume.data.dtype, iter_slabs(volume.data),
+                                  voxel_size_um=volume.voxel_size_um, kind=volume.kind, origin_um=volume.origin_um,
+                                  compression=compression)
     with atomic_path(path, directory=True, kind="zarr") as tmp:
         if key is not None and Path(path).is_dir():
             shutil.copytree(path, tmp, dirs_exist_ok=True)

@@ -11,7 +11,8 @@ import argparse
 import math
 
 __all__ = ["positive_float", "nonnegative_float", "finite_float", "unit_float", "int_range", "seed",
-           "wavelength", "threshold_value", "bins", "wall_axis", "add_axis_option", "AXIS_HELP", "MAX_SEED"]
+           "wavelength", "threshold_value", "bins", "wall_axis", "add_axis_option", "AXIS_HELP", "memory_size",
+           "add_scale_options", "MAX_SEED"]
 #: Seeds are non-negative 63-bit integers (numpy's SeedSequence accepts them all).
 MAX_SEED = 2**63 - 1
 
@@ -129,3 +130,28 @@ def add_axis_option(parser, *flags, default=None, default_text: str = "x", more:
     """
     return parser.add_argument(*(flags or ("--axis",)), type=wall_axis, default=default, metavar="x|y|z|auto|NX,NY,NZ",
                                help=f"{AXIS_HELP} (default {default_text}){'. ' + more if more else ''}")
+
+
+def memory_size(text) -> int:
+    """A memory budget: ``512M``, ``4G``, ``2.5GiB``, bytes, or ``25%`` of RAM (at least 1 MiB)."""
+    from analysis import InputError
+    from tomocompare._budget import parse_memory_limit
+
+    try:
+        return parse_memory_limit(text)
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_scale_options(parser, *, scheduler: bool = True) -> None:
+    """``--memory-limit`` (and ``--scheduler``): the options of the stages that run large stacks."""
+    from tomocompare._budget import DEFAULT_FRACTION
+
+    parser.add_argument("--memory-limit", type=memory_size, default=None, metavar="SIZE",
+                        help=f"memory budget, e.g. 4G, 512M or 25%% (default {100 * DEFAULT_FRACTION:g}%% of RAM): "
+                             "larger stacks are processed block by block from disk, with the same result")
+    if not scheduler:
+        return
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="run the blocks on an existing Dask scheduler (e.g. tcp://host:8786); the same block "
+                             "plan and result as on this machine")
