@@ -20,8 +20,8 @@ from ._density import (AXES, MAX_BINS, axis_extent, axis_index, rebin_profile, s
                        table_density_profile, volume_layer_profile)
 from ._orientation import (FWHM_GAUSSIAN, axial_mean_deg, binned_orientation, fold_angle_deg, fwhm_deg,
                            fwhm_from_histogram, order_parameter, percolation_threshold_estimate, section_angle_deg, tilt_deg)
-from ._percolation import (CONNECTIVITY, DEFAULT_CONTACT_TOLERANCE_UM, contact_pairs, table_networks,
-                           volume_networks)
+from ._percolation import (CONNECTIVITY, DEFAULT_CONTACT_TOLERANCE_UM, contact_pairs, network_summary,
+                           table_networks, volume_networks)
 from ._structure import (ENGULFED_THRESHOLD, SANDWICH_RATIO, classify_structure, engulfed_fraction,
                          inner_border_ratio, wall_structure)
 from ._structure_tensor import structure_tensor_normals, structure_tensor_orientation
@@ -45,6 +45,7 @@ __all__ = [
     "solid_mask", "FWHM_GAUSSIAN", "tilt_deg", "section_angle_deg", "fold_angle_deg", "axial_mean_deg", "fwhm_deg",
     "fwhm_from_histogram", "order_parameter", "percolation_threshold_estimate", "binned_orientation",
     "CONNECTIVITY", "DEFAULT_CONTACT_TOLERANCE_UM", "contact_pairs", "table_networks", "volume_networks",
+    "network_summary",
     "ENGULFED_THRESHOLD", "SANDWICH_RATIO", "classify_structure", "engulfed_fraction", "inner_border_ratio", "wall_structure",
     "structure_tensor_normals", "structure_tensor_orientation", "estimate_wavelength", "wall_limits",
     "find_walls", "parse_wall_normal", "wall_frame", "frame_angles", "detect_wall_normal", "projected_profile",

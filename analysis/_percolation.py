@@ -24,7 +24,8 @@ from ._convex import overlaps
 from ._density import AXES, axis_extent
 from ._errors import InputError
 
-__all__ = ["CONNECTIVITY", "contact_pairs", "table_networks", "volume_networks", "DEFAULT_CONTACT_TOLERANCE_UM"]
+__all__ = ["CONNECTIVITY", "contact_pairs", "table_networks", "volume_networks", "network_summary",
+           "DEFAULT_CONTACT_TOLERANCE_UM"]
 
 #: Connectivity → rank of ``scipy.ndimage.generate_binary_structure(3, rank)``.
 CONNECTIVITY = {6: 1, 18: 2, 26: 3}
@@ -38,7 +39,9 @@ def contact_pairs(table, *, contact_tolerance_um: float = DEFAULT_CONTACT_TOLERA
     return overlaps(table, gap_um=float(contact_tolerance_um))
 
 
-def _summary(sizes, volumes, spans, labels, n_pairs=None):
+def network_summary(sizes, volumes, spans, labels, n_pairs=None):
+    """The summary of connected networks (the dict :func:`volume_networks` returns) from per-network sizes
+    (counts), volumes, the spans per axis and the labels; for callers that label in blocks."""
     total_n = sizes.sum()
     total_v = volumes.sum()
     big = int(np.argmax(volumes if sizes.size else [0])) if sizes.size else None
@@ -79,7 +82,7 @@ def table_networks(table, *, box_um=None, contact_tolerance_um: float = DEFAULT_
 
     n = len(table)
     if n == 0:
-        return _summary(np.zeros(0), np.zeros(0), {a: False for a in AXES}, np.zeros(0, np.uint32))
+        return network_summary(np.zeros(0), np.zeros(0), {a: False for a in AXES}, np.zeros(0, np.uint32))
     pairs = contact_pairs(table, contact_tolerance_um=contact_tolerance_um)
     graph = coo_matrix((np.ones(len(pairs), np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     k, comp = connected_components(graph, directed=False)
@@ -106,7 +109,7 @@ def table_networks(table, *, box_um=None, contact_tolerance_um: float = DEFAULT_
         low = c[:, a] - ext <= box[2 * a] + tol
         high = c[:, a] + ext >= box[2 * a + 1] - tol
         spans[name] = bool(np.intersect1d(labels[low], labels[high]).size)
-    return _summary(sizes, vols, spans, labels, len(pairs))
+    return network_summary(sizes, vols, spans, labels, len(pairs))
 
 
 def volume_networks(mask, *, connectivity: int = 26, weights=None) -> dict:
@@ -153,4 +156,4 @@ def volume_networks(mask, *, connectivity: int = 26, weights=None) -> dict:
         last = np.unique(np.take(labels, -1, axis=arr_axis))
         common = np.intersect1d(first, last)
         spans[name] = bool((common > 0).any())
-    return _summary(sizes, vols, spans, labels)
+    return network_summary(sizes, vols, spans, labels)

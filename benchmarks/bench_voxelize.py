@@ -215,11 +215,11 @@ def study(repeats, quick, tmpdir):
     res["binary_s"] = t
     res["binary_rel_error"] = volume_of(vol.data, v**3) / ref - 1
     del vol
-    t, arr = timed(lambda: np.ones(shape, np.uint8), repeats)
+    t, ones = timed(lambda: np.ones(shape, np.uint8), repeats)
     res["floor_ones_s"] = t
-    t, _ = timed(lambda: arr.__setitem__(Ellipsis, 1), repeats)
+    t, _ = timed(lambda: ones.__setitem__(Ellipsis, 1), repeats)
     res["floor_fill_s"] = t
-    arr = _ = None
+    ones = _ = None
     t, arr = timed(lambda: numpy_voxelize(table, voxel_size=v, box_um=box), 1)
     res["numpy_binary_s"] = t
     res["numpy_binary_rel_error"] = volume_of(arr, v**3) / ref - 1

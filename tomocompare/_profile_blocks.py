@@ -92,9 +92,7 @@ def volume_networks_blocks(volume, *, connectivity: int, threshold_value=None, m
         first[arr_axis], last[arr_axis] = 0, shape[arr_axis] - 1
         common = np.intersect1d(np.unique(labels[tuple(first)]), np.unique(labels[tuple(last)]))
         spans[name] = bool((common > 0).any())
-    from analysis._percolation import _summary
-
-    net = _summary(sizes, vols, spans, labels)
+    net = an.network_summary(sizes, vols, spans, labels)
     net["chunks"] = grid.chunks  # on disk, the labels keep their scratch folder alive (Scratch.empty)
     return net
 

@@ -9,14 +9,71 @@ reads it through :func:`run_wall_table`.
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
+import numpy as np
+
 from analysis import InputError, ParticleTable, read_particles
 
-from .io import read_run_json
 
-__all__ = ["run_wall_table", "frame_with_meta", "open_frames"]
+__all__ = ["run_wall_table", "read_run_json", "frame_with_meta", "open_frames"]
+
+
+def _run_key_error(file, key, value, what):
+    return InputError(f"key {key!r} must be {what}, got {value!r}"[:300], file=file)
+
+
+def _finite_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
+
+
+def read_run_json(run_dir) -> dict:
+    """The ``run.json`` of a simulation run directory, checked; ``{}`` when the folder has none.
+
+    The keys the measurements use are validated: ``wavelength_um`` (> 0), ``box_um`` (6 finite
+    numbers, each upper bound above its lower), ``jam_frame`` and ``n_initial`` (integers >= 0),
+    ``wall_axis`` (``x``, ``y`` or ``z``); each may be absent or null (null keys are dropped).
+
+    Raises
+    ------
+    InputError
+        Unreadable, not UTF-8, not JSON, not an object, or a key above with a bad value; one line
+        naming the file (and the key).
+    """
+    file = Path(run_dir) / "run.json"
+    if not file.exists():
+        return {}
+    try:
+        text = file.read_bytes().decode("utf-8")
+        meta = json.loads(text)
+    except OSError as exc:
+        raise InputError(f"cannot read: {exc.strerror}", file=file) from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"not UTF-8 text (byte offset {exc.start})", file=file) from None
+    except (ValueError, RecursionError) as exc:
+        raise InputError(f"not valid JSON: {str(exc)[:200]}", file=file) from None
+    if not isinstance(meta, dict):
+        raise InputError(f"expected a JSON object, got {type(meta).__name__}", file=file)
+    meta = {k: v for k, v in meta.items() if v is not None or k not in _RUN_KEYS}
+    if "wavelength_um" in meta and not (_finite_number(meta["wavelength_um"]) and meta["wavelength_um"] > 0):
+        raise _run_key_error(file, "wavelength_um", meta["wavelength_um"], "a length > 0 in µm")
+    if "box_um" in meta:
+        b = meta["box_um"]
+        if not (isinstance(b, list) and len(b) == 6 and all(_finite_number(v) for v in b)
+                and all(b[2 * a + 1] > b[2 * a] for a in range(3))):
+            raise _run_key_error(file, "box_um", b, "[x0, x1, y0, y1, z0, z1] in µm with x1 > x0, ...")
+    for key in ("jam_frame", "n_initial"):
+        v = meta.get(key)
+        if key in meta and not (isinstance(v, int) and not isinstance(v, bool) and v >= 0):
+            raise _run_key_error(file, key, v, "an integer >= 0")
+    if "wall_axis" in meta and meta["wall_axis"] not in ("x", "y", "z"):
+        raise _run_key_error(file, "wall_axis", meta["wall_axis"], "'x', 'y' or 'z'")
+    return meta
+
+
+_RUN_KEYS = ("wavelength_um", "box_um", "jam_frame", "n_initial", "wall_axis")
 
 
 def run_wall_table(run_dir) -> ParticleTable:

@@ -18,7 +18,7 @@ import numpy as np
 
 from analysis import InputError, Volume, atomic_path, split_dataset_path
 
-from . import io as _io
+from . import _writers as _io
 
 __all__ = ["iter_slabs", "slab_planes_for", "value_range", "write_slabs", "write_volume_slabs", "write_tiff_slabs",
            "lazy_tiff", "ome_zarr_attrs", "SLAB_BYTES"]

@@ -58,7 +58,7 @@ from functools import partial
 import numpy as np
 
 import analysis as an
-from analysis import SHAPES, InputError, ParticleTable, Volume, progress as _progress
+from analysis import InputError, ParticleTable, Volume, progress as _progress
 
 from . import _intensity as _int
 from ._blocks_dask import check_shippable, client_for, map_blocks
@@ -67,17 +67,14 @@ from ._chunked import BlockGrid, Scratch, apply_lut_blocks, grow_labels_blocks, 
 from ._partial_volume import grey_levels
 from ._regions import MomentAccumulator, QuarticAccumulator, moments_table
 from ._junctions import split_at_junctions
+from ._physical_fit import DENSITY_SLACK, FIT_TOLERANCE, physical_fit, typical_thickness
+from ._segment_options import DEFAULT_THRESHOLD, DENOISE_METHODS, SEPARATIONS, THRESHOLD_METHODS, check_options
 from ._separation import (DIP_KAPPA, DIP_Z, FaceTensorAccumulator, curvature_noise, dip_classes, distance_watershed,
                           parent_labels, plan_thickness_split)
 
-__all__ = ["segment", "SegmentResult", "SEPARATIONS", "THRESHOLD_METHODS", "DENOISE_METHODS"]
+__all__ = ["segment", "SegmentResult", "SEPARATIONS", "THRESHOLD_METHODS", "DENOISE_METHODS", "DEFAULT_THRESHOLD",
+           "FIT_TOLERANCE", "DENSITY_SLACK"]
 
-SEPARATIONS = ("oriented", "watershed", "none")
-#: Threshold names: ImageJ's Auto Threshold methods and ``midpoint`` (:mod:`analysis`).
-THRESHOLD_METHODS = an.THRESHOLD_METHODS
-#: Threshold when none is given.
-DEFAULT_THRESHOLD = "otsu"
-DENOISE_METHODS = _int.DENOISE_METHODS
 #: Growth rounds over removed boundary voxels (voxels); also the halo of the growth step.
 GROW_ITERATIONS = 8
 #: Hessian smoothing: grey values reach the Hessian smoothed by at least this σ (voxels).
@@ -87,11 +84,6 @@ PROFILE_DIP = 0.02
 #: Enclosed background cavities up to this many × min_size_voxels are filled (larger ones are real
 #: gaps, e.g. between the faces of stacked platelets).
 MAX_HOLE_FACTOR = 10
-#: Largest relative excess of a fitted platelet cylinder over its region's voxel volume (the fit error
-#: of one disk at ≥ 4 voxels per thickness is below it); beyond it the region is flagged ``merged``.
-FIT_TOLERANCE = 0.12
-#: Absolute slack (solid fraction) of the density check per slab.
-DENSITY_SLACK = 0.01
 #: Benchmark hook (benchmarks/bench_skip.py): False processes blocks without foreground like any other
 #: block (same result, for measuring what the skip saves). Not an option: leave it True.
 _SKIP_EMPTY_BLOCKS = True
@@ -101,78 +93,6 @@ WHOLE_BYTES_PER_VOXEL = 24
 BLOCK_BYTES_PER_VOXEL = 64
 #: Bytes per voxel of the intermediates (denoised, classes ×2, labels ×2, output labels).
 SCRATCH_BYTES_PER_VOXEL = 16
-
-
-def _physical_fit(table, acc, labels, grid, zero, vs, origin_um, shape):
-    """Equivalent shapes that cannot exceed the solid they stand for, and the density check.
-
-    Platelets: ``fit_ratio`` = volume of the moment cylinder / voxel volume (1 for one solid disk,
-    :func:`tomocompare._junctions.fit_ratio`). A region with ``fit_ratio > 1 + FIT_TOLERANCE``
-    is not one disk (platelets left merged, or cut by the stack's faces): it is flagged
-    ``merged = 1`` and its radius shrunk so that its cylinder holds exactly its voxel volume.
-    Cubes and spheres are volume-equivalent by construction (``fit_ratio`` 1).
-
-    Then the table's own solid-fraction profile along x (exact slab volumes, bins of 1 µm or
-    4 voxels) is compared with the voxels': a bin where the table exceeds the voxels by more than
-    ``FIT_TOLERANCE`` × the voxel fraction + ``DENSITY_SLACK`` adds a line to ``meta["warnings"]``.
-    Returns the table and the meta entries ``n_merged``, ``table_density_max``,
-    ``voxel_density_max``, ``density_excess_max``, ``warnings``.
-    """
-    from analysis import table_density_profile
-
-    from ._junctions import fit_ratio as _fit_ratio
-
-    cols = {c: np.asarray(table[c]) for c in table.columns}
-    ids = cols["id"].astype(np.int64)
-    n = len(ids)
-    ratio = np.ones(n)
-    merged = np.zeros(n, np.int8)
-    if shape == "platelet" and n:
-        ratio = _fit_ratio(acc.count[ids], acc.covariance_um2(vs)[ids], float(np.prod(vs)))
-        merged = (ratio > 1.0 + FIT_TOLERANCE).astype(np.int8)
-        big = merged == 1
-        cols["radius"] = np.where(big, np.sqrt(cols["volume_um3"] / (np.pi * cols["thickness"])), cols["radius"])
-    cols["fit_ratio"] = ratio
-    cols["merged"] = merged
-    out = ParticleTable(cols, meta=dict(table.meta))
-    warnings = []
-    if shape == "platelet" and np.any(merged):
-        warnings.append(f"{int(merged.sum())} of {n} regions are not one platelet (fit_ratio > {1 + FIT_TOLERANCE:g}):"
-                        f" flagged merged, radius reduced to the region's volume")
-    # density check: the table's profile against the voxels', across x
-    nx = labels.shape[2]
-    layer = np.zeros(nx, np.int64)
-    for blk, core in enumerate(grid.cores()):
-        if not zero[blk]:
-            layer[core[2]] += np.count_nonzero(np.asarray(labels[core]), axis=(0, 1))
-    area = float(labels.shape[0] * labels.shape[1])
-    bin_vox = max(4, int(round(1.0 / vs[2])))
-    nb = max(1, nx // bin_vox)
-    edges = origin_um[2] + np.arange(nb + 1) * bin_vox * vs[2]
-    vox_prof = layer[:nb * bin_vox].reshape(nb, bin_vox).sum(axis=1) / (area * bin_vox)
-    tab_prof = (table_density_profile(out, edges, axis="x", cross_section_um2=area * vs[0] * vs[1])
-                if n else np.zeros(nb))
-    excess = tab_prof - vox_prof
-    bad = excess > FIT_TOLERANCE * vox_prof + DENSITY_SLACK
-    if bad.any():
-        k = int(np.argmax(excess))
-        warnings.append(f"the particle table's density exceeds the voxels' in {int(bad.sum())} of {nb} slabs across x "
-                        f"(worst {tab_prof[k]:.3f} against {vox_prof[k]:.3f} at x = {0.5 * (edges[k] + edges[k + 1]):.2f}"
-                        f" µm): fitted shapes stick out of their regions")
-    meta = {"n_merged": int(merged.sum()), "table_density_max": float(tab_prof.max(initial=0.0)),
-            "voxel_density_max": float(vox_prof.max(initial=0.0)),
-            "density_excess_max": float(excess.max(initial=0.0)), "warnings": warnings}
-    return out, meta
-
-
-def _typical_thickness(acc, vs, min_size):
-    """Thickness (µm) of the thinnest quarter of the regions, when no platelet thickness is known."""
-    ids = np.nonzero(acc.count >= min_size)[0]
-    ids = ids[ids > 0]
-    if ids.size == 0:
-        return None
-    w = np.linalg.eigvalsh(acc.covariance_um2(vs)[ids])
-    return float(np.percentile(np.sqrt(12.0 * np.maximum(w[:, 0], 0.0)), 25))
 
 
 @dataclass
@@ -208,39 +128,6 @@ class SegmentResult:
     def __repr__(self) -> str:
         return (f"SegmentResult(n_particles={len(self.table)}, threshold={self.threshold:g}, "
                 f"separation={self.meta.get('separation')!r})")
-
-
-def _validate(volume, threshold, denoise, denoise_strength, separation, shape, min_size_voxels, chunks):
-    if not isinstance(volume, Volume):
-        raise TypeError(f"segment() takes an analysis.Volume (data + voxel size), got {type(volume).__name__}")
-    source = volume.meta.get("source")
-    data = volume.data
-    dtype = np.dtype(getattr(data, "dtype", np.float64))
-    if dtype.kind not in "buif":
-        raise InputError(f"unsupported voxel type {dtype}", file=source)
-    if min(volume.shape) < 3:
-        raise InputError(f"stack of shape {volume.shape} is too thin: every axis needs at least 3 voxels",
-                         file=source)
-    if separation not in SEPARATIONS:
-        raise InputError(f"unknown separation {separation!r}; valid: {list(SEPARATIONS)}", file=source)
-    if shape not in SHAPES:
-        raise InputError(f"unknown shape {shape!r}; valid: {list(SHAPES)}", file=source)
-    if denoise not in DENOISE_METHODS:
-        raise InputError(f"unknown denoising {denoise!r}; valid: {list(DENOISE_METHODS)}", file=source)
-    if denoise_strength is not None and not (np.isfinite(denoise_strength) and denoise_strength >= 0):
-        raise InputError(f"denoise strength must be a finite number ≥ 0, got {denoise_strength!r}", file=source)
-    if min_size_voxels is not None and (int(min_size_voxels) != min_size_voxels or min_size_voxels < 1):
-        raise InputError(f"minimum size must be a positive integer (voxels), got {min_size_voxels!r}", file=source)
-    if chunks is not None and separation == "watershed":
-        raise InputError("the plain watershed needs the whole volume: use separation='oriented' with chunks",
-                         file=source)
-    if chunks is not None and int(np.min(chunks)) < 8:
-        raise InputError(f"chunks must be at least 8 voxels per axis, got {chunks!r}", file=source)
-    try:
-        thr_arg = an.parse_threshold(threshold)
-    except InputError as exc:
-        raise InputError(str(exc), file=source) from None
-    return source, thr_arg
 
 
 def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto", denoise_strength: float | None = None,
@@ -311,7 +198,7 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
         outside the data range — naming the source file.
     """
     t_start = time.perf_counter()
-    source, thr_arg = _validate(volume, threshold, denoise, denoise_strength, separation, shape, min_size_voxels, chunks)
+    source, thr_arg = check_options(volume, threshold, denoise, denoise_strength, separation, shape, min_size_voxels, chunks)
     if thickness_um is not None and not (isinstance(thickness_um, (int, float, np.number))
                                          and np.isfinite(thickness_um) and thickness_um > 0):
         raise InputError(f"platelet thickness must be a finite length > 0 µm, got {thickness_um!r}", file=source)
@@ -567,7 +454,7 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
             acc_j = MomentAccumulator(n)
             for core in solid:
                 acc_j.add(final_src[core], [s.start for s in core])
-            t_split = t_used if t_used else _typical_thickness(acc_j, vs, min_size)
+            t_split = t_used if t_used else typical_thickness(acc_j, vs, min_size)
             if t_split:
                 n, junction_info = split_at_junctions(final_src, den_all, acc_j, voxel_size_um=vs,
                                                       thickness_um=t_split, min_size=min_size)
@@ -601,7 +488,7 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
             quartic.add(labels[core], [s.start for s in core])
     table = moments_table(facc, voxel_size_um=vs, origin_um=volume.origin_um, shape_zyx=shape_zyx,
                           particle_shape=shape, quartic=quartic)
-    table, fit_meta = _physical_fit(table, facc, labels, fgrid, zero, vs, volume.origin_um, shape)
+    table, fit_meta = physical_fit(table, facc, labels, fgrid, zero, vs, volume.origin_um, shape)
     timings["measure_s"] = time.perf_counter() - t0
 
     # 7: solid fraction from the grey values (partial volume), the labels telling where b and f lie
