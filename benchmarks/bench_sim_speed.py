@@ -176,6 +176,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path, help="rows here, and the results page beside it (results_sim_speed.md)")
     ap.add_argument("--quick", action="store_true", help="2 seeds, no study-scale runs")
     ap.add_argument("--page-from", type=Path, metavar="JSON", help="only write the page from earlier rows")
+    ap.add_argument("--first-seed", type=int, default=1, help="physics seeds first..first+seeds-1")
     ap.add_argument("--isolate", action="store_true",
                     help="physics only: this checkout with noise and the compression at the production step")
     a = ap.parse_args(argv)
@@ -194,7 +195,7 @@ def main(argv=None) -> int:
                        capture_output=True)
         try:
             if not a.no_physics:
-                rows += physics(old, tmp, range(1, a.seeds + 1), isolate=a.isolate)
+                rows += physics(old, tmp, range(a.first_seed, a.first_seed + a.seeds), isolate=a.isolate)
             if a.study:
                 rows += study(old, tmp)
         finally:
