@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["fit_ratio", "piece_moments", "piece_cov", "thick_and_ratio", "dissolve_fragments", "absorb_slivers",
+           "keep_pieces", "fill_from_nearest",
            "SPLIT_FIT_RATIO", "SPLIT_THICKNESS", "MERGE_FIT_RATIO"]
 
 #: Regions whose equivalent cylinder exceeds their voxel volume by this factor are split.
@@ -79,8 +80,6 @@ def thick_and_ratio(pieces, n, vs):
 
 def dissolve_fragments(pieces, region, n, vs, min_piece):
     """Pieces below 4 × ``min_piece`` that are no disk (fit ratio > ``MERGE_FIT_RATIO``) go to the nearest piece."""
-    from scipy import ndimage as ndi
-
     if n < 2:
         return pieces, n
     cnt, s1, s2 = piece_moments(pieces, n, vs)
@@ -90,13 +89,26 @@ def dissolve_fragments(pieces, region, n, vs, min_piece):
     keep[0] = False
     if keep[1:].all() or not keep.any():
         return pieces, n
-    lut = np.zeros(n + 1, np.uint32)
-    lut[keep] = np.arange(1, int(keep.sum()) + 1, dtype=np.uint32)
-    pieces = lut[pieces]
-    _, near = ndi.distance_transform_edt(pieces == 0, sampling=vs, return_indices=True)
+    return keep_pieces(pieces, keep, region, vs)
+
+
+def fill_from_nearest(pieces, region, vs):
+    """Voxels of ``region`` without a piece take the nearest piece's label (in place; µm distances)."""
+    from scipy import ndimage as ndi
+
     miss = region & (pieces == 0)
-    pieces[miss] = pieces[tuple(a[miss] for a in near)]
-    return pieces, int(keep.sum())
+    if miss.any():
+        _, near = ndi.distance_transform_edt(pieces == 0, sampling=vs, return_indices=True)
+        pieces[miss] = pieces[tuple(a[miss] for a in near)]
+    return pieces
+
+
+def keep_pieces(pieces, keep, region, vs):
+    """Pieces where ``keep`` (indexed by label, ``keep[0]`` False) renumbered 1..k; the others' voxels in
+    ``region`` go to the nearest kept piece. Returns (uint32 pieces, k)."""
+    lut = np.zeros(keep.size, np.uint32)
+    lut[keep] = np.arange(1, int(keep.sum()) + 1, dtype=np.uint32)
+    return fill_from_nearest(lut[pieces], region, vs), int(keep.sum())
 
 
 def absorb_slivers(labels, acc, *, max_voxels, voxel_size_um, min_extent_um):

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._pieces import SPLIT_FIT_RATIO, SPLIT_THICKNESS, thick_and_ratio
+from ._pieces import SPLIT_FIT_RATIO, SPLIT_THICKNESS, fill_from_nearest, keep_pieces, thick_and_ratio
 
 __all__ = ["face_planes", "split_stack", "split_layer", "split_merged_pieces", "FACE_ANGLE_DEG", "FACE_OFFSET", "SEED_DEPTH"]
 
@@ -209,10 +209,7 @@ def split_stack(region, normals, coherence, *, voxel_size_um, thickness_um, min_
     for _ in range(2):  # grow; pieces that stay below the smallest platelet are given to their neighbours
         if n_p < 2:
             return None, 1
-        miss = region & (pieces == 0)
-        if miss.any():
-            _, near = ndi.distance_transform_edt(pieces == 0, sampling=vs, return_indices=True)
-            pieces[miss] = pieces[tuple(a[miss] for a in near)]
+        fill_from_nearest(pieces, region, vs)
         pieces[~region] = 0
         sizes = np.bincount(pieces.ravel(), minlength=n_p + 1)
         keep = sizes >= min_piece
@@ -267,12 +264,7 @@ def split_layer(region, *, voxel_size_um, thickness_um, min_piece):
     if keep.sum() < 2:
         return None, 1
     if not keep[1:].all():  # pieces below the smallest platelet go to the nearest kept one
-        lut = np.zeros(len(peaks) + 1, np.uint32)
-        lut[keep] = np.arange(1, int(keep.sum()) + 1, dtype=np.uint32)
-        pieces = lut[pieces]
-        _, near = ndi.distance_transform_edt(pieces == 0, sampling=vs, return_indices=True)
-        miss = region & (pieces == 0)
-        pieces[miss] = pieces[tuple(a[miss] for a in near)]
+        return keep_pieces(pieces, keep, region, vs)
     return pieces, int(keep.sum())
 
 

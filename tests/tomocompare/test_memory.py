@@ -245,35 +245,12 @@ def test_voxelize_and_segment_of_256_cubed_stay_in_a_32mb_budget(stack256):
 @pytest.fixture(scope="module")
 def cluster(tmp_path_factory):
     """A `dask scheduler` and two `dask worker` processes on loopback, started here (as a user starts them)."""
-    import time
-
     pytest.importorskip("distributed")
-    d = tmp_path_factory.mktemp("cluster")
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "TOMOCOMPARE_PROGRESS": "0"}
-    file = d / "scheduler.json"
-    sched = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port",
-                              "0", "--scheduler-file", str(file), "--dashboard-address", ":0"], env=env,
-                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    workers = []
-    try:
-        for _ in range(200):
-            if file.exists() and file.stat().st_size:
-                break
-            time.sleep(0.1)
-        address = json.loads(file.read_text())["address"]
-        workers = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1",
-                                     "--nworkers", "1", "--no-dashboard", "--name", f"w{i}"], env=env,
-                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for i in range(2)]
-        from distributed import Client
+    from dask_cluster import dask_cluster
 
-        with Client(address, timeout="30s") as c:
-            c.wait_for_workers(2, timeout=60)
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "TOMOCOMPARE_PROGRESS": "0"}
+    with dask_cluster(tmp_path_factory.mktemp("cluster"), env) as address:
         yield address
-    finally:
-        for p in workers + [sched]:
-            p.terminate()
-        for p in workers + [sched]:
-            p.wait(timeout=30)
 
 
 def test_segment_voxelize_profile_on_two_dask_workers_equal_the_local_run(tmp_path, stack, cluster):

@@ -111,24 +111,11 @@ def test_sweep_on_a_cluster_of_separate_worker_processes(tmp_path):
     on loopback), `phase-diagram --scheduler ADDRESS`; each worker runs LAMMPS itself and writes its point into
     the shared sweep folder."""
     import os
-    import time
 
-    exe = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
+    from dask_cluster import dask_cluster
+
     env = {**os.environ, "TOMOCOMPARE_PROGRESS": "0"}
-    file = tmp_path / "scheduler.json"
-    sched = subprocess.Popen(exe + ["--host", "127.0.0.1", "--port", "0", "--scheduler-file", str(file),
-                                    "--dashboard-address", ":0"], env=env, stdout=subprocess.DEVNULL,
-                             stderr=subprocess.DEVNULL)
-    workers = []
-    try:
-        for _ in range(100):
-            if file.exists() and file.stat().st_size:
-                break
-            time.sleep(0.1)
-        address = json.loads(file.read_text())["address"]
-        workers = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1",
-                                     "--nworkers", "1", "--no-dashboard", "--name", f"w{i}"], env=env,
-                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for i in range(2)]
+    with dask_cluster(tmp_path, env) as address:
         scene = tmp_path / "tiny.toml"
         scene.write_text('name = "tiny"\nseed = 2\n[particles]\nshape = "platelet"\nvolume_fraction = 0.08\nradius_mean_um = 2.5\n'
                          '[box]\nsize_um = [16.0, 16.0, 16.0]\n[output]\nframe_interval_s = 0.01\n')
@@ -141,8 +128,4 @@ def test_sweep_on_a_cluster_of_separate_worker_processes(tmp_path):
         for p in points:  # each run finished on a worker, in the sweep folder the workers share
             info = json.loads((Path(p["run_dir"]) / "run.json").read_text())
             assert info["status"] == "complete" and p["max_density"] is not None
-    finally:
-        for p in workers + [sched]:
-            p.terminate()
-        for p in workers + [sched]:
-            p.wait(timeout=30)
+
