@@ -3,7 +3,8 @@
 At the check step where a body is engulfed the run records, along the capturing front's push (towards the
 bulk), the forces on the body as the model computes them (µm, s, N):
 
-* ``front_force_N`` Σ|A|R/(6h²) over its spheres and ``limit_N`` = N·γ·v_c (the body rule's threshold);
+* ``front_force_N`` Σ|A|R/(6h²) over its spheres and ``limit_N`` = N·γ·v_c (the body rule's threshold; with
+  ``[model] drag = "stokes"`` N·γ is the body's Stokes drag throughout, :mod:`sim._drag`);
 * ``own_drag_N`` = N·γ·u, u the body's velocity towards the bulk (a body pushed alone at the front's speed
   has u = v and front force N·γ·v < limit below v_c);
 * ``contact_load_N``: the ε(σ/r)¹² forces of the other bodies' spheres pushing it towards the front (a
@@ -72,20 +73,21 @@ def capture_rows(model, x_um: np.ndarray, v_um_us: np.ndarray, bodies: np.ndarra
         lo_force, hi_force = f_lo[atoms].sum(), f_hi[atoms].sum()
         sign = 1.0 if lo_force >= hi_force else -1.0  # the capturing front pushes along sign·x
         n = len(atoms)
+        drag = float(model.drag_ratio[b]) * gamma  # the body's drag (N·γ free draining; sim._drag)
         u = sign * float(v_um_us[atoms, 0].mean())
         contact = -sign * float(_pair_forces_on(model, x_um, atoms)[:, 0].sum())  # towards the front
         front = float(max(lo_force, hi_force))
-        limit = n * gamma * v_c
+        limit = drag * v_c
         gaps = gap_lo[atoms] if sign > 0 else gap_hi[atoms]
         capped = bool((np.minimum(gap_lo[atoms], gap_hi[atoms]) < cap).any())
-        alone = n * gamma * v
+        alone = drag * v
         cause = ("contact" if contact >= 0.5 * max(limit - alone, 0.0) and contact > 0 else
                  "cap" if capped else "own_motion")
         tilt = float(np.degrees(np.arccos(min(1.0, abs(normals[b, 0])))))
         rows.append({"body": int(b), "step": int(model.step), "time_s": model.time_s(), "front": "lo" if sign > 0 else "hi",
                      "n_spheres": n, "front_force_N": front * to_n, "limit_N": limit * to_n,
-                     "drag_at_front_speed_N": alone * to_n, "own_drag_N": n * gamma * u * to_n,
-                     "contact_load_N": contact * to_n, "residual_N": (front - n * gamma * u - contact) * to_n,
+                     "drag_at_front_speed_N": alone * to_n, "own_drag_N": drag * u * to_n,
+                     "contact_load_N": contact * to_n, "residual_N": (front - drag * u - contact) * to_n,
                      "tilt_deg": tilt, "n_front_spheres": int((gaps < cut).sum()), "capped": int(capped),
                      "cause": cause})
     return rows

@@ -28,13 +28,17 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis import ParticleTable, matrix_to_quaternion
+from analysis import ParticleTable, atomic_path, matrix_to_quaternion
 
 from . import _units as U
 from ._bodies import body_poses
+from ._drag import drag_ratios, lammps_limit_expression, rigid_infile_text
 from ._jam import free_fraction_between_fronts
 from ._lammps import SimulationError, new_lammps
 from .scene import load_scene
+
+#: The bodies' Stokes mass and inertia for ``fix rigid ... infile`` (rewritten at every definition).
+RIGID_INFILE = "rigid_bodies.txt"
 
 __all__ = ["Model", "lammps_safe_dir", "MAX_DISPLACEMENT_PER_CHUNK_SIGMA"]
 
@@ -92,14 +96,15 @@ class lammps_safe_dir:
             self._tmp = None
 
 
-def capture_barrier_kT(scene, n_spheres: int) -> float:
+def capture_barrier_kT(scene, n_spheres: int, drag_ratio: float | None = None) -> float:
     """Energy barrier, in kT, that thermal motion must cross to push a body pushed by a front at speed v
     into capture (``[model] engulfment = "body"``), for a body of ``n_spheres`` spheres facing the front.
 
     In the front's frame the body sits in U(h) = n_c k/h + F_d h (n_c spheres at gap h feel k/h² each,
     F_d = N γ v its drag), minimum at h* = √(n_c k/F_d); it is captured at h_c, where the front force
     reaches N γ v_c: h_c = δ √(n_c/N). ΔU = U(h_c) − U(h*) = N γ v_c h_c (1 − √(v/v_c))². n_c = N for a
-    sphere or a flat platelet, one face (``cube_spheres``²) for a cube. Zero at and above v_c.
+    sphere or a flat platelet, one face (``cube_spheres``²) for a cube. Zero at and above v_c. With a drag
+    other than free draining, N·γ is the body's drag ``drag_ratio``·γ (:func:`sim._drag.drag_ratios`).
     """
     m = scene.params["model"]
     if m["temperature_K"] == 0:
@@ -111,7 +116,8 @@ def capture_barrier_kT(scene, n_spheres: int) -> float:
     delta_m = U.critical_distance_um(v_c, hamaker_J=m["hamaker_front_J"], viscosity_Pa_s=m["viscosity_Pa_s"]) * 1e-6
     n = float(n_spheres)
     n_c = float(scene.params["particles"]["cube_spheres"]) ** 2 if scene.shape == "cube" and n > 1 else n
-    barrier_J = n * gamma * v_c * 1e-6 * delta_m * math.sqrt(n_c / n) * (1 - math.sqrt(v / v_c)) ** 2
+    r = n if drag_ratio is None else float(drag_ratio)
+    barrier_J = r * gamma * v_c * 1e-6 * delta_m * math.sqrt(n_c / r) * (1 - math.sqrt(v / v_c)) ** 2
     return barrier_J / (U.KB_SI * m["temperature_K"])
 
 
@@ -129,7 +135,9 @@ def thermal_noise_on(scene, counts) -> tuple[bool, float]:
     """
     m = scene.params["model"]
     n_min = int(np.min(counts)) if len(counts) else 1
-    return m["temperature_K"] > 0 and m.get("thermal_noise", "off") == "on", capture_barrier_kT(scene, n_min)
+    ratio = drag_ratios(m["drag"], [scene.shape if n_min > 1 else "sphere"], [n_min], m["sphere_diameter_um"])[0]
+    return (m["temperature_K"] > 0 and m.get("thermal_noise", "off") == "on",
+            capture_barrier_kT(scene, n_min, ratio))
 
 
 class Model:
@@ -162,6 +170,9 @@ class Model:
         _, _, y0, y1, z0, z1 = self.info["box_um"]
         self.cross_section_um2 = (y1 - y0) * (z1 - z0)
         self.noise, _ = thermal_noise_on(self.scene, self.counts)
+        self.drag = self.scene.params["model"]["drag"]
+        #: each body's drag (and body-rule capture limit / γ·v_c) in units of one sphere's γ (sim._drag)
+        self.drag_ratio = drag_ratios(self.drag, self.shape, self.counts, self.d["sigma_um"])
         self.files = lammps_safe_dir(self.run_dir)
         self._log = self.files("log.lammps") if log else None
         self.lmp = new_lammps(self._log, append=append_log)
@@ -171,6 +182,7 @@ class Model:
         self.s0 = 0
         self.halted = False
         self._noise_now = False  # whether the drag fixes now in LAMMPS carry noise
+        self._body_drag_now = False  # whether the bodies' drag is now the rigid fix's (noise or Stokes)
         self._rig_defined = False  # whether LAMMPS has the rigid integrator 'rig' now
 
     # ------------------------------------------------------------------ commands
@@ -208,7 +220,7 @@ thermo_modify lost error
         return f"{t} {t} {damp}", _int(seed)
 
     def _rigid_fix(self) -> str:
-        """The rigid-body integrator on the free bodies, with the bodies' Langevin drag and noise when on.
+        """The rigid-body integrator on the free bodies, with the bodies' Langevin drag (and noise when on).
 
         Noise per body, not per sphere: for a rigid body of point spheres the free-draining sum of per-sphere
         drags is -M·v/damp on the centre of mass and -I·ω/damp on the rotation, and the per-sphere random
@@ -216,15 +228,30 @@ thermo_modify lost error
         what ``fix rigid``'s own Langevin applies with the same damp, at 6 random numbers per body instead of
         3 per sphere (docs/model.md, "Drag and noise"). ``fix rigid`` rather than ``rigid/small`` here: the
         latter's Langevin gives NaN positions at random on this LAMMPS build (measured: 2 of 3 identical
-        runs). Without noise the drag is ``fix viscous`` per sphere and the integrator ``rigid/small``."""
-        if not self._noise_now:
+        runs). Without noise the drag is ``fix viscous`` per sphere and the integrator ``rigid/small``.
+
+        Stokes drag (``[model] drag = "stokes"``): the same ``fix rigid`` Langevin, at T = 0 without noise,
+        with each body's mass and inertia read from ``rigid_bodies.txt`` (:func:`sim._drag.rigid_infile_text`:
+        mass γ_t·τ, inertia γ_r·τ), written now from the present positions and velocities."""
+        if not self._body_drag_now:
             return "fix rig rigidfree rigid/small molecule"
-        if not np.any(~self.frozen & (self.counts > 1)):
+        free = np.nonzero(~self.frozen & (self.counts > 1))[0]
+        if free.size == 0:
             return ""  # fix rigid refuses a group without bodies; nothing left to integrate
         tdamp, seed = self._langevin()
-        return f"fix rig rigidfree rigid molecule langevin {tdamp} {seed}"
+        if not self._noise_now:
+            tdamp = f"0 0 {_num(self.d['damp_micro'])}"
+        if self.drag == "free_draining":
+            return f"fix rig rigidfree rigid molecule langevin {tdamp} {seed}"
+        x = U.to_lammps(self.positions_um(), "length_um")
+        text = rigid_infile_text(free, self.shape, self.counts, x, self.velocities_um_us(), self.starts,
+                                 self.d["sigma_um"], self.d["scaled_mass_micro"])
+        if self.rank == 0:
+            with atomic_path(self.run_dir / RIGID_INFILE) as tmp:
+                tmp.write_text(text)
+        return f"fix rig rigidfree rigid molecule langevin {tdamp} {seed} infile {self.files(RIGID_INFILE)}"
 
-    def _drag_fixes(self, *, noise: bool | None = None) -> str:
+    def _drag_fixes(self, *, noise: bool | None = None, drag: str | None = None) -> str:
         """Drag (with or without Langevin noise) on the free spheres; integrators on the free bodies only.
 
         Bodies frozen before the last reload have no integrator at all (they cannot move and cost no
@@ -232,15 +259,17 @@ thermo_modify lost error
         (with noise, the rigid integrator is redefined without them: :meth:`_freeze`).
         """
         self._noise_now = self.noise if noise is None else noise
+        self._body_drag_now = self._noise_now or (drag or self.drag) == "stokes"
         if self._noise_now:
             tdamp, seed = self._langevin()
-            drag = f"fix drag singles langevin {tdamp} {seed}"  # single spheres; bodies: _rigid_fix
-        else:
-            drag = f"fix drag mobile viscous {_num(self.d['gamma_micro'])}"
+            drag_fix = f"fix drag singles langevin {tdamp} {seed}"  # single spheres; bodies: _rigid_fix
+        else:  # every free sphere, or (Stokes) the single spheres only: the bodies' drag is _rigid_fix's
+            group = "singles" if self._body_drag_now else "mobile"
+            drag_fix = f"fix drag {group} viscous {_num(self.d['gamma_micro'])}"
         rigid = self._rigid_fix()
         self._rig_defined = bool(rigid)
         return f"""
-{drag}
+{drag_fix}
 fix setf frozen setforce 0.0 0.0 0.0
 group rigidfree subtract rigidatoms frozen
 group singlesfree subtract singles frozen
@@ -261,7 +290,8 @@ group rigidatoms type 1
 group singles type 2
 group frozen empty
 group mobile type 1 2
-""" + self._settings() + self._drag_fixes(noise=False))  # compression prepares the start: drag only
+""" + self._settings() + self._drag_fixes(noise=False, drag="free_draining"))  # the compression prepares the
+        # start: free-draining drag without noise, whatever the production's drag
 
     def restore(self, restart_name: str, frozen_bodies, step: int) -> None:
         """The system of a frame's restart file (``restart_name`` inside the run directory), with the
@@ -351,6 +381,7 @@ read_restart {self.files(restart_name)}
             trip = f"(c_gapmin<{_num(d['delta_um'])})"
         else:
             trip = f"(max(v_excess)>0)+(c_gapmin<{_num(cap)})"
+        limit = lammps_limit_expression(self.drag, self.shape, d["sigma_um"], "c_nspheres")
         speed = " + ".join(f"(c_vmax[{i}]>{_num(vmax)})+(c_vmin[{i}]<{_num(-vmax)})" for i in (1, 2, 3))
         table = self.files("front.table")
         return f"""
@@ -371,7 +402,7 @@ compute bodyofnear nearf chunk/atom molecule nchunk once limit {_int(self.n_bodi
 compute bodyofall all chunk/atom molecule nchunk once limit {_int(self.n_bodies)} exact compress no
 compute frontsum nearf reduce/chunk bodyofnear sum v_frontforce
 compute nspheres all property/chunk bodyofall count
-variable excess vector c_frontsum-c_nspheres
+variable excess vector c_frontsum-({limit})
 compute gapmin nearf reduce min v_gap
 compute vmax mobile reduce max vx vy vz
 compute vmin mobile reduce min vx vy vz
@@ -434,7 +465,7 @@ thermo_modify lost error
         self.cmd(f"group frozen molecule {ids}\ngroup mobile clear\ngroup mobile subtract all frozen")
         if zero_velocity:
             self.cmd("velocity frozen set 0.0 0.0 0.0 units box")
-            if self._noise_now:  # the rigid Langevin acts on the body, past setforce: integrate without them
+            if self._body_drag_now:  # the rigid Langevin acts on the body, past setforce: integrate without them
                 rigid = self._rigid_fix()
                 self.cmd(("unfix rig\n" if self._rig_defined else "")
                          + "group rigidfree clear\ngroup rigidfree subtract rigidatoms frozen\n" + rigid)
@@ -473,7 +504,7 @@ thermo_modify lost error
             cap = self.d["front_force_cap_gap_um"]
             body_force = np.bincount(self.body_of_atom, weights=np.where(free_atom, force, 0.0),
                                      minlength=self.n_bodies)
-            limit = self.counts * self.d["gamma_micro"] * self.d["critical_velocity_micro"]
+            limit = self.drag_ratio * self.d["gamma_micro"] * self.d["critical_velocity_micro"]
             hit = free_atom & ((body_force > limit)[self.body_of_atom] | (gap < cap))
         return np.unique(self.body_of_atom[hit])
 
@@ -507,6 +538,9 @@ thermo_modify lost error
     def write_restart(self, name: str) -> None:
         """Write a restart file ``name`` (relative to the run directory)."""
         self.cmd(f"write_restart {self.files(name)}")
+        aux = self.run_dir / (name + ".rigid")  # fix rigid's infile copy: the next restore writes its own
+        if self.rank == 0 and aux.exists():
+            aux.unlink()
 
     def close(self) -> None:
         try:

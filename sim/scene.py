@@ -127,6 +127,13 @@ SCHEMA: tuple[Key, ...] = (
       "deterministic force balance on the measured v_c, and thermal kicks over the\n"
       "model's few-kT capture barrier would lower the model's v_c) or \"on\" (the\n"
       "study's Langevin thermostat literally; docs/model.md)", choices=("on", "off")),
+    K("model", "drag", "free_draining", "choice",
+      '"free_draining" (default: the study\'s Langevin drag 6πη(σ/2) on every sphere; a\n'
+      "body of N spheres drags N times one sphere, 8.6x the solid disk for R = 4 µm) or\n"
+      '"stokes" (the body drags like the solid it stands for: a disk 12ηR translating,\n'
+      "32ηR³/3 rotating; a cube as its hydrodynamic-radius sphere; sim._drag,\n"
+      "docs/model.md). The body rule's limit is the body's own drag at v_c either way.",
+      choices=("free_draining", "stokes")),
     K("integration", "mass_scale", 1000.0, lo=1.0),
     K("integration", "timestep_s", 2e-5,
       doc="dt/(m·mass_scale/γ) = 0.29; 4e-5 runs 1.8x faster but raises S at the jam by\n"

@@ -251,29 +251,55 @@ def validate_model(out_dir, *, scale: float = 0.5, seeds=(1, 2, 3), compare=(), 
     only = (COMPACT_CASE, SLOW_CASE) if cases_only else None
     grid_axes = dict(velocities=tuple(grid_velocities_um_s), fractions=tuple(grid_volume_fractions))
     grid = _grid(out_dir / "grid", scale, seeds, {}, scheduler=scheduler, n_workers=n_workers, only=only, **grid_axes)
+    cube_only = ((0.18, 15.0),) if cases_only else None
+
+    def cube_rows_for(folder: str, changes: dict) -> dict:
+        if not cubes:
+            return {}
+        pts = _grid(out_dir / folder, scale, seeds, changes, scheduler=scheduler, n_workers=n_workers, shape="cube",
+                    only=cube_only)
+        return {pt: [dict(p, aligned=_cube_alignment(Path(p["run_dir"]))) for p in ps] for pt, ps in pts.items()}
+
+    cube_rows = cube_rows_for("cubes", {})
     compared = {}
     for key, value in compare:
-        log(f"validate-model: platelet grid with {key} = {value!r}")
-        compared[f"{key}={value}"] = _grid(out_dir / f"compare-{key}={value}", scale, seeds, {key: value},
-                                           scheduler=scheduler, n_workers=n_workers, only=only, **grid_axes)
-    cube_grid = (_grid(out_dir / "cubes", scale, seeds, {}, scheduler=scheduler, n_workers=n_workers, shape="cube",
-                       only=((0.18, 15.0),) if cases_only else None) if cubes else {})
+        label = f"{key}={value}"
+        log(f"validate-model: platelet grid{' and cubes' if cubes else ''} with {key} = {value!r}")
+        pts = _grid(out_dir / f"compare-{label}", scale, seeds, {key: value}, scheduler=scheduler,
+                    n_workers=n_workers, only=only, **grid_axes)
+        compared[label] = _Interpretation(pts, cube_rows_for(f"compare-{label}/cubes", {key: value}), scale)
     log("validate-model: measuring the study's cases")
-    cases = {name: [_case_details(Path(p["run_dir"])) for p in grid.get(pt, []) if p["status"] in ("ok", "cached")]
-             for name, pt in (("compact", COMPACT_CASE), ("slow", SLOW_CASE))}
-    travel = [_percolation_travel(Path(p["run_dir"])) for p in grid.get(COMPACT_CASE, [])
-              if p["status"] in ("ok", "cached")]
-    cube_rows = {pt: [dict(p, aligned=_cube_alignment(Path(p["run_dir"]))) for p in ps] for pt, ps in cube_grid.items()}
-    mechanism = _captures_summary([p["run_dir"] for ps in grid.values() for p in ps])
-    results = {"scale": scale, "seeds": seeds, "grid": _jsonable(grid), "compare": {k: _jsonable(v) for k, v in compared.items()},
+    default = _Interpretation(grid, cube_rows, scale)
+    cases, travel, mechanism = default.cases, default.travel, default.mechanism
+    results = {"scale": scale, "seeds": seeds, "grid": _jsonable(grid),
+               "compare": {k: _jsonable(v.grid) for k, v in compared.items()},
+               "compare_cubes": {k: _jsonable(v.cube_rows) for k, v in compared.items()},
+               "compare_numbers": {k: v.numbers_json() for k, v in compared.items()},
                "cubes": _jsonable(cube_rows), "cases": cases, "percolation_travel_um": travel, "mechanism": mechanism}
     figures = _figures(out_dir, cases, grid)
     report = out_dir / "VALIDATION.md"
     with atomic_path(report) as tmp:
-        tmp.write_text(_markdown(results, grid, compared, cube_rows, cases, travel, mechanism, figures, scale))
+        tmp.write_text(_markdown(results, default, compared, figures, scale))
     with atomic_path(out_dir / "validation.json") as tmp:
         tmp.write_text(json.dumps(results, indent=1, default=float))
     return Validation(out_dir=out_dir, report=report, figures=figures, results=results)
+
+
+class _Interpretation:
+    """One interpretation's measurements: its platelet grid, cube rows, the study's cases and every number."""
+
+    def __init__(self, grid: dict, cube_rows: dict, scale: float):
+        self.grid, self.cube_rows = grid, cube_rows
+        done = [(pt, p) for pt, ps in grid.items() for p in ps if p["status"] in ("ok", "cached")]
+        self.cases = {name: [_case_details(Path(p["run_dir"])) for pt, p in done if pt == case]
+                      for name, case in (("compact", COMPACT_CASE), ("slow", SLOW_CASE))}
+        self.travel = [_percolation_travel(Path(p["run_dir"])) for pt, p in done if pt == COMPACT_CASE]
+        self.mechanism = _captures_summary([p["run_dir"] for ps in grid.values() for p in ps])
+        self.rows = _number_rows(self.cases, self.travel, cube_rows, scale)
+        self.n_agree = sum(all(_agrees(p.get("structure"), v) for p in ps) for (_, v), ps in grid.items())
+
+    def numbers_json(self) -> dict:
+        return {name: {"mean": m, "sd": sd, "n": n, "within": ok} for name, _, _, _, m, sd, n, ok, _ in self.rows}
 
 
 def _jsonable(points: dict) -> dict:
@@ -366,18 +392,55 @@ def _figures(out_dir: Path, cases: dict, grid: dict) -> list:
     return paths
 
 
-def _markdown(results, grid, compared, cube_rows, cases, travel, mechanism, figures, scale) -> str:
+def _cube_table(cube_rows: dict) -> list[str]:
+    lines = ["| φ | v (µm/s) | classes | max density | face normal within 10° of x |", "| --- | --- | --- | --- | --- |"]
+    for (phi, v), ps in sorted(cube_rows.items()):
+        lines.append(f"| {phi:g} | {v:g} | {' / '.join(str(p.get('structure') or p['status']) for p in ps)} | "
+                     f"{_fmt(*_mean_sd(p.get('max_density') for p in ps)[:2])} | "
+                     f"{_fmt(*_mean_sd(p.get('aligned') for p in ps)[:2])} |")
+    return lines
+
+
+def _mechanism_line(mechanism: dict) -> list[str]:
+    if not mechanism["n"]:
+        return []
+    return [f"{mechanism['n']} captures: " + ", ".join(f"{k} {v:.0%}" for k, v in sorted(mechanism["causes"].items()))
+            + f"; median contact load of the other bodies / the body's limit (its drag at v_c): "
+              f"{_fmt(mechanism['median_contact_over_limit'])}."]
+
+
+def _interpretations_table(default, compared: dict) -> list[str]:
+    """Every number of the study under every interpretation, side by side."""
+    names = ["defaults"] + [f"`{k}`" for k in compared]
+    interps = [default] + list(compared.values())
+    lines = ["| quantity | study | " + " | ".join(names) + " |", "| --- | --- | " + " | ".join("---" for _ in names) + " |"]
+    lines.append("| Fig. 4 points agreeing on every seed | all | "
+                 + " | ".join(f"{i.n_agree} of {len(i.grid)}" for i in interps) + " |")
+    for k, row in enumerate(default.rows):
+        name, ref, tol = row[:3]
+        cells = []
+        for i in interps:
+            _, _, _, _, m, sd, n, ok, _ = i.rows[k]
+            cells.append("—" if m is None else _fmt(m, sd) + ("" if ok else " ✗"))
+        lines.append(f"| {name} | {ref:g} ± {tol:g} | " + " | ".join(cells) + " |")
+    lines.append("| median contact load / limit (captures before the jam) | — | "
+                 + " | ".join(_fmt(i.mechanism["median_contact_over_limit"]) for i in interps) + " |")
+    return lines
+
+
+def _markdown(results, default, compared, figures, scale) -> str:
     import sim
 
+    grid, cube_rows, cases, travel = default.grid, default.cube_rows, default.cases, default.travel
     defaults = sim.load_scene({"name": "d"}).params["model"]
     seeds = results["seeds"]
-    n_walls = sum(all(_agrees(p.get("structure"), v) for p in ps) for (phi, v), ps in grid.items())
+    n_walls = default.n_agree
     cases_only = set(grid) <= {COMPACT_CASE, SLOW_CASE}
     lines = [f"# The model next to the study (scale {scale:g}, seeds {', '.join(map(str, seeds))})", "",
              f"Made by `tomocompare validate-model --scale {scale:g} --seeds {len(seeds)}"
              + "".join(f" --compare {k}" for k in compared) + (" --cases-only" if set(grid) <= {COMPACT_CASE, SLOW_CASE}
                                                               else "") + "`. Model defaults: engulfment "
-             f"`{defaults['engulfment']}`, thermal noise `{defaults['thermal_noise']}`, free-draining drag, side "
+             f"`{defaults['engulfment']}`, thermal noise `{defaults['thermal_noise']}`, drag `{defaults['drag']}`, side "
              "walls, structure measured at the jam frame (30 % of the particles initially present, counted there).",
              "", (f"**Phase diagram (Fig. 4): {n_walls} of {len(grid)} grid points agree with the study on every seed.**"
                   if not cases_only else "**The study's cases only (no phase-diagram verdict).**"),
@@ -389,26 +452,26 @@ def _markdown(results, grid, compared, cube_rows, cases, travel, mechanism, figu
               "", "## The study's numbers", "",
               "| quantity | study | tolerance | model (mean ± sd) | seeds | within | source / note |",
               "| --- | --- | --- | --- | --- | --- | --- |"]
-    for name, ref, tol, src, m, sd, n, ok, note in _number_rows(cases, travel, cube_rows, scale):
+    for name, ref, tol, src, m, sd, n, ok, note in default.rows:
         verdict = "—" if ok is None else ("yes" if ok else "**no**")
         lines.append(f"| {name} | {ref:g} | ±{tol:g} | {_fmt(m, sd)} | {n} | {verdict} | {src}"
                      f"{'; ' + note if note else ''} |")
     if cube_rows:
-        lines += ["", "## Fig. 6 — cubes", "", "| φ | v (µm/s) | classes | max density | face normal within 10° of x |",
-                  "| --- | --- | --- | --- | --- |"]
-        for (phi, v), ps in sorted(cube_rows.items()):
-            lines.append(f"| {phi:g} | {v:g} | {' / '.join(str(p.get('structure') or p['status']) for p in ps)} | "
-                         f"{_fmt(*_mean_sd(p.get('max_density') for p in ps)[:2])} | "
-                         f"{_fmt(*_mean_sd(p.get('aligned') for p in ps)[:2])} |")
+        lines += ["", "## Fig. 6 — cubes", ""] + _cube_table(cube_rows)
     lines += ["", "## Where the capturing force comes from (captures.csv, before the jam, all grid runs)", ""]
-    if mechanism["n"]:
-        lines.append(f"{mechanism['n']} captures: " + ", ".join(f"{k} {v:.0%}" for k, v in sorted(mechanism["causes"].items()))
-                     + f"; median contact load of the other bodies / the body's limit N·γ·v_c: "
-                       f"{_fmt(mechanism['median_contact_over_limit'])}.")
-    for label, pts in compared.items():
-        n_ok = sum(all(_agrees(p.get("structure"), v) for p in ps) for (phi, v), ps in pts.items())
-        lines += ["", f"## Interpretation: `{label}` ({n_ok} of {len(pts)} grid points agree on every seed)", ""]
-        lines += _grid_table(pts)
+    lines += _mechanism_line(default.mechanism)
+    if compared:
+        lines += ["", "## Every interpretation, number by number", "",
+                  "Each column is the same grid and seeds with one scene key changed (mean ± sd over seeds; ✗: "
+                  "outside the study's tolerance).", ""]
+        lines += _interpretations_table(default, compared)
+    for label, interp in compared.items():
+        lines += ["", f"## Interpretation: `{label}` ({interp.n_agree} of {len(interp.grid)} grid points agree on "
+                      "every seed)", ""]
+        lines += _grid_table(interp.grid)
+        if interp.cube_rows:
+            lines += ["", "Cubes:", ""] + _cube_table(interp.cube_rows)
+        lines += [""] + _mechanism_line(interp.mechanism)
     lines += ["", "## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures]
     lines += ["", "Per-seed phase diagrams: `grid/seed*/phase_diagram.png`; every run directory under "
                   "`grid/seed*/points/`."]

@@ -14,8 +14,9 @@ from sim._run import Model, prepare_run
 V_C = 35.0  # µm/s, the scenes' critical velocity (docs/contracts.md); δ = 20.5 nm
 
 
-def _push(one_body_scene, tmp_path, shape, v, **kw):
-    res = sim.run(one_body_scene(shape, v_um_s=v, **kw), tmp_path / f"{shape}-{v:.2f}-{kw.get('engulfment')}")
+def _push(one_body_scene, tmp_path, shape, v, *, drag="free_draining", **kw):
+    scene = one_body_scene(shape, v_um_s=v, **kw).replace(model={"drag": drag})
+    res = sim.run(scene, tmp_path / f"{shape}-{v:.2f}-{kw.get('engulfment')}-{drag}")
     last = res.trajectory().frame(-1)
     gap_um = last["x"][0] - last.meta["front_lo_um"] - 0.5  # sphere surface to front
     return res, gap_um
@@ -102,6 +103,76 @@ def test_free_body_reaches_drag_terminal_velocity(one_body_scene, tmp_path):
     drag_measured = n * gamma_kg_s * v_target_um_s / v[0]
     stokes_broadside = 16 * 1.8e-3 * 4.0e-6
     assert n == 49 and drag_measured / stokes_broadside == pytest.approx(49 * 3 * math.pi * 1.0 / (16 * 4.0), rel=0.02)
+
+
+def _free_platelet_motion(one_body_scene, tmp_path, drag, *, force_per_sphere_N, torque_y_Nm, normal):
+    """Velocity (µm/s) and rotation rate of the normal about y (rad/s) of a free R = 4 µm platelet under a
+    constant force per sphere along x and a constant torque about y, in steady state (production drag)."""
+    scene = one_body_scene("platelet", v_um_s=0.0, x_um=20.0, box=40.0, normal=normal, radius_um=4.0,
+                           mass_scale=1000.0, timestep_s=2e-5)
+    scene = scene.replace(model={"drag": drag})
+    prepare_run(scene, tmp_path / drag)
+    model = Model(tmp_path / drag, log=False)
+    try:
+        model.create()
+        model.cmd("unfix drag\nunfix setf\nunfix rig\nunfix nves\n" + model._drag_fixes())
+        f = U.to_lammps(force_per_sphere_N, "force_N")
+        torque = U.to_lammps(torque_y_Nm * 1e6, "force_N")  # N·m → N·µm: micro torque is force × µm
+        model.cmd(f"fix push all addforce {f:.12g} 0.0 0.0\nfix turn all addtorque 0.0 {torque:.12g} 0.0")
+        model.advance(1000, pre=True)  # 20 ms ≫ the relaxation times (≤ 0.6 ms)
+        x0 = model.positions_um()
+        model.advance(250, pre=False)
+        x1 = model.positions_um()
+        n = int(model.counts[0])
+    finally:
+        model.close()
+
+    def normal_of(x):
+        nv = np.linalg.svd(x - x.mean(axis=0), full_matrices=False)[2][-1]
+        return nv * np.sign(nv[0])
+
+    dt_s = 250 * 2e-5
+    v = (x1.mean(axis=0) - x0.mean(axis=0)) / dt_s
+    n0, n1 = normal_of(x0), normal_of(x1)
+    omega_y = np.arcsin(np.cross(n0, n1)[1]) / dt_s
+    return n, v, omega_y
+
+
+def test_stokes_drag_gives_a_free_platelet_the_disk_resistances(one_body_scene, tmp_path):
+    """``[model] drag = "stokes"``: a free platelet of N = 49 spheres translates and turns as the thin disk
+    of radius R_s = σ(√(N/π) + ½) = 4.45 µm does in Stokes flow: force F → v = F/(12ηR_s) (the orientation
+    average of broadside 16ηR and edgewise 32ηR/3), torque T → ω = T/(32ηR_s³/3) — Lamb's disk, analytic.
+    Free draining (the default) the same platelet drags N·6πη(σ/2) = 8.6× more and turns against
+    γ·Σr⊥² (the sphere lattice's own second moment)."""
+    eta, n_expected = 1.8e-3, 49
+    r_s_m = (math.sqrt(n_expected / math.pi) + 0.5) * 1e-6
+    gamma_t, gamma_r = 12 * eta * r_s_m, (32 / 3) * eta * r_s_m**3
+    f_total, torque = gamma_t * 20e-6, gamma_r * 2.0  # 20 µm/s and 2 rad/s under Stokes drag
+    n, v, omega = _free_platelet_motion(one_body_scene, tmp_path, "stokes", force_per_sphere_N=f_total / 49,
+                                        torque_y_Nm=torque, normal=(1.0, 0.0, 0.0))
+    assert n == n_expected
+    assert v[0] == pytest.approx(20.0, rel=0.02) and abs(v[1]) < 0.2 and abs(v[2]) < 0.2
+    assert omega == pytest.approx(2.0, rel=0.03)
+    # the same loads, free draining: v = F/(Nγ) and ω = T/(γ Σ y²) for a platelet facing x turning about y
+    n, v_fd, omega_fd = _free_platelet_motion(one_body_scene, tmp_path, "free_draining",
+                                              force_per_sphere_N=f_total / 49, torque_y_Nm=torque,
+                                              normal=(1.0, 0.0, 0.0))
+    gamma_s = U.stokes_drag_kg_s(0.5, eta)
+    offsets = sim._bodies.platelet_offsets_um(4.0)
+    assert v_fd[0] == pytest.approx(f_total / (49 * gamma_s) * 1e6, rel=0.02)
+    assert omega_fd == pytest.approx(torque / (gamma_s * np.sum(offsets[:, 0] ** 2) * 1e-12), rel=0.03)
+    assert v[0] / v_fd[0] == pytest.approx(49 * gamma_s / gamma_t, rel=0.03)
+
+
+@pytest.mark.parametrize("drag", ["free_draining", "stokes"])
+def test_an_isolated_body_is_engulfed_at_v_c_whatever_the_drag(one_body_scene, tmp_path, drag):
+    """Body rule, flat platelet facing the front: pushed at 0.9 v_c, engulfed at 1.1 v_c under either drag,
+    because the limit is the body's own drag at v_c (free draining N·γ·v_c, Stokes 12ηR_s·v_c)."""
+    kw = dict(radius_um=3.0, engulfment="body", drag=drag)
+    pushed, _ = _push(one_body_scene, tmp_path, "platelet", 0.9 * V_C, **kw)
+    assert pushed.engulfed_fraction == 0.0 and pushed.stop_reason == "max_time"
+    engulfed, _ = _push(one_body_scene, tmp_path, "platelet", 1.1 * V_C, **kw)
+    assert engulfed.engulfed_fraction == 1.0
 
 
 def test_thermal_noise_gives_a_free_body_its_stokes_einstein_diffusion(one_body_scene, tmp_path):
@@ -196,13 +267,16 @@ def _stack_scene(n_platelets, v_um_s, *, radius_um=2.0, gap_um=0.12, max_time_s=
         "output": {"frame_interval_s": 0.01}, "stop": {"max_time_s": max_time_s, "at_jam": False}})
 
 
-@pytest.mark.parametrize("m, v_over_vc, engulfed", [(4, 0.2, False), (4, 0.3, True), (2, 0.4, False), (2, 0.6, True)])
-def test_a_body_pushing_others_is_engulfed_once_their_drag_exceeds_its_limit(tmp_path, m, v_over_vc, engulfed):
+@pytest.mark.parametrize("m, v_over_vc, engulfed, drag", [(4, 0.2, False, "free_draining"), (4, 0.3, True, "free_draining"),
+                                                           (2, 0.4, False, "free_draining"), (2, 0.6, True, "free_draining"),
+                                                           (4, 0.2, False, "stokes"), (4, 0.3, True, "stokes")])
+def test_a_body_pushing_others_is_engulfed_once_their_drag_exceeds_its_limit(tmp_path, m, v_over_vc, engulfed, drag):
     """Capture force balance for a body pushing others: a stack of m flat platelets (N spheres each) pushed at
     v carries drag m·N·γ·v, all of it through the platelet touching the front, whose limit is N·γ·v_c: it is
-    engulfed exactly when m·v > v_c (body rule), whatever N. This is how a growing layer of pushed particles
-    is captured below v_c."""
-    res = sim.run(_stack_scene(m, v_over_vc * V_C, max_time_s=0.4), tmp_path / "r")
+    engulfed exactly when m·v > v_c (body rule), whatever N and whatever the drag model (Stokes: each body's
+    drag and limit are 12ηR_s instead of N·γ, the ratio is the same). This is how a growing layer of pushed
+    particles is captured below v_c."""
+    res = sim.run(_stack_scene(m, v_over_vc * V_C, max_time_s=0.4).replace(model={"drag": drag}), tmp_path / "r")
     tr = res.trajectory()
     first = tr.frame(-1)["engulfed"][0] == 1
     assert first == engulfed

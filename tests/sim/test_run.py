@@ -18,11 +18,12 @@ def _tiny_scene(**over):
     return sim.load_scene(raw)
 
 
-@pytest.mark.parametrize("noise", ["off", "on"])
-def test_resume_continues_without_losing_or_repeating_a_frame(tmp_path, noise):
+@pytest.mark.parametrize("noise, drag", [("off", "free_draining"), ("on", "free_draining"), ("off", "stokes")])
+def test_resume_continues_without_losing_or_repeating_a_frame(tmp_path, noise, drag):
     """Interrupted mid-frame and resumed, a run gives the uninterrupted run's frames exactly, with and
-    without thermal noise (every frame is a restart point in both: sim._run.execute)."""
-    scene = _tiny_scene(model={"temperature_K": 273.0, "thermal_noise": noise})
+    without thermal noise, with either drag (every frame is a restart point: sim._run.execute; the Stokes
+    bodies' mass, inertia and momenta are rewritten from the restart's state at every reload)."""
+    scene = _tiny_scene(model={"temperature_K": 273.0, "thermal_noise": noise, "drag": drag})
     steps = frame_steps(scene)
     whole = sim.run(scene, tmp_path / "whole")
     part = sim.run(scene, tmp_path / "part", max_steps=3 * steps + steps // 2)  # 3.5 frames' worth of steps

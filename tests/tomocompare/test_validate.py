@@ -12,11 +12,16 @@ def test_fronts_above_the_critical_velocity_engulf_and_the_report_holds_every_st
     """φ 0.18 at 40 µm/s > v_c = 35 µm/s in a 0.3-scale box: an isolated body cannot be pushed faster than v_c,
     so the suspension is engulfed where the fronts meet it — the study's class at 40 µm/s (Fig. 4)."""
     v = validate_model(tmp_path / "val", scale=0.3, seeds=(1,), cubes=False, grid_velocities_um_s=(40.0,),
-                       grid_volume_fractions=(0.18,), n_workers=1, log=lambda *a: None)
+                       grid_volume_fractions=(0.18,), compare=[("model.drag", "stokes")], n_workers=1,
+                       log=lambda *a: None)
     text = v.report.read_text()
     assert "| 0.18 | 40 | engulfed | engulfed |" in text and "1 of 1 grid points agree" in text
     for name, (ref, tol, _) in STUDY.items():  # every number of the study, with its value and tolerance
         assert f"| {name} | {ref:g} | ±{tol:g} |" in text
+        assert f"| {name} | {ref:g} ± {tol:g} | " in text  # and in the table of every interpretation
+    # the interpretation's own column and grid: an isolated body is engulfed above v_c whatever the drag
+    assert "| quantity | study | defaults | `model.drag=stokes` |" in text
+    assert "| Fig. 4 points agreeing on every seed | all | 1 of 1 | 1 of 1 |" in text
     res = json.loads((tmp_path / "val" / "validation.json").read_text())
     point = res["grid"]["phi=0.18,v=40"][0]
     assert point["structure"] == "engulfed" and point["engulfed_fraction"] > 0.3
