@@ -27,8 +27,9 @@ from ._structure import (ENGULFED_THRESHOLD, SANDWICH_RATIO, classify_structure,
 from ._structure_tensor import structure_tensor_normals, structure_tensor_orientation
 from ._walls import (axial_angle_deg, box_slab_volumes, detect_wall_normal, frame_angles, parse_wall_normal, projected_profile,
                      reduced_wall_profiles, wall_frame, wall_spacing)
-from ._threshold import (IMAGEJ_METHODS, THRESHOLD_METHODS, StackHistogram, parse_threshold, stack_histogram,
-                         threshold_level, threshold_value)
+from ._threshold import (DEFAULT_METHOD as DEFAULT_THRESHOLD_METHOD, IMAGEJ_METHODS,
+                         SAMPLE_METHOD as SAMPLE_THRESHOLD_METHOD, THRESHOLD_METHODS, StackHistogram, default_threshold,
+                         parse_threshold, stack_histogram, threshold_level, threshold_value)
 from ._wall import estimate_wavelength, find_walls, wall_limits
 
 __all__ = [
@@ -51,5 +52,5 @@ __all__ = [
     "find_walls", "parse_wall_normal", "wall_frame", "frame_angles", "detect_wall_normal", "projected_profile",
     "reduced_wall_profiles", "wall_spacing", "axial_angle_deg", "box_slab_volumes",
     "IMAGEJ_METHODS", "THRESHOLD_METHODS", "StackHistogram", "stack_histogram", "threshold_level", "threshold_value",
-    "parse_threshold",
+    "parse_threshold", "default_threshold", "DEFAULT_THRESHOLD_METHOD", "SAMPLE_THRESHOLD_METHOD",
 ]

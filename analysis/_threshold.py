@@ -28,6 +28,19 @@ and so on for ``huang, intermodes, li, maxentropy, mean, minerror, minimum, mome
 percentile, renyientropy, shanbhag, triangle, yen``. ``midpoint`` (ours, not ImageJ's) is half-way
 between the grey values of the two class peaks on either side of Otsu's level: it preserves the
 volume of blurred step edges.
+
+Defaults (:func:`default_threshold`): a command measuring a whole stack the way Fiji does (``profile``
+along x, y or z over every voxel) thresholds by ``otsu`` (:data:`DEFAULT_METHOD`), the value Fiji
+shows. A route that measures fractions of a *sample* — walls along any normal, inside a mask, a
+cylindrical field of view or an ROI — thresholds by ``midpoint`` (:data:`SAMPLE_METHOD`) on the
+histogram of the sample's voxels only (``stack_histogram(mask=...)``, as Fiji's stack histogram
+within a selection). Why: the solid of a lamellar sample is a minority phase (≈ 20–30 % of it) and
+its thin platelets are mostly rim; Otsu's split between the class *means* follows the class sizes
+and the partial-volume voxels and sits near the matrix (on the 8-bit reconstructions of
+``benchmarks/bench_walls.py``: 104 of 255 with the pure levels at 51 and 204, the walls' peak
+density over by up to 0.044); the class *peaks* do not move with the class sizes, and half-way
+between them a blurred face is cut where it was. Outside the field of view a reconstruction is
+constant (often 0): that peak is not the sample's matrix, so the histogram is the sample's.
 """
 
 from __future__ import annotations
@@ -42,7 +55,7 @@ from ._imagej_methods import INT_MAX, METHODS, java_round
 from ._numba import njit
 
 __all__ = ["THRESHOLD_METHODS", "IMAGEJ_METHODS", "StackHistogram", "stack_histogram", "threshold_level",
-           "threshold_value", "parse_threshold"]
+           "threshold_value", "parse_threshold", "DEFAULT_METHOD", "SAMPLE_METHOD", "default_threshold"]
 
 #: ImageJ's Auto Threshold names (``AutoThresholder.Method``), lower case, in ImageJ's order.
 IMAGEJ_METHODS = ("default", "huang", "intermodes", "isodata", "ij_isodata", "li", "maxentropy", "mean",
@@ -51,6 +64,31 @@ IMAGEJ_METHODS = ("default", "huang", "intermodes", "isodata", "ij_isodata", "li
 #: Every method name :func:`threshold_value` accepts (ImageJ's, then ours).
 THRESHOLD_METHODS = IMAGEJ_METHODS + ("midpoint",)
 NBINS = 256
+#: The default method of a whole stack measured as Fiji measures it (module notes).
+DEFAULT_METHOD = "otsu"
+#: The default method inside a sample: walls along any normal, a mask, field of view or ROI (module notes).
+SAMPLE_METHOD = "midpoint"
+
+
+def default_threshold(threshold=None, *, sample: bool = False):
+    """``threshold`` when given, else the default of the route (module notes).
+
+    Parameters
+    ----------
+    threshold : str, float or None
+        A method, a grey value, or None for the default.
+    sample : bool
+        The route measures fractions of a sample (walls along any normal, a mask, field of view or
+        ROI): :data:`SAMPLE_METHOD` on the sample's histogram; else :data:`DEFAULT_METHOD`, Fiji's.
+
+    Returns
+    -------
+    str or float
+        As :func:`parse_threshold` returns it.
+    """
+    if threshold is None:
+        return SAMPLE_METHOD if sample else DEFAULT_METHOD
+    return parse_threshold(threshold)
 
 
 # ----------------------------------------------------------------------------- histogram
@@ -130,10 +168,14 @@ def _bit_depth(dtype) -> int:
     return 32
 
 
-def _slabs(data, slab: int):
+def _slabs(data, slab: int, mask=None):
+    """(z0, values) per z-slab: the slab, or (``mask`` given) its voxels where the mask is true, 1-D."""
     nz = data.shape[0]
     for z0 in range(0, nz, slab):
-        yield z0, np.asarray(data[z0:min(nz, z0 + slab)])
+        block = np.asarray(data[z0:min(nz, z0 + slab)])
+        if mask is not None:
+            block = block[np.asarray(mask[z0:min(nz, z0 + slab)], bool)]
+        yield z0, block
 
 
 def _bins_of_levels(levels: np.ndarray, lo: float, hi: float) -> np.ndarray:
@@ -155,11 +197,13 @@ def _float_hist(values, lo, scale, out):
         out[b] += 1
 
 
-def stack_histogram(data, *, source=None, value_range=None, slab: int = 32) -> StackHistogram:
+def stack_histogram(data, *, source=None, value_range=None, slab: int = 32, mask=None) -> StackHistogram:
     """ImageJ's 256-bin stack histogram of a stack (numpy, dask, zarr or h5py array).
 
     One pass over z-slabs for 8/16-bit (per-level counts, then binned), two for float (range, then
     bins; one when ``value_range`` is given). Peak memory: one slab (and 512 KiB of level counts).
+    With ``mask``, the voxels where it is true only (their min, max and counts), as ImageJ's stack
+    histogram within a selection.
 
     Parameters
     ----------
@@ -170,6 +214,8 @@ def stack_histogram(data, *, source=None, value_range=None, slab: int = 32) -> S
     value_range : (float, float), optional
         Float stacks: the stack's known (min, max), which saves the first pass (not checked; the
         finiteness check is skipped too).
+    mask : array_like of bool, shape (nz, ny, nx), optional
+        The voxels counted (the sample); None: every voxel.
 
     Returns
     -------
@@ -178,16 +224,23 @@ def stack_histogram(data, *, source=None, value_range=None, slab: int = 32) -> S
     Raises
     ------
     InputError
-        NaN or inf in a float stack (naming the slice), or an empty stack.
+        NaN or inf in a float stack (naming the slice), an empty stack, a mask of another shape or an
+        empty mask.
     """
     dtype = np.dtype(getattr(data, "dtype", np.float64))
     if int(np.prod(data.shape)) == 0:
         raise InputError(f"empty stack of shape {tuple(data.shape)}: no histogram", file=source)
+    if mask is not None:
+        if tuple(np.shape(mask)) != tuple(data.shape):
+            raise InputError(f"histogram mask shape {tuple(np.shape(mask))} differs from the stack's "
+                             f"{tuple(data.shape)}", file=source)
+        if not np.any(mask):
+            raise InputError("the histogram mask holds no voxel", file=source)
     depth = _bit_depth(dtype)
     if depth in (8, 16):
         n = 256 if depth == 8 else 65536
         per_level = np.zeros(n, np.int64)
-        for _, block in _slabs(data, slab):
+        for _, block in _slabs(data, slab, mask):
             per_level += np.bincount(block.reshape(-1).view(np.uint8) if block.dtype == np.bool_
                                      else block.reshape(-1), minlength=n)
         present = np.flatnonzero(per_level)
@@ -205,16 +258,19 @@ def stack_histogram(data, *, source=None, value_range=None, slab: int = 32) -> S
     else:
         lo, hi = math.inf, -math.inf
         for z0, block in _slabs(data, slab):
+            sel = None if mask is None else np.asarray(mask[z0:z0 + block.shape[0]], bool)
             if block.dtype.kind == "f":
-                bad = ~np.isfinite(block)
+                bad = ~np.isfinite(block) if sel is None else ~np.isfinite(block) & sel
                 if bad.any():
                     z = z0 + int(np.nonzero(bad.any(axis=(1, 2)))[0][0])
                     v = block[z - z0][bad[z - z0]][0]
                     raise InputError(f"value {v} is not finite (NaN/inf in a float stack)", file=source,
                                      slice_=z)
-            lo, hi = min(lo, float(block.min())), max(hi, float(block.max()))
+            values = block if sel is None else block[sel]
+            if values.size:
+                lo, hi = min(lo, float(values.min())), max(hi, float(values.max()))
     counts = np.zeros(NBINS, np.int64)
-    for _, block in _slabs(data, slab):
+    for _, block in _slabs(data, slab, mask):
         if hi > lo:
             values = np.ascontiguousarray(block).reshape(-1)
             if values.dtype.kind not in "f":

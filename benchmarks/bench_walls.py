@@ -8,6 +8,9 @@ detected, the field of view detected, rings and cupping flattened, density from 
 (levels 51, 204), orientation with the default structure-tensor window (4 voxels = 2 µm); the reference is the exact table
 route along the true normal over the box. Errors: normal angle (deg), λ relative error, max density
 and FWHM differences. Baseline in the same run: the same stack thresholded at mid-grey (voxel counts).
+The default route (``profile STACK --axis auto --fov auto`` and nothing else: voxel counts at the
+default threshold, the midpoint of the sample's histogram, no flattening) is measured too
+(``default_*`` keys).
 
     python benchmarks/bench_walls.py [--json benchmarks/results_walls.json]
 
@@ -66,6 +69,8 @@ def run(seed: int = 1) -> list[dict]:
         base = measure(stack, axis="auto", bins=20, percolation=False, orientation=False, fov="auto",
                        threshold=127.5).summary
         t6 = time.perf_counter()
+        dflt = measure(stack, axis="auto", bins=20, percolation=False, fov="auto").summary  # the CLI's defaults
+        t7 = time.perf_counter()
         case = f"normal {a}° in-plane, {b}° out"
         err = dict(normal_error_deg=an.axial_angle_deg(got["wall_normal"], n),
                    normal_uncertainty_deg=got["wall_normal_uncertainty_deg"],
@@ -74,14 +79,21 @@ def run(seed: int = 1) -> list[dict]:
                    max_density_error=got["max_density"] - ref["max_density"],
                    fwhm_deg=got["orientation_fwhm_deg"], fwhm_table_deg=ref["orientation_fwhm_deg"],
                    fwhm_error_deg=got["orientation_fwhm_deg"] - ref["orientation_fwhm_deg"], n_walls=got["n_walls"],
-                   n_particles=len(table))
+                   n_particles=len(table), default_time_s=t7 - t6,
+                   default_threshold=f"{dflt['threshold_method']} = {dflt['threshold_value']:g}",
+                   default_normal_error_deg=an.axial_angle_deg(dflt["wall_normal"], n),
+                   default_wavelength_rel_error=dflt["wavelength_um"] / 11.0 - 1, default_n_walls=dflt["n_walls"],
+                   default_max_density=dflt["max_density"],
+                   default_max_density_error=dflt["max_density"] - ref["max_density"],
+                   default_fwhm_deg=dflt["orientation_fwhm_deg"],
+                   default_fwhm_error_deg=dflt["orientation_fwhm_deg"] - ref["orientation_fwhm_deg"])
         rows.append(dict(stage="walls", case=case, setting="auto normal + fov + flatten + grey density",
                          time_s=t5 - t4, error=err["max_density_error"], error_metric="max density − table",
                          baseline_time_s=t6 - t5, ratio=(t6 - t5) / (t5 - t4),
                          baseline_error=base["max_density"] - ref["max_density"],
                          baseline="threshold at mid-grey (voxel counts), no orientation",
                          times_s=dict(generate=t1 - t0, voxelize=t2 - t1, render=t3 - t2, table_profile=t4 - t3,
-                                      stack_profile=t5 - t4), **err))
+                                      stack_profile=t5 - t4, default_profile=t7 - t6), **err))
         print(json.dumps(rows[-1]), flush=True)
     return rows
 

@@ -26,8 +26,10 @@ SUMMARY_KEYS = ("n_particles", "volume_fraction", "max_density", "wall_thickness
                 "orientation_mean_deg", "orientation_fwhm_deg", "tilt_mean_deg", "order_parameter_S",
                 "percolation_threshold_estimate", "largest_cluster_fraction", "n_clusters", "spans", "structure",
                 "wall_normal", "wall_normal_uncertainty_deg", "n_walls", "wavelength_sd_um")
-#: Threshold of grayscale stacks when none is given (ImageJ's Otsu on the raw stack histogram).
-DEFAULT_THRESHOLD = "otsu"
+#: Threshold of grayscale stacks along a named axis over the whole stack when none is given (ImageJ's Otsu on
+#: the raw stack histogram, as Fiji shows it); inside a sample boundary or along any other normal the default is
+#: :data:`analysis.SAMPLE_THRESHOLD_METHOD` on the sample's histogram (:func:`analysis.default_threshold`).
+DEFAULT_THRESHOLD = an.DEFAULT_THRESHOLD_METHOD
 #: Where a grayscale stack's density profile comes from (``measure(density=...)``).
 DENSITY_SOURCES = ("voxels", "grey")
 _FINE_WIDTH_UM = 0.25

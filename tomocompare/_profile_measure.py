@@ -16,12 +16,13 @@ import numpy as np
 import analysis as an
 from analysis import InputError, ParticleTable, Volume
 
-from ._profile_common import (DEFAULT_THRESHOLD, ProfileResult, check_bins, check_tolerance, check_volume_options,
+from ._profile_common import (ProfileResult, check_bins, check_tolerance, check_volume_options,
                               clean, wavelength_arg)
 from ._profile_table import measure_table
 from ._profile_volume import measure_volume, stack_grey_levels, threshold_value
 from ._profile_walls import measure_table_walls, measure_volume_walls, walls_dict, walls_of_profile
 from ._run_dir import frame_with_meta, open_frames, run_wall_table  # noqa: F401  (re-exported)
+from ._sample_mask import check_sample_options, prepare_stack
 from .io import read_volume, split_dataset_path
 
 __all__ = ["measure", "input_kind", "load", "frame_with_meta", "open_frames", "check_time_lapse"]
@@ -93,7 +94,7 @@ def load(source, voxel_size, memory_limit=None):
 
 
 def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: int = 26, voxel_size=None,
-            threshold=DEFAULT_THRESHOLD, contact_tolerance_um: float = an.DEFAULT_CONTACT_TOLERANCE_UM, box_um=None,
+            threshold=None, contact_tolerance_um: float = an.DEFAULT_CONTACT_TOLERANCE_UM, box_um=None,
             percolation: bool = True, orientation: bool = True, sigma_window_um=None,
             density: str = "voxels", mask=None, fov=None, roi_um=None, flatten=None,
             grey_levels=None, memory_limit=None, scheduler=None) -> ProfileResult:
@@ -119,13 +120,18 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
         Volume connected regions.
     voxel_size : float or (z, y, x), optional
         µm; overrides or supplies a stack's calibration.
-    threshold : str or float
+    threshold : str, float or None
         Grayscale stacks: voxels at or above the threshold are solid (ImageJ's rule). A method of
         :data:`analysis.THRESHOLD_METHODS` — ImageJ's Auto Threshold names (``"default"``, ``"otsu"``,
         ``"isodata"``, ``"li"``, ``"triangle"``, ``"huang"``, ``"mean"``, ``"maxentropy"``, ...), computed
-        as ImageJ does on the 256-bin histogram of the whole raw stack with *Stack histogram* and a dark
-        background, so the value equals Fiji's — or a grey value (raw units). Default ``"otsu"``.
-        The method and the value are in the summary (``threshold_method``, ``threshold_value``).
+        as ImageJ does on the 256-bin histogram of the raw stack with *Stack histogram* and a dark
+        background (within a mask, field of view or ROI: of the sample's voxels, after ``flatten``), so
+        the value equals Fiji's — or a grey value (raw units). None (default): the route's default
+        (:func:`analysis.default_threshold`): ``"otsu"`` along a named axis over the whole stack (what
+        Fiji shows, :data:`DEFAULT_THRESHOLD`), ``"midpoint"`` along any other normal or within a sample
+        boundary (volume-preserving for a minority solid of thin platelets; the notes of
+        :mod:`analysis._threshold`). The method and the value are in the summary (``threshold_method``,
+        ``threshold_value``).
     density : {"voxels", "grey"}
         Grayscale stacks: the density profile from the voxels above the threshold (default), or
         from the grey values — each layer's mean grey value between the measured background and
@@ -172,12 +178,12 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
     mode, normal, axis_name = an.parse_wall_normal(axis)
     bins = check_bins(bins)
     wavelength_arg(wavelength)
-    an.parse_threshold(threshold)
+    if threshold is not None:
+        an.parse_threshold(threshold)
     contact_tolerance_um = check_tolerance(contact_tolerance_um)
+    check_sample_options(mask=mask, fov=fov, roi_um=roi_um, flatten=flatten)
     data = load(source, voxel_size, memory_limit)
     name = str(source) if not isinstance(source, (ParticleTable, Volume)) else getattr(source, "source", None)
-    if flatten not in (None, "radial"):
-        raise InputError(f"flatten must be 'radial' or None, got {flatten!r}")
     bounded = (mask is not None or (fov is not None and str(fov).strip().lower() != "none") or roi_um is not None
                or flatten is not None)
     if mode == "axis" and not bounded:  # a named axis over the whole box
@@ -239,16 +245,10 @@ def _measure_walls(data, *, mode, normal, name, wavelength, bins, connectivity, 
         return measure_table_walls(data, mode=mode, normal=normal, name=name, wavelength=wavelength, bins=bins,
                                    box_um=box_um, roi_um=roi_um, percolation=percolation, orientation=orientation,
                                    contact_tolerance_um=contact_tolerance_um)
-    from ._sample_mask import radial_flatten, sample_mask
-
     check_volume_options(connectivity, density)
-    smask, info = sample_mask(data, mask=mask, fov=fov, roi_um=roi_um)
-    if flatten == "radial":
-        centre = (info.get("fov") or {}).get("centre_xy_um")
-        data = radial_flatten(data, mask=smask, centre_xy_um=centre,
-                              target=None if grey_levels is None else float(grey_levels[0]))
+    data, smask, info = prepare_stack(data, mask=mask, fov=fov, roi_um=roi_um, flatten=flatten, grey_levels=grey_levels)
     warnings = []
-    thr_method, thr = threshold_value(data, threshold, warnings)
+    thr_method, thr = threshold_value(data, threshold, warnings, sample=True, mask=smask)
     grey = None
     if density == "grey" and data.kind == "grayscale":
         grey = stack_grey_levels(data, warnings, grey_levels)
@@ -258,7 +258,7 @@ def _measure_walls(data, *, mode, normal, name, wavelength, bins, connectivity, 
     return measure_volume_walls(data, mode=mode, normal=normal, name=name, wavelength=wavelength, bins=bins,
                                 connectivity=connectivity, thr=thr, percolation=percolation, orientation=orientation,
                                 sigma_window_um=sigma_window_um, mask=smask, mask_info=info, warnings=warnings,
-                                grey=grey)
+                                grey=grey, thr_method=thr_method)
 
 
 def check_time_lapse(path, kind: str, time_lapse: bool) -> None:

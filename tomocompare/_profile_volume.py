@@ -22,22 +22,27 @@ _ST_BYTES_PER_VOXEL = 40
 LAZY_CHUNK_VOXELS = 256
 
 
-def threshold_value(volume, threshold, warnings):
+def threshold_value(volume, threshold, warnings, *, sample: bool = False, mask=None):
     """(method, value) of the solid threshold of a grayscale stack (``value >= t`` is solid); (None, None)
     for other kinds.
 
-    A method is ImageJ's ``setAutoThreshold("<Method> dark stack")`` on the whole raw stack
-    (:func:`analysis.threshold_value`); a number is used as given. A constant stack has no automatic
-    threshold: nothing is solid then (ImageJ would select every voxel), with a warning.
+    ``threshold`` None is the route's default (:func:`analysis.default_threshold`): Otsu along a named
+    axis over the whole stack, ``midpoint`` for a ``sample`` route (walls along any normal, a mask,
+    field of view or ROI). A method is ImageJ's ``setAutoThreshold("<Method> dark stack")`` on the
+    stack histogram of the raw stack, or of the voxels where ``mask`` (the sample) is true, as Fiji
+    within a selection (:func:`analysis.threshold_value`); a number is used as given. A constant
+    stack has no automatic threshold: nothing is solid then (ImageJ would select every voxel), with a
+    warning.
     """
-    t = an.parse_threshold(threshold)
+    t = an.default_threshold(threshold, sample=sample)
     if volume.kind != "grayscale":
         return None, None
     if not isinstance(t, str):
         return "value", float(t)
-    hist = an.stack_histogram(volume.data, source=volume.meta.get("source"))
+    hist = an.stack_histogram(volume.data, source=volume.meta.get("source"), mask=mask)
     if not hist.max > hist.min:
-        warnings.append(f"constant stack (every voxel = {hist.min:g}): no {t} threshold, nothing is solid")
+        warnings.append(f"constant {'sample' if mask is not None else 'stack'} (every voxel = {hist.min:g}): "
+                        f"no {t} threshold, nothing is solid")
         return t, float(np.nextafter(hist.max, np.inf))
     return t, an.threshold_value(t, hist)
 

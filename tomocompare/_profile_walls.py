@@ -274,7 +274,7 @@ def measure_table_walls(table, *, mode, normal, name, wavelength, bins, box_um, 
 
 # ----------------------------------------------------------------------------- volumes
 def measure_volume_walls(volume, *, mode, normal, name, wavelength, bins, connectivity, thr, percolation,
-                         orientation, sigma_window_um, mask, mask_info, warnings, grey=None):
+                         orientation, sigma_window_um, mask, mask_info, warnings, grey=None, thr_method=None):
     """The volume route at any wall normal within the sample mask: a ProfileResult with ``walls``, the route's
     ``warnings`` (appended to the list given) in its summary."""
     vs = volume.voxel_size_um
@@ -345,7 +345,7 @@ def measure_volume_walls(volume, *, mode, normal, name, wavelength, bins, connec
                                                hi_um=s["wall_hi_um"])
     centres = 0.5 * (edges[:-1] + edges[1:])
     centre = s["wall_centre_um"] if s["wall_centre_um"] is not None else 0.5 * (s_lo + s_hi)
-    s.update(volume_fraction=solid_total, structure=structure, threshold_value=thr,
+    s.update(volume_fraction=solid_total, structure=structure, threshold_value=thr, threshold_method=thr_method,
              density_source="grey" if grey is not None else "voxels",
              grey_background=grey["background"] if grey else None, grey_foreground=grey["foreground"] if grey else None,
              sample_fraction=(mask_info or {}).get("sample_fraction", 1.0),

@@ -29,6 +29,10 @@ ring is shifted by its background minus a target level (the matrix grey value wh
 the median of the ring backgrounds), so the background is flat before the threshold or the
 partial-volume estimate.
 
+One way for every command (:func:`prepare_stack`): ``profile`` and ``report`` cut a stack to its sample
+and flatten it by the same call; :func:`particles_in_sample` keeps the particles segmented from it
+whose centre lies in the sample.
+
 Memory: the mask is one byte a voxel; the field-of-view test reads the sampled slices only;
 flattening returns a float32 copy of the stack.
 """
@@ -37,12 +41,57 @@ from __future__ import annotations
 
 import numpy as np
 
-from analysis import InputError, Volume
+from analysis import InputError, ParticleTable, Volume
 
-__all__ = ["sample_mask", "fov_cylinder", "radial_flatten", "FOV_MODES"]
+__all__ = ["sample_mask", "fov_cylinder", "radial_flatten", "prepare_stack", "particles_in_sample",
+           "check_sample_options", "FOV_MODES", "FLATTEN_MODES"]
 
 #: What ``fov`` accepts.
 FOV_MODES = ("auto", "none")
+#: What ``flatten`` accepts (None: no flattening).
+FLATTEN_MODES = ("radial",)
+
+
+def prepare_stack(volume: Volume, *, mask=None, fov=None, roi_um=None, flatten=None,
+                  grey_levels=None) -> tuple[Volume, np.ndarray | None, dict]:
+    """The stack as every command measures it within its sample: the sample mask, then (``flatten``) rings
+    and cupping removed within it.
+
+    ``profile`` and ``report`` (its density and its segmentation) both call this, so a stack is cut
+    and flattened one way.
+
+    Parameters
+    ----------
+    volume : Volume
+    mask, fov, roi_um
+        As :func:`sample_mask`.
+    flatten : {"radial"} or None
+        ``radial``: :func:`radial_flatten` within the sample mask, about the field of view's centre
+        when one was found (grayscale stacks).
+    grey_levels : (background, solid), optional
+        The flattening's target is then the background grey value.
+
+    Returns
+    -------
+    volume : Volume
+        ``volume`` itself, or its flattened float32 copy.
+    mask : ndarray of bool (nz, ny, nx) or None
+        :func:`sample_mask`'s.
+    info : dict
+        :func:`sample_mask`'s.
+
+    Raises
+    ------
+    InputError
+        An unknown ``flatten``, and what :func:`sample_mask` and :func:`radial_flatten` raise.
+    """
+    check_sample_options(flatten=flatten)
+    smask, info = sample_mask(volume, mask=mask, fov=fov, roi_um=roi_um)
+    if flatten == "radial":
+        centre = (info.get("fov") or {}).get("centre_xy_um")
+        volume = radial_flatten(volume, mask=smask, centre_xy_um=centre,
+                                target=None if grey_levels is None else float(grey_levels[0]))
+    return volume, smask, info
 
 
 def fov_cylinder(volume: Volume, *, margin_voxels: float = 1.5, max_slices: int = 32) -> dict:
@@ -98,11 +147,42 @@ def fov_cylinder(volume: Volume, *, margin_voxels: float = 1.5, max_slices: int 
                 outside_value=outside_value.item() if hasattr(outside_value, "item") else outside_value, reason=None)
 
 
-def _roi(volume: Volume, roi_um) -> np.ndarray:
-    roi = np.asarray(roi_um, dtype=float).reshape(-1)
+def check_sample_options(*, mask=None, fov=None, roi_um=None, flatten=None) -> None:
+    """The checks of the sample options that need no stack (a command calls it before measuring anything):
+    a mask path that exists, ``fov`` of :data:`FOV_MODES`, ``roi_um`` six finite µm with X0 < X1, Y0 < Y1,
+    Z0 < Z1, ``flatten`` of :data:`FLATTEN_MODES` or None.
+
+    Raises
+    ------
+    InputError
+        The first option that fails, with its value and what is valid.
+    """
+    if isinstance(mask, (str, bytes)) or hasattr(mask, "__fspath__"):
+        from .io import split_dataset_path
+
+        file, _ = split_dataset_path(mask)
+        if not file.exists():
+            raise InputError("mask: no such file or folder", file=file)
+    if fov is not None and (not isinstance(fov, str) or fov.strip().lower() not in FOV_MODES):
+        raise InputError(f"fov must be one of {list(FOV_MODES)}, got {fov!r}")
+    if roi_um is not None:
+        _roi_values(roi_um)
+    if flatten is not None and flatten not in FLATTEN_MODES:
+        raise InputError(f"flatten must be one of {list(FLATTEN_MODES)} or None, got {flatten!r}")
+
+
+def _roi_values(roi_um, source=None) -> np.ndarray:
+    try:
+        roi = np.asarray(roi_um, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        roi = np.zeros(0)
     if roi.size != 6 or not np.all(np.isfinite(roi)) or np.any(roi[1::2] <= roi[0::2]):
-        raise InputError(f"roi must be X0 X1 Y0 Y1 Z0 Z1 (µm) with X0 < X1 ..., got {roi_um!r}",
-                         file=volume.meta.get("source"))
+        raise InputError(f"roi must be X0 X1 Y0 Y1 Z0 Z1 (µm) with X0 < X1 ..., got {roi_um!r}", file=source)
+    return roi
+
+
+def _roi(volume: Volume, roi_um) -> np.ndarray:
+    roi = _roi_values(roi_um, volume.meta.get("source"))
     sel = []
     for arr_axis, ax in ((0, 2), (1, 1), (2, 0)):
         c = volume.axis_centers_um(arr_axis)
@@ -151,8 +231,7 @@ def sample_mask(volume: Volume, *, mask=None, fov=None, roi_um=None) -> tuple[np
     InputError
         Unknown ``fov``, a mask of another shape, a bad ROI, or an empty sample.
     """
-    if fov is not None and (not isinstance(fov, str) or fov.strip().lower() not in FOV_MODES):
-        raise InputError(f"fov must be one of {list(FOV_MODES)}, got {fov!r}")
+    check_sample_options(fov=fov)
     out = None
     info = {"fov": None, "notes": []}
 
@@ -250,3 +329,14 @@ def radial_flatten(volume: Volume, *, mask=None, centre_xy_um=None, target=None,
         out = data.astype(np.float32) - shift[None]
     return volume.with_data(out, radial_flatten={"centre_xy_um": [float(c) for c in centre_xy_um],
                                                  "ring_offsets": offset.tolist()})
+
+
+def particles_in_sample(table: ParticleTable, volume: Volume, mask: np.ndarray) -> ParticleTable:
+    """The particles of ``table`` (e.g. segmented from ``volume``) whose centre lies in a voxel where ``mask``
+    (the sample, (nz, ny, nx) bool, :func:`sample_mask`) is true; centres outside the stack are dropped."""
+    zyx = table.centers_um[:, ::-1]
+    idx = np.floor((zyx - np.asarray(volume.origin_um)) / np.asarray(volume.voxel_size_um)).astype(np.int64)
+    inside = np.all((idx >= 0) & (idx < np.asarray(volume.shape)), axis=1)
+    keep = np.zeros(len(table), bool)
+    keep[inside] = np.asarray(mask)[tuple(idx[inside].T)]
+    return table.select(keep)

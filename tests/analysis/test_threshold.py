@@ -112,6 +112,35 @@ def test_histogram_is_the_same_block_by_block_and_for_lazy_stacks(rng):
     assert np.array_equal(stack_histogram(f, slab=3).counts, stack_histogram(f).counts)
 
 
+def test_histogram_within_a_mask_counts_the_masked_voxels_only(rng):
+    # ImageJ's stack histogram within a selection: the masked voxels' own min, max and bins
+    a8 = rng.integers(0, 256, (5, 6, 7)).astype(np.uint8)
+    m = rng.random(a8.shape) < 0.4
+    h = stack_histogram(a8, mask=m, slab=2)
+    assert h.counts.tolist() == np.bincount(a8[m], minlength=256).tolist()
+    assert (h.min, h.max) == (float(a8[m].min()), float(a8[m].max()))
+    # float: bin floor((v − min) · 256/(max − min)) over the masked voxels' min..max, the max in the last bin
+    f = rng.normal(0, 1, a8.shape).astype(np.float32)
+    f[~m] = 100.0  # far outside the masked range: would widen the bins if it were counted
+    lo, hi = float(f[m].min()), float(f[m].max())
+    idx = np.minimum(np.floor((f[m].astype(np.float64) - lo) * 256 / (hi - lo)).astype(int), 255)
+    hf = stack_histogram(f, mask=m, slab=3)
+    assert (hf.min, hf.max) == (lo, hi) and hf.counts.tolist() == np.bincount(idx, minlength=256).tolist()
+    f[~m] = np.nan  # NaN outside the sample (a reconstruction's corners) is not counted either
+    assert stack_histogram(f, mask=m).counts.tolist() == hf.counts.tolist()
+    with pytest.raises(InputError, match="mask shape"):
+        stack_histogram(a8, mask=m[:, :3])
+    with pytest.raises(InputError, match="holds no voxel"):
+        stack_histogram(a8, mask=np.zeros_like(m))
+
+
+def test_default_threshold_of_each_route():
+    # Fiji's Otsu for a whole stack along a named axis, the volume-preserving midpoint within a sample
+    assert an.default_threshold(None) == "otsu" == an.DEFAULT_THRESHOLD_METHOD
+    assert an.default_threshold(None, sample=True) == "midpoint" == an.SAMPLE_THRESHOLD_METHOD
+    assert an.default_threshold("Li", sample=True) == "li" and an.default_threshold(12, sample=True) == 12.0
+
+
 def test_solid_is_at_or_above_the_threshold(rng):
     a = rng.integers(0, 4000, (6, 7, 8)).astype(np.uint16)
     t = threshold_value("otsu", stack_histogram(a))

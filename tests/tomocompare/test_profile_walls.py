@@ -60,6 +60,28 @@ def test_multiwall_stack_matches_exact_table(in_plane, out):
     assert len(got["walls"]) == got["n_walls"] and got["wavelength_sd_um"] is not None
 
 
+@pytest.mark.parametrize("in_plane, out", [(30, 0), (45, 0), (20, 35)])
+def test_default_route_max_density_on_an_artefacted_stack(in_plane, out):
+    """``profile STACK --axis auto --fov auto`` and nothing else (80³: the box 40 µm, 3–5 walls): the default
+    threshold is the midpoint of the sample's histogram (inside the field of view; Otsu over the box, the
+    old default, sat at 96 of 255 and overestimated the peak by 0.03–0.05 here), within 0.03 of the exact
+    table value."""
+    size = 40.0
+    box = (0, size, 0, size, 0, size)
+    n = _normal(in_plane, out)
+    table = an.lamellar_packing(box_um=box, normal=n, wavelength_um=LAM, wall_thickness_um=T, seed=1,
+                                margin_um=R + 1, thickness_um=THICK, radius_mean_um=R, radius_sd_um=0.3, spread_deg=8)
+    frac = voxelize(table, voxel_size=0.5, box_um=box, mode="fraction")
+    stack = synthetic_tomogram(frac, psf_sigma_um=0.25, noise_sigma=0.04, bit_depth=8, rings=0.02, cupping=0.05,
+                               fov_radius_um=size / 2 - 0.5, seed=11)
+    ref = measure(table, axis=n, bins=20, percolation=False, orientation=False, roi_um=box).summary
+    got = measure(stack, axis="auto", bins=20, percolation=False, orientation=False, fov="auto").summary
+    assert got["threshold_method"] == "midpoint"
+    assert 51 < got["threshold_value"] < 204  # between the imaging levels of matrix and solid
+    assert an.axial_angle_deg(got["wall_normal"], n) < 2.0
+    assert got["max_density"] == pytest.approx(ref["max_density"], abs=0.03)
+
+
 def test_table_auto_normal_and_walls():
     n = _normal(30)
     table = an.lamellar_packing(box_um=BOX, normal=n, wavelength_um=LAM, wall_thickness_um=T, seed=3,

@@ -85,8 +85,10 @@ def test_both_reduced_profiles_share_xi_and_hold_the_walls_solid(scene):
     _, vf = _complete_truth(scene["table"])
     for prof, frac in ((pe, float(np.mean(vf))), (pm, scene["run_table"].meta["wall_volume_fractions"][0])):
         rho = np.nan_to_num(np.asarray(prof["density"], float))
-        # solid per unit wall area over one period = the slab's fraction × T (the voxel count: within 10 %)
-        assert rho.sum() * LAM / len(rho) == pytest.approx(frac * T, rel=0.10)
+        # solid per unit wall area over one period = the slab's fraction × T; the stack's voxel count (its
+        # default threshold, the sample's midpoint) loses the blurred rims of platelets 3 voxels thick, 8–15 %
+        # (benchmarks/results_walls.md): within 15 %
+        assert rho.sum() * LAM / len(rho) == pytest.approx(frac * T, rel=0.15 if prof is pe else 0.10)
         assert abs(float((xi * rho).sum() / rho.sum())) < 0.03  # centred on ξ = 0
     sd = np.asarray(pe["density_sd"], float)
     assert np.isfinite(sd[np.abs(xi) < 0.2]).all()  # mean ± sd across the walls
@@ -170,6 +172,54 @@ def test_reconstruction_artefacts_8bit_rings_cupping_cylindrical_fov(tmp_path):
     assert status["density"] == "agree" and status["orientation"] == "agree"
     assert rep["summary"]["experiment"]["field_of_view"]["radius_um"] == pytest.approx(L / 2 - 0.5, abs=0.5)
     assert rep["provenance"]["parameters"]["experiment"]["fov"] == "auto"
+
+
+def test_report_bounds_the_stack_as_profile_does(tmp_path, capsys):
+    """report --mask --fov auto --roi on a tilted multi-wall reconstruction (30°, 8-bit, rings, cupping, a
+    cylindrical field of view): the stack side is the stack profile measures with the same options (the same
+    function cuts it), number for number; a bad mask is a one-line error, exit 2."""
+    import csv
+
+    table = an.lamellar_packing(box_um=BOX, normal=NORMAL, wall_thickness_um=T, seed=1, margin_um=R + 1, **_KW)
+    frac = voxelize(table, voxel_size=0.5, box_um=BOX, mode="fraction")
+    stack = synthetic_tomogram(frac, psf_sigma_um=0.25, noise_sigma=0.04, bit_depth=8, rings=0.02, cupping=0.05,
+                               fov_radius_um=L / 2 - 0.5, seed=11)
+    tif = write_volume(stack, tmp_path / "stack.tif")
+    keep = np.zeros(stack.shape, np.uint8)
+    keep[:, :, : int(30 / 0.5)] = 1  # x < 30 µm: the sample's own boundary on one side
+    mask = write_volume(an.Volume(keep, 0.5, kind="binary"), tmp_path / "mask.tif")
+    run, _ = _run_dir(tmp_path / "run")
+    sample = ["--axis", "auto", "--bins", "20", "--fov", "auto", "--mask", str(mask), "--roi", "0", "36", "0", "36", "2", "34"]
+    assert main(["profile", str(tif), "-o", str(tmp_path / "p.csv"), "--json", str(tmp_path / "p.json")] + sample) == 0
+    assert main(["report", "--model", str(run), "--experiment", str(tif), "-o", str(tmp_path / "r"), "--no-render"]
+                + sample) == 0
+    p = json.loads((tmp_path / "p.json").read_text())
+    rep = json.loads((tmp_path / "r" / "report.json").read_text())
+    e = rep["summary"]["experiment"]
+    # the sample: mask ∧ field of view ∧ roi, smaller than the field of view alone (π (17.5 − 0.75)² / 36² = 0.68)
+    assert p["sample_fraction"] < 0.6 and e["sample_fraction"] == p["sample_fraction"]
+    assert e["field_of_view"]["radius_um"] == pytest.approx(L / 2 - 0.5, abs=0.5)
+    for k in ("volume_fraction", "wavelength_um", "wavelength_sd_um", "n_walls", "threshold_value", "wall_centre_um"):
+        assert e[k] == pytest.approx(p[k], rel=1e-12), k
+    np.testing.assert_allclose(e["wall_normal"], p["wall_normal"], rtol=0, atol=1e-12)
+    assert [w["centre_um"] for w in e["walls"]] == pytest.approx([w["centre_um"] for w in p["walls"]], rel=1e-12)
+    with open(tmp_path / "p.csv") as fh:
+        prof = [float(r["density"]) for r in csv.DictReader(fh)]
+    # the CSVs hold 9 significant digits
+    np.testing.assert_allclose(rep["profile_along_normal"]["experiment"]["density"], prof, rtol=1e-8, atol=1e-12)
+    with open(tmp_path / "p_walls.csv") as fh:
+        mean = [float(r["density_mean"]) for r in csv.DictReader(fh)]
+    np.testing.assert_allclose(rep["profile"]["experiment"]["density"], mean, rtol=1e-8, atol=1e-12)
+    assert rep["provenance"]["parameters"]["experiment"]["mask"] == str(mask)
+    # bad masks: missing, or of another shape than the stack
+    capsys.readouterr()
+    small = write_volume(an.Volume(keep[:, :10], 0.5, kind="binary"), tmp_path / "small.tif")
+    for bad, words in ((tmp_path / "nosuch.tif", "no such file"), (small, "mask shape")):
+        args = ["report", "--model", str(run), "--experiment", str(tif), "-o", str(tmp_path / "bad"), "--no-render",
+                "--fov", "auto", "--mask", str(bad)]
+        assert main(args) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and words in err and "Traceback" not in err
 
 
 def test_time_lapse_with_auto_normal(tmp_path):

@@ -12,7 +12,7 @@ import math
 
 __all__ = ["positive_float", "nonnegative_float", "finite_float", "unit_float", "int_range", "seed",
            "wavelength", "threshold_value", "bins", "wall_axis", "add_axis_option", "AXIS_HELP", "memory_size",
-           "add_scale_options", "MAX_SEED"]
+           "add_scale_options", "add_stack_options", "THRESHOLD_HELP", "MAX_SEED"]
 #: Seeds are non-negative 63-bit integers (numpy's SeedSequence accepts them all).
 MAX_SEED = 2**63 - 1
 
@@ -96,11 +96,17 @@ def wavelength(text):
 
 
 def threshold_value(text):
-    """A method name (kept as text, checked by the library) or a finite grey value."""
+    """A method name of :data:`analysis.THRESHOLD_METHODS` (lower case) or a finite grey value
+    (checked by :func:`analysis.parse_threshold`)."""
+    from analysis import InputError, parse_threshold
+
     try:
         v = float(text)
     except ValueError:
-        return str(text)
+        try:
+            return parse_threshold(str(text))
+        except InputError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
     if not math.isfinite(v):
         raise argparse.ArgumentTypeError(f"a grey value must be finite, got {text!r}")
     return v
@@ -155,3 +161,43 @@ def add_scale_options(parser, *, scheduler: bool = True) -> None:
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="run the blocks on an existing Dask scheduler (e.g. tcp://host:8786); the same block "
                              "plan and result as on this machine")
+
+
+#: What ``--threshold`` of a stack's voxels accepts, in words (``profile`` and ``report``: :func:`add_stack_options`).
+THRESHOLD_HELP = ("stacks: voxels at or above it are solid; an ImageJ Auto Threshold method on the stack histogram, "
+                  "as Fiji computes it (default, otsu, isodata, li, triangle, huang, mean, maxentropy, ...), "
+                  "midpoint (half-way between the matrix and solid peaks) or a grey value. Within --mask, --fov or "
+                  "--roi the histogram is the sample's, after --flatten. Default: otsu along x, y or z over the "
+                  "whole stack (Fiji's value), midpoint along any other normal or within a sample boundary")
+
+
+def add_stack_options(parser, *, tables: bool = False, sample_more: str = "") -> None:
+    """The options of how a stack is measured, one definition for ``profile`` and ``report``: ``--threshold``,
+    ``--density``, ``--grey-levels``, the sample's boundary (``--mask``, ``--fov``, ``--roi``) and ``--flatten``.
+
+    ``tables``: ``--roi`` applies to particle tables too (``profile``); ``sample_more`` is appended to the
+    help of the three sample options. Values are checked here as far as text allows, the rest by
+    :func:`tomocompare._sample_mask.check_sample_options`.
+    """
+    from tomocompare._sample_mask import FLATTEN_MODES, FOV_MODES
+
+    more = f"; {sample_more}" if sample_more else ""
+    parser.add_argument("--threshold", type=threshold_value, default=None, metavar="METHOD|VALUE",
+                        help=THRESHOLD_HELP)
+    parser.add_argument("--density", default="voxels", choices=("voxels", "grey"),
+                        help="stacks: density from the voxels above the threshold (default) or from the grey values "
+                             "(partial volume: unbiased by the threshold and by sub-voxel gaps; segments the stack "
+                             "to find the background and solid levels)")
+    parser.add_argument("--grey-levels", type=float, nargs=2, default=None, metavar=("B", "F"),
+                        help="--density grey: grey values of pure matrix and pure solid (default: measured on the "
+                             "segmentation)")
+    parser.add_argument("--mask", default=None, metavar="MASK",
+                        help="stacks: the sample, a stack of the same shape (any format read): non-zero voxels are "
+                             f"sample{more}")
+    parser.add_argument("--fov", default=None, choices=FOV_MODES,
+                        help=f"stacks: 'auto' keeps the cylindrical field of view about z (constant outside){more}")
+    parser.add_argument("--roi", type=finite_float, nargs=6, default=None, metavar=("X0", "X1", "Y0", "Y1", "Z0", "Z1"),
+                        help="the sample's box in µm" + (" (tables: particles centred inside)" if tables else " (stacks)")
+                             + f"; densities are fractions of the sample{more}")
+    parser.add_argument("--flatten", default=None, choices=FLATTEN_MODES,
+                        help="stacks: remove ring artefacts and cupping about the rotation axis before the threshold")

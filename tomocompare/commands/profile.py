@@ -31,26 +31,7 @@ def register(subparsers):
                    help="voxel connectivity of connected regions (default 26)")
     p.add_argument("--voxel-size", type=opt.positive_float, nargs="+", default=None, metavar="V",
                    help="voxel size in µm (one value, or z y x) for stacks without calibration")
-    p.add_argument("--threshold", type=opt.threshold_value, default="otsu", metavar="METHOD|VALUE",
-                   help="stacks: voxels at or above it are solid; an ImageJ Auto Threshold method on the raw "
-                        "stack histogram, as Fiji computes it (default, otsu, isodata, li, triangle, huang, "
-                        "mean, maxentropy, ...; default otsu) or a grey value")
-    p.add_argument("--density", default="voxels", choices=("voxels", "grey"),
-                   help="stacks: density from the voxels above the threshold (default) or from the grey values "
-                        "(partial volume: unbiased by the threshold and by sub-voxel gaps; segments the stack "
-                        "to find the background and solid levels)")
-    p.add_argument("--mask", default=None, metavar="MASK",
-                   help="stacks: the sample, a stack of the same shape (any format read): non-zero voxels are sample")
-    p.add_argument("--fov", default=None, choices=("auto", "none"),
-                   help="stacks: 'auto' keeps the cylindrical field of view about z (constant outside)")
-    p.add_argument("--roi", type=float, nargs=6, default=None, metavar=("X0", "X1", "Y0", "Y1", "Z0", "Z1"),
-                   help="the sample's box in µm (tables: particles centred inside); densities are fractions of "
-                        "the sample")
-    p.add_argument("--grey-levels", type=float, nargs=2, default=None, metavar=("B", "F"),
-                   help="--density grey: grey values of pure matrix and pure solid (default: measured on the "
-                        "segmentation)")
-    p.add_argument("--flatten", default=None, choices=("radial",),
-                   help="stacks: remove ring artefacts and cupping about the rotation axis before the threshold")
+    opt.add_stack_options(p, tables=True)
     p.add_argument("--contact-tolerance", type=opt.nonnegative_float, default=DEFAULT_CONTACT_TOLERANCE_UM,
                    metavar="UM",
                    help=f"particles closer than this touch, µm (default {DEFAULT_CONTACT_TOLERANCE_UM})")

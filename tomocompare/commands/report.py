@@ -7,15 +7,6 @@ import argparse
 from . import _options as opt
 
 
-def _threshold(text):
-    if text == "otsu":
-        return text
-    try:
-        return opt.finite_float(text)
-    except argparse.ArgumentTypeError:
-        raise argparse.ArgumentTypeError(f"threshold must be 'otsu' or a finite number, got {text!r}") from None
-
-
 def _voxel(values):
     """``--voxel-size`` values (one, or three in z y x order) → validated tuple, or None."""
     from analysis import validate_voxel_size
@@ -89,20 +80,12 @@ def register(subparsers):
                    help="voxel size of the model stack only")
     p.add_argument("--experiment-voxel-size", type=opt.positive_float, nargs="+", default=None, metavar="V",
                    help="voxel size of the experiment stack only")
-    p.add_argument("--threshold", type=_threshold, default="otsu", metavar="otsu|VALUE",
-                   help="solid threshold of the voxel-count density of grayscale stacks (default otsu)")
     p.add_argument("--connectivity", type=int, choices=(6, 18, 26), default=26,
                    help="connected-region connectivity for volumes (default 26)")
     p.add_argument("--contact-tolerance", type=opt.nonnegative_float, default=None, metavar="UM",
                    help="gap (µm) below which two particles touch, for networks (default: profile's)")
-    p.add_argument("--fov", default=None, choices=("auto", "none"),
-                   help="stacks: 'auto' keeps the cylindrical field of view about z (constant outside), as profile")
-    p.add_argument("--flatten", default=None, choices=("radial",),
-                   help="stacks: remove ring artefacts and cupping about the rotation axis first, as profile")
-    p.add_argument("--density", default="voxels", choices=("voxels", "grey"),
-                   help="stacks: density from the voxels above --threshold (default) or from the grey values, as profile")
-    p.add_argument("--grey-levels", type=float, nargs=2, default=None, metavar=("B", "F"),
-                   help="--density grey: grey values of pure matrix and pure solid (default: measured)")
+    opt.add_stack_options(p, sample_more="either side's stack, as profile (runs and tables ignore it); the "
+                                         "segmented particles are those centred in the sample")
     p.add_argument("--no-render", action="store_true", help="skip the 3D renderings")
     p.add_argument("--title", default=None, help="report title")
     add_segment_options(p)
@@ -113,7 +96,7 @@ def run(args) -> int:
     from analysis import Output, output_set
     from tomocompare.report import build_report
 
-    with output_set([Output("-o", args.output, "report")], inputs=[args.model, args.experiment]):
+    with output_set([Output("-o", args.output, "report")], inputs=[args.model, args.experiment, args.mask]):
         out = build_report(args.model, args.experiment, args.output, axis=args.axis, model_axis=args.model_axis,
                            experiment_axis=args.experiment_axis, bins=args.bins,
                            wavelength=args.wavelength, model_wavelength=args.model_wavelength,
@@ -123,6 +106,7 @@ def run(args) -> int:
                            threshold=args.threshold, connectivity=args.connectivity,
                            contact_tolerance_um=args.contact_tolerance, segment_options=segment_options(args),
                            orientation_bins=args.orientation_bins, render=not args.no_render, title=args.title,
-                           fov=args.fov, flatten=args.flatten, density=args.density, grey_levels=args.grey_levels)
+                           mask=args.mask, fov=args.fov, roi_um=args.roi, flatten=args.flatten, density=args.density,
+                           grey_levels=args.grey_levels)
     print(f"report: {(out / 'report.html').resolve()}")
     return 0

@@ -6,8 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis import InputError, atomic_path, check_output, progress
+from analysis import InputError, atomic_path, check_output, parse_threshold, progress
 
+from .._sample_mask import check_sample_options
 from ._figures import make_figures
 from ._metrics import agreement_metrics
 from ._page import assemble, write_report
@@ -38,11 +39,11 @@ def _check_out_dir(out_dir: Path):
 def build_report(model, experiment, out_dir, *, axis="x", model_axis=None, experiment_axis=None,
                  bins: int = 40, wavelength=None,
                  model_wavelength=None, experiment_wavelength=None, voxel_size=None, model_voxel_size=None,
-                 experiment_voxel_size=None, threshold="otsu", connectivity: int = 26,
+                 experiment_voxel_size=None, threshold=None, connectivity: int = 26,
                  contact_tolerance_um=None, segment_options: dict | None = None,
                  model_label: str = "model", experiment_label: str = "experiment",
                  section_voxel_um: float | None = None, orientation_bins: int = 10, render: bool = True,
-                 title: str | None = None, fov=None, flatten=None, density: str = "voxels",
+                 title: str | None = None, mask=None, fov=None, roi_um=None, flatten=None, density: str = "voxels",
                  grey_levels=None) -> Path:
     """Measure a model and an experiment the same way and write the comparison report.
 
@@ -69,8 +70,10 @@ def build_report(model, experiment, out_dir, *, axis="x", model_axis=None, exper
         (``None``: recorded in the input, else estimated; ``"auto"``: estimated).
     voxel_size : float or (z, y, x), optional
         Voxel size (µm) for uncalibrated stacks, unless the per-side value is given.
-    threshold : "otsu" or float
-        Solid threshold for the voxel-count density of grayscale stacks.
+    threshold : str, float or None
+        Solid threshold of grayscale stacks, as :func:`tomocompare.profile.measure` (None: its default for
+        the route: Otsu along a named axis over the whole stack, midpoint on the sample's histogram along
+        any other normal or within a sample boundary).
     connectivity : {6, 18, 26}
         Connected-region connectivity for volumes.
     contact_tolerance_um : float, optional
@@ -88,9 +91,12 @@ def build_report(model, experiment, out_dir, *, axis="x", model_axis=None, exper
         The one name of each side, used everywhere in the report (verdict, tables, legends, captions).
     title : str, optional
         Report title (default ``"tomocompare report: MODEL_LABEL vs EXPERIMENT_LABEL"``).
-    fov, flatten : optional
-        Stacks (either side), as :func:`tomocompare.profile.measure`: ``fov="auto"`` keeps the
-        cylindrical field of view, ``flatten="radial"`` removes rings and cupping first.
+    mask, fov, roi_um, flatten : optional
+        Stacks (either side), applied as :func:`tomocompare.profile.measure` applies them: ``mask`` (a
+        stack of the same shape, non-zero = sample), ``fov="auto"`` (the cylindrical field of view),
+        ``roi_um`` (x0, x1, y0, y1, z0, z1 µm) bound the sample, whose fractions the densities are, and
+        the segmented particles are those centred in it; ``flatten="radial"`` removes rings and cupping
+        first. Runs and tables ignore them.
     density, grey_levels : optional
         Stacks: ``density="grey"`` takes the density from the grey values between ``grey_levels``
         (background, solid; else measured), as :func:`tomocompare.profile.measure`.
@@ -111,9 +117,12 @@ def build_report(model, experiment, out_dir, *, axis="x", model_axis=None, exper
     if isinstance(orientation_bins, bool) or not isinstance(orientation_bins, (int, np.integer)) \
             or orientation_bins < 1:
         raise InputError(f"orientation_bins must be a positive integer, got {orientation_bins!r}")
+    if threshold is not None:
+        parse_threshold(threshold)
+    check_sample_options(mask=mask, fov=fov, roi_um=roi_um, flatten=flatten)  # before either side is measured
     common = {"bins": bins, "threshold": threshold, "connectivity": connectivity,
-              "contact_tolerance_um": contact_tolerance_um, "segment_options": segment_options, "fov": fov,
-              "flatten": flatten, "density": density, "grey_levels": grey_levels}
+              "contact_tolerance_um": contact_tolerance_um, "segment_options": segment_options, "mask": mask,
+              "fov": fov, "roi_um": roi_um, "flatten": flatten, "density": density, "grey_levels": grey_levels}
     steps = progress(total=5, desc="report", unit="step")
     try:
         m = load_side(model, name="model", label=model_label, axis=axis if model_axis is None else model_axis,

@@ -233,6 +233,13 @@ def axis_text(axis):
     return ",".join(f"{float(v):.6g}" for v in np.asarray(axis, float).reshape(-1))
 
 
+def _mask_text(mask):
+    """A ``mask`` argument as text for the provenance: its path, or the shape of an in-memory mask; None stays None."""
+    if mask is None or isinstance(mask, (str, Path)):
+        return None if mask is None else str(mask)
+    return f"<mask {tuple(np.shape(getattr(mask, 'data', mask)))}>"
+
+
 def _profile_module():
     from .. import profile  # imported when first needed: the report module loads fast
 
@@ -282,10 +289,10 @@ def _angles(result, name):
 
 
 def load_side(source, *, name: str = "model", label: str | None = None, axis: str = "x", bins: int = 40,
-              wavelength=None, voxel_size=None, threshold="otsu", connectivity: int = 26,
+              wavelength=None, voxel_size=None, threshold=None, connectivity: int = 26,
               contact_tolerance_um=None, segment_options: dict | None = None,
-              trajectory: bool = True, max_frames: int = 24, fov=None, flatten=None, density: str = "voxels",
-              grey_levels=None) -> Side:
+              trajectory: bool = True, max_frames: int = 24, mask=None, fov=None, roi_um=None, flatten=None,
+              density: str = "voxels", grey_levels=None) -> Side:
     """Load one input and measure it.
 
     Parameters
@@ -306,8 +313,9 @@ def load_side(source, *, name: str = "model", label: str | None = None, axis: st
         else estimated from the period of the density profile; ``"auto"``: always estimated.
     voxel_size : float or (z, y, x), optional
         For stacks without calibration, µm.
-    threshold : "otsu" or float
-        Solid threshold for the voxel-count density of a grayscale stack.
+    threshold : str, float or None
+        Solid threshold of a grayscale stack's voxels, as :func:`tomocompare.profile.measure` (None: its
+        default for the route).
     connectivity : {6, 18, 26}
         For connected regions of a volume.
     contact_tolerance_um : float, optional
@@ -318,11 +326,20 @@ def load_side(source, *, name: str = "model", label: str | None = None, axis: st
         Measure the trajectory of a run (for the dynamics figures).
     max_frames : int
         At most this many frames of the trajectory are measured, evenly spaced, first and last included.
+    mask : path, Volume or ndarray, optional
+        Stacks: the sample (non-zero voxels), same shape as the stack.
     fov : {"auto", "none"}, optional
-        Stacks: ``auto`` keeps the cylindrical field of view about z (densities are fractions of it).
+        Stacks: ``auto`` keeps the cylindrical field of view about z.
+    roi_um : (x0, x1, y0, y1, z0, z1), optional
+        Stacks: the sample's box, µm.
     flatten : {"radial"}, optional
         Grayscale stacks: ring artefacts and cupping removed (:func:`tomocompare._sample_mask.radial_flatten`)
         before the density threshold and the segmentation.
+
+        ``mask``, ``fov``, ``roi_um`` and ``flatten`` are applied to a stack exactly as
+        :func:`tomocompare.profile.measure` applies them (:func:`tomocompare._sample_mask.prepare_stack`):
+        the stack's densities are fractions of the sample; the segmentation sees the flattened stack and
+        keeps the particles whose centre lies in the sample. Other inputs ignore them.
     density : {"voxels", "grey"}
         Grayscale stacks: the density from the voxels above ``threshold`` or from the grey values
         (partial volume; ``grey_levels`` = (background, solid) grey values, else measured).
@@ -344,13 +361,15 @@ def load_side(source, *, name: str = "model", label: str | None = None, axis: st
                "contact_tolerance_um": contact_tolerance_um, "threshold": threshold,
                "voxel_size": voxel_size, "segment_options": dict(segment_options or {}), "fov": fov,
                "flatten": flatten, "density": density, "grey_levels": None if grey_levels is None else
-               [float(v) for v in grey_levels]}
+               [float(v) for v in grey_levels], "mask": _mask_text(mask),
+               "roi_um": None if roi_um is None else [float(v) for v in np.asarray(roi_um, float).reshape(-1)]}
+    sample = {"mask": mask, "fov": fov, "roi_um": roi_um}
     label = label or name
     if isinstance(source, ParticleTable):
         result = profile.measure(source, **mopts)
         return Side(name, label, "table", f"<ParticleTable n={len(source)}>", source, result, options=options)
     if isinstance(source, Volume):
-        return _load_stack(source, name, label, f"<Volume {source.shape}>", mopts, options)
+        return _load_stack(source, name, label, f"<Volume {source.shape}>", mopts, options, sample)
     path = Path(source)
     kind = _classify_path(path)
     if kind == "run":
@@ -380,31 +399,32 @@ def load_side(source, *, name: str = "model", label: str | None = None, axis: st
     from ..io import read_volume
 
     volume = read_volume(path, voxel_size=voxel_size)
-    return _load_stack(volume, name, label, str(path), mopts, options)
+    return _load_stack(volume, name, label, str(path), mopts, options, sample)
 
 
-def _load_stack(volume: Volume, name, label, source, mopts, options) -> Side:
-    """Measure a stack twice on one λ: its voxels (density, connected regions) and its segmented particles."""
+def _load_stack(volume: Volume, name, label, source, mopts, options, sample) -> Side:
+    """Measure a stack twice on one λ: its voxels (density, connected regions) and its segmented particles,
+    both within the sample (``sample``: ``mask``, ``fov``, ``roi_um``; :func:`tomocompare._sample_mask.prepare_stack`)."""
+    from .._sample_mask import particles_in_sample, prepare_stack
+
     profile = _profile_module()
     segment = _segment_module()
-    vopts = dict(mopts, fov=options.get("fov"), flatten=options.get("flatten"), density=options.get("density", "voxels"),
+    flatten = options.get("flatten") if volume.kind == "grayscale" else None
+    vopts = dict(mopts, **sample, flatten=flatten, density=options.get("density", "voxels"),
                  grey_levels=options.get("grey_levels"))
     if volume.kind == "grayscale":
         vopts["threshold"] = options["threshold"]
     voxel_result = profile.measure(volume, orientation=False, **vopts)
     lam = voxel_result.summary.get("wavelength_um")
-    to_segment = volume
-    if options.get("flatten") == "radial" and volume.kind == "grayscale":  # segment what was measured
-        from .._sample_mask import radial_flatten, sample_mask
-
-        smask, info = sample_mask(volume, fov=options.get("fov"))
-        gl = options.get("grey_levels")
-        to_segment = radial_flatten(volume, mask=smask, centre_xy_um=(info.get("fov") or {}).get("centre_xy_um"),
-                                    target=None if gl is None else float(gl[0]))
+    # segment what was measured: the same sample, flattened the same way
+    to_segment, smask, _ = prepare_stack(volume, **sample, flatten=flatten, grey_levels=options.get("grey_levels"))
     seg = segment.segment(to_segment, **options["segment_options"])
     table = seg.table
+    if smask is not None and len(table):
+        table = particles_in_sample(table, volume, smask)
     if len(table) == 0:
-        raise InputError("segmentation found no particles (try --seg-threshold or --min-size)", file=source)
+        raise InputError("segmentation found no particles in the sample (try --seg-threshold or --min-size)",
+                         file=source)
     meta = dict(table.meta)
     meta.setdefault("box_um", tuple(volume.box_um()))
     table = ParticleTable(table.to_dict(), source=table.source, meta=meta)
@@ -416,4 +436,3 @@ def _load_stack(volume: Volume, name, label, source, mopts, options) -> Side:
                    if isinstance(seg.meta, dict) else {})
     return Side(name, label, "stack", source, table, result, volume=volume, labels=seg.labels,
                 voxel_result=voxel_result, options=options)
-
