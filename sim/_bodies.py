@@ -21,7 +21,7 @@ import numpy as np
 from analysis import InputError, ParticleTable, normal_to_quaternion, random_packing
 
 __all__ = ["platelet_offsets_um", "cube_offsets_um", "body_offsets_um", "place_bodies", "sphere_positions_um",
-           "min_interbody_distance_um", "body_poses"]
+           "min_interbody_distance_um", "body_poses", "periodic_tree", "minimum_image"]
 
 
 def platelet_offsets_um(radius_um: float, sigma_um: float = 1.0) -> np.ndarray:
@@ -136,8 +136,36 @@ def sphere_positions_um(table: ParticleTable, offsets: list[np.ndarray]) -> np.n
     return np.concatenate([c[i] + offsets[i] @ rot[i].T for i in range(len(table))]) if len(table) else np.zeros((0, 3))
 
 
-def min_interbody_distance_um(x_um: np.ndarray, body_of_atom: np.ndarray, r_max_um: float):
-    """Closest approach of spheres of different bodies (up to ``r_max_um``).
+def periodic_tree(x_um: np.ndarray, period_um=None):
+    """A cKDTree of ``x_um`` with the minimum-image distance along the axes of finite ``period_um`` (a
+    3-vector, ``inf`` for an open axis; None: no periodic axis), and the coordinates it holds."""
+    from scipy.spatial import cKDTree
+
+    if period_um is None:
+        return cKDTree(x_um), x_um
+    period = np.asarray(period_um, dtype=float)
+    lo = x_um.min(axis=0) if len(x_um) else np.zeros(3)
+    span = (x_um.max(axis=0) - lo) if len(x_um) else np.ones(3)
+    box = np.where(np.isfinite(period), period, 4.0 * span + 10.0)  # open axis: a period no pair can wrap
+    y = np.where(np.isfinite(period), np.mod(x_um, box), x_um - lo + span + 1.0)
+    y = np.where(y >= box, 0.0, y)  # mod can round up to the period itself
+    return cKDTree(y, boxsize=box), y
+
+
+def minimum_image(d_um: np.ndarray, period_um=None) -> np.ndarray:
+    """Separation vectors ``d_um`` (…, 3) reduced to their nearest periodic image along finite periods."""
+    if period_um is None:
+        return d_um
+    period = np.asarray(period_um, dtype=float)
+    fin = np.isfinite(period)
+    out = np.array(d_um, dtype=float, copy=True)
+    out[..., fin] -= period[fin] * np.round(out[..., fin] / period[fin])
+    return out
+
+
+def min_interbody_distance_um(x_um: np.ndarray, body_of_atom: np.ndarray, r_max_um: float, period_um=None):
+    """Closest approach of spheres of different bodies (up to ``r_max_um``), across periodic axes when
+    ``period_um`` gives them (:func:`periodic_tree`).
 
     Returns
     -------
@@ -146,17 +174,15 @@ def min_interbody_distance_um(x_um: np.ndarray, body_of_atom: np.ndarray, r_max_
     pairs : ndarray, shape (m, 2)
         Atom index pairs of different bodies closer than ``r_max_um``.
     """
-    from scipy.spatial import cKDTree
-
     if len(x_um) < 2:
         return float("inf"), np.zeros((0, 2), dtype=np.int64)
-    pairs = cKDTree(x_um).query_pairs(r_max_um, output_type="ndarray")
+    pairs = periodic_tree(x_um, period_um)[0].query_pairs(r_max_um, output_type="ndarray")
     if pairs.size == 0:
         return float("inf"), pairs
     pairs = pairs[body_of_atom[pairs[:, 0]] != body_of_atom[pairs[:, 1]]]
     if pairs.size == 0:
         return float("inf"), pairs
-    d = np.linalg.norm(x_um[pairs[:, 0]] - x_um[pairs[:, 1]], axis=1)
+    d = np.linalg.norm(minimum_image(x_um[pairs[:, 0]] - x_um[pairs[:, 1]], period_um), axis=1)
     return float(d.min()), pairs
 
 

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from . import _units as U
+from ._bodies import minimum_image, periodic_tree
 
 __all__ = ["capture_rows", "append_captures", "truncate_captures", "COLUMNS"]
 
@@ -35,22 +36,18 @@ COLUMNS = ("body", "step", "time_s", "front", "n_spheres", "front_force_N", "lim
            "own_drag_N", "contact_load_N", "residual_N", "tilt_deg", "n_front_spheres", "capped", "cause")
 
 
-def _pair_forces_on(model, x_um: np.ndarray, atoms: np.ndarray) -> np.ndarray:
-    """ε(σ/r)¹² force (micro units) on each of ``atoms`` from the spheres of other bodies, shape (len, 3)."""
-    from scipy.spatial import cKDTree
-
+def _pair_forces_on(model, x_um: np.ndarray, atoms: np.ndarray, tree, y: np.ndarray, period) -> np.ndarray:
+    """ε(σ/r)¹² force (micro units) on each of ``atoms`` from the spheres of other bodies, shape (len, 3);
+    ``tree``, ``y``: :func:`sim._bodies.periodic_tree` of ``x_um`` with the periods ``period``."""
     m = model.scene.params["model"]
     sigma, rc, eps = model.d["sigma_um"], m["pair_cutoff_um"], model.d["epsilon_micro"]
-    lo, hi = x_um[atoms].min(axis=0) - rc, x_um[atoms].max(axis=0) + rc
-    near = np.nonzero(((x_um >= lo) & (x_um <= hi)).all(axis=1))[0]  # the only spheres that can touch it
-    tree = cKDTree(x_um[near])
     out = np.zeros((len(atoms), 3))
     for k, i in enumerate(atoms):
-        js = near[np.asarray(tree.query_ball_point(x_um[i], rc), dtype=np.int64)]
+        js = np.asarray(tree.query_ball_point(y[i], rc), dtype=np.int64)
         js = js[model.body_of_atom[js] != model.body_of_atom[i]]
         if js.size == 0:
             continue
-        d = x_um[i] - x_um[js]
+        d = minimum_image(x_um[i] - x_um[js], period)
         r = np.linalg.norm(d, axis=1)
         f = 12 * eps * sigma**12 / r**13
         out[k] = (f[:, None] * d / r[:, None]).sum(axis=0)
@@ -68,6 +65,8 @@ def capture_rows(model, x_um: np.ndarray, v_um_us: np.ndarray, bodies: np.ndarra
     gamma, v_c, v = d["gamma_micro"], d["critical_velocity_micro"], d["speed_micro"]
     to_n = 1.0 / U.to_lammps(1.0, "force_N")
     rows = []
+    period = model.period_now_um()
+    tree, y = periodic_tree(x_um, period)
     for b in np.asarray(bodies, dtype=np.int64):
         atoms = np.nonzero(model.body_of_atom == b)[0]
         lo_force, hi_force = f_lo[atoms].sum(), f_hi[atoms].sum()
@@ -75,7 +74,7 @@ def capture_rows(model, x_um: np.ndarray, v_um_us: np.ndarray, bodies: np.ndarra
         n = len(atoms)
         drag = float(model.drag_ratio[b]) * gamma  # the body's drag (N·γ free draining; sim._drag)
         u = sign * float(v_um_us[atoms, 0].mean())
-        contact = -sign * float(_pair_forces_on(model, x_um, atoms)[:, 0].sum())  # towards the front
+        contact = -sign * float(_pair_forces_on(model, x_um, atoms, tree, y, period)[:, 0].sum())  # towards the front
         front = float(max(lo_force, hi_force))
         limit = drag * v_c
         gaps = gap_lo[atoms] if sign > 0 else gap_hi[atoms]

@@ -106,7 +106,7 @@ def lammps_limit_expression(drag: str, shapes, sigma_um: float, count_ref: str) 
 
 
 def rigid_infile_text(body_ids, shapes, counts, x_um, v_um_us, starts, sigma_um: float, mass_per_drag: float,
-                      ) -> str:
+                      *, period_um=None, box_lo_um=None) -> str:
     """The ``fix rigid ... infile`` text that gives every listed body its Stokes drag (module docstring).
 
     Parameters
@@ -121,6 +121,9 @@ def rigid_infile_text(body_ids, shapes, counts, x_um, v_um_us, starts, sigma_um:
         Sphere diameter.
     mass_per_drag : float
         τ·γ_sphere = the scaled sphere mass (micro units): mass = γ_t/γ_s × this, inertia = γ_r/γ_s × this.
+    period_um, box_lo_um : array of 3, optional
+        Periods (``inf`` on an open axis) and the box's lower corner: ``x_um`` is unwrapped, and each centre of
+        mass is written wrapped into the box with its image flags.
     """
     lines = ["# tomocompare sim: Stokes drag as rigid-body mass and inertia (sim._drag)", str(len(body_ids))]
     for b in np.asarray(body_ids, dtype=np.int64):
@@ -133,8 +136,13 @@ def rigid_infile_text(body_ids, shapes, counts, x_um, v_um_us, starts, sigma_um:
         geom = np.sum(rel**2) * np.eye(3) - rel.T @ rel  # Σ(|r|² I − r rᵀ): the rigid fit of ω
         omega = np.linalg.lstsq(geom, np.cross(rel, dv).sum(axis=0), rcond=None)[0]
         lmom = inertia * omega  # isotropic inertia tensor: L = I ω
+        image = np.zeros(3, dtype=np.int64)
+        if period_um is not None:
+            fin = np.isfinite(period_um)
+            image[fin] = np.floor((com[fin] - box_lo_um[fin]) / period_um[fin]).astype(np.int64)
+            com = com - image * np.where(fin, period_um, 0.0)
         vals = [mass, *com, inertia, inertia, inertia, 0.0, 0.0, 0.0, *vcm, *lmom]
-        lines.append(f"{int(b) + 1} " + " ".join(f"{float(v):.17g}" for v in vals) + " 0 0 0")
+        lines.append(f"{int(b) + 1} " + " ".join(f"{float(v):.17g}" for v in vals) + " " + " ".join(map(str, image)))
     return "\n".join(lines) + "\n"
 
 

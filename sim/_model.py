@@ -171,6 +171,9 @@ class Model:
         self.cross_section_um2 = (y1 - y0) * (z1 - z0)
         self.noise, _ = thermal_noise_on(self.scene, self.counts)
         self.drag = self.scene.params["model"]["drag"]
+        #: the lateral periods (inf, Ly, Lz) in production with periodic y/z, else None (side walls)
+        self.period_um = (np.array([np.inf, y1 - y0, z1 - z0])
+                          if self.scene.params["model"]["lateral_boundaries"] == "periodic" else None)
         #: each body's drag (and body-rule capture limit / γ·v_c) in units of one sphere's γ (sim._drag)
         self.drag_ratio = drag_ratios(self.drag, self.shape, self.counts, self.d["sigma_um"])
         self.files = lammps_safe_dir(self.run_dir)
@@ -245,7 +248,8 @@ thermo_modify lost error
             return f"fix rig rigidfree rigid molecule langevin {tdamp} {seed}"
         x = U.to_lammps(self.positions_um(), "length_um")
         text = rigid_infile_text(free, self.shape, self.counts, x, self.velocities_um_us(), self.starts,
-                                 self.d["sigma_um"], self.d["scaled_mass_micro"])
+                                 self.d["sigma_um"], self.d["scaled_mass_micro"], period_um=self.period_now_um(),
+                                 box_lo_um=np.array(self.info["box_um"][0::2]))
         if self.rank == 0:
             with atomic_path(self.run_dir / RIGID_INFILE) as tmp:
                 tmp.write_text(text)
@@ -303,6 +307,10 @@ atom_style molecular
 atom_modify map array
 read_restart {self.files(restart_name)}
 """)
+        if self.period_um is not None:  # production: y and z periodic over the final box (the start's walls go)
+            _, _, y0, y1, z0, z1 = self.info["box_um"]
+            self.cmd(f"change_box all y final {_num(y0)} {_num(y1)} z final {_num(z0)} {_num(z1)} "
+                     "boundary f p p units box")
         self.cmd(self._settings())
         self.cmd("group frozen clear\ngroup mobile clear\ngroup mobile type 1 2")
         self.frozen[:] = False
@@ -384,12 +392,16 @@ read_restart {self.files(restart_name)}
         limit = lammps_limit_expression(self.drag, self.shape, d["sigma_um"], "c_nspheres")
         speed = " + ".join(f"(c_vmax[{i}]>{_num(vmax)})+(c_vmin[{i}]<{_num(-vmax)})" for i in (1, 2, 3))
         table = self.files("front.table")
+        side = ("" if self._periodic_now() else
+                f"fix side mobile wall/harmonic ylo {_num(y0)} {_num(eps)} 1.0 {_num(R)} yhi {_num(y1)} {_num(eps)} "
+                f"1.0 {_num(R)} zlo {_num(z0)} {_num(eps)} 1.0 {_num(R)} zhi {_num(z1)} {_num(eps)} 1.0 {_num(R)} "
+                "units box")
         return f"""
 variable flo equal {_num(x0)}+{_num(v)}*step*dt
 variable fhi equal {_num(x1)}-{_num(v)}*step*dt
 fix front_lo mobile wall/table linear 40000 xlo v_flo {table} FRONT {_num(cut)} units box
 fix front_hi mobile wall/table linear 40000 xhi v_fhi {table} FRONT {_num(cut)} units box
-fix side mobile wall/harmonic ylo {_num(y0)} {_num(eps)} 1.0 {_num(R)} yhi {_num(y1)} {_num(eps)} 1.0 {_num(R)} zlo {_num(z0)} {_num(eps)} 1.0 {_num(R)} zhi {_num(z1)} {_num(eps)} 1.0 {_num(R)} units box
+{side}
 variable dflo equal {_num(v)}*step*dt
 variable dfhi equal -{_num(v)}*step*dt
 region nearlo block INF {_num(x0 + reach)} INF INF INF INF move v_dflo NULL NULL units box
@@ -451,10 +463,26 @@ thermo_modify lost error
         v = self.lmp.gather_atoms("v", 1, 3)
         return np.ctypeslib.as_array(v).reshape(-1, 3).copy()
 
+    def _periodic_now(self) -> bool:
+        """Whether LAMMPS's box is periodic in y and z now (production with periodic lateral boundaries)."""
+        return bool(self.lmp.extract_box()[5][1])  # (boxlo, boxhi, xy, yz, xz, periodicity, box_change)
+
+    def period_now_um(self):
+        """The periods (inf, Ly, Lz) while the box is periodic, else None (for distances between spheres)."""
+        return self.period_um if self.period_um is not None and self._periodic_now() else None
+
     def positions_um(self) -> np.ndarray:
-        """Sphere positions ordered by atom ID, shape (N, 3), µm (gathered on every rank)."""
-        x = self.lmp.gather_atoms("x", 1, 3)
-        return U.from_lammps(np.ctypeslib.as_array(x).reshape(-1, 3).copy(), "length_um")
+        """Sphere positions ordered by atom ID, shape (N, 3), µm (gathered on every rank), unwrapped by the
+        atoms' image flags across periodic boundaries: every body's spheres stay together and a sphere's
+        path is continuous (the frames wrap the body centres back into the box: :meth:`frame_table`)."""
+        x = np.ctypeslib.as_array(self.lmp.gather_atoms("x", 1, 3)).reshape(-1, 3).copy()
+        if self._periodic_now():
+            img = np.ctypeslib.as_array(self.lmp.gather_atoms("image", 0, 1)).astype(np.int64)
+            bits, mask, imax = (int(self.lmp.extract_setting(k)) for k in ("IMGBITS", "IMGMASK", "IMGMAX"))
+            flags = np.stack([(img & mask) - imax, ((img >> bits) & mask) - imax, (img >> (2 * bits)) - imax], axis=1)
+            lo, hi = self.lmp.extract_box()[:2]
+            x += flags * (np.array(hi) - np.array(lo))
+        return U.from_lammps(x, "length_um")
 
     def _freeze(self, bodies: np.ndarray, *, zero_velocity: bool = True) -> None:
         bodies = bodies[~self.frozen[bodies]]
@@ -521,6 +549,10 @@ thermo_modify lost error
 
     def frame_table(self, x_um: np.ndarray, *, engulfed_time_s: np.ndarray) -> ParticleTable:
         centres, rot = body_poses(x_um, self.starts, self.counts, self.offsets)
+        if self.period_um is not None:  # body centres back into the box across the periodic axes
+            lo = np.array(self.info["box_um"][0::2])
+            fin = np.isfinite(self.period_um)
+            centres[:, fin] = lo[fin] + np.mod(centres[:, fin] - lo[fin], self.period_um[fin])
         q = matrix_to_quaternion(rot)
         f_lo, f_hi = self.fronts_um()
         t = self.time_s()

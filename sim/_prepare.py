@@ -195,12 +195,13 @@ def prepare_run(scene: Scene, run_dir) -> dict:
         "derived": d,
         "lammps": lammps_version(),
         "model": ("rigid bodies of spheres; eps (sigma/r)^12 pair table; W(h) = -A R/(6h) fronts (wall/table, "
-                  "force capped below delta/2); harmonic side walls; solvent drag (run.json drag: per-sphere Stokes, "
+                  "force capped below delta/2); harmonic side walls or periodic y/z (run.json lateral_boundaries); solvent drag (run.json drag: per-sphere Stokes, "
                   "free draining, or each body's Stokes resistance) + Langevin noise at T (run.json thermal_noise); mass scaling; engulfment between chunks (rule: run.json engulfment); stop at "
                   "jamming (jam_definition)"),
         "engulfment": scene.params["model"]["engulfment"],
         "thermal_noise": noise,
         "drag": drag_summary(scene.params["model"]["drag"], sigma, table["shape"], counts),
+        "lateral_boundaries": scene.params["model"]["lateral_boundaries"],
         "capture_barrier_kT_min": barrier_kT,
         "jam_definition": ("phi_free = volume of free bodies with centre between the fronts / (front gap x "
                            "cross-section); needs max phi_free > (1 + jam_tolerance) x phi_free[0], reached >= one window after frame 0; jam frame = first frame of its maximum, confirmed once it stayed below "

@@ -374,7 +374,8 @@ def _emit_frame(model: Model, x, engulfed_time, frame, run_dir: Path, compress_i
                 stop_reason: str | None = None) -> None:
     """Frame ``frame``: overlap guard, restart file, trajectory append, then the checkpoint that makes it count."""
     sigma = model.d["sigma_um"]
-    dmin, pairs = min_interbody_distance_um(x, model.body_of_atom, OVERLAP_TOLERANCE_SIGMA * sigma)
+    dmin, pairs = min_interbody_distance_um(x, model.body_of_atom, OVERLAP_TOLERANCE_SIGMA * sigma,
+                                            model.period_now_um())
     if dmin < OVERLAP_FAIL_SIGMA * sigma:
         raise SimulationError(f"blow-up at step {model.step}: spheres of different bodies {dmin:.3g} µm apart "
                               f"(limit {OVERLAP_FAIL_SIGMA} σ); last good frame is {frame - 1}")

@@ -134,6 +134,12 @@ SCHEMA: tuple[Key, ...] = (
       "32ηR³/3 rotating; a cube as its hydrodynamic-radius sphere; sim._drag,\n"
       "docs/model.md). The body rule's limit is the body's own drag at v_c either way.",
       choices=("free_draining", "stokes")),
+    K("model", "lateral_boundaries", "walls", "choice",
+      '"walls" (default: harmonic side walls at y and z, the study\'s: "software\n'
+      'limitations do not allow a periodic condition with rigid body assemblies") or\n'
+      '"periodic" (y and z periodic in production, as a wall extends laterally in a\n'
+      "real sample; the start is still compressed between walls; docs/model.md)",
+      choices=("walls", "periodic")),
     K("integration", "mass_scale", 1000.0, lo=1.0),
     K("integration", "timestep_s", 2e-5,
       doc="dt/(m·mass_scale/γ) = 0.29; 4e-5 runs 1.8x faster but raises S at the jam by\n"

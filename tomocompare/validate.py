@@ -440,8 +440,9 @@ def _markdown(results, default, compared, figures, scale) -> str:
              f"Made by `tomocompare validate-model --scale {scale:g} --seeds {len(seeds)}"
              + "".join(f" --compare {k}" for k in compared) + (" --cases-only" if set(grid) <= {COMPACT_CASE, SLOW_CASE}
                                                               else "") + "`. Model defaults: engulfment "
-             f"`{defaults['engulfment']}`, thermal noise `{defaults['thermal_noise']}`, drag `{defaults['drag']}`, side "
-             "walls, structure measured at the jam frame (30 % of the particles initially present, counted there).",
+             f"`{defaults['engulfment']}`, thermal noise `{defaults['thermal_noise']}`, drag `{defaults['drag']}`, lateral "
+             f"boundaries `{defaults['lateral_boundaries']}`, structure measured at the jam frame (30 % of the "
+             "particles initially present, counted there).",
              "", (f"**Phase diagram (Fig. 4): {n_walls} of {len(grid)} grid points agree with the study on every seed.**"
                   if not cases_only else "**The study's cases only (no phase-diagram verdict).**"),
              "", "## Fig. 4 — class at every grid point (platelets, R = 4 µm)", ""]

@@ -298,3 +298,66 @@ def test_thermal_noise_lowers_the_models_critical_velocity(tmp_path, noise, engu
         * (1 - math.sqrt(0.8)) ** 2 / (U.KB_SI * 273.0), rel=1e-9)
     res = sim.run(scene, tmp_path / noise)
     assert (res.engulfed_fraction == 1.0) == engulfed
+
+
+def _across_y_scene(lateral, *, gap_um=1.2, box=16.0):
+    """Two flat R = 2 µm platelets facing each other across the y = 0 / y = L seam, spheres ``gap_um`` apart
+    through it (inside the pair cutoff 1.5 σ, outside the side walls' reach σ/2); fronts at rest."""
+    y_lo = gap_um / 2
+    bodies = [{"shape": "platelet", "center_um": [20.0, y, box / 2], "normal": [0.0, 1.0, 0.0], "radius_um": 2.0}
+              for y in (y_lo, box - y_lo)]
+    return sim.load_scene({
+        "name": "seam", "particles": {"shape": "platelet"}, "bodies": bodies,
+        "box": {"size_um": [40.0, box, box]}, "fronts": {"speed_um_s": 0.0},
+        "model": {"lateral_boundaries": lateral}, "output": {"frame_interval_s": 0.01},
+        "stop": {"max_time_s": 0.05, "at_jam": False}})
+
+
+def test_periodic_lateral_boundaries_conserve_momentum_across_y(tmp_path):
+    """``lateral_boundaries = "periodic"``: two platelets whose spheres are 1.2 σ apart through the y seam repel
+    each other across it with equal and opposite forces, so with equal drags the pair's centre of mass (unwrapped
+    across the seam) stays where it was while the two move apart by the same amount — momentum conserved across
+    the boundary. With the side walls (the default) the same bodies do not interact through the seam (each
+    sits 0.6 σ from its wall, beyond the wall's reach σ/2): nothing moves."""
+    res = sim.run(_across_y_scene("periodic"), tmp_path / "periodic")
+    first, last = res.trajectory().frame(0), res.trajectory().frame(-1)
+    d_lo = last["y"][0] - first["y"][0]   # the body at y ≈ 0.6 moves up
+    d_hi = last["y"][1] - first["y"][1]   # the body at y ≈ L − 0.6 moves down
+    assert d_lo > 0.01 and d_hi < -0.01
+    assert d_lo + d_hi == pytest.approx(0.0, abs=1e-6 * d_lo)
+    np.testing.assert_allclose(last.normals[:, 1], 1.0, atol=1e-9)  # pushed face-on: no torque
+    walls = sim.run(_across_y_scene("walls"), tmp_path / "walls").trajectory()
+    np.testing.assert_allclose(walls.frame(-1).centers_um, walls.frame(0).centers_um, atol=1e-9)
+
+
+def test_a_body_crossing_a_periodic_boundary_stays_whole(one_body_scene, tmp_path):
+    """A platelet dragged along y by a constant force crosses the periodic seam at the drag velocity F/(Nγ);
+    its spheres, unwrapped by their image flags, keep their shape, and the frame's centre is wrapped into
+    the box."""
+    scene = one_body_scene("platelet", v_um_s=0.0, x_um=8.0, box=16.0, normal=(0.3, 0.5, 0.8), radius_um=3.0,
+                           mass_scale=1000.0, timestep_s=2e-5).replace(model={"lateral_boundaries": "periodic"})
+    prepare_run(scene, tmp_path / "cross")
+    model = Model(tmp_path / "cross", log=False)
+    try:
+        model.create()
+        model.compress()
+        model.start_production()
+        (tmp_path / "cross" / "restart").mkdir()
+        model.write_restart("restart/start.restart")
+        model.reload("restart/start.restart")  # production: y and z periodic
+        gamma_kg_s = U.stokes_drag_kg_s(0.5, 1.8e-3)
+        v_um_s = 200.0  # 10 µm in 0.05 s: across the seam at y = 16
+        f = U.to_lammps(gamma_kg_s * v_um_s * 1e-6, "force_N")
+        model.cmd(f"fix push all addforce 0.0 {f:.12g} 0.0")
+        x0 = model.positions_um()
+        model.advance(2500, pre=True)
+        x1 = model.positions_um()
+        table = model.frame_table(x1, engulfed_time_s=np.full(1, -1.0))
+    finally:
+        model.close()
+    shift = x1.mean(axis=0) - x0.mean(axis=0)
+    assert shift[1] == pytest.approx(v_um_s * 0.05, rel=0.02) and x0.mean(axis=0)[1] + shift[1] > 16.0
+    rel0, rel1 = x0 - x0.mean(axis=0), x1 - x1.mean(axis=0)
+    np.testing.assert_allclose(np.linalg.norm(rel1, axis=1), np.linalg.norm(rel0, axis=1), atol=1e-6)
+    assert 0.0 <= table["y"][0] < 16.0
+    assert table["y"][0] == pytest.approx((x1.mean(axis=0)[1]) % 16.0, abs=1e-9)

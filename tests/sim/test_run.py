@@ -18,12 +18,16 @@ def _tiny_scene(**over):
     return sim.load_scene(raw)
 
 
-@pytest.mark.parametrize("noise, drag", [("off", "free_draining"), ("on", "free_draining"), ("off", "stokes")])
-def test_resume_continues_without_losing_or_repeating_a_frame(tmp_path, noise, drag):
+@pytest.mark.parametrize("noise, drag, lateral", [("off", "free_draining", "walls"), ("on", "free_draining", "walls"),
+                                                  ("off", "stokes", "walls"), ("off", "free_draining", "periodic"),
+                                                  ("off", "stokes", "periodic")])
+def test_resume_continues_without_losing_or_repeating_a_frame(tmp_path, noise, drag, lateral):
     """Interrupted mid-frame and resumed, a run gives the uninterrupted run's frames exactly, with and
-    without thermal noise, with either drag (every frame is a restart point: sim._run.execute; the Stokes
-    bodies' mass, inertia and momenta are rewritten from the restart's state at every reload)."""
-    scene = _tiny_scene(model={"temperature_K": 273.0, "thermal_noise": noise, "drag": drag})
+    without thermal noise, with either drag and lateral boundary (every frame is a restart point:
+    sim._run.execute; the Stokes bodies' mass, inertia, momenta and image flags are rewritten from the
+    restart's state at every reload)."""
+    scene = _tiny_scene(model={"temperature_K": 273.0, "thermal_noise": noise, "drag": drag,
+                               "lateral_boundaries": lateral})
     steps = frame_steps(scene)
     whole = sim.run(scene, tmp_path / "whole")
     part = sim.run(scene, tmp_path / "part", max_steps=3 * steps + steps // 2)  # 3.5 frames' worth of steps
