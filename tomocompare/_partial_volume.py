@@ -21,6 +21,15 @@ of ``SAMPLE_VOXELS`` core voxels, more where those hold too few voxels of either
 unlike fractions, do not need every voxel); the mean grey value comes from the histogram pass
 over every voxel.
 
+Narrow matrix, thin particles, a sample (measured on ``benchmarks/bench_walls.py``'s lamellar
+reconstructions: gaps between walls ≈ 12 voxels, platelets 3 voxels thick): when fewer than
+``MIN_LEVEL_VOXELS`` background voxels lie farther than ``FAR_VOXELS``, ``b`` comes from the voxels
+farther than the largest distance that leaves that many (at least 2: shell 1 touches the surface);
+when no shell ≥ 3 deep holds enough voxels, ``f`` comes from the brightest shell ≥ 2 deep holding
+``MIN_SHELL_VOXELS`` (the surface shell, half blurred, is the last resort); each with a warning.
+With ``mask`` (the sample: a field of view, a mask, an ROI) only the sample's voxels enter the
+shells, so that the constant outside a reconstruction's field of view is not taken for the matrix.
+
 The shell means (mean grey value against the distance to the particle surface, outside and
 inside) are returned too: they are the measured edge-spread profile, and they tell whether the
 levels were reached (``warnings``).
@@ -32,7 +41,7 @@ import numpy as np
 
 from analysis import njit
 
-__all__ = ["grey_levels", "FAR_VOXELS", "SAMPLE_VOXELS", "MIN_LEVEL_VOXELS"]
+__all__ = ["grey_levels", "FAR_VOXELS", "SAMPLE_VOXELS", "MIN_LEVEL_VOXELS", "MIN_SHELL_VOXELS"]
 
 #: Background level: voxels at chessboard distance > FAR_VOXELS from every particle.
 FAR_VOXELS = 8
@@ -40,6 +49,9 @@ FAR_VOXELS = 8
 SAMPLE_VOXELS = 2**23
 #: Each level is measured on at least this many voxels.
 MIN_LEVEL_VOXELS = 5000
+#: Thin particles (no shell FRINGE_VOXELS deep holds enough voxels): a shell 2 or more deep holding this many
+#: voxels gives the solid level (the standard error of its mean under 5 % of the noise sd).
+MIN_SHELL_VOXELS = 500
 #: A shell counts for the solid level when it holds this share of the surface shell's voxels.
 SHELL_SHARE = 0.05
 #: Inside shells shallower than this (voxels) are passed over for the solid level when deeper ones exist.
@@ -110,12 +122,15 @@ def _surface_seeds(labels):
 
 
 @njit(cache=True, nogil=True)
-def _shell_sums(raw, labels, d_out, d_in, z0, z1, sums_out, counts_out, sums_in, counts_in):
-    """Accumulate grey sums and counts per distance shell over slices z0:z1 of the slab."""
+def _shell_sums(raw, labels, d_out, d_in, sample, z0, z1, sums_out, counts_out, sums_in, counts_in):
+    """Accumulate grey sums and counts per distance shell over slices z0:z1 of the slab, the voxels where
+    ``sample`` is true only."""
     ny, nx = raw.shape[1], raw.shape[2]
     for z in range(z0, z1):
         for y in range(ny):
             for x in range(nx):
+                if not sample[z, y, x]:
+                    continue
                 g = np.float64(raw[z, y, x])
                 if labels[z, y, x] == 0:
                     k = d_out[z, y, x]
@@ -148,7 +163,7 @@ def _enough(counts_out, counts_in, kmax) -> bool:
 
 
 def grey_levels(data, labels, *, mean_grey: float, far_voxels: int = FAR_VOXELS,
-                sample_voxels: int = SAMPLE_VOXELS, progress_bar=None) -> dict:
+                sample_voxels: int = SAMPLE_VOXELS, mask=None, progress_bar=None) -> dict:
     """Background and solid grey levels, and the partial-volume solid fraction.
 
     Parameters
@@ -158,12 +173,16 @@ def grey_levels(data, labels, *, mean_grey: float, far_voxels: int = FAR_VOXELS,
     labels : array_like, shape (nz, ny, nx)
         Particle labels of the same stack (0 = background).
     mean_grey : float
-        Mean raw grey value over every voxel of the stack.
+        Mean raw grey value over every voxel of the stack (of the sample, with ``mask``).
     far_voxels : int
         Background voxels farther than this (chessboard, voxels) from every particle give ``b``.
     sample_voxels : int
         This many core voxels are read (evenly spaced z-slabs of 16 slices), more when the
         sample holds too few voxels for either level.
+    mask : array_like of bool, shape (nz, ny, nx), optional
+        The sample (:func:`tomocompare._sample_mask.sample_mask`): only its voxels enter the shells
+        and the levels; the distances still see every label (a particle outside the sample is a
+        particle). None: every voxel.
     progress_bar : callable, optional
         Wraps the slab iterator (e.g. ``analysis.progress``).
 
@@ -172,7 +191,8 @@ def grey_levels(data, labels, *, mean_grey: float, far_voxels: int = FAR_VOXELS,
     dict
         ``volume_fraction`` (φ, None when a level could not be measured), ``background``
         and ``foreground`` (b, f in raw units), ``foreground_depth_voxels`` (inside shell used
-        for f), ``shells_out`` / ``shells_in`` (mean grey value at chessboard distance
+        for f), ``background_distance_voxels`` (b is the mean of the voxels at least this far
+        from every particle: ``far_voxels + 1``, or less in a narrow matrix), ``shells_out`` / ``shells_in`` (mean grey value at chessboard distance
         1…far_voxels+1 outside / inside the particles: the edge-spread profile; the last one
         holds every voxel farther), ``counts_in`` (voxels per inside shell),
         ``n_background`` / ``n_foreground`` (voxels behind each level), ``sampled_fraction``
@@ -196,9 +216,10 @@ def grey_levels(data, labels, *, mean_grey: float, far_voxels: int = FAR_VOXELS,
         a, b = max(0, z0 - pad), min(nz, z1 + pad)
         lab = np.ascontiguousarray(labels[a:b])
         raw = np.ascontiguousarray(data[a:b])
+        sample = np.ones(lab.shape, np.bool_) if mask is None else np.ascontiguousarray(mask[a:b], np.bool_)
         d_out = _chessboard(lab != 0, kmax)
         d_in = _chessboard(_surface_seeds(lab), kmax)
-        _shell_sums(raw, lab, d_out, d_in, z0 - a, z1 - a, sums_out, counts_out, sums_in, counts_in)
+        _shell_sums(raw, lab, d_out, d_in, sample, z0 - a, z1 - a, sums_out, counts_out, sums_in, counts_in)
     sampled = n_read * SLAB_SLICES / max(nz, 1)
     shells_out = np.where(counts_out > 0, sums_out / np.maximum(counts_out, 1), np.nan)[1:]
     shells_in = np.where(counts_in > 0, sums_in / np.maximum(counts_in, 1), np.nan)[1:]
@@ -206,12 +227,24 @@ def grey_levels(data, labels, *, mean_grey: float, far_voxels: int = FAR_VOXELS,
     out = {"volume_fraction": None, "background": None, "foreground": None, "foreground_depth_voxels": None,
            "shells_out": shells_out.tolist(), "shells_in": shells_in.tolist(),
            "counts_in": counts_in[1:].tolist(), "n_background": int(counts_out[-1]),
+           "background_distance_voxels": None,
            "n_foreground": 0, "sampled_fraction": float(min(1.0, sampled)), "warnings": warnings}
-    if counts_out[-1] < MIN_LEVEL_VOXELS:
+    # the background: the voxels farther than far_voxels from every particle; where fewer lie that far
+    # (the matrix of a lamellar sample between its walls, a sample cut to a mask), the voxels farther
+    # than the largest distance ≥ 1 beyond which MIN_LEVEL_VOXELS remain (shell 1 touches the surface)
+    far_n = np.cumsum(counts_out[::-1])[::-1]  # voxels at distance >= k, k = 0..kmax+1
+    far_s = np.cumsum(sums_out[::-1])[::-1]
+    reach = [k for k in range(kmax + 1, 1, -1) if far_n[k] >= MIN_LEVEL_VOXELS]
+    if not reach:
         warnings.append(f"background level not measured: fewer than {MIN_LEVEL_VOXELS} voxels lie farther than "
-                        f"{kmax} voxels from every particle")
+                        f"1 voxel from every particle")
         return out
-    bg = float(sums_out[-1] / counts_out[-1])
+    b_from = reach[0]
+    bg = float(far_s[b_from] / far_n[b_from])
+    out.update(n_background=int(far_n[b_from]), background_distance_voxels=b_from)
+    if b_from <= kmax:
+        warnings.append(f"background level measured {b_from} or more voxels from the particles: fewer than "
+                        f"{MIN_LEVEL_VOXELS} voxels lie farther than {kmax} (a narrow matrix, e.g. between walls)")
     # the brightest inside shell at least FRINGE_VOXELS deep that holds enough voxels: shallower shells
     # are dimmed by the blur or brightened by a phase fringe; darker deeper ones come from merged regions
     # whose unresolved gaps pull them down; the last bin (everything deeper) is left out for that reason.
@@ -221,18 +254,21 @@ def grey_levels(data, labels, *, mean_grey: float, far_voxels: int = FAR_VOXELS,
         warnings.append(f"solid level not measured: fewer than {MIN_LEVEL_VOXELS} particle voxels in the sample")
         return out
     deep = common[common >= FRINGE_VOXELS]
-    candidates = deep if deep.size else common[-1:]
+    # thin particles (no shell FRINGE_VOXELS deep holds enough voxels): the shells below the surface
+    # shell (≥ 2 deep) that hold MIN_SHELL_VOXELS; the surface shell itself is half blurred
+    thin = np.nonzero(counts_in[2:kmax + 1] >= MIN_SHELL_VOXELS)[0] + 2
+    candidates = deep if deep.size else (thin if thin.size else common[-1:])
     if not deep.size:
-        warnings.append(f"solid level measured only {int(common[-1])} voxels inside the particles (thin particles or "
-                        "a sparse stack): the solid fraction may be biased high")
+        warnings.append(f"solid level measured only {int(candidates.max())} voxels inside the particles (thin "
+                        "particles or a sparse stack): the solid fraction may be biased high")
     depth = int(candidates[np.argmax(sums_in[candidates] / counts_in[candidates])])
     fg = float(sums_in[depth] / counts_in[depth])
     if not fg > bg:
         warnings.append(f"solid level {fg:g} not above the background level {bg:g}")
         return out
     contrast = fg - bg
-    if kmax >= 2 and abs(shells_out[kmax - 1] - shells_out[kmax]) > CONVERGED * contrast:
-        warnings.append(f"background not flat at {kmax} voxels from the particles (the edge profile is wider): "
+    if b_from >= 2 and abs(shells_out[b_from - 2] - bg) > CONVERGED * contrast:
+        warnings.append(f"background not flat at {b_from - 1} voxels from the particles (the edge profile is wider): "
                         "the solid fraction is biased")
     rising = depth >= 2 and counts_in[depth - 1] and shells_in[depth - 1] - shells_in[depth - 2] > CONVERGED * contrast
     if depth == common[-1] and rising:

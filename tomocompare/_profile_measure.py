@@ -22,7 +22,7 @@ from ._profile_table import measure_table
 from ._profile_volume import measure_volume, stack_grey_levels, threshold_value
 from ._profile_walls import measure_table_walls, measure_volume_walls, walls_dict, walls_of_profile
 from ._run_dir import frame_with_meta, open_frames, run_wall_table  # noqa: F401  (re-exported)
-from ._sample_mask import check_sample_options, prepare_stack
+from ._sample_mask import check_sample_options, fov_not_given_note, prepare_stack
 from .io import read_volume, split_dataset_path
 
 __all__ = ["measure", "input_kind", "load", "frame_with_meta", "open_frames", "check_time_lapse"]
@@ -212,6 +212,10 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
     summary.update(bins=bins, connectivity=None if table else connectivity,
                    contact_tolerance_um=contact_tolerance_um if table else None,
                    voxel_size_um=None if table else list(data.voxel_size_um))
+    if not table:  # a cylindrical reconstruction measured over its box: said, not changed
+        note = fov_not_given_note(data, mask=mask, fov=fov, roi_um=roi_um)
+        if note is not None:
+            summary["warnings"].append(note)
     summary["warnings"] = summary.pop("warnings")  # last, as the summary JSON has always shown it
     result.summary = clean(summary)
     result.tilt_deg, result.section_angle_deg = np.asarray(result.tilt_deg), np.asarray(result.section_angle_deg)
@@ -251,7 +255,7 @@ def _measure_walls(data, *, mode, normal, name, wavelength, bins, connectivity, 
     thr_method, thr = threshold_value(data, threshold, warnings, sample=True, mask=smask)
     grey = None
     if density == "grey" and data.kind == "grayscale":
-        grey = stack_grey_levels(data, warnings, grey_levels)
+        grey = stack_grey_levels(data, warnings, grey_levels, mask=smask)
         if grey["volume_fraction"] is None:
             warnings.append("grey density unavailable: voxel counts used")
             grey = None

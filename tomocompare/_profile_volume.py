@@ -47,21 +47,61 @@ def threshold_value(volume, threshold, warnings, *, sample: bool = False, mask=N
     return t, an.threshold_value(t, hist)
 
 
-def stack_grey_levels(volume: Volume, warnings, given=None) -> dict:
+def stack_grey_levels(volume: Volume, warnings, given=None, *, mask=None) -> dict:
     """Background and solid grey levels b, f: ``given`` (b, f), else measured where
     :func:`tomocompare.segment.segment` (its defaults: separated particles, so that unresolved gaps
-    between stacked platelets stay out of the solid level) puts the background and the particles' interiors."""
+    between stacked platelets stay out of the solid level) puts the background and the particles' interiors.
+
+    Parameters
+    ----------
+    volume : Volume
+        Grayscale stack.
+    warnings : list of str
+        The route's warnings; the level measurement's are appended (``grey density: ...``).
+    given : (float, float), optional
+        (background, solid) grey values, raw units: used as given.
+    mask : ndarray of bool, shape (nz, ny, nx), optional
+        The sample (:func:`tomocompare._sample_mask.prepare_stack`). The levels and the mean grey value
+        come from its voxels only (:func:`tomocompare._partial_volume.grey_levels` with ``mask``), and
+        the segmentation thresholds at segment's default method on the sample's histogram
+        (:func:`threshold_value` with ``mask``, as the route's own threshold), so that the constant
+        outside a field of view is taken neither for the matrix nor into the threshold. The labels
+        still cover the stack (a particle outside the sample still bounds the distances inside).
+        None: every voxel, segment's own threshold and levels.
+
+    Returns
+    -------
+    dict
+        :func:`tomocompare._partial_volume.grey_levels`'s result (``given``: b, f and ``given=True``).
+    """
     if given is not None:
         b, f = (float(v) for v in given)
         if not f > b:
             raise InputError(f"grey_levels must be (background, solid) with solid > background, got {given!r}")
         return {"background": b, "foreground": f, "volume_fraction": True, "warnings": [], "given": True}
-    from .segment import segment
+    from ._partial_volume import grey_levels
+    from .segment import DEFAULT_THRESHOLD, segment
 
     lazy = not isinstance(volume.data, np.ndarray)  # dask/zarr/HDF5: segmented block by block, out of core
-    levels = segment(volume, chunks=LAZY_CHUNK_VOXELS if lazy else None).meta["grey_levels"]
+    chunks = LAZY_CHUNK_VOXELS if lazy else None
+    if mask is None:
+        levels = segment(volume, chunks=chunks).meta["grey_levels"]
+    else:  # segment's whole-stack levels (meta) are not used here
+        _, thr = threshold_value(volume, DEFAULT_THRESHOLD, [], mask=mask)
+        labels = segment(volume, threshold=thr, chunks=chunks).labels.data
+        levels = grey_levels(volume.data, labels, mean_grey=_mean_in(volume.data, mask), mask=mask)
     warnings.extend(f"grey density: {w}" for w in levels["warnings"])
     return levels
+
+
+def _mean_in(data, mask, slab: int = 32) -> float:
+    """Mean grey value of the voxels where ``mask`` is true, z-slab by z-slab (float64 sums)."""
+    total, n = 0.0, 0
+    for z0 in range(0, data.shape[0], slab):
+        sel = np.asarray(mask[z0:z0 + slab], bool)
+        total += float(np.asarray(data[z0:z0 + slab])[sel].sum(dtype=np.float64))
+        n += int(np.count_nonzero(sel))
+    return total / n
 
 
 def grey_layers(volume: Volume, axis, warnings, given=None):

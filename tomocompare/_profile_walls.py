@@ -28,8 +28,9 @@ Conventions (beyond those of :mod:`tomocompare.profile`)
 * Tables and masks: a table's sample is its box, or ``roi_um`` (then only particles whose centre is
   inside count, whole); masks and fields of view are for stacks.
 * ``density="grey"``: each voxel's solid amount is ``(grey − b)/(f − b)`` (the partial-volume
-  estimate, unclipped so that noise averages out; levels given or measured as the named-axis route
-  does); thin platelets (a few voxels thick) lose volume to any threshold (their blurred rims fall
+  estimate, unclipped so that noise averages out; levels given, or measured as the named-axis route
+  does but on the sample's voxels only, :func:`tomocompare._profile_volume.stack_grey_levels` with the
+  sample mask); thin platelets (a few voxels thick) lose volume to any threshold (their blurred rims fall
   below it), their grey values keep it. Networks and orientation use the threshold either way.
 * Memory: detection and percolation hold the solid amount of the stack in memory (1 or 4 B a
   voxel) and the mask (1 B a voxel); the tilted profile streams z-slabs.

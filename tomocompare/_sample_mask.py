@@ -43,8 +43,8 @@ import numpy as np
 
 from analysis import InputError, ParticleTable, Volume
 
-__all__ = ["sample_mask", "fov_cylinder", "radial_flatten", "prepare_stack", "particles_in_sample",
-           "check_sample_options", "FOV_MODES", "FLATTEN_MODES"]
+__all__ = ["sample_mask", "fov_cylinder", "fov_not_given_note", "radial_flatten", "prepare_stack",
+           "particles_in_sample", "check_sample_options", "FOV_MODES", "FLATTEN_MODES"]
 
 #: What ``fov`` accepts.
 FOV_MODES = ("auto", "none")
@@ -145,6 +145,41 @@ def fov_cylinder(volume: Volume, *, margin_voxels: float = 1.5, max_slices: int 
     oz, oy, ox = volume.origin_um
     return dict(mask_yx=mask, centre_xy_um=(ox + cx, oy + cy), radius_um=radius,
                 outside_value=outside_value.item() if hasattr(outside_value, "item") else outside_value, reason=None)
+
+
+def fov_not_given_note(volume: Volume, *, mask=None, fov=None, roi_um=None) -> str | None:
+    """The warning for a stack that looks like a cylindrical reconstruction measured without ``fov``.
+
+    When neither ``fov`` nor ``mask`` was given and :func:`fov_cylinder` finds a field of view (a
+    constant outside a disk), the voxels outside the disk (within ``roi_um`` when given) count as
+    sample, diluting every density and entering the threshold's histogram and the grey levels. The
+    result is not changed: the note says so and how to measure within the field of view.
+
+    Returns
+    -------
+    str or None
+        One line, or None (``fov`` or ``mask`` given, no field of view found, or none of the
+        sample's columns outside it).
+    """
+    if fov is not None or mask is not None:
+        return None
+    try:
+        f = fov_cylinder(volume, margin_voxels=0.0)
+    except InputError:  # constant on every sampled slice: nothing to say about a field of view
+        return None
+    if f["mask_yx"] is None:
+        return None
+    outside = ~f["mask_yx"]
+    if roi_um is not None:
+        outside &= _roi(volume, roi_um).any(axis=0)
+    share = float(np.count_nonzero(outside)) / outside.size
+    if share == 0:
+        return None
+    cx, cy = f["centre_xy_um"]
+    return (f"the stack looks like a cylindrical reconstruction (constant {f['outside_value']!r} outside a disk of "
+            f"radius {f['radius_um']:.4g} µm about x, y = {cx:.4g}, {cy:.4g} µm: {share:.0%} of the columns "
+            "measured) and no field of view was given: those voxels count as sample (densities, threshold, grey "
+            "levels); give --fov auto (fov='auto') to measure within it")
 
 
 def check_sample_options(*, mask=None, fov=None, roi_um=None, flatten=None) -> None:

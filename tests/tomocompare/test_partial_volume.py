@@ -112,3 +112,22 @@ def test_levels_that_cannot_be_measured_give_none_and_a_reason():
     labels[20, 20, 20] = 1  # one particle voxel: no interior
     out = grey_levels(np.zeros((40, 40, 40)), labels, mean_grey=0.0)
     assert out["volume_fraction"] is None and "solid level not measured" in out["warnings"][0]
+
+
+def test_levels_within_a_mask_see_only_its_voxels():
+    """With ``mask`` only the sample's voxels enter the levels: values outside it changed (here to a constant
+    far above the solid) give the same levels exactly; without the mask they would be the matrix."""
+    img, _ = _stack(ROWS)
+    labels = segment(img, progress=False).labels.data
+    data = np.asarray(img.data)
+    mask = np.zeros(data.shape, bool)
+    mask[:, :, :120] = True  # every particle lies in x < 12 µm or is cut by the mask's edge
+    mean = float(data[mask].mean())
+    a = grey_levels(data, labels, mean_grey=mean, mask=mask)
+    other = data.copy()
+    other[~mask] = 60000
+    b = grey_levels(other, labels, mean_grey=mean, mask=mask)
+    assert a["background"] is not None and a["foreground"] is not None
+    assert (a["background"], a["foreground"], a["volume_fraction"]) == (b["background"], b["foreground"],
+                                                                         b["volume_fraction"])
+    assert a["n_background"] < grey_levels(data, labels, mean_grey=mean)["n_background"]

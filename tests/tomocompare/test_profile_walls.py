@@ -177,3 +177,86 @@ def test_imaging_fov_rings_cupping():
     again = synthetic_tomogram(frac, bit_depth=8, noise_sigma=0.02, rings=0.02, cupping=0.05, fov_radius_um=8.0, seed=4)
     assert np.array_equal(img.data, again.data)
     assert img.meta["imaging"]["fov_radius_um"] == 8.0
+
+
+def _small_sample(normal, size=40.0, seed=1):
+    """The default-route test's scene (80³: box 40 µm, 3–5 walls), rendered with every artefact."""
+    box = (0, size, 0, size, 0, size)
+    table = an.lamellar_packing(box_um=box, normal=normal, wavelength_um=LAM, wall_thickness_um=T, seed=seed,
+                                margin_um=R + 1, thickness_um=THICK, radius_mean_um=R, radius_sd_um=0.3, spread_deg=8)
+    frac = voxelize(table, voxel_size=0.5, box_um=box, mode="fraction")
+    stack = synthetic_tomogram(frac, psf_sigma_um=0.25, noise_sigma=0.04, bit_depth=8, rings=0.02, cupping=0.05,
+                               fov_radius_um=size / 2 - 0.5, seed=seed + 10)
+    return box, table, frac, stack
+
+
+@pytest.mark.parametrize("in_plane, out", [(30, 0), (20, 35)])
+def test_grey_density_levels_measured_in_the_field_of_view(in_plane, out):
+    """``profile STACK --axis auto --fov auto --density grey`` without ``--grey-levels``: the levels come from the
+    sample's voxels (the zeros outside the field of view are not the matrix: measured over the whole stack the
+    matrix level was ≈ 1–5 of 255 and the solid level the blurred surface shell, max density +0.18 and +0.27 here).
+    References: the exact table (max density within 0.03, the issue's target) and the grey values of the voxels
+    the voxelization says are matrix (fraction 0, ≥ 3 voxels from any solid) inside the field of view: the
+    measured matrix level is within 5 % of the contrast of their mean (the level is measured beyond the walls'
+    gaps, where cupping darkens less: a few grey levels high)."""
+    from scipy import ndimage as ndi
+
+    from tomocompare._sample_mask import sample_mask
+
+    n = _normal(in_plane, out)
+    box, table, frac, stack = _small_sample(n)
+    ref = measure(table, axis=n, bins=20, percolation=False, orientation=False, roi_um=box).summary
+    got = measure(stack, axis="auto", bins=20, percolation=False, orientation=False, fov="auto",
+                  density="grey").summary
+    assert got["density_source"] == "grey"
+    assert got["max_density"] == pytest.approx(ref["max_density"], abs=0.03)
+    smask, _ = sample_mask(stack, fov="auto")
+    matrix = smask & (ndi.distance_transform_cdt(np.asarray(frac.data) == 0, metric="chessboard") >= 3)
+    b_true = float(np.asarray(stack.data, float)[matrix].mean())
+    contrast = got["grey_foreground"] - got["grey_background"]
+    assert abs(got["grey_background"] - b_true) < 0.05 * contrast
+    assert not any("cylindrical reconstruction" in w for w in got["warnings"])
+
+
+def test_grey_levels_within_the_sample_match_the_stack_cut_to_it():
+    """Levels measured within a sample (field of view ∧ ROI) of the whole stack against those of the stack cut to
+    that ROI (no mask): the same voxels, so the same levels up to the particles beyond the cut, which the
+    whole stack still sees (within 2 % of the contrast; the whole-stack levels before this were off by ≈ 25 %)."""
+    n = _normal(30)
+    box, table, frac, stack = _small_sample(n)
+    kw = dict(axis="auto", bins=20, percolation=False, orientation=False, density="grey")
+    roi = (7.0, 33.0, 7.0, 33.0, 0.0, 40.0)  # inside the field of view (r = 19.5 µm about 20, 20)
+    inside = measure(stack, fov="auto", roi_um=roi, **kw).summary
+    cut = an.Volume(np.ascontiguousarray(stack.data[:, 14:66, 14:66]), 0.5, origin_um=(0.0, 7.0, 7.0),
+                    kind="grayscale")
+    alone = measure(cut, **kw).summary
+    assert inside["sample_fraction"] == pytest.approx(52 * 52 / 80**2)
+    contrast = alone["grey_foreground"] - alone["grey_background"]
+    assert inside["grey_background"] == pytest.approx(alone["grey_background"], abs=0.02 * contrast)
+    assert inside["grey_foreground"] == pytest.approx(alone["grey_foreground"], abs=0.02 * contrast)
+    assert inside["max_density"] == pytest.approx(alone["max_density"], abs=0.01)
+
+
+def test_cylindrical_stack_without_fov_warns_and_keeps_the_result(tmp_path, capsys):
+    """A field of view that was not asked for is said once (summary and stderr), the numbers unchanged."""
+    from tomocompare._sample_mask import fov_not_given_note
+
+    box, table, frac, stack = _small_sample(_normal(0))
+    kw = dict(axis="x", bins=20, percolation=False, orientation=False, threshold=127.5)
+    s = measure(stack, **kw).summary
+    notes = [w for w in s["warnings"] if "cylindrical reconstruction" in w]
+    assert len(notes) == 1 and "--fov auto" in notes[0]
+    # the same numbers as the note's own absence would give: densities over the whole box (the zeros dilute them)
+    inside = measure(stack, **kw, fov="auto").summary
+    assert not any("cylindrical reconstruction" in w for w in inside["warnings"])
+    area = np.pi * 19.5**2 / 40.0**2
+    assert s["volume_fraction"] == pytest.approx(inside["volume_fraction"] * area, rel=0.05)
+    assert fov_not_given_note(stack, fov="none") is None
+    assert fov_not_given_note(stack, roi_um=(10, 30, 10, 30, 0, 40)) is None  # an ROI inside the disk
+    plain = an.Volume(np.asarray(frac.data), 0.5, kind="fraction")  # no constant outside a disk
+    assert fov_not_given_note(plain) is None
+    write_volume(stack, tmp_path / "s.tif")
+    assert main(["profile", str(tmp_path / "s.tif"), "-o", str(tmp_path / "p.csv"), "--axis", "x",
+                 "--threshold", "127.5", "--bins", "20"]) == 0
+    err = [ln for ln in capsys.readouterr().err.splitlines() if "cylindrical reconstruction" in ln]
+    assert len(err) == 1 and err[0].startswith("tomocompare profile: warning:")
