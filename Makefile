@@ -39,7 +39,8 @@ test: $(STAMP) chromium imagej
 # The model next to the study (VALIDATION.md): half-size box, 3 seeds, the interpretations compared.
 validate: $(STAMP)
 	$(VENV)/bin/tomocompare validate-model -o validation/half/ --scale 0.5 --seeds 3 \
-	  --compare model.thermal_noise=on --compare model.engulfment=sphere
+	  --compare model.thermal_noise=on --compare model.engulfment=sphere --compare model.drag=stokes \
+	  --compare model.lateral_boundaries=periodic
 
 bench: $(STAMP)
 	$(VENV)/bin/tomocompare bench --quick
