@@ -23,6 +23,7 @@ import numpy as np
 from ._convex import overlaps
 from ._density import AXES, axis_extent
 from ._errors import InputError
+from ._table import ParticleTable
 
 __all__ = ["CONNECTIVITY", "contact_pairs", "table_networks", "volume_networks", "network_summary",
            "DEFAULT_CONTACT_TOLERANCE_UM"]
@@ -32,11 +33,48 @@ CONNECTIVITY = {6: 1, 18: 2, 26: 3}
 DEFAULT_CONTACT_TOLERANCE_UM = 0.1
 
 
-def contact_pairs(table, *, contact_tolerance_um: float = DEFAULT_CONTACT_TOLERANCE_UM) -> np.ndarray:
-    """Row pairs (M, 2), ``i < j``, of particles closer than ``contact_tolerance_um`` (µm)."""
+def contact_pairs(table, *, contact_tolerance_um: float = DEFAULT_CONTACT_TOLERANCE_UM, box_um=None,
+                  periodic=()) -> np.ndarray:
+    """Row pairs (M, 2), ``i < j``, of particles closer than ``contact_tolerance_um`` (µm).
+
+    ``periodic`` names the axes (``"y"``, ``"z"``) along which ``box_um`` is periodic: particles then also
+    touch through its faces (the nearest image of each pair; centres inside the box)."""
     if not np.isfinite(contact_tolerance_um) or contact_tolerance_um < 0:
         raise InputError(f"contact tolerance must be ≥ 0 µm, got {contact_tolerance_um!r}")
-    return overlaps(table, gap_um=float(contact_tolerance_um))
+    gap = float(contact_tolerance_um)
+    if not periodic or len(table) < 2:
+        return overlaps(table, gap_um=gap)
+    if box_um is None:
+        raise InputError("periodic contacts need the box")
+    box = np.asarray(box_um, dtype=float).reshape(3, 2)
+    axes = [AXES.index(a) for a in periodic]
+    c = table.centers_um
+    reach = 2 * float(table.bounding_radius_um.max()) + gap  # farther from a face, nothing touches through it
+    rows, shifted = [np.arange(len(table))], [c]
+    for combo in np.ndindex(*(3,) * len(axes)):  # every image: -1, 0, +1 period along each periodic axis
+        step = np.array(combo) - 1
+        if not step.any():
+            continue
+        shift = np.zeros(3)
+        near = np.ones(len(table), bool)
+        for a, k in zip(axes, step):
+            length = box[a, 1] - box[a, 0]
+            shift[a] = k * length
+            near &= (c[:, a] > box[a, 1] - reach) if k < 0 else (c[:, a] < box[a, 0] + reach) if k > 0 else True
+        idx = np.nonzero(near)[0]
+        rows.append(idx)
+        shifted.append(c[idx] + shift)
+    rows = np.concatenate(rows)
+    if len(rows) == len(table):
+        return overlaps(table, gap_um=gap)
+    cols = {k: v[rows] for k, v in table.to_dict().items()}
+    cols.update(zip(AXES, np.concatenate(shifted).T), id=np.arange(len(rows)))  # images: ids of their own
+    images = ParticleTable(cols)
+    pairs = overlaps(images, gap_um=gap)
+    pairs = pairs[(pairs[:, 0] < len(table)) | (pairs[:, 1] < len(table))]  # at least one original
+    pairs = np.sort(rows[pairs], axis=1)
+    pairs = pairs[pairs[:, 0] != pairs[:, 1]]  # a particle touching its own image: not a contact
+    return np.unique(pairs, axis=0) if len(pairs) else pairs.reshape(0, 2)
 
 
 def network_summary(sizes, volumes, spans, labels, n_pairs=None):
@@ -58,7 +96,8 @@ def network_summary(sizes, volumes, spans, labels, n_pairs=None):
     return out
 
 
-def table_networks(table, *, box_um=None, contact_tolerance_um: float = DEFAULT_CONTACT_TOLERANCE_UM) -> dict:
+def table_networks(table, *, box_um=None, contact_tolerance_um: float = DEFAULT_CONTACT_TOLERANCE_UM,
+                   periodic=()) -> dict:
     """Networks of touching particles.
 
     Parameters
@@ -69,6 +108,9 @@ def table_networks(table, *, box_um=None, contact_tolerance_um: float = DEFAULT_
         the extreme particles span by construction).
     contact_tolerance_um : float
         Bodies closer than this (µm) touch.
+    periodic : sequence of str
+        Axes along which ``box_um`` is periodic (a run's ``periodic_axes``): contacts through those faces
+        count (:func:`contact_pairs`).
 
     Returns
     -------
@@ -83,7 +125,7 @@ def table_networks(table, *, box_um=None, contact_tolerance_um: float = DEFAULT_
     n = len(table)
     if n == 0:
         return network_summary(np.zeros(0), np.zeros(0), {a: False for a in AXES}, np.zeros(0, np.uint32))
-    pairs = contact_pairs(table, contact_tolerance_um=contact_tolerance_um)
+    pairs = contact_pairs(table, contact_tolerance_um=contact_tolerance_um, box_um=box_um, periodic=periodic)
     graph = coo_matrix((np.ones(len(pairs), np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     k, comp = connected_components(graph, directed=False)
     sizes = np.bincount(comp, minlength=k)

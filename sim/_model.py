@@ -558,7 +558,8 @@ thermo_modify lost error
         t = self.time_s()
         meta = {"time_s": t, "front_lo_um": f_lo, "front_hi_um": f_hi, "wavelength_um": self.info["wavelength_um"],
                 "wall_axis": "x", "box_um": self.info["box_um"], "n_initial": self.n_bodies, "step": self.step,
-                "engulfed_fraction": float(self.frozen.mean())}
+                "engulfed_fraction": float(self.frozen.mean()),
+                "periodic_axes": ["y", "z"] if self.period_um is not None else []}
         return ParticleTable({
             "id": np.arange(self.n_bodies), "shape": self.shape, "x": centres[:, 0], "y": centres[:, 1],
             "z": centres[:, 2], "radius": self.radius, "thickness": self.thickness,

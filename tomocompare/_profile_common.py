@@ -228,8 +228,11 @@ def orientation_summary(st: dict, summary: dict, warnings: list):
 
 
 def table_networks_into(summary: dict, table, *, box_um, contact_tolerance_um):
-    """Networks of touching particles (:func:`analysis.table_networks`) into ``summary``; returns the labels."""
-    net = an.table_networks(table, box_um=box_um, contact_tolerance_um=contact_tolerance_um)
+    """Networks of touching particles (:func:`analysis.table_networks`) into ``summary``; returns the labels.
+    A table whose ``meta["periodic_axes"]`` names periodic axes (a run with periodic lateral boundaries)
+    links particles through those faces of its box."""
+    periodic = tuple(table.meta.get("periodic_axes") or ()) if box_um is not None else ()
+    net = an.table_networks(table, box_um=box_um, contact_tolerance_um=contact_tolerance_um, periodic=periodic)
     summary.update(largest_cluster_fraction=net["largest_cluster_fraction"], n_clusters=net["n_clusters"],
                    largest_cluster_volume_fraction=net["largest_cluster_volume_fraction"], spans=net["spans"],
                    n_contacts=net.get("n_contacts"))

@@ -80,3 +80,20 @@ def test_empty_and_one_particle():
     net = table_networks(_spheres([5.0]), box_um=(0, 10, 0, 10, 0, 10))
     assert net["n_clusters"] == 1 and net["largest_cluster_fraction"] == 1.0
     assert net["spans"] == {"x": False, "y": False, "z": False}
+
+
+def test_periodic_axes_link_particles_through_the_box_faces():
+    """A ring of spheres (r = 1, gaps 0.05 µm) wrapped around a periodic y: 5 spheres in a 10.25 µm box, the
+    last one 0.05 µm from the first through the y faces. Open box: a chain of 5 with 4 contacts; periodic
+    y: 5 contacts (the ring closes), still one network; a sphere across the z faces only touches when z
+    is periodic too."""
+    ys = 1.0 + np.arange(5) * 2.05
+    box = (0.0, 10.0, 0.0, 10.25, 0.0, 10.0)
+    t = _spheres(np.full(5, 5.0), y=0.0).with_columns(y=ys)
+    assert len(contact_pairs(t, contact_tolerance_um=0.1)) == 4
+    ring = contact_pairs(t, contact_tolerance_um=0.1, box_um=box, periodic=("y",))
+    assert len(ring) == 5 and [0, 4] in ring.tolist()
+    pair = _spheres([5.0, 5.0], y=5.0).with_columns(z=np.array([0.98, 9.0]))  # 0.02 µm apart through z
+    assert table_networks(pair, box_um=box, contact_tolerance_um=0.1, periodic=("y",))["n_clusters"] == 2
+    net = table_networks(pair, box_um=box, contact_tolerance_um=0.1, periodic=("y", "z"))
+    assert net["n_clusters"] == 1 and net["n_contacts"] == 1
