@@ -40,7 +40,7 @@ test: $(STAMP) chromium imagej
 validate: $(STAMP)
 	$(VENV)/bin/tomocompare validate-model -o validation/half/ --scale 0.5 --seeds 3 \
 	  --compare model.thermal_noise=on --compare model.engulfment=sphere --compare model.drag=stokes \
-	  --compare model.lateral_boundaries=periodic
+	  --compare model.lateral_boundaries=periodic --compare model.drag=stokes+model.lateral_boundaries=periodic
 
 bench: $(STAMP)
 	$(VENV)/bin/tomocompare bench --quick

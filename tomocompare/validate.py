@@ -95,6 +95,19 @@ def parse_change(text: str) -> tuple[str, object]:
     return key, value
 
 
+def parse_changes(text: str) -> dict:
+    """One interpretation: ``SECTION.KEY=VALUE`` changes joined by ``+`` (``model.drag=stokes+model.
+    lateral_boundaries=periodic``) → {``"section.key"``: value} (:func:`parse_change` for each)."""
+    import re
+
+    parts = re.split(r"\+(?=\s*[A-Za-z_]\w*\.[A-Za-z_]\w*\s*=)", text)
+    return dict(parse_change(p) for p in parts)
+
+
+def _label(changes: dict) -> str:
+    return "+".join(f"{k}={v}" for k, v in changes.items())
+
+
 def _thirds(profile: dict, lo: float, hi: float, column: str):
     """Mean of ``column`` over the outer thirds and the inner third of the wall [lo, hi] (bin centres)."""
     x = np.asarray(profile["position_um"], dtype=float)
@@ -224,8 +237,10 @@ def validate_model(out_dir, *, scale: float = 0.5, seeds=(1, 2, 3), compare=(), 
         Box edges × ``scale`` (1: the study's 50 × 100 × 50 µm³; 0.5: the half-size box).
     seeds : sequence of int
         Seeds (placement and any noise); every number is reported as mean ± sd over them.
-    compare : sequence of (str, value)
-        Scene changes (``("model.thermal_noise", "on")``), each a second platelet grid on the same seeds.
+    compare : sequence of (str, value) or of dict
+        Interpretations, each the platelet grid (and the cubes) on the same seeds with scene changes: one
+        (``("model.thermal_noise", "on")``) or several at once (``{"model.drag": "stokes",
+        "model.lateral_boundaries": "periodic"}``).
     cubes : bool
         Also the cube cases (Fig. 6).
     grid_velocities_um_s, grid_volume_fractions : sequence of float
@@ -262,12 +277,13 @@ def validate_model(out_dir, *, scale: float = 0.5, seeds=(1, 2, 3), compare=(), 
 
     cube_rows = cube_rows_for("cubes", {})
     compared = {}
-    for key, value in compare:
-        label = f"{key}={value}"
-        log(f"validate-model: platelet grid{' and cubes' if cubes else ''} with {key} = {value!r}")
-        pts = _grid(out_dir / f"compare-{label}", scale, seeds, {key: value}, scheduler=scheduler,
+    for change in compare:
+        changes = dict(change) if isinstance(change, dict) else dict([change])
+        label = _label(changes)
+        log(f"validate-model: platelet grid{' and cubes' if cubes else ''} with {label}")
+        pts = _grid(out_dir / f"compare-{label}", scale, seeds, changes, scheduler=scheduler,
                     n_workers=n_workers, only=only, **grid_axes)
-        compared[label] = _Interpretation(pts, cube_rows_for(f"compare-{label}/cubes", {key: value}), scale)
+        compared[label] = _Interpretation(pts, cube_rows_for(f"compare-{label}/cubes", changes), scale)
     log("validate-model: measuring the study's cases")
     default = _Interpretation(grid, cube_rows, scale)
     cases, travel, mechanism = default.cases, default.travel, default.mechanism

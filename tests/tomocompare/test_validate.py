@@ -5,7 +5,7 @@ import json
 import pytest
 
 from tomocompare.cli import main
-from tomocompare.validate import STUDY, parse_change, validate_model
+from tomocompare.validate import STUDY, parse_change, parse_changes, validate_model
 
 
 def test_fronts_above_the_critical_velocity_engulf_and_the_report_holds_every_study_number(tmp_path):
@@ -32,6 +32,9 @@ def test_compare_values_are_parsed_as_toml():
     assert parse_change("model.thermal_noise=on") == ("model.thermal_noise", "on")
     assert parse_change("fronts.speed_um_s = 12.5") == ("fronts.speed_um_s", 12.5)
     assert parse_change('model.engulfment="sphere"') == ("model.engulfment", "sphere")
+    assert parse_changes("model.drag=stokes+model.lateral_boundaries=periodic") == {
+        "model.drag": "stokes", "model.lateral_boundaries": "periodic"}
+    assert parse_changes("integration.timestep_s=1e+5") == {"integration.timestep_s": 1e5}  # '+' in a value
 
 
 @pytest.mark.parametrize("argv, words", [(["--scale", "0"], "--scale"), (["--seeds", "0"], "--seeds"),

@@ -36,8 +36,9 @@ def register(subparsers):
     p.add_argument("--scale", type=_scale, default=0.5, help="box edges × SCALE (1 = the study's box; default 0.5)")
     p.add_argument("--seeds", type=_positive_int, default=3, help="seeds 1..N (default 3)")
     p.add_argument("--compare", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help="also the grid with this scene change (an interpretation), e.g. model.thermal_noise=on; "
-                        "repeatable")
+                   help="also the grid and cubes with this scene change (an interpretation), e.g. "
+                        "model.thermal_noise=on; several changes at once joined by '+' "
+                        "(model.drag=stokes+model.lateral_boundaries=periodic); repeatable")
     p.add_argument("--no-cubes", action="store_true", help="skip the cube cases (Fig. 6)")
     p.add_argument("--cases-only", action="store_true",
                    help="only the compact (φ 0.18, 15 µm/s) and slow (φ 0.18, 7 µm/s) platelet cases and the cube "
@@ -48,9 +49,9 @@ def register(subparsers):
 
 
 def run(args) -> int:
-    from tomocompare.validate import parse_change, validate_model
+    from tomocompare.validate import parse_changes, validate_model
 
-    changes = [parse_change(c) for c in args.compare]
+    changes = [parse_changes(c) for c in args.compare]
     v = validate_model(args.output, scale=args.scale, seeds=range(1, args.seeds + 1), compare=changes,
                        cubes=not args.no_cubes, cases_only=args.cases_only, scheduler=args.scheduler, n_workers=args.workers)
     print(f"validate-model: {v.report.resolve()}")
