@@ -164,14 +164,16 @@ def test_stokes_drag_gives_a_free_platelet_the_disk_resistances(one_body_scene, 
     assert v[0] / v_fd[0] == pytest.approx(49 * gamma_s / gamma_t, rel=0.03)
 
 
+@pytest.mark.parametrize("shape, radius_um", [("platelet", 3.0), ("cube", 1.0)])
 @pytest.mark.parametrize("drag", ["free_draining", "stokes"])
-def test_an_isolated_body_is_engulfed_at_v_c_whatever_the_drag(one_body_scene, tmp_path, drag):
-    """Body rule, flat platelet facing the front: pushed at 0.9 v_c, engulfed at 1.1 v_c under either drag,
-    because the limit is the body's own drag at v_c (free draining N·γ·v_c, Stokes 12ηR_s·v_c)."""
-    kw = dict(radius_um=3.0, engulfment="body", drag=drag)
-    pushed, _ = _push(one_body_scene, tmp_path, "platelet", 0.9 * V_C, **kw)
+def test_an_isolated_body_is_engulfed_at_v_c_whatever_the_drag(one_body_scene, tmp_path, drag, shape, radius_um):
+    """Body rule, a flat platelet or a cube (8 spheres) facing the front with a face: pushed at 0.9 v_c,
+    engulfed at 1.1 v_c under either drag, because the limit is the body's own drag at v_c (free draining
+    N·γ·v_c; Stokes 12ηR_s·v_c for the disk, 6πη·0.66068·L·v_c for the cube)."""
+    kw = dict(radius_um=radius_um, engulfment="body", drag=drag)
+    pushed, _ = _push(one_body_scene, tmp_path, shape, 0.9 * V_C, **kw)
     assert pushed.engulfed_fraction == 0.0 and pushed.stop_reason == "max_time"
-    engulfed, _ = _push(one_body_scene, tmp_path, "platelet", 1.1 * V_C, **kw)
+    engulfed, _ = _push(one_body_scene, tmp_path, shape, 1.1 * V_C, **kw)
     assert engulfed.engulfed_fraction == 1.0
 
 
