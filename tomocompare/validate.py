@@ -479,7 +479,7 @@ def _markdown(results, default, compared, figures, scale) -> str:
     lines += _mechanism_line(default.mechanism)
     if compared:
         lines += ["", "## Every interpretation, number by number", "",
-                  "Each column is the same grid and seeds with one scene key changed (mean ± sd over seeds; ✗: "
+                  "Each column is the same grid and seeds with its scene keys changed (mean ± sd over seeds; ✗: "
                   "outside the study's tolerance).", ""]
         lines += _interpretations_table(default, compared)
     for label, interp in compared.items():
