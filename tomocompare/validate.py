@@ -447,7 +447,7 @@ def _interpretations_table(default, compared: dict) -> list[str]:
 def _markdown(results, default, compared, figures, scale) -> str:
     import sim
 
-    grid, cube_rows, cases, travel = default.grid, default.cube_rows, default.cases, default.travel
+    grid, cube_rows = default.grid, default.cube_rows
     defaults = sim.load_scene({"name": "d"}).params["model"]
     seeds = results["seeds"]
     n_walls = default.n_agree
