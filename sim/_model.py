@@ -180,6 +180,8 @@ class Model:
         self._log = self.files("log.lammps") if log else None
         self.lmp = new_lammps(self._log, append=append_log)
         self.rank = int(self.lmp.extract_setting("world_rank"))
+        #: how LAMMPS packs an atom's three image flags into one integer (bits per flag, mask, offset)
+        self._image_packing = tuple(int(self.lmp.extract_setting(k)) for k in ("IMGBITS", "IMGMASK", "IMGMAX"))
         self.nprocs = int(self.lmp.extract_setting("world_size"))
         self.step = 0
         self.s0 = 0
@@ -478,7 +480,7 @@ thermo_modify lost error
         x = np.ctypeslib.as_array(self.lmp.gather_atoms("x", 1, 3)).reshape(-1, 3).copy()
         if self._periodic_now():
             img = np.ctypeslib.as_array(self.lmp.gather_atoms("image", 0, 1)).astype(np.int64)
-            bits, mask, imax = (int(self.lmp.extract_setting(k)) for k in ("IMGBITS", "IMGMASK", "IMGMAX"))
+            bits, mask, imax = self._image_packing
             flags = np.stack([(img & mask) - imax, ((img >> bits) & mask) - imax, (img >> (2 * bits)) - imax], axis=1)
             lo, hi = self.lmp.extract_box()[:2]
             x += flags * (np.array(hi) - np.array(lo))

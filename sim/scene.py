@@ -44,6 +44,8 @@ from pathlib import Path
 
 from analysis import InputError
 
+from ._drag import DRAG_MODELS
+
 __all__ = ["Scene", "load_scene", "DEFAULTS", "scene_to_toml", "SCHEMA", "SCHEMA_VERSION", "Key", "MIGRATIONS",
            "schema_reference"]
 
@@ -133,7 +135,7 @@ SCHEMA: tuple[Key, ...] = (
       '"stokes" (the body drags like the solid it stands for: a disk 12ηR translating,\n'
       "32ηR³/3 rotating; a cube as its hydrodynamic-radius sphere; sim._drag,\n"
       "docs/model.md). The body rule's limit is the body's own drag at v_c either way.",
-      choices=("free_draining", "stokes")),
+      choices=DRAG_MODELS),
     K("model", "lateral_boundaries", "walls", "choice",
       '"walls" (default: harmonic side walls at y and z, the study\'s: "software\n'
       'limitations do not allow a periodic condition with rigid body assemblies") or\n'
