@@ -7,7 +7,7 @@
 >>> traj.frame(-1).meta["front_lo_um"]                  # doctest: +SKIP
 """
 
-from ._jam import free_fraction_between_fronts, jam_state
+from ._jam import JAM_RULES, free_fraction_between_fronts, jam_state
 from ._lammps import SimulationError
 from ._presets import list_presets, preset
 from ._run import RunResult, run
@@ -16,4 +16,4 @@ from .scene import SCHEMA_VERSION, Scene, load_scene
 from .trajectory import Trajectory, open_trajectory
 
 __all__ = ["Scene", "load_scene", "SCHEMA_VERSION", "preset", "list_presets", "run", "RunResult", "SimulationError",
-           "open_trajectory", "Trajectory", "critical_distance_um", "jam_state", "free_fraction_between_fronts"]
+           "open_trajectory", "Trajectory", "critical_distance_um", "jam_state", "JAM_RULES", "free_fraction_between_fronts"]

@@ -202,9 +202,13 @@ def prepare_run(scene: Scene, run_dir) -> dict:
         "thermal_noise": noise,
         "drag": drag_summary(scene.params["model"]["drag"], sigma, table["shape"], counts),
         "lateral_boundaries": scene.params["model"]["lateral_boundaries"],
+        "jam_rule": scene.params["stop"]["jam_rule"],
         "capture_barrier_kT_min": barrier_kT,
         "jam_definition": ("phi_free = volume of free bodies with centre between the fronts / (front gap x "
-                           "cross-section); needs max phi_free > (1 + jam_tolerance) x phi_free[0], reached >= one window after frame 0; jam frame = first frame of its maximum, confirmed once it stayed below "
+                           "cross-section); needs max phi_free > (1 + jam_tolerance) x phi_free[0], reached >= one "
+                           "window after frame 0 (jam_rule 'sustained': and above (1 + jam_tolerance) x phi_free[0] "
+                           "over the window ending there); jam frame = first frame of its maximum, confirmed once it "
+                           "stayed below "
                            "(1 - [stop] jam_tolerance) x max for the frames each front needs to advance "
                            "[stop] jam_window_um, or when the fronts met / no free body was left"),
         "status": "prepared",

@@ -36,7 +36,8 @@ free bodies still collide with it. The rule is ``[model] engulfment`` (recorded 
 
 Jamming (:mod:`sim._jam`): per frame, φ_free = volume of the free bodies whose centre lies between the fronts /
 (front gap × cross-section). A jam needs compaction first: max φ_free > (1 + ``[stop] jam_tolerance``)·φ_free
-at frame 0, reached no earlier than one confirmation window after frame 0 (otherwise the fronts engulf the suspension as they sweep it, the engulfed regime: no jam, the run
+at frame 0, reached no earlier than one confirmation window after frame 0 and (``[stop] jam_rule =
+"sustained"``, the default) above that level over the window that ends at the maximum (otherwise the fronts engulf the suspension as they sweep it, the engulfed regime: no jam, the run
 goes on). The jam frame is the first frame of φ_free's maximum; it is confirmed once φ_free has stayed below (1 − ``[stop] jam_tolerance``)·max for the frames each front needs to advance
 ``[stop] jam_window_um``, or when the fronts met / no free body is left. run.json and trajectory.h5's top-level
 attributes record ``jam_frame``, ``jam_time_s``, ``engulfed_fraction_at_jam`` (null / absent when the run did
@@ -264,7 +265,7 @@ def execute(run_dir, *, resume: bool = False, max_steps: int | None = None, show
                     frame += 1
                     phi_free.append(model.free_fraction(x))
                     if stop_reason is None and stop["at_jam"] and jam_window is not None and jam_state(
-                            phi_free, tolerance=stop["jam_tolerance"], window_frames=jam_window)[1]:
+                            phi_free, tolerance=stop["jam_tolerance"], window_frames=jam_window, rule=stop["jam_rule"])[1]:
                         stop_reason = "jammed"
                     _emit_frame(model, x, engulfed_time, frame, run_dir, compress_info, root, phi_free=phi_free,
                                 stop_reason=stop_reason)
@@ -338,7 +339,7 @@ def finalize(run_dir, *, wall0: float | None = None, write: bool = True, extra: 
     jam = {"jam_frame": None, "jam_time_s": None, "engulfed_fraction_at_jam": None}
     if jam_window is not None:
         jf, confirmed = jam_state(ck.phi_free, tolerance=stop["jam_tolerance"], window_frames=jam_window,
-                                  final=ck.stop_reason in ("fronts_met", "all_engulfed"))
+                                  final=ck.stop_reason in ("fronts_met", "all_engulfed"), rule=stop["jam_rule"])
         if confirmed:
             jam["jam_frame"] = jf
     last = read_frame(traj, ck.frame)

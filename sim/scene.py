@@ -12,8 +12,9 @@ scene.toml and run.json ``scene``) all come from it. A scene is a TOML file with
 
 Jamming (``[stop]``): per frame, φ_free = volume of the free (not engulfed) bodies whose centre lies between
 the fronts / (front gap × cross-section area). The suspension jams only if it was compacted first (max φ_free
-> (1 + ``jam_tolerance``)·φ_free at frame 0, reached no earlier than one window after frame 0; else the fronts
-engulf it without pushing it denser: no jam).
+> (1 + ``jam_tolerance``)·φ_free at frame 0, reached no earlier than one window after frame 0 and, with
+``jam_rule = "sustained"`` (default), above that level over the window that ends at the maximum; else the
+fronts engulf it without pushing it denser: no jam).
 The jam frame is the first frame where φ_free reaches its maximum; it is confirmed once φ_free has stayed below
 (1 − ``jam_tolerance``)·max for the last ⌈``jam_window_um`` / (v · frame interval)⌉ frames, or when the fronts
 met or no free body is left (:func:`sim.jam_state`). With fronts at rest (v = 0) jamming is not detected.
@@ -45,6 +46,7 @@ from pathlib import Path
 from analysis import InputError
 
 from ._drag import DRAG_MODELS
+from ._jam import JAM_RULES
 
 __all__ = ["Scene", "load_scene", "DEFAULTS", "scene_to_toml", "SCHEMA", "SCHEMA_VERSION", "Key", "MIGRATIONS",
            "schema_reference"]
@@ -164,6 +166,10 @@ SCHEMA: tuple[Key, ...] = (
     K("stop", "at_jam", True, "bool",
       'stop once jamming is confirmed (stop_reason "jammed"); false: run on, still record it'),
     K("stop", "jam_tolerance", 0.02, doc='φ_free below (1 − this)·max counts as "not rising"', nonneg=True, hi=0.5),
+    K("stop", "jam_rule", "sustained", "choice",
+      "compaction before a jam: \"sustained\" = φ_free above (1 + jam_tolerance)·start over the window\n"
+      "that ends at its maximum; \"peak\" = only the maximum's height and position (sim._jam)",
+      choices=JAM_RULES),
     K("stop", "jam_window_um", 2.5, doc="... for as many frames as each front needs to advance this far",
       positive=True),
     K(None, "bodies", None, "bodies", "optional explicit bodies instead of a random packing (below)", optional=True),

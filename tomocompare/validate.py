@@ -154,6 +154,46 @@ def _percolation_travel(run_dir: Path) -> float | None:
     return float(m.interface_position_um[first])
 
 
+#: Count times compared for the 30 % rule, in confirmation windows (``[stop] jam_window_um`` of each front's
+#: travel) from the jam frame: one window before, the jam frame itself (the classification's), one after.
+COUNT_OFFSETS_WINDOWS = (-1, 0, 1)
+
+
+def _engulfed_around_jam(run_dir: Path) -> dict | None:
+    """Engulfed fraction of the particles initially present at the jam frame shifted by each of
+    :data:`COUNT_OFFSETS_WINDOWS` windows (clamped to the frames the run has); None when the run did not jam."""
+    import sim
+
+    traj = sim.open_trajectory(run_dir)
+    jam, window = traj.jam_frame, traj.run_meta.get("jam_window_frames")
+    if jam is None or not window:
+        return None
+    engulfed = traj.engulfed_fraction
+    last = len(engulfed) - 1
+    return {k: float(engulfed[min(max(jam + k * int(window), 0), last)]) for k in COUNT_OFFSETS_WINDOWS}
+
+
+def _count_time_agreement(grid: dict) -> dict:
+    """Per count offset: Fig. 4 points agreeing on every seed, and the median engulfed fraction of the runs
+    that jammed, when the 30 % rule is counted that many windows from the jam frame."""
+    from analysis import ENGULFED_THRESHOLD
+
+    out = {k: {"n_agree": 0, "engulfed": []} for k in COUNT_OFFSETS_WINDOWS}
+    for (_, v), ps in grid.items():
+        shifted = [_engulfed_around_jam(Path(p["run_dir"])) if p["status"] in ("ok", "cached") else None for p in ps]
+        for k in COUNT_OFFSETS_WINDOWS:
+            classes = []
+            for p, eng in zip(ps, shifted):
+                if eng is None:  # no jam (engulfed as swept) or a failed point: its class as measured
+                    classes.append(p.get("structure"))
+                    continue
+                out[k]["engulfed"].append(eng[k])
+                classes.append("engulfed" if eng[k] > ENGULFED_THRESHOLD else "wall")
+            out[k]["n_agree"] += all(_agrees(c, v) for c in classes)
+    return {k: {"n_agree": d["n_agree"], "median_engulfed": float(np.median(d["engulfed"])) if d["engulfed"] else None}
+            for k, d in out.items()}
+
+
 def _cube_alignment(run_dir: Path) -> float | None:
     """Fraction of free cubes at the jam frame with a face normal within 10° of the wall normal (x)."""
     from ._run_dir import run_wall_table
@@ -291,6 +331,7 @@ def validate_model(out_dir, *, scale: float = 0.5, seeds=(1, 2, 3), compare=(), 
                "compare": {k: _jsonable(v.grid) for k, v in compared.items()},
                "compare_cubes": {k: _jsonable(v.cube_rows) for k, v in compared.items()},
                "compare_numbers": {k: v.numbers_json() for k, v in compared.items()},
+               "count_times": {"defaults": default.count_times, **{k: v.count_times for k, v in compared.items()}},
                "cubes": _jsonable(cube_rows), "cases": cases, "percolation_travel_um": travel, "mechanism": mechanism}
     figures = _figures(out_dir, cases, grid)
     report = out_dir / "VALIDATION.md"
@@ -313,6 +354,7 @@ class _Interpretation:
         self.mechanism = _captures_summary([p["run_dir"] for ps in grid.values() for p in ps])
         self.rows = _number_rows(self.cases, self.travel, cube_rows, scale)
         self.n_agree = sum(all(_agrees(p.get("structure"), v) for p in ps) for (_, v), ps in grid.items())
+        self.count_times = _count_time_agreement(grid)
 
     def numbers_json(self) -> dict:
         return {name: {"mean": m, "sd": sd, "n": n, "within": ok} for name, _, _, _, m, sd, n, ok, _ in self.rows}
@@ -444,6 +486,19 @@ def _interpretations_table(default, compared: dict) -> list[str]:
     return lines
 
 
+def _count_time_table(default, compared: dict) -> list[str]:
+    """Fig. 4 agreement and the median engulfed fraction when the 30 % rule is counted around the jam."""
+    names = {-1: "one window before the jam", 0: "at the jam frame (the classification's)", 1: "one window after"}
+    interps = {"defaults": default, **{f"`{k}`": v for k, v in compared.items()}}
+    lines = ["| interpretation | " + " | ".join(names[k] for k in COUNT_OFFSETS_WINDOWS) + " |",
+             "| --- | " + " | ".join("---" for _ in COUNT_OFFSETS_WINDOWS) + " |"]
+    for label, i in interps.items():
+        cells = [f"{i.count_times[k]['n_agree']} of {len(i.grid)} (median engulfed "
+                 f"{_fmt(i.count_times[k]['median_engulfed'])})" for k in COUNT_OFFSETS_WINDOWS]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def _markdown(results, default, compared, figures, scale) -> str:
     import sim
 
@@ -482,6 +537,13 @@ def _markdown(results, default, compared, figures, scale) -> str:
                   "Each column is the same grid and seeds with its scene keys changed (mean ± sd over seeds; ✗: "
                   "outside the study's tolerance).", ""]
         lines += _interpretations_table(default, compared)
+    lines += ["", "## When the 30 % is counted", "",
+              "The study does not say at which moment \"30 % of the particles initially present\" is counted. The "
+              "classification counts at the jam frame (the first frame of φ_free's maximum). Counted one "
+              "confirmation window (`[stop] jam_window_um` of each front's travel) earlier or later, from the same "
+              "runs: Fig. 4 points agreeing on every seed, and the median engulfed fraction of the runs that jammed.",
+              ""]
+    lines += _count_time_table(default, compared)
     for label, interp in compared.items():
         lines += ["", f"## Interpretation: `{label}` ({interp.n_agree} of {len(interp.grid)} grid points agree on "
                       "every seed)", ""]

@@ -35,7 +35,26 @@ def test_jam_state_on_constructed_series():
     early = [0.150, 0.160, 0.14, 0.13, 0.12]
     assert sim.jam_state(early, tolerance=0.02, window_frames=2) == (None, False)
     assert sim.jam_state(early, tolerance=0.02, window_frames=1) == (1, True)
-    assert sim.jam_state([0.150, 0.152, 0.1531, 0.14, 0.13, 0.12], tolerance=0.02, window_frames=2) == (2, True)
+    # rule "peak" asks only where the maximum lies
+    one_frame_rise = [0.150, 0.152, 0.1531, 0.14, 0.13, 0.12]
+    assert sim.jam_state(one_frame_rise, tolerance=0.02, window_frames=2, rule="peak") == (2, True)
+
+
+def test_a_transient_above_v_c_is_not_a_jam_but_a_sustained_compaction_is():
+    """``[stop] jam_rule = "sustained"``: the compaction must last the window that ends at the maximum.
+
+    The transient is the φ_free series (relative to its start) of the half-size grid's Stokes run at
+    40 µm/s, φ 0.10, seed 3: one frame above the start, then engulfment."""
+    transient = [0.1008 * f for f in (1.000, 1.001, 1.089, 1.067, 0.759)]
+    assert sim.jam_state(transient, tolerance=0.02, window_frames=2, rule="peak") == (2, True)
+    assert sim.jam_state(transient, tolerance=0.02, window_frames=2) == (None, False)
+    assert sim.jam_state(transient, tolerance=0.02, window_frames=2, final=True) == (None, False)
+    # the same peak after a rise that lasted two frames above 1.02 x start is a jam under both rules
+    pushed = [0.1008 * f for f in (1.000, 1.03, 1.06, 1.089, 1.067, 0.759)]
+    for rule in sim.JAM_RULES:
+        assert sim.jam_state(pushed, tolerance=0.02, window_frames=2, rule=rule) == (3, True)
+    with pytest.raises(ValueError, match="jam rule"):
+        sim.jam_state(pushed, tolerance=0.02, window_frames=2, rule="maximum")
 
 
 def test_free_fraction_counts_free_bodies_between_the_fronts():
@@ -127,3 +146,18 @@ def test_profile_measures_the_jam_frame(small_jam_run):
         assert s["structure"] != "engulfed"
     tl = profile.measure_trajectory(small_run.run_dir, frames=[0, jam], percolation=False, orientation=False)
     assert tl["jam_frame"] == jam and list(tl["frame"]) == [0, jam]
+
+
+def test_validate_counts_the_engulfed_fraction_one_window_around_the_jam(small_jam_run):
+    """validate-model's count-time table: the engulfed fraction at the jam frame and one confirmation window
+    before and after it, each the mean of that frame's ``engulfed`` column."""
+    from tomocompare.validate import _engulfed_around_jam
+
+    tr, info, _ = _phi_series(small_jam_run)
+    jam, window = info["jam_frame"], info["jam_window_frames"]
+    got = _engulfed_around_jam(small_jam_run.run_dir)
+    for k in (-1, 0, 1):
+        frame = min(max(jam + k * window, 0), tr.n_frames - 1)
+        assert got[k] == pytest.approx(np.mean(tr.frame(frame)["engulfed"]))
+    assert got[0] == pytest.approx(info["engulfed_fraction_at_jam"])
+    assert got[-1] <= got[0] <= got[1]  # engulfment only grows

@@ -22,6 +22,9 @@ def test_fronts_above_the_critical_velocity_engulf_and_the_report_holds_every_st
     # the interpretation's own column and grid: an isolated body is engulfed above v_c whatever the drag
     assert "| quantity | study | defaults | `model.drag=stokes` |" in text
     assert "| Fig. 4 points agreeing on every seed | all | 1 of 1 | 1 of 1 |" in text
+    # counted one window before or after the jam: a run that never jammed keeps its class
+    assert "## When the 30 % is counted" in text
+    assert "| defaults | 1 of 1 (median engulfed —) | 1 of 1 (median engulfed —) | 1 of 1 (median engulfed —) |" in text
     res = json.loads((tmp_path / "val" / "validation.json").read_text())
     point = res["grid"]["phi=0.18,v=40"][0]
     assert point["structure"] == "engulfed" and point["engulfed_fraction"] > 0.3
