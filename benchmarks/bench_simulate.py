@@ -32,17 +32,19 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _common import write_rows  # noqa: E402
 
 
-def overhead(tmp: Path, n_steps: int, *, n_platelets: int = 60) -> dict:
+def overhead(tmp: Path, n_steps: int, *, n_platelets: int = 60, checkpoint_every=(1, 10)) -> dict:
     """Sphere-steps/s of sim.run (chunks, gathers, engulfment check, guards, frames) vs one raw `run N`.
 
     Same spheres, pair table, fronts and walls; v_c = 1e4 µm/s so that nobody is engulfed in either run
-    and both integrate the same system. Best of two runs each (the machine is shared).
+    and both integrate the same system. Best of two runs each (the machine is shared). sim.run is timed
+    with each ``[output] checkpoint_every_frames`` of ``checkpoint_every`` (a frame every 1000 steps).
     """
-    scene = sim.load_scene({"name": "overhead", "particles": {"shape": "platelet", "n": n_platelets},
-                            "box": {"size_um": [30.0, 40.0, 30.0]}, "fronts": {"speed_um_s": 25.0},
-                            "model": {"critical_velocity_um_s": 1e4}, "initial": {"dilute_fraction": 0.15},
-                            "integration": {"stability_check": False},  # v_c = 1e4: δ is tiny, nobody engulfed
-                            "output": {"frame_interval_s": 0.02}, "stop": {"max_time_s": 10.0}})
+    raw_scene = {"name": "overhead", "particles": {"shape": "platelet", "n": n_platelets},
+                 "box": {"size_um": [30.0, 40.0, 30.0]}, "fronts": {"speed_um_s": 25.0},
+                 "model": {"critical_velocity_um_s": 1e4}, "initial": {"dilute_fraction": 0.15},
+                 "integration": {"stability_check": False},  # v_c = 1e4: δ is tiny, nobody engulfed
+                 "output": {"frame_interval_s": 0.02}, "stop": {"max_time_s": 10.0}}
+    scene = sim.load_scene(raw_scene)
     prepare_run(scene, tmp / "raw")
     m = Model(tmp / "raw", log=False)
     try:
@@ -59,17 +61,21 @@ def overhead(tmp: Path, n_steps: int, *, n_platelets: int = 60) -> dict:
         n_atoms = m.n_atoms
     finally:
         m.close()
-    runs = [sim.run(scene, tmp / f"ours{i}", max_steps=n_steps) for i in range(2)]
-    res = min(runs, key=lambda r: r.meta["production_wall_s_last_call"])
-    ours = res.meta["production_wall_s_last_call"]
-    steps = res.meta["production_steps_last_call"]
-    out = {"n_spheres": n_atoms, "steps": steps, "raw_s": raw, "ours_s": ours,
-           "raw_sphere_steps_per_s": n_atoms * n_steps / raw, "ours_sphere_steps_per_s": n_atoms * steps / ours,
-           "engulfed_fraction": res.engulfed_fraction}
-    out["ratio"] = out["ours_sphere_steps_per_s"] / out["raw_sphere_steps_per_s"]
-    print(f"overhead: {n_atoms} spheres, {steps} steps: sim.run {out['ours_sphere_steps_per_s']:.3g} sphere-steps/s, "
-          f"raw LAMMPS {out['raw_sphere_steps_per_s']:.3g}; ratio {out['ratio']:.3f} (goal >= 0.9); "
-          f"engulfed {res.engulfed_fraction:.2f} (expected 0)", flush=True)
+    out = {"n_spheres": n_atoms, "raw_s": raw, "raw_sphere_steps_per_s": n_atoms * n_steps / raw}
+    for every in checkpoint_every:
+        sc = sim.load_scene({**raw_scene, "output": {**raw_scene["output"], "checkpoint_every_frames": every}})
+        runs = [sim.run(sc, tmp / f"ours{every}_{i}", max_steps=n_steps) for i in range(2)]
+        res = min(runs, key=lambda r: r.meta["production_wall_s_last_call"])
+        ours = res.meta["production_wall_s_last_call"]
+        steps = res.meta["production_steps_last_call"]
+        row = {"steps": steps, "ours_s": ours, "ours_sphere_steps_per_s": n_atoms * steps / ours,
+               "engulfed_fraction": res.engulfed_fraction}
+        row["ratio"] = row["ours_sphere_steps_per_s"] / out["raw_sphere_steps_per_s"]
+        out[f"checkpoint_every_{every}"] = row
+        print(f"overhead: {n_atoms} spheres, {steps} steps, checkpoint every {every} frame(s): sim.run "
+              f"{row['ours_sphere_steps_per_s']:.3g} sphere-steps/s, raw LAMMPS {out['raw_sphere_steps_per_s']:.3g}; "
+              f"ratio {row['ratio']:.3f} (goal >= 0.9); engulfed {res.engulfed_fraction:.2f} (expected 0)", flush=True)
+    out["ratio"] = out[f"checkpoint_every_{checkpoint_every[0]}"]["ratio"]
     return out
 
 

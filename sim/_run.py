@@ -50,9 +50,15 @@ jamming is skipped), (b) the fronts' gap below ``min_front_gap_um`` (``fronts_me
 (``all_engulfed``), or (d) ``max_time_s``. ``max_steps`` interrupts (resumable; the φ_free series is in the
 checkpoint).
 
-Frames: every ``frame_steps`` production steps (a whole number of checks; production counts from step 0)
-the frame's restart file, trajectory entry and checkpoint are written and LAMMPS reloads the system from that
-restart file, as ``--resume`` does: interrupted and resumed anywhere, a run gives the uninterrupted frames.
+Frames: every ``frame_steps`` production steps (a whole number of checks; production counts from step 0) the
+frame's trajectory entry is written. Every ``[output] checkpoint_every_frames`` frames (and at frame 0 and the
+last frame) the frame is also a checkpoint: its restart file and checkpoint are written and LAMMPS reloads the
+system from that restart file, as ``--resume`` does, so interrupted and resumed anywhere a run gives the
+uninterrupted frames (the frames after the last checkpoint are redone, identically). Between checkpoints the
+run integrates on in memory: a reload (``clear``, ``read_restart``, every fix and the neighbour lists set up
+again) costs about as much as a few hundred steps (benchmarks/results_simulate.md §1), and reloading changes
+the trajectory at round-off level (rigid-body state recomputed from the atoms), so the interval is part of
+the scene.
 
 Initial state: random sequential addition in a dilute box (:func:`sim._bodies.place_bodies`), compressed
 isotropically to the final box by six harmonic walls moving at ``compress_speed_um_s``, at
@@ -228,6 +234,7 @@ def execute(run_dir, *, resume: bool = False, max_steps: int | None = None, show
             info.update(status="running", frame_every_chunks=steps_per_frame // chunk, frame_steps=steps_per_frame)
             _write_json(run_dir / "run.json", info)
         jam_window = _jam_window(scene)
+        every = scene.params["output"]["checkpoint_every_frames"]
         end_step, end_reason = _end_step(model, scene)
         interrupt_step = (model.step + int(math.ceil(max_steps / chunk)) * chunk) if max_steps is not None else None
         bar = progress(total=max(1, (end_step - model.step) // chunk), desc=f"simulate {scene.name}", unit="chunk",
@@ -267,9 +274,10 @@ def execute(run_dir, *, resume: bool = False, max_steps: int | None = None, show
                     if stop_reason is None and stop["at_jam"] and jam_window is not None and jam_state(
                             phi_free, tolerance=stop["jam_tolerance"], window_frames=jam_window, rule=stop["jam_rule"])[1]:
                         stop_reason = "jammed"
+                    checkpoint = stop_reason is not None or frame % every == 0
                     _emit_frame(model, x, engulfed_time, frame, run_dir, compress_info, root, phi_free=phi_free,
-                                stop_reason=stop_reason)
-                    if stop_reason is None:
+                                stop_reason=stop_reason, checkpoint=checkpoint)
+                    if stop_reason is None and checkpoint:
                         model.reload(_restart_name(frame))
                 if stop_reason is None and interrupt_step is not None and model.step >= interrupt_step:
                     stop_reason = "max_steps"
@@ -372,8 +380,9 @@ def _restart_name(frame: int) -> str:
 
 
 def _emit_frame(model: Model, x, engulfed_time, frame, run_dir: Path, compress_info, root, *, phi_free,
-                stop_reason: str | None = None) -> None:
-    """Frame ``frame``: overlap guard, restart file, trajectory append, then the checkpoint that makes it count."""
+                stop_reason: str | None = None, checkpoint: bool = True) -> None:
+    """Frame ``frame``: overlap guard, trajectory append and, at a checkpoint frame, the restart file before and
+    the checkpoint after it (what makes the frames up to it count for ``--resume``)."""
     sigma = model.d["sigma_um"]
     dmin, pairs = min_interbody_distance_um(x, model.body_of_atom, OVERLAP_TOLERANCE_SIGMA * sigma,
                                             model.period_now_um())
@@ -381,7 +390,8 @@ def _emit_frame(model: Model, x, engulfed_time, frame, run_dir: Path, compress_i
         raise SimulationError(f"blow-up at step {model.step}: spheres of different bodies {dmin:.3g} µm apart "
                               f"(limit {OVERLAP_FAIL_SIGMA} σ); last good frame is {frame - 1}")
     restart = _restart_name(frame)
-    model.write_restart(restart)
+    if checkpoint:
+        model.write_restart(restart)
     if not root:
         return
     table = model.frame_table(x, engulfed_time_s=np.where(np.isfinite(engulfed_time), engulfed_time, -1.0))
@@ -389,6 +399,8 @@ def _emit_frame(model: Model, x, engulfed_time, frame, run_dir: Path, compress_i
     table.meta["n_close_pairs"] = int(len(pairs))
     table.meta["free_fraction_between_fronts"] = float(phi_free[frame])
     h5_append_frame(run_dir / "trajectory.h5", frame, table, model.fronts_um())
+    if not checkpoint:
+        return
     write_checkpoint(run_dir / "checkpoint.json", Checkpoint(
         frame=frame, step=model.step, restart=restart, engulfed_time_s=np.asarray(engulfed_time, dtype=float),
         phi_free=phi_free[:frame + 1], compression=compress_info,

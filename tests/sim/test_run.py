@@ -18,21 +18,29 @@ def _tiny_scene(**over):
     return sim.load_scene(raw)
 
 
-@pytest.mark.parametrize("noise, drag, lateral", [("off", "free_draining", "walls"), ("on", "free_draining", "walls"),
-                                                  ("off", "stokes", "walls"), ("off", "free_draining", "periodic"),
-                                                  ("off", "stokes", "periodic")])
-def test_resume_continues_without_losing_or_repeating_a_frame(tmp_path, noise, drag, lateral):
+@pytest.mark.parametrize("noise, drag, lateral, every", [("off", "free_draining", "walls", 1),
+                                                         ("on", "free_draining", "walls", 1),
+                                                         ("off", "stokes", "walls", 1),
+                                                         ("off", "free_draining", "periodic", 1),
+                                                         ("off", "stokes", "periodic", 1),
+                                                         ("off", "free_draining", "walls", 2),
+                                                         ("on", "stokes", "periodic", 2)])
+def test_resume_continues_without_losing_or_repeating_a_frame(tmp_path, noise, drag, lateral, every):
     """Interrupted mid-frame and resumed, a run gives the uninterrupted run's frames exactly, with and
-    without thermal noise, with either drag and lateral boundary (every frame is a restart point:
-    sim._run.execute; the Stokes bodies' mass, inertia, momenta and image flags are rewritten from the
-    restart's state at every reload)."""
+    without thermal noise, with either drag and lateral boundary (every ``checkpoint_every_frames``-th frame
+    is a restart point: sim._run; the Stokes bodies' mass, inertia, momenta and image flags are rewritten
+    from the restart's state at every reload). With a checkpoint every 2 frames the run interrupted after
+    frame 3 resumes from frame 2 and redoes frame 3."""
     scene = _tiny_scene(model={"temperature_K": 273.0, "thermal_noise": noise, "drag": drag,
-                               "lateral_boundaries": lateral})
+                               "lateral_boundaries": lateral}, output={"frame_interval_s": 0.004,
+                                                                      "checkpoint_every_frames": every})
     steps = frame_steps(scene)
     whole = sim.run(scene, tmp_path / "whole")
     part = sim.run(scene, tmp_path / "part", max_steps=3 * steps + steps // 2)  # 3.5 frames' worth of steps
     assert part.status == "interrupted" and part.stop_reason == "max_steps"
     assert sim.open_trajectory(tmp_path / "part").n_frames == 4  # frames 0..3; steps after frame 3 are redone
+    ck = json.loads((tmp_path / "part" / "checkpoint.json").read_text())
+    assert ck["frame"] == 3 // every * every  # the last checkpoint frame: 3, or 2 with one every 2 frames
     done = sim.run(scene, tmp_path / "part", resume=True)
     assert done.status == "complete" and (done.steps, done.n_frames) == (whole.steps, whole.n_frames)
     a, b = sim.open_trajectory(tmp_path / "whole"), sim.open_trajectory(tmp_path / "part")
