@@ -90,9 +90,19 @@ def _stats(values):
     return m, se, len(v)
 
 
-def physics(old: Path, tmp: Path, seeds, *, isolate: bool = False) -> list[dict]:
+#: The runner reloading only at checkpoints (``[output] checkpoint_every_frames``; results_simulate.md §1).
+EVERY_10 = {"output": {"checkpoint_every_frames": 10}}
+
+
+def _selected(labels, only) -> list:
+    """The baseline and, when ``only`` is given, the labels listed there."""
+    return [x for x in labels if not only or x.startswith("baseline") or x in only]
+
+
+def physics(old: Path, tmp: Path, seeds, *, isolate: bool = False, only=None) -> list[dict]:
     settings = {"baseline": (old, {}), "noise on": (ROOT, {"model": {"thermal_noise": "on"}}),
-                "default (noise off)": (ROOT, {})}
+                "default (noise off)": (ROOT, {}), "default, checkpoint every 10 frames": (ROOT, EVERY_10)}
+    settings = {k: settings[k] for k in _selected(settings, only)}
     if isolate:  # which change moves the physics: the compression step or the per-body noise
         settings = {"baseline": (old, {}), "noise on, compression at 1 × dt": (
             ROOT, {"model": {"thermal_noise": "on"}, "initial": {"compress_timestep_factor": 1.0}})}
@@ -138,10 +148,14 @@ def physics(old: Path, tmp: Path, seeds, *, isolate: bool = False) -> list[dict]
     return out
 
 
-def study(old: Path, tmp: Path) -> list[dict]:
+def study(old: Path, tmp: Path, only=None) -> list[dict]:
     cases = [("baseline, 1 rank", old, {}, 1), ("noise on, 1 rank", ROOT, {"model": {"thermal_noise": "on"}}, 1),
              ("noise on, 2 ranks", ROOT, {"model": {"thermal_noise": "on"}}, 2),
-             ("default (noise off), 1 rank", ROOT, {}, 1), ("default (noise off), 2 ranks", ROOT, {}, 2)]
+             ("default (noise off), 1 rank", ROOT, {}, 1), ("default (noise off), 2 ranks", ROOT, {}, 2),
+             ("default, checkpoint every 10 frames, 1 rank", ROOT, EVERY_10, 1),
+             ("default, checkpoint every 10 frames, 2 ranks", ROOT, EVERY_10, 2)]
+    keep = _selected([c[0] for c in cases], only)
+    cases = [c for c in cases if c[0] in keep]
     out = []
     base_time = None
     for label, src, changes, n in cases:
@@ -158,12 +172,12 @@ def study(old: Path, tmp: Path) -> list[dict]:
         print(f"study {label:30s}: {r['wall_s']:7.1f} s (x{row['ratio']:.2f} vs baseline), {r['steps']} steps, "
               f"{r['stop_reason']}, max density {r['max_density']:.3f}, engulfed at jam {r['engulfed_at_jam']:.2f}, "
               f"peak {r['peak_rss_mib']:.0f} MiB, load {load:.2f} -> {row['load_after']:.2f}", flush=True)
-    one = next(r for r in out if r["setting"] == "noise on, 1 rank")
-    two = next(r for r in out if r["setting"] == "noise on, 2 ranks")
-    print(f"study: 2 ranks vs 1 rank (same physics): x{one['time_s'] / two['time_s']:.2f}", flush=True)
-    one = next(r for r in out if r["setting"] == "default (noise off), 1 rank")
-    two = next(r for r in out if r["setting"] == "default (noise off), 2 ranks")
-    print(f"study: 2 ranks vs 1 rank (default): x{one['time_s'] / two['time_s']:.2f}", flush=True)
+    by_label = {r["setting"]: r for r in out}
+    for what, stem in (("same physics", "noise on"), ("default", "default (noise off)"),
+                       ("checkpoint every 10 frames", "default, checkpoint every 10 frames")):
+        one, two = by_label.get(f"{stem}, 1 rank"), by_label.get(f"{stem}, 2 ranks")
+        if one and two:
+            print(f"study: 2 ranks vs 1 rank ({what}): x{one['time_s'] / two['time_s']:.2f}", flush=True)
     return out
 
 
@@ -179,6 +193,9 @@ def main(argv=None) -> int:
     ap.add_argument("--first-seed", type=int, default=1, help="physics seeds first..first+seeds-1")
     ap.add_argument("--isolate", action="store_true",
                     help="physics only: this checkout with noise and the compression at the production step")
+    ap.add_argument("--only", action="append", metavar="LABEL",
+                    help="run only these settings (repeatable; the baseline always runs), e.g. "
+                         "'default (noise off), 2 ranks'")
     a = ap.parse_args(argv)
     if a.page_from:
         rows = json.loads(a.page_from.read_text())["rows"]
@@ -195,9 +212,9 @@ def main(argv=None) -> int:
                        capture_output=True)
         try:
             if not a.no_physics:
-                rows += physics(old, tmp, range(a.first_seed, a.first_seed + a.seeds), isolate=a.isolate)
+                rows += physics(old, tmp, range(a.first_seed, a.first_seed + a.seeds), isolate=a.isolate, only=a.only)
             if a.study:
-                rows += study(old, tmp)
+                rows += study(old, tmp, only=a.only)
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(old)], cwd=ROOT, capture_output=True)
     if a.json:
