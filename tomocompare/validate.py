@@ -551,6 +551,11 @@ def _markdown(results, default, compared, figures, scale) -> str:
         if interp.cube_rows:
             lines += ["", "Cubes:", ""] + _cube_table(interp.cube_rows)
         lines += [""] + _mechanism_line(interp.mechanism)
+    lines += ["", "## Why the numbers that miss, miss", "",
+              "The reasons, measured on these runs, are in the repository's `docs/model.md`: \"Why the model engulfs "
+              "below v_c\" (collective capture: a body carrying m others is engulfed once (m + 1)·v > v_c, "
+              "captures.csv), \"The 30 % rule is ill-conditioned in this model\" (the table above), \"Drag: free "
+              "draining against Stokes\" (turning against capture) and \"What the interpretations tried rule out\"."]
     lines += ["", "## Figures", ""] + [f"![{p.stem}]({p.name})" for p in figures]
     lines += ["", "Per-seed phase diagrams: `grid/seed*/phase_diagram.png`; every run directory under "
                   "`grid/seed*/points/`."]
