@@ -14,10 +14,14 @@ thicker than ``SPLIT_THICKNESS`` platelets, the split:
 
 1. computes normals and coherence over the region's bounding box (scipy Gaussian
    derivatives, one eigen-decomposition per voxel of the region);
-2. grows regions of consistent normal (numba kernel): seeds in order of decreasing
-   coherence, a voxel joins when its coherence is above ``min_coherence`` and its normal is
+2. grows regions of consistent normal and plane (numba kernel): seeds in order of decreasing
+   coherence, a voxel joins when its coherence is above ``min_coherence``, its normal is
    within ``max_angle_deg`` of the *seed's* normal (a fixed reference, so a chain of small
-   turns cannot walk round a junction); pieces below the minimum size, and pieces that are no
+   turns cannot walk round a junction) and it lies within ``PLANE_OFFSET`` slab thicknesses of the
+   piece's mean plane along that normal (one platelet is a slab; a neighbour at a small angle, or the far side of
+   a junction, leaves it). The plane test lets the angle be loose enough (12°) for the noisy normals
+   near rims and contacts at 4 voxels per thickness, which with the angle alone (9° before) cut one
+   platelet into several pieces; pieces below the minimum size, and pieces that are no
    sheet (a strip of rim, whose tensor normal is radial: second extent < ``MIN_SHEET_EXTENT`` t),
    are given up;
 3. gives the voxels left (junctions, rims) to the nearest piece (Euclidean distance transform);
@@ -47,14 +51,22 @@ from analysis import njit
 import numpy as np
 
 from ._pieces import (MERGE_FIT_RATIO, SPLIT_FIT_RATIO, SPLIT_THICKNESS, absorb_slivers, dissolve_fragments,
-                      fit_ratio, piece_cov, piece_moments)
+                      fit_ratio, piece_cov, piece_moments, typical_thickness)
 from ._stacks import split_merged_pieces
 
 __all__ = ["fit_ratio", "local_normals", "orientation_regions", "split_at_junctions", "absorb_slivers", "SPLIT_FIT_RATIO",
            "MERGE_FIT_RATIO"]
 
 #: Largest angle between a voxel's normal and its region seed's normal (degrees).
-MAX_ANGLE_DEG = 9.0
+MAX_ANGLE_DEG = 12.0
+#: Largest distance of a joining voxel from its piece's mean plane, along the seed's normal, in segmented slab
+#: thicknesses (a voxel of the slab lies within half of it from its mid-plane; the rest is the margin for a
+#: piece grown from a seed off the middle, whose mean plane lags behind). The segmented slab is the platelet
+#: thickness widened by the blur: the moment thickness of the thinnest quarter of the regions, between t and
+#: ``MAX_SLAB_FACTOR`` t.
+PLANE_OFFSET = 0.6
+#: Upper bound of the segmented slab thickness, in platelet thicknesses.
+MAX_SLAB_FACTOR = 1.5
 #: Lowest coherence for a voxel to seed or join a region.
 MIN_COHERENCE = 0.45
 #: A piece is a sheet when its second-largest extent (sqrt(12 × middle covariance eigenvalue)) is at
@@ -109,12 +121,15 @@ def local_normals(den, mask, *, sigma_vox: float, rho_vox: float, voxel_size_um=
 
 
 @njit(cache=True, nogil=True)
-def _grow_kernel(index, shape, normals, coh, order, min_coh, cos_max, min_piece, out):
-    """Regions of consistent normal over the voxels ``index`` (flat indices into ``shape``).
+def _grow_kernel(index, shape, vz, vy, vx, normals, coh, order, min_coh, cos_max, max_offset, min_piece, out):
+    """Regions of consistent normal and plane over the voxels ``index`` (flat indices into ``shape``).
 
-    ``order``: voxel positions in seeding order. ``out`` (len(index),): 0 unassigned, else the
-    piece (1..); pieces smaller than ``min_piece`` are given up (their voxels stay 0 and seed no
-    further region). Returns the number of pieces.
+    ``order``: voxel positions in seeding order. A voxel joins a piece when its normal is within
+    ``acos(cos_max)`` of the seed's and its offset along the seed's normal (µm, voxel pitch
+    ``vz, vy, vx``) lies within ``max_offset`` of the mean offset of the piece's members so far
+    (the piece's mid-plane). ``out`` (len(index),): 0 unassigned, else the piece (1..); pieces
+    smaller than ``min_piece`` are given up (their voxels stay 0 and seed no further region).
+    Returns the number of pieces.
     """
     nz, ny, nx = shape
     n = index.size
@@ -129,13 +144,16 @@ def _grow_kernel(index, shape, normals, coh, order, min_coh, cos_max, min_piece,
         seed = order[s]
         if out[seed] != 0 or tried[seed] or coh[seed] < min_coh:
             continue
-        ref0, ref1, ref2 = normals[seed, 0], normals[seed, 1], normals[seed, 2]
+        ref0, ref1, ref2 = normals[seed, 0] * vz, normals[seed, 1] * vy, normals[seed, 2] * vx  # offset per voxel step
         label = n_pieces + 1
         top = 0
         size = 0
+        f = index[seed]
+        off_sum = (f // (ny * nx)) * ref0 + ((f // nx) % ny) * ref1 + (f % nx) * ref2
         stack[top] = seed
         top += 1
         out[seed] = label
+        n_in = 1
         while top > 0:
             top -= 1
             p = stack[top]
@@ -164,9 +182,14 @@ def _grow_kernel(index, shape, normals, coh, order, min_coh, cos_max, min_piece,
                 q = lookup[(kk * ny + jj) * nx + ii]
                 if q < 0 or out[q] != 0 or tried[q] or coh[q] < min_coh:
                     continue
-                dot = normals[q, 0] * ref0 + normals[q, 1] * ref1 + normals[q, 2] * ref2
+                dot = normals[q, 0] * normals[seed, 0] + normals[q, 1] * normals[seed, 1] + normals[q, 2] * normals[seed, 2]
                 if abs(dot) < cos_max:
                     continue
+                off = kk * ref0 + jj * ref1 + ii * ref2
+                if abs(off - off_sum / n_in) > max_offset:
+                    continue
+                off_sum += off
+                n_in += 1
                 out[q] = label
                 stack[top] = q
                 top += 1
@@ -179,8 +202,9 @@ def _grow_kernel(index, shape, normals, coh, order, min_coh, cos_max, min_piece,
     return n_pieces
 
 
-def orientation_regions(mask, normals, coherence, *, max_angle_deg=None, min_coherence=None, min_piece=64):
-    """Pieces of ``mask`` with consistent normals (6-connected growth from coherent seeds).
+def orientation_regions(mask, normals, coherence, *, max_angle_deg=None, min_coherence=None, min_piece=64,
+                        voxel_size_um=(1.0, 1.0, 1.0), max_offset_um=np.inf):
+    """Pieces of ``mask`` with consistent normals and planes (6-connected growth from coherent seeds).
 
     Parameters
     ----------
@@ -193,6 +217,13 @@ def orientation_regions(mask, normals, coherence, *, max_angle_deg=None, min_coh
         Default ``MIN_COHERENCE``.
     min_piece : int
         Smallest piece kept, voxels.
+    voxel_size_um : (z, y, x)
+        Voxel pitch, µm (for the plane offsets).
+    max_offset_um : float
+        Largest distance, µm, along the seed's normal between a joining voxel and the mean plane of
+        the piece's members so far (``inf``: normals only). One platelet is a slab: with
+        ``PLANE_OFFSET`` × its segmented thickness the growth follows it and does not leak into a
+        neighbour at a small angle.
 
     Returns
     -------
@@ -200,12 +231,14 @@ def orientation_regions(mask, normals, coherence, *, max_angle_deg=None, min_coh
     """
     max_angle_deg = MAX_ANGLE_DEG if max_angle_deg is None else max_angle_deg
     min_coherence = MIN_COHERENCE if min_coherence is None else min_coherence
+    vs = np.broadcast_to(np.asarray(voxel_size_um, np.float64), (3,))
     index = np.flatnonzero(mask).astype(np.int64)
     out = np.zeros(index.size, np.int64)
     order = np.argsort(-coherence, kind="stable").astype(np.int64)
-    _grow_kernel(index, np.array(mask.shape, np.int64), np.ascontiguousarray(normals, np.float32),
-                 np.ascontiguousarray(coherence, np.float32), order, float(min_coherence),
-                 float(np.cos(np.radians(max_angle_deg))), int(min_piece), out)
+    _grow_kernel(index, np.array(mask.shape, np.int64), float(vs[0]), float(vs[1]), float(vs[2]),
+                 np.ascontiguousarray(normals, np.float32), np.ascontiguousarray(coherence, np.float32), order,
+                 float(min_coherence), float(np.cos(np.radians(max_angle_deg))), float(max_offset_um), int(min_piece),
+                 out)
     lab = np.zeros(mask.shape, np.uint32)
     lab.flat[index] = out
     return lab
@@ -259,12 +292,13 @@ def _merge_pieces(lab, n, vs, thickness_um):
     return lut[root][lab], int(keep.size)
 
 
-def split_region(den_box, region, *, voxel_size_um, thickness_um, min_piece, solid=None):
+def split_region(den_box, region, *, voxel_size_um, thickness_um, min_piece, solid=None, slab_um=None):
     """Split one region (bool mask in its box) at junctions; returns uint32 pieces (0 outside) and their count.
 
     ``den_box`` is the denoised grey values of the box with the same margin on every side as
     ``region`` (the region is False in the margin); ``solid`` (optional, same box) every solid
-    voxel, other regions included.
+    voxel, other regions included; ``slab_um`` the segmented slab thickness (µm; default
+    ``thickness_um``) that sets the plane test of the growth (``PLANE_OFFSET``).
     """
     vs = np.asarray(voxel_size_um, np.float64)
     h = float(vs.min())
@@ -272,7 +306,7 @@ def split_region(den_box, region, *, voxel_size_um, thickness_um, min_piece, sol
     sigma = max(0.7, 0.2 * t_vox)
     rho = max(1.0, 0.4 * t_vox)
     normals, coh = local_normals(den_box, region, sigma_vox=sigma, rho_vox=rho, voxel_size_um=vs)
-    pieces = _orientation_pieces(region, normals, coh, vs, thickness_um, min_piece)
+    pieces = _orientation_pieces(region, normals, coh, vs, thickness_um, min_piece, slab_um)
     if pieces is None:
         pieces = region.astype(np.uint32)
     if _SPLIT_STACKS:
@@ -289,11 +323,12 @@ def split_region(den_box, region, *, voxel_size_um, thickness_um, min_piece, sol
     return pieces, n
 
 
-def _orientation_pieces(region, normals, coh, vs, thickness_um, min_piece):
+def _orientation_pieces(region, normals, coh, vs, thickness_um, min_piece, slab_um=None):
     """Pieces of consistent normal that are sheets, every voxel of ``region`` given to one; None: fewer than 2."""
     from scipy import ndimage as ndi
 
-    pieces = orientation_regions(region, normals, coh, min_piece=min_piece)
+    pieces = orientation_regions(region, normals, coh, min_piece=min_piece, voxel_size_um=vs,
+                                 max_offset_um=PLANE_OFFSET * (slab_um or thickness_um))
     n = int(pieces.max())
     if n < 2:
         return None
@@ -337,7 +372,7 @@ def split_at_junctions(labels, den, acc, *, voxel_size_um, thickness_um, min_siz
     -------
     (int, dict)
         The new number of labels, and counts ``n_split_candidates``, ``n_split``, ``n_new_pieces``,
-        ``n_slivers_absorbed``.
+        ``n_slivers_absorbed``, and ``slab_thickness_um`` (the segmented slab of the plane test).
     """
     vs = np.asarray(voxel_size_um, np.float64)
     n = acc.n
@@ -345,9 +380,12 @@ def split_at_junctions(labels, den, acc, *, voxel_size_um, thickness_um, min_siz
     min_piece = max(int(min_size), int(np.pi * thickness_um**3 / float(np.prod(vs))))
     n_absorbed = absorb_slivers(labels, acc, max_voxels=min_piece, voxel_size_um=vs,
                                 min_extent_um=MIN_SHEET_EXTENT * thickness_um)
+    slab = typical_thickness(acc, vs, min_size)  # the segmented slab: t widened by the blur
+    slab = float(np.clip(slab if slab else thickness_um, thickness_um, MAX_SLAB_FACTOR * thickness_um))
     ids = np.nonzero(acc.count >= 2 * min_size)[0]
     ids = ids[ids > 0]
-    info = {"n_split_candidates": 0, "n_split": 0, "n_new_pieces": 0, "n_slivers_absorbed": n_absorbed}
+    info = {"n_split_candidates": 0, "n_split": 0, "n_new_pieces": 0, "n_slivers_absorbed": n_absorbed,
+            "slab_thickness_um": slab}
     if ids.size == 0:
         return n, info
     cov = acc.covariance_um2(vs)[ids]
@@ -368,7 +406,7 @@ def split_at_junctions(labels, den, acc, *, voxel_size_um, thickness_um, min_siz
         lab_box = np.asarray(labels[box])
         region = lab_box == lab_id
         pieces, k = split_region(np.asarray(den[box]), region, voxel_size_um=vs, thickness_um=thickness_um,
-                                 min_piece=min_piece, solid=lab_box > 0)
+                                 min_piece=min_piece, solid=lab_box > 0, slab_um=slab)
         if pieces is None:
             continue
         # the largest piece keeps the label, the others get new ones

@@ -8,7 +8,7 @@ import numpy as np
 
 from analysis import ParticleTable
 
-__all__ = ["physical_fit", "typical_thickness", "FIT_TOLERANCE", "DENSITY_SLACK"]
+__all__ = ["physical_fit", "density_check", "FIT_TOLERANCE", "DENSITY_SLACK"]
 
 #: Largest relative excess of a fitted platelet cylinder over its region's voxel volume (the fit error
 #: of one disk at ≥ 4 voxels per thickness is below it); beyond it the region is flagged ``merged``.
@@ -25,14 +25,12 @@ def physical_fit(table, acc, labels, grid, zero, vs, origin_um, shape):
     ``merged = 1`` and its radius shrunk so that its cylinder holds exactly its voxel volume.
     Cubes and spheres are volume-equivalent by construction (``fit_ratio`` 1).
 
-    Then the table's own solid-fraction profile along x (exact slab volumes, bins of 1 µm or
-    4 voxels) is compared with the voxels': a bin where the table exceeds the voxels by more than
-    ``FIT_TOLERANCE`` × the voxel fraction + ``DENSITY_SLACK`` adds a line to ``meta["warnings"]``.
-    Returns the table and the meta entries ``n_merged``, ``table_density_max``,
-    ``voxel_density_max``, ``density_excess_max``, ``warnings``.
+    Then the table's own solid-fraction profiles across x, y and z (exact slab volumes, bins of 1 µm
+    or 4 voxels) are compared with the voxels' (:func:`density_check`): slabs where the table exceeds
+    the voxels by more than ``FIT_TOLERANCE`` × the voxel fraction + ``DENSITY_SLACK`` add one line to
+    ``meta["warnings"]``. Returns the table and the meta entries ``n_merged``, ``table_density_max``,
+    ``voxel_density_max``, ``density_excess_max``, ``density_excess_axis``, ``warnings``.
     """
-    from analysis import table_density_profile
-
     from ._junctions import fit_ratio as _fit_ratio
 
     cols = {c: np.asarray(table[c]) for c in table.columns}
@@ -52,37 +50,76 @@ def physical_fit(table, acc, labels, grid, zero, vs, origin_um, shape):
     if shape == "platelet" and np.any(merged):
         warnings.append(f"{int(merged.sum())} of {n} regions are not one platelet (fit_ratio > {1 + FIT_TOLERANCE:g}):"
                         f" flagged merged, radius reduced to the region's volume")
-    # density check: the table's profile against the voxels', across x
-    nx = labels.shape[2]
-    layer = np.zeros(nx, np.int64)
-    for blk, core in enumerate(grid.cores()):
-        if not zero[blk]:
-            layer[core[2]] += np.count_nonzero(np.asarray(labels[core]), axis=(0, 1))
-    area = float(labels.shape[0] * labels.shape[1])
-    bin_vox = max(4, int(round(1.0 / vs[2])))
-    nb = max(1, nx // bin_vox)
-    edges = origin_um[2] + np.arange(nb + 1) * bin_vox * vs[2]
-    vox_prof = layer[:nb * bin_vox].reshape(nb, bin_vox).sum(axis=1) / (area * bin_vox)
-    tab_prof = (table_density_profile(out, edges, axis="x", cross_section_um2=area * vs[0] * vs[1])
-                if n else np.zeros(nb))
-    excess = tab_prof - vox_prof
-    bad = excess > FIT_TOLERANCE * vox_prof + DENSITY_SLACK
-    if bad.any():
-        k = int(np.argmax(excess))
-        warnings.append(f"the particle table's density exceeds the voxels' in {int(bad.sum())} of {nb} slabs across x "
-                        f"(worst {tab_prof[k]:.3f} against {vox_prof[k]:.3f} at x = {0.5 * (edges[k] + edges[k + 1]):.2f}"
-                        f" µm): fitted shapes stick out of their regions")
-    meta = {"n_merged": int(merged.sum()), "table_density_max": float(tab_prof.max(initial=0.0)),
-            "voxel_density_max": float(vox_prof.max(initial=0.0)),
-            "density_excess_max": float(excess.max(initial=0.0)), "warnings": warnings}
+    check = density_check(out, labels, grid, zero, vs, origin_um)
+    if check["warning"]:
+        warnings.append(check["warning"])
+    meta = {"n_merged": int(merged.sum()), "table_density_max": check["table_density_max"],
+            "voxel_density_max": check["voxel_density_max"], "density_excess_max": check["density_excess_max"],
+            "density_excess_axis": check["axis"], "warnings": warnings}
     return out, meta
 
 
-def typical_thickness(acc, vs, min_size):
-    """Thickness (µm) of the thinnest quarter of the regions, when no platelet thickness is known."""
-    ids = np.nonzero(acc.count >= min_size)[0]
-    ids = ids[ids > 0]
-    if ids.size == 0:
-        return None
-    w = np.linalg.eigvalsh(acc.covariance_um2(vs)[ids])
-    return float(np.percentile(np.sqrt(12.0 * np.maximum(w[:, 0], 0.0)), 25))
+def density_check(table, labels, grid, zero, vs, origin_um):
+    """The table's solid-fraction profiles against the labelled voxels', across x, y and z.
+
+    Parameters
+    ----------
+    table : ParticleTable
+        The segmented table (µm).
+    labels : array-like (nz, ny, nx)
+        Its label volume (0 background), read block by block over ``grid``'s cores; blocks where
+        ``zero`` is True are all background.
+    grid, zero
+        :class:`tomocompare._chunked.BlockGrid` and its per-block "all background" flags.
+    vs, origin_um : (z, y, x)
+        Voxel size and the volume's lower corner, µm.
+
+    Returns
+    -------
+    dict
+        ``table_density_max``, ``voxel_density_max`` (the largest slab value of either over the three
+        axes), ``density_excess_max`` (largest table − voxels of one slab), ``axis`` (where it is) and
+        ``warning`` (one line, or None): slabs of 1 µm (at least 4 voxels) where the table exceeds the
+        voxels by more than ``FIT_TOLERANCE`` × the voxel fraction + ``DENSITY_SLACK`` — fitted shapes that
+        stick out of their regions. A wall's profile is taken along its normal, which any of the three
+        axes may be; one pass over the labels gives all three voxel profiles.
+    """
+    from analysis import table_density_profile
+
+    shape = labels.shape
+    layers = [np.zeros(s, np.int64) for s in shape]  # solid voxels per layer along z, y, x
+    for blk, core in enumerate(grid.cores()):
+        if zero[blk]:
+            continue
+        solid = np.asarray(labels[core]) != 0
+        for a in range(3):
+            layers[a][core[a]] += np.count_nonzero(solid, axis=tuple(b for b in range(3) if b != a))
+    best = {"table_density_max": 0.0, "voxel_density_max": 0.0, "density_excess_max": 0.0, "axis": None,
+            "warning": None}
+    worst = None
+    for a, name in ((2, "x"), (1, "y"), (0, "z")):
+        bin_vox = max(4, int(round(1.0 / vs[a])))
+        if shape[a] < bin_vox:
+            continue
+        nb = shape[a] // bin_vox
+        area_vox = float(np.prod([shape[b] for b in range(3) if b != a]))
+        area_um2 = area_vox * float(np.prod([vs[b] for b in range(3) if b != a]))
+        edges = origin_um[a] + np.arange(nb + 1) * bin_vox * vs[a]
+        vox = layers[a][:nb * bin_vox].reshape(nb, bin_vox).sum(axis=1) / (area_vox * bin_vox)
+        tab = table_density_profile(table, edges, axis=name, cross_section_um2=area_um2) if len(table) else np.zeros(nb)
+        excess = tab - vox
+        best["table_density_max"] = max(best["table_density_max"], float(tab.max(initial=0.0)))
+        best["voxel_density_max"] = max(best["voxel_density_max"], float(vox.max(initial=0.0)))
+        k = int(np.argmax(excess))
+        if best["axis"] is None or excess[k] > best["density_excess_max"]:
+            best["density_excess_max"], best["axis"] = float(max(excess[k], 0.0)), name
+        bad = excess > FIT_TOLERANCE * vox + DENSITY_SLACK
+        if bad.any() and (worst is None or excess[k] > worst[0]):
+            worst = (float(excess[k]), name, int(bad.sum()), nb, float(tab[k]), float(vox[k]),
+                     0.5 * float(edges[k] + edges[k + 1]))
+    if worst is not None:
+        _, name, n_bad, nb, t_k, v_k, at = worst
+        best["warning"] = (f"the particle table's density exceeds the voxels' by more than the fit error in {n_bad} of "
+                           f"{nb} slabs across {name} (worst {t_k:.3f} against {v_k:.3f} at {name} = {at:.2f} µm): "
+                           "fitted shapes stick out of their regions")
+    return best

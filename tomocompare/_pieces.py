@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["fit_ratio", "piece_moments", "piece_cov", "thick_and_ratio", "dissolve_fragments", "absorb_slivers",
-           "keep_pieces", "fill_from_nearest",
+           "keep_pieces", "fill_from_nearest", "typical_thickness",
            "SPLIT_FIT_RATIO", "SPLIT_THICKNESS", "MERGE_FIT_RATIO"]
 
 #: Regions whose equivalent cylinder exceeds their voxel volume by this factor are split.
@@ -160,3 +160,13 @@ def absorb_slivers(labels, acc, *, max_voxels, voxel_size_um, min_extent_um):
         acc.s2[s] = 0
         done += 1
     return done
+
+
+def typical_thickness(acc, vs, min_size):
+    """Thickness (µm) of the thinnest quarter of the regions, when no platelet thickness is known."""
+    ids = np.nonzero(acc.count >= min_size)[0]
+    ids = ids[ids > 0]
+    if ids.size == 0:
+        return None
+    w = np.linalg.eigvalsh(acc.covariance_um2(vs)[ids])
+    return float(np.percentile(np.sqrt(12.0 * np.maximum(w[:, 0], 0.0)), 25))

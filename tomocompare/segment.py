@@ -67,7 +67,8 @@ from ._chunked import BlockGrid, Scratch, apply_lut_blocks, grow_labels_blocks, 
 from ._partial_volume import grey_levels
 from ._regions import MomentAccumulator, QuarticAccumulator, moments_table
 from ._junctions import split_at_junctions
-from ._physical_fit import DENSITY_SLACK, FIT_TOLERANCE, physical_fit, typical_thickness
+from ._physical_fit import DENSITY_SLACK, FIT_TOLERANCE, physical_fit
+from ._pieces import typical_thickness
 from ._segment_options import DEFAULT_THRESHOLD, DENOISE_METHODS, SEPARATIONS, THRESHOLD_METHODS, check_options
 from ._separation import (DIP_KAPPA, DIP_Z, FaceTensorAccumulator, curvature_noise, dip_classes, distance_watershed,
                           parent_labels, plan_thickness_split)

@@ -106,3 +106,22 @@ def test_voxel_size_zero(stack, tmp_path, capsys):
 def test_unknown_output_format_is_refused_before_any_work(stack, tmp_path, capsys):
     code, err = _run(capsys, ["segment", str(stack[0]), "-o", str(tmp_path / "out.xlsx")])
     assert code == 2 and "particle-table format" in err
+
+
+def test_segment_prints_the_fit_and_density_warnings_one_line_each(tmp_path, capsys):
+    # a T of two platelets left as one region (no separation): its moment cylinder exceeds its voxels, so the
+    # region is flagged merged and shrunk, and its cylinder, centred in the T's hollow, sticks out of the
+    # voxels across x: both checks warn on stderr, one line each, and the table is still written
+    t = ParticleTable({"shape": "platelet", "x": [1.5, 3.35], "y": [3.0, 3.0], "z": [3.0, 3.0], "radius": [2.0, 1.6],
+                       "thickness": [0.5, 0.5], "nx": [1, 0], "ny": [0, 0], "nz": [0, 1]})
+    img = synthetic_tomogram(voxelize(t, voxel_size=0.1, box_um=(0, 6, 0, 6, 0, 6), mode="fraction"),
+                             psf_sigma_um=0.1, noise_sigma=0.06, bit_depth=16, seed=3)
+    path = tmp_path / "t.tif"
+    write_volume(img, path)
+    code, err = _run(capsys, ["segment", str(path), "-o", str(tmp_path / "p.csv"), "--separation", "none",
+                              "--threshold", "midpoint"])
+    assert code == 0, err
+    lines = [w for w in err.splitlines() if w.startswith("warning: ")]
+    assert any("1 of 1 regions are not one platelet" in w for w in lines), err
+    assert any("density exceeds the voxels'" in w and "across x" in w for w in lines), err
+    assert len(read_particles(tmp_path / "p.csv")) == 1

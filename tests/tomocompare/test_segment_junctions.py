@@ -118,3 +118,50 @@ def test_cubes_with_edges_at_0_and_90_degrees_get_their_full_quaternion(angle_de
         for c in range(3):  # cube symmetry: each true face normal matches one found axis
             assert np.degrees(np.arccos(min(1.0, np.abs(found.T @ true_axes[:, c]).max()))) < 2.0
         assert t["radius"][row] == pytest.approx(0.9, rel=0.03)
+
+
+@pytest.mark.parametrize("axis", ["x", "y", "z"])
+def test_density_check_finds_a_table_that_sticks_out_of_its_voxels_along_any_axis(axis):
+    # one platelet (R 2 µm, t 0.5 µm) lying across ``axis``, labelled from its exact voxelization; the table of
+    # the same disk twice as thick holds twice the solid in the slabs across ``axis``: the check names that
+    # axis, and the true table passes (its slabs hold what the voxels do, to the voxelization's error)
+    from tomocompare._chunked import BlockGrid
+    from tomocompare._physical_fit import DENSITY_SLACK, FIT_TOLERANCE, density_check
+
+    n = {"x": (1, 0, 0), "y": (0, 1, 0), "z": (0, 0, 1)}[axis]
+    true = _platelets([(3.0, 3.0, 3.0, 2.0, *n)])
+    labels = voxelize(true, voxel_size=0.1, box_um=BOX, mode="labels")
+    lab = np.asarray(labels.data)
+    grid, zero = BlockGrid(lab.shape, None), np.zeros(1, bool)
+    ok = density_check(true, lab, grid, zero, labels.voxel_size_um, labels.origin_um)
+    assert ok["warning"] is None
+    assert ok["density_excess_max"] <= FIT_TOLERANCE * ok["voxel_density_max"] + DENSITY_SLACK
+    thick = _platelets([(3.0, 3.0, 3.0, 2.0, *n)], thickness=2 * T)
+    bad = density_check(thick, lab, grid, zero, labels.voxel_size_um, labels.origin_um)
+    assert bad["axis"] == axis and f"across {axis}" in bad["warning"]
+    # the worst slabs are those across the disk: the thick table holds twice the disk's solid there
+    assert bad["table_density_max"] == pytest.approx(2 * ok["table_density_max"], rel=0.02)
+
+
+def test_the_demos_compact_wall_at_four_voxels_per_thickness_comes_back_platelet_by_platelet():
+    # the demo's wall: the jam frame of `tomocompare demo` (the `small` preset at 10 µm/s, seed 1: 39 platelets,
+    # R ~ N(4, 1) µm, t 1 µm, a compact wall of max density 0.64 with platelets touching at every angle), imaged
+    # as the demo images it (0.25 µm voxels: 4 per thickness). Before the plane test of the orientation growth
+    # 37 of 39 came back in 48 pieces (precision 0.77): platelets cut into two to four pieces where their normals
+    # turn by more than 9° near rims and contacts
+    from pathlib import Path
+
+    from analysis import read_particles
+    from tomocompare.demo import DEMO_IMAGING
+    from tomocompare.segment import DENSITY_SLACK
+
+    table = read_particles(Path(__file__).parent / "data" / "demo_jam_frame.csv")
+    box = (0.0, 24.0, 0.0, 24.0, 0.0, 24.0)
+    img = synthetic_tomogram(voxelize(table, voxel_size=0.25, box_um=box, mode="fraction"), seed=7, **DEMO_IMAGING)
+    res = segment(img, progress=False)
+    m = match_tables(table, res.table)
+    assert m["n_true"] == 39
+    assert m["recall"] >= 0.9 and m["precision"] >= 0.9, m  # measured 0.97 / 0.95
+    d = density_profile_rms(table, res.table, box_um=box)
+    assert d["max_found"] <= 1.0 and d["rms"] <= 0.03, d
+    assert res.meta["density_excess_max"] <= FIT_TOLERANCE * res.meta["voxel_density_max"] + DENSITY_SLACK

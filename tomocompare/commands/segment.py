@@ -89,6 +89,6 @@ def _run(args, table_file, labels_file) -> int:
     grey = result.meta["volume_fraction_grey"]
     print(f"solid volume fraction: {result.meta['volume_fraction_binary']:.4f} segmented voxels, "
           + (f"{grey:.4f} from the grey values (partial volume)" if grey is not None else "grey-value estimate n/a"))
-    for warning in result.meta["grey_levels"]["warnings"]:
+    for warning in [*result.meta["warnings"], *result.meta["grey_levels"]["warnings"]]:  # fit and density check, grey levels
         print(f"warning: {warning}", file=sys.stderr)
     return 0

@@ -14,7 +14,7 @@ from ._metrics import agreement_metrics
 from ._page import assemble, write_report
 from ._provenance import provenance
 from ._renders import renders_in_background
-from ._sides import axis_text, load_side
+from ._sides import axis_text, load_side, segmentation_notes
 
 __all__ = ["build_report", "align_on_walls"]
 
@@ -148,7 +148,7 @@ def build_report(model, experiment, out_dir, *, axis="x", model_axis=None, exper
                                      "experiment_axis": axis_text(experiment_axis), "bins": bins, "section_voxel_um": section_voxel_um,
                                      "orientation_bins": orientation_bins})
             report = assemble(m, e, metrics, made + rendered, curves, trajectory, provenance=prov,
-                              notes=[render_note], title=title)
+                              notes=[render_note, *segmentation_notes(m, e)], title=title)
             write_report(tmp, report, m, e)
             steps.update()
     finally:

@@ -226,6 +226,13 @@ def _xi_origin(summary: dict) -> float | None:
 
 
 # --------------------------------------------------------------------------- loading
+def segmentation_notes(*sides) -> list:
+    """The report's notes from the segmentation of its stack sides: one per warning of
+    :func:`tomocompare.segment.segment` (regions flagged merged, the table's density against the voxels')."""
+    return [f"{side.label}: segmentation: {w}" for side in sides
+            for w in (side.options or {}).get("segmentation_warnings") or []]
+
+
 def axis_text(axis):
     """An ``axis`` argument as text (a vector as ``NX,NY,NZ``), for the provenance; None stays None."""
     if axis is None or isinstance(axis, str):
@@ -433,6 +440,7 @@ def _load_stack(volume: Volume, name, label, source, mopts, options, sample) -> 
         tmo["axis"] = voxel_result.summary["wall_normal"]
     result = profile.measure(table, **tmo)
     options = dict(options, segmentation={k: v for k, v in seg.meta.items() if not isinstance(v, (dict, list))}
-                   if isinstance(seg.meta, dict) else {})
+                   if isinstance(seg.meta, dict) else {},
+                   segmentation_warnings=list(seg.meta.get("warnings") or []) if isinstance(seg.meta, dict) else [])
     return Side(name, label, "stack", source, table, result, volume=volume, labels=seg.labels,
                 voxel_result=voxel_result, options=options)
