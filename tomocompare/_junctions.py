@@ -50,8 +50,8 @@ from __future__ import annotations
 from analysis import njit
 import numpy as np
 
-from ._pieces import (MERGE_FIT_RATIO, SPLIT_FIT_RATIO, SPLIT_THICKNESS, absorb_slivers, dissolve_fragments,
-                      fit_ratio, piece_cov, piece_moments, typical_thickness)
+from ._pieces import (MERGE_FIT_RATIO, SPLIT_FIT_RATIO, SPLIT_THICKNESS, absorb_slivers, coplanar_union_ratio,
+                      disk_axes, dissolve_fragments, fit_ratio, piece_cov, piece_moments, typical_thickness)
 from ._stacks import split_merged_pieces
 
 __all__ = ["fit_ratio", "local_normals", "orientation_regions", "split_at_junctions", "absorb_slivers", "SPLIT_FIT_RATIO",
@@ -247,31 +247,19 @@ def orientation_regions(mask, normals, coherence, *, max_angle_deg=None, min_coh
 def _merge_pieces(lab, n, vs, thickness_um):
     """Greedy merge of parallel, coplanar pieces whose union is one disk; returns relabelled ``lab``, count."""
     cnt, s1, s2 = piece_moments(lab, n, vs)
-    vvox = float(np.prod(vs))
     parent = np.arange(n + 1)
     while True:
         groups = [g for g in range(1, n + 1) if parent[g] == g]
         if len(groups) < 2:
             break
-        c, cov = piece_cov(cnt[groups], s1[groups], s2[groups], vs)
-        w, v = np.linalg.eigh(cov)
-        nrm = v[:, :, 0]
-        thick = np.sqrt(12.0 * np.maximum(w[:, 0], 0))
+        c, nrm, thick = disk_axes(cnt[groups], s1[groups], s2[groups], vs)
         best = None
         for a in range(len(groups)):
             for b in range(a + 1, len(groups)):
-                cosang = abs(float(nrm[a] @ nrm[b]))
-                if cosang < np.cos(np.radians(MERGE_ANGLE_DEG)):
-                    continue
-                nm = nrm[a] + np.sign(nrm[a] @ nrm[b]) * nrm[b]
-                nm /= np.linalg.norm(nm)
-                tol = 0.5 * max(thickness_um, thick[a], thick[b])
-                if abs(float((c[a] - c[b]) @ nm)) > tol:
-                    continue
                 ga, gb = groups[a], groups[b]
-                uc, ucov = piece_cov(cnt[ga] + cnt[gb], s1[ga] + s1[gb], s2[ga] + s2[gb], vs)
-                ratio = float(fit_ratio(np.array([cnt[ga] + cnt[gb]]), ucov[None], vvox)[0])
-                if ratio <= MERGE_FIT_RATIO and (best is None or ratio < best[0]):
+                ratio = coplanar_union_ratio(cnt, s1, s2, ga, gb, vs, thickness_um, max_angle_deg=MERGE_ANGLE_DEG,
+                                             axes=(c[[a, b]], nrm[[a, b]], thick[[a, b]]))
+                if ratio is not None and ratio <= MERGE_FIT_RATIO and (best is None or ratio < best[0]):
                     best = (ratio, ga, gb)
         if best is None:
             break

@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["fit_ratio", "piece_moments", "piece_cov", "thick_and_ratio", "dissolve_fragments", "absorb_slivers",
-           "keep_pieces", "fill_from_nearest", "typical_thickness",
+           "keep_pieces", "fill_from_nearest", "typical_thickness", "disk_axes", "coplanar_union_ratio", "touching_pairs",
+           "merge_fragments",
            "SPLIT_FIT_RATIO", "SPLIT_THICKNESS", "MERGE_FIT_RATIO"]
 
 #: Regions whose equivalent cylinder exceeds their voxel volume by this factor are split.
@@ -170,3 +171,133 @@ def typical_thickness(acc, vs, min_size):
         return None
     w = np.linalg.eigvalsh(acc.covariance_um2(vs)[ids])
     return float(np.percentile(np.sqrt(12.0 * np.maximum(w[:, 0], 0.0)), 25))
+
+
+def disk_axes(cnt, s1, s2, vs):
+    """Centres µm (k, 3), unit normals (smallest inertia axis, (k, 3)) and moment thicknesses µm (k,) of pieces
+    given by :func:`piece_moments` rows."""
+    c, cov = piece_cov(cnt, s1, s2, vs)
+    w, v = np.linalg.eigh(cov)
+    return c, v[..., :, 0], np.sqrt(12.0 * np.maximum(w[..., 0], 0.0))
+
+
+def coplanar_union_ratio(cnt, s1, s2, a, b, vs, thickness_um, *, max_angle_deg, axes=None):
+    """:func:`fit_ratio` of the union of pieces ``a`` and ``b`` when they are parallel and coplanar, else None.
+
+    ``cnt, s1, s2``: :func:`piece_moments` (index = piece). Parallel: the smallest inertia axes within
+    ``max_angle_deg``; coplanar: centres within half a thickness (the larger of ``thickness_um`` and
+    the two pieces' moment thicknesses) along the mean normal. ``axes``: (centres, normals, thicknesses)
+    of the two pieces from :func:`disk_axes`, when the caller has them. The one test of "these two pieces
+    may be one disk", used by the merge inside a split region and by :func:`merge_fragments` across regions.
+    """
+    c, nrm, thick = disk_axes(cnt[[a, b]], s1[[a, b]], s2[[a, b]], vs) if axes is None else axes
+    na, nb = nrm[0], nrm[1]
+    if abs(float(na @ nb)) < np.cos(np.radians(max_angle_deg)):
+        return None
+    nm = na + np.sign(na @ nb) * nb
+    nm /= np.linalg.norm(nm)
+    if abs(float((c[0] - c[1]) @ nm)) > 0.5 * max(thickness_um, thick[0], thick[1]):
+        return None
+    _, ucov = piece_cov(cnt[a] + cnt[b], s1[a] + s1[b], s2[a] + s2[b], vs)
+    return float(fit_ratio(np.array([cnt[a] + cnt[b]]), ucov[None], float(np.prod(vs)))[0])
+
+
+def touching_pairs(labels, grid, zero):
+    """Pairs (a < b) of labels that touch (6-neighbours), over the blocks of ``grid`` (cores + 1 voxel, so that
+    pairs across block faces are found; ``zero``: blocks that are all background). Returns an (m, 2) int64 array."""
+    found = set()
+    for blk, core in enumerate(grid.cores()):
+        if zero[blk]:
+            continue
+        outer, _ = grid.padded(core, 1)
+        lab = np.asarray(labels[outer])
+        for ax in range(3):
+            lo = lab[tuple(slice(0, -1) if d == ax else slice(None) for d in range(3))].ravel()
+            hi = lab[tuple(slice(1, None) if d == ax else slice(None) for d in range(3))].ravel()
+            m = (lo != hi) & (lo > 0) & (hi > 0)
+            if m.any():
+                p = np.unique(np.stack([np.minimum(lo[m], hi[m]), np.maximum(lo[m], hi[m])], axis=1), axis=0)
+                found.update(map(tuple, p.tolist()))
+    return np.array(sorted(found), np.int64).reshape(-1, 2)
+
+
+def merge_fragments(labels, acc, grid, zero, *, voxel_size_um, thickness_um, max_angle_deg):
+    """Touching regions that are fragments of one disk become one region (in place); returns the merges made.
+
+    Cuts and splits in different regions can leave the two parts of one platelet apart (a dip where a
+    neighbour crossed it, a junction split of each of two regions). A pair is merged when both touch, at
+    least one is no disk by itself (:func:`fit_ratio` > ``SPLIT_FIT_RATIO``: a part of a disk), they are
+    parallel and coplanar (:func:`coplanar_union_ratio`) and their union is a disk (ratio ≤
+    ``MERGE_FIT_RATIO``) that fits better than either part (two whole disks side by side make a worse one:
+    they stay apart). Greedy, best union first, moments updated after each merge. ``acc``
+    (:class:`tomocompare._regions.MomentAccumulator` of ``labels``) is updated; merged labels are left empty
+    (their voxels take the surviving label).
+    """
+    vs = np.asarray(voxel_size_um, np.float64)
+    n = acc.n
+    pairs = touching_pairs(labels, grid, zero)
+    if pairs.size == 0:
+        return 0
+    cnt = acc.count.astype(np.float64)  # moments about the origin in µm, as piece_moments gives them
+    s1 = acc.s1.astype(np.float64) * vs
+    s2 = np.zeros((n + 1, 3, 3))
+    for col, a, b in ((0, 0, 0), (1, 1, 1), (2, 2, 2), (3, 0, 1), (4, 0, 2), (5, 1, 2)):  # the accumulator's columns
+        s2[:, a, b] = s2[:, b, a] = acc.s2[:, col] * vs[a] * vs[b]
+    parent = np.arange(n + 1)
+
+    def root(x):
+        while parent[x] != x:
+            x = parent[x]
+        return x
+
+    def ratio_of(x):
+        _, cov = piece_cov(cnt[[x]], s1[[x]], s2[[x]], vs)
+        return float(fit_ratio(cnt[[x]], cov, float(np.prod(vs)))[0])
+
+    n_merged = 0
+    while True:
+        best = None
+        seen = set()
+        for a, b in pairs:
+            ra_, rb_ = root(a), root(b)
+            if ra_ == rb_ or (min(ra_, rb_), max(ra_, rb_)) in seen:
+                continue
+            seen.add((min(ra_, rb_), max(ra_, rb_)))
+            fa, fb = ratio_of(ra_), ratio_of(rb_)
+            if max(fa, fb) <= SPLIT_FIT_RATIO:
+                continue
+            u = coplanar_union_ratio(cnt, s1, s2, ra_, rb_, vs, thickness_um, max_angle_deg=max_angle_deg)
+            if u is None or u > MERGE_FIT_RATIO or u >= min(fa, fb):
+                continue
+            if best is None or u < best[0]:
+                best = (u, ra_, rb_)
+        if best is None:
+            break
+        _, a, b = best
+        keep, gone = (a, b) if cnt[a] >= cnt[b] else (b, a)
+        parent[gone] = keep
+        cnt[keep] += cnt[gone]
+        s1[keep] += s1[gone]
+        s2[keep] += s2[gone]
+        n_merged += 1
+    if not n_merged:
+        return 0
+    lut = np.array([root(x) for x in range(n + 1)], np.int64)
+    for blk, core in enumerate(grid.cores()):
+        if zero[blk]:
+            continue
+        lab = np.asarray(labels[core])
+        new = lut[lab].astype(lab.dtype)
+        if (new != lab).any():
+            labels[core] = new
+    for x in np.nonzero(lut != np.arange(n + 1))[0]:
+        r = lut[x]
+        acc.count[r] += acc.count[x]
+        acc.s1[r] += acc.s1[x]
+        acc.s2[r] += acc.s2[x]
+        acc.bbmin[r] = np.minimum(acc.bbmin[r], acc.bbmin[x])
+        acc.bbmax[r] = np.maximum(acc.bbmax[r], acc.bbmax[x])
+        acc.count[x] = 0
+        acc.s1[x] = 0
+        acc.s2[x] = 0
+    return n_merged

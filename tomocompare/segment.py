@@ -17,7 +17,8 @@ Pipeline (each step a private module, run block by block with halos):
 4. separation of touching particles (:mod:`tomocompare._separation`): ``"oriented"`` (grey-
    value dips along the local normal + thickness cuts along the particle normal, then
    growth back over the cuts; then regions that are not one disk are split where the local
-   sheet normal jumps, :mod:`tomocompare._junctions`), ``"watershed"`` (plain distance-map
+   sheet normal jumps, :mod:`tomocompare._junctions`, and touching parts of one disk left in
+   different regions are joined, :func:`tomocompare._pieces.merge_fragments`), ``"watershed"`` (plain distance-map
    watershed, whole volume only) or ``"none"`` (connected components);
 5. clean-up: enclosed holes filled, components below ``min_size_voxels`` dropped;
 6. per-label moments in one pass (:mod:`tomocompare._regions`) → table; a platelet region whose
@@ -66,9 +67,9 @@ from ._budget import check_scratch, plan_blocks
 from ._chunked import BlockGrid, Scratch, apply_lut_blocks, grow_labels_blocks, label_blocks
 from ._partial_volume import grey_levels
 from ._regions import MomentAccumulator, QuarticAccumulator, moments_table
-from ._junctions import split_at_junctions
+from ._junctions import MERGE_ANGLE_DEG, split_at_junctions
 from ._physical_fit import DENSITY_SLACK, FIT_TOLERANCE, physical_fit
-from ._pieces import typical_thickness
+from ._pieces import merge_fragments, typical_thickness
 from ._segment_options import DEFAULT_THRESHOLD, DENOISE_METHODS, SEPARATIONS, THRESHOLD_METHODS, check_options
 from ._separation import (DIP_KAPPA, DIP_Z, FaceTensorAccumulator, curvature_noise, dip_classes, distance_watershed,
                           parent_labels, plan_thickness_split)
@@ -459,6 +460,13 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
             if t_split:
                 n, junction_info = split_at_junctions(final_src, den_all, acc_j, voxel_size_um=vs,
                                                       thickness_um=t_split, min_size=min_size)
+                # parts of one platelet left in different regions (cut apart by a dip, or by the splits of two
+                # regions) are joined again
+                acc_m = MomentAccumulator(n)
+                for core in solid:
+                    acc_m.add(final_src[core], [s.start for s in core])
+                junction_info["n_fragments_merged"] = merge_fragments(
+                    final_src, acc_m, grid, empty, voxel_size_um=vs, thickness_um=t_split, max_angle_deg=MERGE_ANGLE_DEG)
             timings["junctions_s"] = time.perf_counter() - t_j
     timings["separation_s"] = time.perf_counter() - t0
     del den_all

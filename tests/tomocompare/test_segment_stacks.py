@@ -82,3 +82,31 @@ def test_slivers_touching_a_region_are_absorbed_and_others_kept():
     assert (lab == 3).sum() == 8 and (lab == 4).sum() == 8
     assert acc.count[1] == 658 and acc.count[2] == 0
     assert np.allclose(acc.centroid_index()[1], np.argwhere(lab == 1).mean(axis=0))
+
+
+@pytest.mark.parametrize("chunks", [None, 24])
+def test_touching_halves_of_one_disk_are_joined_and_two_whole_disks_are_not(chunks):
+    # one disk (R 2 µm, t 0.5 µm, normal x) cut in two labels along y = 2.6 (off its centre, as a dip cut leaves
+    # it), and beside it two whole coplanar disks touching rim to rim: only the halves become one region, with
+    # the disk's voxels; the whole disks are each a disk already, and their union is no better one
+    from tomocompare._chunked import BlockGrid
+    from tomocompare._pieces import merge_fragments
+    from tomocompare.voxelize import voxelize
+
+    box = (0.0, 6.0, 0.0, 15.0, 0.0, 6.0)
+    one = _platelets([(3.0, 3.0, 3.0, 2.0, 1, 0, 0)])
+    two = _platelets([(3.0, 7.5, 3.0, 1.8, 1, 0, 0), (3.0, 7.5 + 3.5, 3.0, 1.8, 1, 0, 0)])  # rims overlap 0.1 µm
+    lab = np.asarray(voxelize(one, voxel_size=0.1, box_um=box, mode="labels").data).astype(np.uint32)
+    y = (np.arange(lab.shape[1]) + 0.5) * 0.1
+    lab[:, y > 2.6, :] *= 2  # the disk's two parts: labels 1 and 2
+    lab2 = np.asarray(voxelize(two, voxel_size=0.1, box_um=box, mode="labels").data).astype(np.uint32)
+    lab[lab2 > 0] = lab2[lab2 > 0] + 2  # labels 3 and 4
+    disk_voxels = int(np.count_nonzero((lab == 1) | (lab == 2)))
+    acc = MomentAccumulator(4).add(lab)
+    grid = BlockGrid(lab.shape, chunks)
+    n = merge_fragments(lab, acc, grid, np.zeros(grid.n_blocks, bool), voxel_size_um=(0.1, 0.1, 0.1),
+                        thickness_um=T, max_angle_deg=10.0)
+    assert n == 1
+    assert set(np.unique(lab)) == {0, 1, 3, 4} or set(np.unique(lab)) == {0, 2, 3, 4}
+    kept = 1 if (lab == 1).any() else 2
+    assert np.count_nonzero(lab == kept) == disk_voxels and acc.count[kept] == disk_voxels
