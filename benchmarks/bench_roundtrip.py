@@ -10,8 +10,10 @@ the wall (x 4–20 µm, the box's middle in y and z), all with a phase halo of 0
 at SNR 5 (``tomocompare.imaging.synthetic_tomogram``), then segmented with the defaults of
 ``tomocompare.segment`` (Otsu, ``separation="oriented"``; cubes ``shape="cube"``). Settings, in
 the same run: ``full`` (the defaults), ``no stacks`` (the junction split without the face-plane
-and in-plane splits of ``tomocompare._stacks``; 0.25 µm only) and ``baseline`` (``junctions=False``,
-the pipeline before issue 18; 0.25 µm, and 0.1 µm on the small frames).
+and in-plane splits of ``tomocompare._stacks``; 0.25 µm only), ``baseline`` (``junctions=False``,
+the pipeline before issue 18; 0.25 µm, and 0.1 µm on the small frames) and, with
+``--baseline-commit REV``, ``before (REV)``: the same stacks segmented with that commit's defaults
+(checked out in a temporary worktree, run in a process of its own, benchmarks/_segment_worker.py).
 
 Scored by ``tomocompare._roundtrip``: recall over the true particles wholly inside the imaged box,
 precision over the segmented ones not touching its faces (match: centres within R/2 and normals
@@ -29,15 +31,20 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 
 os.environ.setdefault("TOMOCOMPARE_PROGRESS", "0")
 sys.path.insert(0, str(Path(__file__).parent))
+ROOT = Path(__file__).resolve().parents[1]
 
 from _common import machine, write_rows  # noqa: E402
 
@@ -83,14 +90,10 @@ def crop_box(box):
 
 
 def _warm_up():
-    """Compile the numba kernels on a tiny scene, so that no timed row pays for it."""
-    from analysis import ParticleTable
+    """Compile the numba kernels, so that no timed row pays for it (the baseline's worker does the same)."""
+    from _segment_worker import warm_up
 
-    t = ParticleTable({"shape": "platelet", "x": [2.0], "y": [2.0], "z": [2.0], "radius": [1.2], "thickness": [0.5],
-                       "nx": [1.0], "ny": [0.0], "nz": [0.0]})
-    img = synthetic_tomogram(voxelize(t, voxel_size=0.1, box_um=(0, 4, 0, 4, 0, 4), mode="fraction"),
-                             psf_sigma_um=0.1, halo=HALO, noise_sigma=0.6 / SNR, bit_depth=16, seed=0)
-    segment(img, progress=False)
+    warm_up()
 
 
 def _settings(label, vs):
@@ -101,6 +104,56 @@ def _settings(label, vs):
         yield "baseline", {"junctions": False}
 
 
+def _row(label, setting, vs, psf, imaged, img, table, found, dt, junctions_s, n_merged, warnings, crop):
+    """One result row: the found table scored against the true one (and printed)."""
+    m = match_tables(table, found, box_um=imaged)
+    d = density_profile_rms(table, found, box_um=imaged) if not crop else None
+    row = dict(stage="roundtrip", case=label, setting=setting, voxel_um=vs, psf_um=psf, box_um=list(imaged), halo=HALO,
+               snr=SNR, shape=list(img.shape), time_s=dt, junctions_s=junctions_s, error=1.0 - m["recall"],
+               error_metric="1 - recall", **{k: v for k, v in m.items() if k != "pairs"},
+               density_rms=d["rms"] if d else None, density_max_true=d["max_true"] if d else None,
+               density_max_found=d["max_found"] if d else None, n_merged=n_merged, warnings=warnings)
+    dens = f"rms {d['rms']:.3f} max {d['max_found']:.2f}" if d else "(cube of the wall)"
+    print(f"{label} {vs:g} µm {setting:9s} R {m['recall']:.3f} P {m['precision']:.3f} "
+          f"n {m['n_true']}/{m['n_found']} normal {m['normal_err_median_deg']:.2f}° "
+          f"radius {m['radius_err_median']:.3f} {dens} {dt:.1f} s", flush=True)
+    return row
+
+
+class _Baseline:
+    """A baseline commit checked out in a temporary worktree, segmenting in a worker process of its own
+    (benchmarks/_segment_worker.py with that tree on ``PYTHONPATH``): the same stacks, the same run."""
+
+    def __init__(self, commit, tmp):
+        self.commit, self.tmp = commit, Path(tmp)
+        self.tree = self.tmp / "baseline"
+        subprocess.run(["git", "worktree", "add", "--detach", str(self.tree), commit], cwd=ROOT, check=True,
+                       capture_output=True)
+        env = dict(os.environ, PYTHONPATH=str(self.tree), TOMOCOMPARE_PROGRESS="0")
+        self.proc = subprocess.Popen([sys.executable, str(Path(__file__).parent / "_segment_worker.py")], env=env,
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, cwd=self.tmp)
+        json.loads(self.proc.stdout.readline())  # compiled and ready
+        self.n = 0
+
+    def segment(self, img, shape):
+        self.n += 1
+        npz, out = self.tmp / f"stack{self.n}.npz", self.tmp / f"found{self.n}.csv"
+        np.savez(npz, data=np.asarray(img.data), voxel_size_um=np.asarray(img.voxel_size_um),
+                 origin_um=np.asarray(img.origin_um))
+        self.proc.stdin.write(json.dumps({"npz": str(npz), "shape": shape, "out": str(out)}) + "\n")
+        self.proc.stdin.flush()
+        reply = json.loads(self.proc.stdout.readline())
+        found = read_particles(out)
+        npz.unlink()
+        out.unlink()
+        return found, reply
+
+    def close(self):
+        self.proc.stdin.close()
+        self.proc.wait()
+        subprocess.run(["git", "worktree", "remove", "--force", str(self.tree)], cwd=ROOT, capture_output=True)
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--json", metavar="PATH")
@@ -109,76 +162,82 @@ def main(argv=None):
     p.add_argument("--quick", action="store_true", help="the small frame of seed 1 at 0.25 and 0.1 µm only")
     p.add_argument("--only", metavar="TEXT", action="append",
                    help="only the walls whose label contains TEXT (repeatable); their rows replace those of the "
-                        "same walls in an existing --json, the others are kept")
+                        "same walls and voxel sizes in an existing --json, the others are kept")
+    p.add_argument("--voxel", metavar="UM", type=float, action="append",
+                   help="only these voxel sizes (repeatable; of 0.25, 0.1, 0.05)")
+    p.add_argument("--baseline-commit", metavar="REV",
+                   help="also segment every stack with this commit's defaults (a temporary worktree, its own "
+                        "process), in the same run: the setting 'before (REV)'")
     args = p.parse_args(argv)
     frames = FRAMES[:1] if args.quick else FRAMES
     if args.only:
         frames = [f for f in frames if any(o in f[0] for o in args.only)]
     settings = SETTINGS[:2] if args.quick else SETTINGS
+    if args.voxel:
+        settings = [s for s in settings if s[0] in args.voxel]
     rows = []
     t_all = time.perf_counter()
     _warm_up()
     with tempfile.TemporaryDirectory() as tmp:
         where = Path(args.frames) if args.frames else Path(tmp)
         where.mkdir(parents=True, exist_ok=True)
-        for label, preset, scale, seed, box, shape in frames:
-            table = jam_frame(preset, scale, seed, where)
-            for vs, psf, crop in settings:
-                if crop and label not in FINE:
-                    continue
-                imaged = crop_box(box) if crop else box
-                frac = voxelize(table, voxel_size=vs, box_um=imaged, mode="fraction")
-                img = synthetic_tomogram(frac, psf_sigma_um=psf, halo=HALO, noise_sigma=0.6 / SNR, bit_depth=16,
-                                         seed=seed)
-                del frac
-                for setting, kw in _settings(label, vs):
-                    _junctions._SPLIT_STACKS = kw.pop("_stacks", True)
-                    t0 = time.perf_counter()
-                    res = segment(img, shape=shape, progress=False, **kw)
-                    dt = time.perf_counter() - t0
-                    _junctions._SPLIT_STACKS = True
-                    m = match_tables(table, res.table, box_um=imaged)
-                    d = density_profile_rms(table, res.table, box_um=imaged) if not crop else None
-                    row = dict(stage="roundtrip", case=label, setting=setting, voxel_um=vs, psf_um=psf,
-                               box_um=list(imaged), halo=HALO, snr=SNR, shape=list(img.shape), time_s=dt,
-                               junctions_s=res.meta["timings_s"].get("junctions_s", 0.0),
-                               error=1.0 - m["recall"], error_metric="1 - recall",
-                               **{k: v for k, v in m.items() if k != "pairs"},
-                               density_rms=d["rms"] if d else None, density_max_true=d["max_true"] if d else None,
-                               density_max_found=d["max_found"] if d else None,
-                               n_merged=res.meta["n_merged"], warnings=res.meta["warnings"])
-                    rows.append(row)
-                    dens = f"rms {d['rms']:.3f} max {d['max_found']:.2f}" if d else "(cube of the wall)"
-                    print(f"{label} {vs:g} µm {setting:9s} R {m['recall']:.3f} P {m['precision']:.3f} "
-                          f"n {m['n_true']}/{m['n_found']} normal {m['normal_err_median_deg']:.2f}° "
-                          f"radius {m['radius_err_median']:.3f} {dens} {dt:.1f} s", flush=True)
-                del img
+        base = _Baseline(args.baseline_commit, tmp) if args.baseline_commit else None
+        try:
+            for label, preset, scale, seed, box, shape in frames:
+                table = jam_frame(preset, scale, seed, where)
+                for vs, psf, crop in settings:
+                    if crop and label not in FINE:
+                        continue
+                    imaged = crop_box(box) if crop else box
+                    frac = voxelize(table, voxel_size=vs, box_um=imaged, mode="fraction")
+                    img = synthetic_tomogram(frac, psf_sigma_um=psf, halo=HALO, noise_sigma=0.6 / SNR, bit_depth=16,
+                                             seed=seed)
+                    del frac
+                    if base is not None:
+                        found, rep = base.segment(img, shape)
+                        rows.append(_row(label, f"before ({args.baseline_commit})", vs, psf, imaged, img, table, found,
+                                         rep["time_s"], None, rep["n_merged"], rep["warnings"], crop))
+                    for setting, kw in _settings(label, vs):
+                        _junctions._SPLIT_STACKS = kw.pop("_stacks", True)
+                        t0 = time.perf_counter()
+                        res = segment(img, shape=shape, progress=False, **kw)
+                        dt = time.perf_counter() - t0
+                        _junctions._SPLIT_STACKS = True
+                        rows.append(_row(label, setting, vs, psf, imaged, img, table, res.table, dt,
+                                         res.meta["timings_s"].get("junctions_s", 0.0), res.meta["n_merged"],
+                                         res.meta["warnings"], crop))
+                    del img
+        finally:
+            if base is not None:
+                base.close()
     total = time.perf_counter() - t_all
     rerun = None
     if args.only and args.json and Path(args.json).exists():
-        import json
-
-        done = {f[0] for f in frames}
+        done = {(r["case"], r["voxel_um"]) for r in rows}
         before = json.loads(Path(args.json).read_text())
-        old = [r for r in before["rows"] if r["case"] not in done]
-        rerun = (f"the rows of {', '.join(sorted(done))} rerun with `--only` at commit {machine()['commit']}, the "
-                 f"others from commit {before.get('machine', {}).get('commit', '?')}")
+        old = [r for r in before["rows"] if (r["case"], r["voxel_um"]) not in done]
+        rerun = (f"the rows of {', '.join(sorted({c for c, _ in done}))} at "
+                 f"{', '.join(f'{v:g}' for v in sorted({v for _, v in done}, reverse=True))} µm rerun with `--only` "
+                 f"at commit {machine()['commit']}, the others from commit "
+                 f"{before.get('machine', {}).get('commit', '?')}")
         rows = old + rows
         rows.sort(key=lambda r: [f[0] for f in FRAMES].index(r["case"]) if r["case"] in [f[0] for f in FRAMES] else 99)
     write_rows(rows, args.json)
     if args.page:
-        Path(args.page).write_text(_page(rows, total, args.quick, rerun))
+        Path(args.page).write_text(_page(rows, total, args.quick, rerun, argv if argv is not None else sys.argv[1:]))
 
 
 def _f(v, fmt):
     return "—" if v is None or v != v else format(v, fmt)
 
 
-def _page(rows, total, quick, rerun=None):
+def _page(rows, total, quick, rerun=None, argv=None):
     mach = machine()
+    cmd = " ".join(["python benchmarks/bench_roundtrip.py", *(argv if argv is not None else
+                    ["--json", "benchmarks/results_roundtrip.json", "--page", "benchmarks/results_roundtrip.md"]
+                    + (["--quick"] if quick else []))])
     lines = ["# Round trip on the model's own walls: jam frame → voxelize → image → segment", "",
-             "Command: `nice -n 19 python benchmarks/bench_roundtrip.py --json benchmarks/results_roundtrip.json "
-             f"--page benchmarks/results_roundtrip.md{' --quick' if quick else ''}` (total {total:.0f} s, "
+             f"Command: `nice -n 19 {cmd}` (total {total:.0f} s, "
              f"simulations included). Machine: {mach['cores']} cores, {mach['cpu']}, Python {mach['python']}, "
              f"commit {mach['commit']}; shared with other jobs, so times are inflated; all settings of a wall ran "
              f"in the same run{'; ' + rerun if rerun else ''}.", "",
@@ -194,7 +253,7 @@ def _page(rows, total, quick, rerun=None):
                      f"{_f(r['normal_err_p90_deg'], '.2f')} | {_f(r['radius_err_median'], '.3f')} | "
                      f"{_f(r['density_rms'], '.3f')} | {_f(r['density_max_true'], '.2f')} / "
                      f"{_f(r['density_max_found'], '.2f')} | {r['n_merged']} | {r['time_s']:.1f} "
-                     f"({r['junctions_s']:.1f}) |")
+                     f"({_f(r['junctions_s'], '.1f')}) |")
     return "\n".join(lines) + "\n"
 
 

@@ -286,3 +286,16 @@ def test_offscreen_rendering_draws_the_particles(aligned, tmp_path):
     assert img.shape[:2] == (240, 320)
     white = np.all(img[..., :3] > 0.97, axis=2)
     assert 0.05 < 1 - white.mean() < 0.95  # particles on a white background, neither blank nor full
+
+
+def test_the_segmentations_warnings_become_the_reports_notes():
+    # a stack side carries the warnings of its segmentation (tomocompare.segment: regions flagged merged, the
+    # table's density against the voxels'); the report lists each, named by side, and a run side adds none
+    from types import SimpleNamespace
+
+    from tomocompare.report._sides import segmentation_notes
+
+    run = SimpleNamespace(label="model (LAMMPS)", options={})
+    stack = SimpleNamespace(label="synthetic tomography", options={"segmentation_warnings": ["a", "b"]})
+    assert segmentation_notes(run, stack) == ["synthetic tomography: segmentation: a",
+                                              "synthetic tomography: segmentation: b"]
