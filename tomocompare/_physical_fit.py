@@ -48,7 +48,8 @@ def physical_fit(table, acc, labels, grid, zero, vs, origin_um, shape):
     out = ParticleTable(cols, meta=dict(table.meta))
     warnings = []
     if shape == "platelet" and np.any(merged):
-        warnings.append(f"{int(merged.sum())} of {n} regions are not one platelet (fit_ratio > {1 + FIT_TOLERANCE:g}):"
+        warnings.append(f"{int(merged.sum())} of {n} regions are not one whole disk (fit_ratio > {1 + FIT_TOLERANCE:g}:"
+                        f" platelets left merged, or one that lost a part to a neighbour or the stack's faces):"
                         f" flagged merged, radius reduced to the region's volume")
     check = density_check(out, labels, grid, zero, vs, origin_um)
     if check["warning"]:

@@ -111,7 +111,8 @@ class SegmentResult:
         ``thickness`` (µm, equivalent cylinder / cube half-edge / sphere radius), ``nx, ny,
         nz`` (normal: inertia axis of largest moment), ``qw..qz`` for cubes,
         ``volume_um3``, ``touches_edge`` (0/1), ``fit_ratio`` (equivalent cylinder volume /
-        voxel volume) and ``merged`` (0/1: not one platelet; its radius is reduced so that
+        voxel volume) and ``merged`` (0/1: not one whole disk — platelets left merged, or one
+        missing a part; its radius is reduced so that
         the cylinder holds the region's volume).
     threshold : float
         Global threshold in raw grey units (solid ``>=``, as ImageJ).

@@ -122,6 +122,6 @@ def test_segment_prints_the_fit_and_density_warnings_one_line_each(tmp_path, cap
                               "--threshold", "midpoint"])
     assert code == 0, err
     lines = [w for w in err.splitlines() if w.startswith("warning: ")]
-    assert any("1 of 1 regions are not one platelet" in w for w in lines), err
+    assert any("1 of 1 regions are not one whole disk" in w for w in lines), err
     assert any("density exceeds the voxels'" in w and "across x" in w for w in lines), err
     assert len(read_particles(tmp_path / "p.csv")) == 1

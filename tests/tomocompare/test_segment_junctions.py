@@ -68,7 +68,7 @@ def test_without_the_junction_split_a_T_is_one_region_flagged_merged_and_no_larg
     assert cylinder[0] <= t["volume_um3"][0] * (1 + 1e-9)
     # the flag is a warning; the volume-preserving cylinder still sits where the T is not, so the table's
     # density profile exceeds the voxels' somewhere, and the density check says so
-    assert any("not one platelet" in w for w in res.meta["warnings"])
+    assert any("not one whole disk" in w for w in res.meta["warnings"])
     assert res.meta["density_excess_max"] > 0.01
     assert any("density exceeds" in w for w in res.meta["warnings"])
 
