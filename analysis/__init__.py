@@ -25,8 +25,8 @@ from ._percolation import (CONNECTIVITY, DEFAULT_CONTACT_TOLERANCE_UM, contact_p
 from ._structure import (ENGULFED_THRESHOLD, SANDWICH_RATIO, classify_structure, engulfed_fraction,
                          inner_border_ratio, wall_structure)
 from ._structure_tensor import structure_tensor_normals, structure_tensor_orientation
-from ._walls import (axial_angle_deg, box_slab_volumes, detect_wall_normal, frame_angles, parse_wall_normal, projected_profile,
-                     reduced_wall_profiles, wall_frame, wall_spacing)
+from ._walls import (axial_angle_deg, box_slab_volumes, detect_wall_normal, frame_angles, parse_wall_normal,
+                     pooled_wall_profile, projected_profile, reduced_wall_profiles, wall_frame, wall_spacing)
 from ._threshold import (DEFAULT_METHOD as DEFAULT_THRESHOLD_METHOD, IMAGEJ_METHODS,
                          SAMPLE_METHOD as SAMPLE_THRESHOLD_METHOD, THRESHOLD_METHODS, StackHistogram, default_threshold,
                          parse_threshold, stack_histogram, threshold_level, threshold_value)
@@ -50,7 +50,7 @@ __all__ = [
     "ENGULFED_THRESHOLD", "SANDWICH_RATIO", "classify_structure", "engulfed_fraction", "inner_border_ratio", "wall_structure",
     "structure_tensor_normals", "structure_tensor_orientation", "estimate_wavelength", "wall_limits",
     "find_walls", "parse_wall_normal", "wall_frame", "frame_angles", "detect_wall_normal", "projected_profile",
-    "reduced_wall_profiles", "wall_spacing", "axial_angle_deg", "box_slab_volumes",
+    "reduced_wall_profiles", "pooled_wall_profile", "wall_spacing", "axial_angle_deg", "box_slab_volumes",
     "IMAGEJ_METHODS", "THRESHOLD_METHODS", "StackHistogram", "stack_histogram", "threshold_level", "threshold_value",
     "parse_threshold", "default_threshold", "DEFAULT_THRESHOLD_METHOD", "SAMPLE_THRESHOLD_METHOD",
 ]

@@ -59,7 +59,7 @@ from ._orientation import fold_angle_deg
 
 __all__ = ["parse_wall_normal", "wall_frame", "frame_angles", "detect_wall_normal", "projected_profile",
            "box_slab_volumes",
-           "reduced_wall_profiles", "wall_spacing", "axial_angle_deg"]
+           "reduced_wall_profiles", "pooled_wall_profile", "wall_spacing", "axial_angle_deg"]
 
 _DEGENERATE = 1e-5  # projections of a voxel edge below this fraction of the voxel count as zero
 
@@ -412,6 +412,20 @@ def wall_spacing(centres_um, wavelength_hint_um=None):
     return float(d.mean()), (float(d.std(ddof=1)) if d.size > 1 else None)
 
 
+def _reduced_sums(solid, sample, edges_um, centres_um, wavelength_um: float, bins: int):
+    """(ξ edges (bins + 1,), solid (W, bins), sample (W, bins)) of each wall's period about its centre."""
+    e = np.asarray(edges_um, float)
+    cs = np.concatenate([[0.0], np.cumsum(solid)])
+    cv = np.concatenate([[0.0], np.cumsum(sample)])
+    xi = np.linspace(-0.5, 0.5, bins + 1)
+    pos = np.asarray(centres_um, float).reshape(-1, 1) + xi * wavelength_um
+    ds = np.diff(np.interp(pos, e, cs), axis=1)
+    dv = np.diff(np.interp(pos, e, cv), axis=1)
+    tiny = 1e-9 * max(float(cv[-1]), 1e-300) / max(1, e.size - 1)
+    keep = dv > tiny
+    return xi, np.where(keep, ds, 0.0), np.where(keep, dv, 0.0)
+
+
 def reduced_wall_profiles(solid, sample, edges_um, centres_um, wavelength_um: float, bins: int):
     """Per-wall density on one period ``ξ ∈ [−½, ½)`` about each centre.
 
@@ -430,15 +444,34 @@ def reduced_wall_profiles(solid, sample, edges_um, centres_um, wavelength_um: fl
     density : ndarray (W, bins)
         Solid / sample volume per reduced bin (linear within a fine slab); NaN without sample.
     """
-    e = np.asarray(edges_um, float)
-    cs = np.concatenate([[0.0], np.cumsum(solid)])
-    cv = np.concatenate([[0.0], np.cumsum(sample)])
-    xi = np.linspace(-0.5, 0.5, bins + 1)
-    out = np.full((len(centres_um), bins), np.nan)
-    for i, c in enumerate(centres_um):
-        pos = c + xi * wavelength_um
-        ds = np.diff(np.interp(pos, e, cs))
-        dv = np.diff(np.interp(pos, e, cv))
-        good = dv > 1e-9 * max(float(cv[-1]), 1e-300) / max(1, e.size - 1)
-        out[i, good] = ds[good] / dv[good]
+    xi, ds, dv = _reduced_sums(solid, sample, edges_um, centres_um, wavelength_um, bins)
+    out = np.full(ds.shape, np.nan)
+    np.divide(ds, dv, out=out, where=dv > 0)
+    return xi, out
+
+
+def pooled_wall_profile(solid, sample, edges_um, centres_um, wavelength_um: float, bins: int):
+    """The walls' mean density on one period ``ξ ∈ [−½, ½)``: their solid over their sample volume, per bin.
+
+    The mean of the per-wall densities of :func:`reduced_wall_profiles` weighted by each wall's sample
+    volume in the bin (a ratio of sums: every µm³ of sample counts once). A wall that the sample's
+    outline cuts to a sliver (the corner of a box along a tilted normal, the rim of a cylindrical
+    field of view) holds few particles and a noisy density; an unweighted mean gives it the weight
+    of a whole wall, this one the weight of its sample.
+
+    Parameters
+    ----------
+    solid, sample, edges_um, centres_um, wavelength_um, bins
+        As :func:`reduced_wall_profiles`.
+
+    Returns
+    -------
+    xi_edges : ndarray (bins + 1,)
+    density : ndarray (bins,)
+        Σ solid / Σ sample over the walls per reduced bin; NaN where no wall has sample.
+    """
+    xi, ds, dv = _reduced_sums(solid, sample, edges_um, centres_um, wavelength_um, bins)
+    s, v = ds.sum(axis=0), dv.sum(axis=0)
+    out = np.full(bins, np.nan)
+    np.divide(s, v, out=out, where=v > 0)
     return xi, out

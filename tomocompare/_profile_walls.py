@@ -19,9 +19,18 @@ Conventions (beyond those of :mod:`tomocompare.profile`)
   or the autocorrelation estimate. ``reduced_position`` of the profile CSV is relative to the
   complete wall holding the most solid.
 * Per-wall reduced profile: ``bins`` bins over ``ξ ∈ [−½, ½)`` about each complete wall's centre;
-  ``max_density`` is the largest bin of their mean (the largest profile bin when no wall is
-  complete), ``mean_density`` the mean over complete walls of solid / sample volume between their
-  limits, ``wall_thickness_um`` the mean thickness of the complete walls.
+  their mean (``walls["mean"]``, the profile CSV's ``density_mean``) is pooled: per bin the complete
+  walls' solid over their sample volume (:func:`analysis.pooled_wall_profile`, the mean of the walls
+  weighted by their sample in that bin), so a wall that the sample's outline cuts to a sliver (the
+  corners of a box along a tilted normal, the rim of a cylindrical field of view) counts by its
+  sample, not as a whole wall; ``density_sd`` is the spread of the walls' own profiles (unweighted,
+  wall to wall). ``max_density`` is the largest bin of the pooled mean (the largest profile bin when
+  no wall is complete), ``mean_density`` the mean over complete walls of solid / sample volume
+  between their limits, ``wall_thickness_um`` the mean thickness of the complete walls. On the scenes
+  of ``benchmarks/bench_walls.py`` the unweighted mean put the stack's peak −0.025…+0.033 from the
+  exact table's (both unweighted), the pooled one −0.010…+0.022 (both pooled; 112³, four seeds):
+  most of the rest is the field of view's own sample (the exact voxel field within the same disk
+  differs from the table over the box by −0.017…+0.015).
 * Orientation: tilt and section angle in the frame of :func:`analysis.wall_frame`. Tables: the
   platelets, at their centre's position ``c·w``; volumes: the structure tensor, weighted by the
   solid inside the sample, binned at ``r·w``.
@@ -123,9 +132,9 @@ def walls_of_profile(solid, sample, fine_e, *, bins, wavelength, meta, lam_hint,
         walls[i]["max_density"] = float(np.nanmax(dens[j])) if np.isfinite(dens[j]).any() else None
     for w in walls:
         w.setdefault("max_density", None)
+    mean = an.pooled_wall_profile(solid, sample, fine_e, centres, lam, bins)[1] if complete else np.full(bins, np.nan)
     with warnings_module.catch_warnings():  # bins without sample in every wall are NaN, on purpose
         warnings_module.simplefilter("ignore", RuntimeWarning)
-        mean = np.nanmean(dens, axis=0) if complete else np.full(bins, np.nan)
         sd = np.nanstd(dens, axis=0, ddof=1) if len(complete) > 1 else np.full(bins, np.nan)
     main = max(complete, key=lambda i: walls[i]["solid_um"]) if complete else (
         max(range(len(walls)), key=lambda i: walls[i]["solid_um"]) if walls else None)

@@ -100,6 +100,32 @@ def test_find_walls_and_spacing():
     assert an.wall_spacing([2, 12, 32], 10.0)[0] == pytest.approx(10.0)
 
 
+def test_pooled_wall_profile_is_the_sample_weighted_mean_of_the_walls():
+    """Two walls of period 10 µm: a whole one (sample 1 µm³ per µm, solid 0.3 in its middle half) and a sliver
+    cut by the sample's outline (sample 0.05 per µm, solid 0.9 there). Analytic: per reduced bin of the middle
+    half the pooled density is (0.3·1 + 0.9·0.05)/(1 + 0.05) = 0.32857…; the unweighted mean of the two walls
+    is 0.6, the sliver's weight being that of a whole wall."""
+    e = np.linspace(0.0, 20.0, 2001)
+    c = 0.5 * (e[:-1] + e[1:])
+    width = np.diff(e)
+    core = (np.abs((c % 10.0) - 5.0) < 2.5)
+    sample = np.where(c < 10.0, 1.0, 0.05) * width
+    solid = np.where(core, np.where(c < 10.0, 0.3, 0.9), 0.0) * sample
+    xi, per_wall = an.reduced_wall_profiles(solid, sample, e, [5.0, 15.0], 10.0, 20)
+    xi2, pooled = an.pooled_wall_profile(solid, sample, e, [5.0, 15.0], 10.0, 20)
+    assert np.array_equal(xi, xi2)
+    mid = np.abs(0.5 * (xi[:-1] + xi[1:])) < 0.2
+    assert per_wall[:, mid] == pytest.approx(np.array([[0.3], [0.9]]) * np.ones((2, int(mid.sum()))))
+    assert pooled[mid] == pytest.approx((0.3 * 1 + 0.9 * 0.05) / 1.05)
+    assert np.nanmean(per_wall, axis=0)[mid] == pytest.approx(0.6)  # what an unweighted mean gives
+    # the ratio of sums is the sample-weighted mean of the per-wall densities, in every bin
+    v = np.stack([np.diff(np.interp(cen + xi * 10.0, e, np.concatenate([[0], np.cumsum(sample)]))) for cen in (5, 15)])
+    assert pooled == pytest.approx((per_wall * v).sum(axis=0) / v.sum(axis=0))
+    # one wall: the pooled profile is that wall's; no sample in a bin: NaN
+    assert an.pooled_wall_profile(solid, sample, e, [5.0], 10.0, 20)[1] == pytest.approx(per_wall[0])
+    assert np.isnan(an.pooled_wall_profile(solid, sample, e, [25.0], 10.0, 20)[1]).all()
+
+
 def test_lamellar_packing():
     n = _unit([1, 1, 0.3])
     t = an.lamellar_packing(box_um=(0, 30, 0, 30, 0, 20), normal=n, wavelength_um=8, wall_thickness_um=3, seed=4)
