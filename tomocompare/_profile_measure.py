@@ -162,9 +162,12 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
         Stacks: ``auto`` keeps the cylindrical field of view about z (constant outside).
     roi_um : (x0, x1, y0, y1, z0, z1), optional
         The sample's box, µm (tables: particles whose centre is inside).
-    flatten : {"radial"}, optional
+    flatten : {"radial", "none"}, optional
         Grayscale stacks: remove ring artefacts and cupping about the rotation axis before the
-        threshold (:func:`tomocompare._sample_mask.radial_flatten`).
+        threshold and the grey levels (:func:`tomocompare._sample_mask.radial_flatten`); ``none``:
+        never. None (default): flattened when ``fov="auto"`` found a cylindrical field of view
+        (:func:`tomocompare._sample_mask.default_flatten`), else not; the summary's ``flatten`` says
+        which.
 
     Returns
     -------
@@ -185,7 +188,7 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
     data = load(source, voxel_size, memory_limit)
     name = str(source) if not isinstance(source, (ParticleTable, Volume)) else getattr(source, "source", None)
     bounded = (mask is not None or (fov is not None and str(fov).strip().lower() != "none") or roi_um is not None
-               or flatten is not None)
+               or flatten not in (None, "none"))
     if mode == "axis" and not bounded:  # a named axis over the whole box
         if isinstance(data, ParticleTable):
             result = measure_table(data, axis=axis_name, wavelength=wavelength, bins=bins,
@@ -243,7 +246,7 @@ def _measure_walls(data, *, mode, normal, name, wavelength, bins, connectivity, 
     """Any wall normal, several walls, the sample's own boundary (:mod:`tomocompare._profile_walls`); a ProfileResult
     with ``walls``."""
     if isinstance(data, ParticleTable):
-        if mask is not None or flatten is not None or (fov is not None and str(fov).strip().lower() != "none"):
+        if mask is not None or flatten not in (None, "none") or (fov is not None and str(fov).strip().lower() != "none"):
             raise InputError("mask, fov and flatten apply to a stack; give a particle table its sample as roi_um (--roi) or box_um",
                              file=data.source)
         return measure_table_walls(data, mode=mode, normal=normal, name=name, wavelength=wavelength, bins=bins,

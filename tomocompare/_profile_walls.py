@@ -358,7 +358,7 @@ def measure_volume_walls(volume, *, mode, normal, name, wavelength, bins, connec
     s.update(volume_fraction=solid_total, structure=structure, threshold_value=thr, threshold_method=thr_method,
              density_source="grey" if grey is not None else "voxels",
              grey_background=grey["background"] if grey else None, grey_foreground=grey["foreground"] if grey else None,
-             sample_fraction=(mask_info or {}).get("sample_fraction", 1.0),
+             sample_fraction=(mask_info or {}).get("sample_fraction", 1.0), flatten=(mask_info or {}).get("flatten"),
              field_of_view=(mask_info or {}).get("fov"), **details)
     for note in (mask_info or {}).get("notes", []):
         warnings.append(note)

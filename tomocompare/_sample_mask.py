@@ -29,6 +29,19 @@ ring is shifted by its background minus a target level (the matrix grey value wh
 the median of the ring backgrounds), so the background is flat before the threshold or the
 partial-volume estimate.
 
+Default (:func:`default_flatten`): a grayscale stack whose cylindrical field of view was found
+(``fov="auto"`` and a disk detected) is flattened unless ``flatten="none"``: the field of view says
+the stack is a reconstruction about that axis, and cupping then darkens its centre against its rim by
+a good part of the contrast (0.05 of the range on ``benchmarks/bench_walls.py``'s stacks: 13 of 255
+grey levels, about 8 % of the matrix–solid contrast), so one global threshold, or one pair of grey
+levels, cuts the centre and the rim at different solid fractions. Measured on those stacks (80³ and
+112³, four seeds, four normals): the partial-volume density without flattening misses the exact
+table by up to −0.063 at 80³ (the matrix level, measured far from the walls, is the rim's), with it
+−0.029…+0.015; voxel counts at the default threshold: the walls' peak density within −0.010…+0.022
+of the table without, −0.011…+0.014 with (112³). Without a field of view (a stack cut inside the
+reconstruction, or a mask) the axis is not known and nothing is flattened unless asked. Cost: a
+float32 copy of the stack (4 B a voxel).
+
 One way for every command (:func:`prepare_stack`): ``profile`` and ``report`` cut a stack to its sample
 and flatten it by the same call; :func:`particles_in_sample` keeps the particles segmented from it
 whose centre lies in the sample.
@@ -44,12 +57,12 @@ import numpy as np
 from analysis import InputError, ParticleTable, Volume
 
 __all__ = ["sample_mask", "fov_cylinder", "fov_not_given_note", "radial_flatten", "prepare_stack",
-           "particles_in_sample", "check_sample_options", "FOV_MODES", "FLATTEN_MODES"]
+           "default_flatten", "particles_in_sample", "check_sample_options", "FOV_MODES", "FLATTEN_MODES"]
 
 #: What ``fov`` accepts.
 FOV_MODES = ("auto", "none")
-#: What ``flatten`` accepts (None: no flattening).
-FLATTEN_MODES = ("radial",)
+#: What ``flatten`` accepts (None: the default of :func:`default_flatten`; ``none``: never).
+FLATTEN_MODES = ("radial", "none")
 
 
 def prepare_stack(volume: Volume, *, mask=None, fov=None, roi_um=None, flatten=None,
@@ -65,9 +78,10 @@ def prepare_stack(volume: Volume, *, mask=None, fov=None, roi_um=None, flatten=N
     volume : Volume
     mask, fov, roi_um
         As :func:`sample_mask`.
-    flatten : {"radial"} or None
+    flatten : {"radial", "none"} or None
         ``radial``: :func:`radial_flatten` within the sample mask, about the field of view's centre
-        when one was found (grayscale stacks).
+        when one was found (grayscale stacks); ``none``: never; None: :func:`default_flatten`
+        (radial when a cylindrical field of view was found).
     grey_levels : (background, solid), optional
         The flattening's target is then the background grey value.
 
@@ -78,7 +92,7 @@ def prepare_stack(volume: Volume, *, mask=None, fov=None, roi_um=None, flatten=N
     mask : ndarray of bool (nz, ny, nx) or None
         :func:`sample_mask`'s.
     info : dict
-        :func:`sample_mask`'s.
+        :func:`sample_mask`'s, with ``flatten``: ``"radial"`` when the stack was flattened, else None.
 
     Raises
     ------
@@ -87,11 +101,37 @@ def prepare_stack(volume: Volume, *, mask=None, fov=None, roi_um=None, flatten=N
     """
     check_sample_options(flatten=flatten)
     smask, info = sample_mask(volume, mask=mask, fov=fov, roi_um=roi_um)
+    flatten = default_flatten(flatten, volume, info)
+    info["flatten"] = flatten
     if flatten == "radial":
         centre = (info.get("fov") or {}).get("centre_xy_um")
         volume = radial_flatten(volume, mask=smask, centre_xy_um=centre,
                                 target=None if grey_levels is None else float(grey_levels[0]))
     return volume, smask, info
+
+
+def default_flatten(flatten, volume: Volume, info: dict) -> str | None:
+    """``"radial"`` or None: whether :func:`prepare_stack` flattens the stack (module notes, "Default").
+
+    Parameters
+    ----------
+    flatten : {"radial", "none"} or None
+        As given by the user; None asks for the default.
+    volume : Volume
+    info : dict
+        :func:`sample_mask`'s (its ``fov``).
+
+    Returns
+    -------
+    str or None
+        ``"radial"`` when asked, or by default for a grayscale stack whose cylindrical field of view
+        was found; None otherwise (``"none"``, another kind of stack, no field of view).
+    """
+    if flatten is None:
+        fov = info.get("fov") or {}
+        found = fov.get("radius_um") is not None and fov.get("reason") is None
+        return "radial" if found and volume.kind == "grayscale" else None
+    return "radial" if flatten == "radial" else None
 
 
 def fov_cylinder(volume: Volume, *, margin_voxels: float = 1.5, max_slices: int = 32) -> dict:

@@ -60,26 +60,60 @@ def test_multiwall_stack_matches_exact_table(in_plane, out):
     assert len(got["walls"]) == got["n_walls"] and got["wavelength_sd_um"] is not None
 
 
-@pytest.mark.parametrize("in_plane, out", [(30, 0), (45, 0), (20, 35)])
-def test_default_route_max_density_on_an_artefacted_stack(in_plane, out):
-    """``profile STACK --axis auto --fov auto`` and nothing else (80³: the box 40 µm, 3–5 walls): the default
-    threshold is the midpoint of the sample's histogram (inside the field of view; Otsu over the box, the
-    old default, sat at 96 of 255 and overestimated the peak by 0.03–0.05 here), within 0.03 of the exact
-    table value."""
-    size = 40.0
-    box = (0, size, 0, size, 0, size)
+@pytest.mark.parametrize("seed", [1, 2, 3])
+@pytest.mark.parametrize("in_plane, out", [(0, 0), (30, 0), (45, 0), (20, 35)])
+def test_default_route_max_density_on_an_artefacted_stack(in_plane, out, seed):
+    """``profile STACK --axis auto --fov auto`` and nothing else (80³: the box 40 µm, 3–5 walls, three draws):
+    normal, λ and the walls' peak density against the exact table value (issue 14's targets). The default
+    flattens rings and cupping (a cylindrical field of view was found) and thresholds at the midpoint of the
+    sample's histogram; the peak is that of the walls' pooled profile (solid over sample volume across walls).
+    Measured here: −0.027…+0.023 (seed 2 at 0°: −0.027, of which −0.025 is the field of view's own sample,
+    the exact voxel field within the same disk against the table over the box). Unweighted means of the walls
+    were −0.026…+0.024 on these scenes and −0.048 on a fourth draw."""
     n = _normal(in_plane, out)
-    table = an.lamellar_packing(box_um=box, normal=n, wavelength_um=LAM, wall_thickness_um=T, seed=1,
-                                margin_um=R + 1, thickness_um=THICK, radius_mean_um=R, radius_sd_um=0.3, spread_deg=8)
-    frac = voxelize(table, voxel_size=0.5, box_um=box, mode="fraction")
-    stack = synthetic_tomogram(frac, psf_sigma_um=0.25, noise_sigma=0.04, bit_depth=8, rings=0.02, cupping=0.05,
-                               fov_radius_um=size / 2 - 0.5, seed=11)
+    box, table, frac, stack = _small_sample(n, seed=seed)
     ref = measure(table, axis=n, bins=20, percolation=False, orientation=False, roi_um=box).summary
     got = measure(stack, axis="auto", bins=20, percolation=False, orientation=False, fov="auto").summary
-    assert got["threshold_method"] == "midpoint"
+    assert got["threshold_method"] == "midpoint" and got["flatten"] == "radial"
     assert 51 < got["threshold_value"] < 204  # between the imaging levels of matrix and solid
     assert an.axial_angle_deg(got["wall_normal"], n) < 2.0
+    assert got["wavelength_um"] == pytest.approx(LAM, rel=0.03)
     assert got["max_density"] == pytest.approx(ref["max_density"], abs=0.03)
+
+
+@pytest.mark.parametrize("in_plane, out", [(0, 0), (30, 0), (45, 0), (20, 35)])
+def test_default_route_meets_every_target_at_112(in_plane, out):
+    """The default route at 112³ (box 56 µm, 5–7 walls) on a draw the explicit-route test above does not use
+    (seed 2): normal within 2°, λ within 3 %, the walls' peak density within 0.03 and the FWHM within 3° of
+    the exact table's (measured: Δ max density −0.011…+0.014, Δ FWHM −1.7…+2.0° over seeds 1–3)."""
+    n = _normal(in_plane, out)
+    table, stack = _sample(n, seed=2)
+    ref = measure(table, axis=n, bins=20, percolation=False, roi_um=BOX).summary
+    got = measure(stack, axis="auto", bins=20, percolation=False, fov="auto").summary
+    assert got["n_walls"] >= 4
+    assert an.axial_angle_deg(got["wall_normal"], n) < 2.0
+    assert got["wavelength_um"] == pytest.approx(LAM, rel=0.03)
+    assert got["max_density"] == pytest.approx(ref["max_density"], abs=0.03)
+    assert got["orientation_fwhm_deg"] == pytest.approx(ref["orientation_fwhm_deg"], abs=3.0)
+
+
+def test_default_flatten_follows_the_field_of_view():
+    """Flattened by default when a cylindrical field of view is found (``fov="auto"``), never with
+    ``flatten="none"``, and not without a field of view; the summary says which."""
+    from tomocompare._sample_mask import default_flatten, prepare_stack
+
+    box, table, frac, stack = _small_sample(_normal(30))
+    flat, _, info = prepare_stack(stack, fov="auto")
+    assert info["flatten"] == "radial" and flat.data.dtype == np.float32 and "radial_flatten" in flat.meta
+    kept, _, info = prepare_stack(stack, fov="auto", flatten="none")
+    assert info["flatten"] is None and kept.data is stack.data
+    cut = an.Volume(np.ascontiguousarray(stack.data[:, 14:66, 14:66]), 0.5, kind="grayscale")  # no constant outside
+    assert prepare_stack(cut, fov="auto")[2]["flatten"] is None
+    assert prepare_stack(stack, roi_um=(7, 33, 7, 33, 0, 40))[2]["flatten"] is None  # no fov asked
+    assert default_flatten(None, frac, {"fov": {"radius_um": 19.5, "reason": None}}) is None  # not grayscale
+    kw = dict(axis="auto", bins=20, percolation=False, orientation=False, fov="auto")
+    assert measure(stack, **kw).summary["flatten"] == "radial"
+    assert measure(stack, **kw, flatten="none").summary["flatten"] is None
 
 
 def test_table_auto_normal_and_walls():
@@ -221,12 +255,13 @@ def test_grey_density_levels_measured_in_the_field_of_view(in_plane, out):
 def test_grey_levels_within_the_sample_match_the_stack_cut_to_it():
     """Levels measured within a sample (field of view ∧ ROI) of the whole stack against those of the stack cut to
     that ROI (no mask): the same voxels, so the same levels up to the particles beyond the cut, which the
-    whole stack still sees (within 2 % of the contrast; the whole-stack levels before this were off by ≈ 25 %)."""
+    whole stack still sees (within 2 % of the contrast; the whole-stack levels before this were off by ≈ 25 %).
+    The field of view would flatten the stack by default; the cut has none, so both are measured unflattened."""
     n = _normal(30)
     box, table, frac, stack = _small_sample(n)
     kw = dict(axis="auto", bins=20, percolation=False, orientation=False, density="grey")
     roi = (7.0, 33.0, 7.0, 33.0, 0.0, 40.0)  # inside the field of view (r = 19.5 µm about 20, 20)
-    inside = measure(stack, fov="auto", roi_um=roi, **kw).summary
+    inside = measure(stack, fov="auto", roi_um=roi, flatten="none", **kw).summary  # the same voxels: not flattened
     cut = an.Volume(np.ascontiguousarray(stack.data[:, 14:66, 14:66]), 0.5, origin_um=(0.0, 7.0, 7.0),
                     kind="grayscale")
     alone = measure(cut, **kw).summary

@@ -200,4 +200,5 @@ def add_stack_options(parser, *, tables: bool = False, sample_more: str = "") ->
                         help="the sample's box in µm" + (" (tables: particles centred inside)" if tables else " (stacks)")
                              + f"; densities are fractions of the sample{more}")
     parser.add_argument("--flatten", default=None, choices=FLATTEN_MODES,
-                        help="stacks: remove ring artefacts and cupping about the rotation axis before the threshold")
+                        help="stacks: remove ring artefacts and cupping about the rotation axis before the threshold "
+                             "(default: radial when --fov auto finds a cylindrical field of view, else none)")

@@ -332,9 +332,10 @@ def load_side(source, *, name: str = "model", label: str | None = None, axis: st
         Stacks: ``auto`` keeps the cylindrical field of view about z.
     roi_um : (x0, x1, y0, y1, z0, z1), optional
         Stacks: the sample's box, µm.
-    flatten : {"radial"}, optional
+    flatten : {"radial", "none"}, optional
         Grayscale stacks: ring artefacts and cupping removed (:func:`tomocompare._sample_mask.radial_flatten`)
-        before the density threshold and the segmentation.
+        before the density threshold and the segmentation; None: by default when ``fov="auto"`` finds a
+        cylindrical field of view (:func:`tomocompare._sample_mask.default_flatten`).
 
         ``mask``, ``fov``, ``roi_um`` and ``flatten`` are applied to a stack exactly as
         :func:`tomocompare.profile.measure` applies them (:func:`tomocompare._sample_mask.prepare_stack`):
