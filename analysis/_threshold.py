@@ -41,6 +41,14 @@ and the partial-volume voxels and sits near the matrix (on the 8-bit reconstruct
 density over by up to 0.044); the class *peaks* do not move with the class sizes, and half-way
 between them a blurred face is cut where it was. Outside the field of view a reconstruction is
 constant (often 0): that peak is not the sample's matrix, so the histogram is the sample's.
+Half-way between the *measured pure levels* instead (matrix far from any particle, solid 2+ voxels
+deep, :mod:`tomocompare._partial_volume`; 117–124 of 255 on those stacks) was measured and not
+taken: against the exact voxel field within the same field of view it undercounts the walls' peak
+density by 0.004–0.018 (mean −0.008 at 112³, −0.011 at 80³, four seeds, unflattened), the peaks'
+midpoint (108–116) is off by −0.005…+0.014 (mean +0.004 and +0.003; flattened, as by default within
+a field of view: +0.001 and +0.003): platelets 3 voxels thick are mostly rim and edge, and a
+convex body blurred by the PSF shrinks at its edges below the half-contrast level, so the volume-
+preserving cut sits below the pure levels' midpoint — where the solid peak of such a sample is.
 """
 
 from __future__ import annotations
