@@ -90,8 +90,9 @@ def _stats(values):
     return m, se, len(v)
 
 
-#: The runner reloading only at checkpoints (``[output] checkpoint_every_frames``; results_simulate.md §1).
-EVERY_10 = {"output": {"checkpoint_every_frames": 10}}
+#: The runner as it was before ``[output] checkpoint_every_frames`` (default 10): a reload at every frame
+#: (results_simulate.md §1).
+EVERY_FRAME = {"output": {"checkpoint_every_frames": 1}}
 
 
 def _selected(labels, only) -> list:
@@ -101,7 +102,7 @@ def _selected(labels, only) -> list:
 
 def physics(old: Path, tmp: Path, seeds, *, isolate: bool = False, only=None) -> list[dict]:
     settings = {"baseline": (old, {}), "noise on": (ROOT, {"model": {"thermal_noise": "on"}}),
-                "default (noise off)": (ROOT, {}), "default, checkpoint every 10 frames": (ROOT, EVERY_10)}
+                "default (noise off)": (ROOT, {}), "default, checkpoint every frame": (ROOT, EVERY_FRAME)}
     settings = {k: settings[k] for k in _selected(settings, only)}
     if isolate:  # which change moves the physics: the compression step or the per-body noise
         settings = {"baseline": (old, {}), "noise on, compression at 1 × dt": (
@@ -152,8 +153,8 @@ def study(old: Path, tmp: Path, only=None) -> list[dict]:
     cases = [("baseline, 1 rank", old, {}, 1), ("noise on, 1 rank", ROOT, {"model": {"thermal_noise": "on"}}, 1),
              ("noise on, 2 ranks", ROOT, {"model": {"thermal_noise": "on"}}, 2),
              ("default (noise off), 1 rank", ROOT, {}, 1), ("default (noise off), 2 ranks", ROOT, {}, 2),
-             ("default, checkpoint every 10 frames, 1 rank", ROOT, EVERY_10, 1),
-             ("default, checkpoint every 10 frames, 2 ranks", ROOT, EVERY_10, 2)]
+             ("default, checkpoint every frame, 1 rank", ROOT, EVERY_FRAME, 1),
+             ("default, checkpoint every frame, 2 ranks", ROOT, EVERY_FRAME, 2)]
     keep = _selected([c[0] for c in cases], only)
     cases = [c for c in cases if c[0] in keep]
     out = []
@@ -174,7 +175,7 @@ def study(old: Path, tmp: Path, only=None) -> list[dict]:
               f"peak {r['peak_rss_mib']:.0f} MiB, load {load:.2f} -> {row['load_after']:.2f}", flush=True)
     by_label = {r["setting"]: r for r in out}
     for what, stem in (("same physics", "noise on"), ("default", "default (noise off)"),
-                       ("checkpoint every 10 frames", "default, checkpoint every 10 frames")):
+                       ("checkpoint every frame", "default, checkpoint every frame")):
         one, two = by_label.get(f"{stem}, 1 rank"), by_label.get(f"{stem}, 2 ranks")
         if one and two:
             print(f"study: 2 ranks vs 1 rank ({what}): x{one['time_s'] / two['time_s']:.2f}", flush=True)

@@ -37,7 +37,8 @@ def overhead(tmp: Path, n_steps: int, *, n_platelets: int = 60, checkpoint_every
 
     Same spheres, pair table, fronts and walls; v_c = 1e4 µm/s so that nobody is engulfed in either run
     and both integrate the same system. Best of two runs each (the machine is shared). sim.run is timed
-    with each ``[output] checkpoint_every_frames`` of ``checkpoint_every`` (a frame every 1000 steps).
+    with each ``[output] checkpoint_every_frames`` of ``checkpoint_every`` (a frame every 1000 steps; the
+    default is 10, 1 is the runner before it).
     """
     raw_scene = {"name": "overhead", "particles": {"shape": "platelet", "n": n_platelets},
                  "box": {"size_um": [30.0, 40.0, 30.0]}, "fronts": {"speed_um_s": 25.0},

@@ -161,9 +161,10 @@ SCHEMA: tuple[Key, ...] = (
       doc="compression step = this × timestep_s, ≤ 0.58 m·mass_scale/γ: it only prepares the\n"
       "start (benchmarks/results_sim_speed.md: the same jam within seed noise)", positive=True, hi=10.0),
     K("output", "frame_interval_s", 0.05, positive=True),
-    K("output", "checkpoint_every_frames", 1, "integer",
+    K("output", "checkpoint_every_frames", 10, "integer",
       "restart file + checkpoint (and the reload that makes --resume bit-exact) every this many frames;\n"
-      "between them the run integrates on in memory (sim._run; benchmarks/results_simulate.md §1)", lo=1),
+      "between them the run integrates on in memory: 1.28x faster than 1 at the same frames for the default\n"
+      "physics (benchmarks/results_simulate.md §1); a resume redoes up to this many - 1 frames", lo=1),
     K("stop", "max_time_s", 10.0, doc="safety limit of simulated time", positive=True),
     K("stop", "min_front_gap_um", 1.0, nonneg=True),
     K("stop", "at_jam", True, "bool",

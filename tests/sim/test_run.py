@@ -54,6 +54,18 @@ def test_resume_continues_without_losing_or_repeating_a_frame(tmp_path, noise, d
     assert (tmp_path / "part" / "log.lammps").exists()
 
 
+def test_checkpoint_interval_keeps_the_default_frames(tmp_path):
+    """Free-draining drag without noise (the default): a reload at every frame or only at frame 0 gives the
+    same frames bit for bit (``rigid/small`` restores its bodies exactly from the restart file), so
+    ``[output] checkpoint_every_frames`` trades resume granularity for speed only."""
+    runs = [sim.run(_tiny_scene(output={"frame_interval_s": 0.004, "checkpoint_every_frames": k}), tmp_path / f"k{k}")
+            for k in (1, 100)]
+    a, b = (r.trajectory() for r in runs)
+    assert a.n_frames == b.n_frames >= 5
+    for i in range(a.n_frames):
+        np.testing.assert_array_equal(a.frame(i).centers_um, b.frame(i).centers_um)
+
+
 def test_resume_with_other_scene_is_refused(tmp_path):
     sim.run(_tiny_scene(), tmp_path / "r", max_steps=100)
     with pytest.raises(InputError, match="differs"):
