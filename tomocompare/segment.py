@@ -68,6 +68,7 @@ from ._chunked import BlockGrid, Scratch, apply_lut_blocks, grow_labels_blocks, 
 from ._partial_volume import grey_levels
 from ._regions import MomentAccumulator, QuarticAccumulator, moments_table
 from ._junctions import MERGE_ANGLE_DEG, split_at_junctions
+from ._mixtures import split_mixtures
 from ._physical_fit import DENSITY_SLACK, FIT_TOLERANCE, physical_fit
 from ._pieces import merge_fragments, typical_thickness
 from ._segment_options import DEFAULT_THRESHOLD, DENOISE_METHODS, SEPARATIONS, THRESHOLD_METHODS, check_options
@@ -461,6 +462,13 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
             if t_split:
                 n, junction_info = split_at_junctions(final_src, den_all, acc_j, voxel_size_um=vs,
                                                       thickness_um=t_split, min_size=min_size)
+                # regions left mixing parts of platelets at small angles give their voxels to the neighbours
+                # whose slabs hold them
+                acc_x = MomentAccumulator(n)
+                for core in solid:
+                    acc_x.add(final_src[core], [s.start for s in core])
+                junction_info.update(split_mixtures(final_src, acc_x, grid, empty, voxel_size_um=vs,
+                                                    thickness_um=t_split, min_size=min_size))
                 # parts of one platelet left in different regions (cut apart by a dip, or by the splits of two
                 # regions) are joined again
                 acc_m = MomentAccumulator(n)
