@@ -9,9 +9,14 @@ from analysis import SHAPES, InputError, Volume
 
 from . import _intensity as _int
 
-__all__ = ["SEPARATIONS", "THRESHOLD_METHODS", "DEFAULT_THRESHOLD", "DENOISE_METHODS", "check_options"]
+__all__ = ["SEPARATIONS", "DEFAULT_SEPARATION", "THRESHOLD_METHODS", "DEFAULT_THRESHOLD", "DENOISE_METHODS", "check_options"]
 
 SEPARATIONS = ("oriented", "watershed", "none")
+#: Separation when none is given, by particle shape: platelets are thin sheets whose contacts the distance map does
+#: not see (``"oriented"``: grey-value dips, thickness cuts, junction split); cubes are convex bodies whose centres
+#: are the distance map's maxima (``"watershed"``; benchmarks/results_roundtrip.md: recall 1.00 against 0.02–0.09
+#: with ``"oriented"`` on the cubes 18 % wall).
+DEFAULT_SEPARATION = {"platelet": "oriented", "cube": "watershed", "sphere": "oriented"}
 #: Threshold names: ImageJ's Auto Threshold methods and ``midpoint`` (:mod:`analysis`).
 THRESHOLD_METHODS = an.THRESHOLD_METHODS
 #: Threshold when none is given.

@@ -140,18 +140,30 @@ def curvature_noise(chain, noise_sigma: float, *, size: int = 40, seed: int = 0)
 
 
 # ------------------------------------------------------------------- plain watershed
-def distance_watershed(mask, *, voxel_size_um, min_distance_vox: int):
+def distance_watershed(mask, *, voxel_size_um, min_distance_vox: int | None):
     """Plain separation: Euclidean distance map → its maxima as seeds → watershed in the mask.
 
     The scikit-image recipe (``distance_transform_edt`` → ``peak_local_max`` →
-    ``watershed``); whole volume only. Returns uint32 labels.
+    ``watershed``); whole volume only. ``min_distance_vox`` (voxels): least distance between
+    seeds; None: the bodies' half-size, the median of the connected components' distance-map
+    maxima weighted by their voxels (a cube's largest distance to its surface is its half-edge,
+    and two touching cubes' centres are at least an edge apart). Returns uint32 labels.
     """
     from scipy import ndimage as ndi
     from skimage.feature import peak_local_max
     from skimage.segmentation import watershed
 
     dist = ndi.distance_transform_edt(mask, sampling=voxel_size_um).astype(np.float32)
-    cc, _ = ndi.label(mask)
+    cc, n_cc = ndi.label(mask)
+    if min_distance_vox is None:
+        min_distance_vox = 1
+        if n_cc:
+            top = np.asarray(ndi.maximum(dist, cc, np.arange(1, n_cc + 1)), np.float64)
+            size = np.bincount(cc.ravel(), minlength=n_cc + 1)[1:].astype(np.float64)
+            order = np.argsort(top)
+            cum = np.cumsum(size[order])
+            half_um = top[order][int(np.searchsorted(cum, 0.5 * cum[-1]))]
+            min_distance_vox = max(1, int(round(half_um / float(np.min(voxel_size_um)))))
     peaks = peak_local_max(dist, min_distance=max(1, int(min_distance_vox)), labels=cc, exclude_border=False)
     markers = np.zeros(mask.shape, np.int32)
     markers[tuple(peaks.T)] = np.arange(1, len(peaks) + 1)

@@ -71,7 +71,8 @@ from ._junctions import MERGE_ANGLE_DEG, split_at_junctions
 from ._mixtures import split_mixtures
 from ._physical_fit import DENSITY_SLACK, FIT_TOLERANCE, physical_fit
 from ._pieces import merge_fragments, typical_thickness
-from ._segment_options import DEFAULT_THRESHOLD, DENOISE_METHODS, SEPARATIONS, THRESHOLD_METHODS, check_options
+from ._segment_options import (DEFAULT_SEPARATION, DEFAULT_THRESHOLD, DENOISE_METHODS, SEPARATIONS, THRESHOLD_METHODS,
+                               check_options)
 from ._separation import (DIP_KAPPA, DIP_Z, FaceTensorAccumulator, curvature_noise, dip_classes, distance_watershed,
                           parent_labels, plan_thickness_split)
 
@@ -135,7 +136,7 @@ class SegmentResult:
 
 
 def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto", denoise_strength: float | None = None,
-            separation: str = "oriented", shape: str = "platelet", min_size_voxels: int | None = None,
+            separation: str | None = None, shape: str = "platelet", min_size_voxels: int | None = None,
             fill_holes: bool = True, thickness_um: float | None = None, junctions: bool = True, chunks=None,
             on_disk: bool | None = None, memory_limit=None, scheduler=None, progress: bool = True) -> SegmentResult:
     """Segment a grey-value stack into particles.
@@ -160,8 +161,11 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
     denoise_strength : float, optional
         Gaussian σ (voxels), median half-width (voxels), or nl-means ``h`` in noise σ.
         Default: from the SNR (auto/gaussian), 1 (median), 0.8 (nl-means).
-    separation : {"oriented", "watershed", "none"}
-        See :mod:`tomocompare._separation`.
+    separation : {"oriented", "watershed", "none"}, optional
+        See :mod:`tomocompare._separation`. Default by ``shape``
+        (:data:`tomocompare._segment_options.DEFAULT_SEPARATION`): ``"oriented"`` for platelets and
+        spheres, ``"watershed"`` for cubes (their centres are the distance map's maxima; seeds at least
+        the cubes' half-edge apart, estimated from the distance map).
     shape : {"platelet", "cube", "sphere"}
         How sizes and orientation are derived from the moments.
     min_size_voxels : int, optional
@@ -202,6 +206,8 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
         outside the data range — naming the source file.
     """
     t_start = time.perf_counter()
+    if separation is None:
+        separation = DEFAULT_SEPARATION.get(shape, "oriented")
     source, thr_arg = check_options(volume, threshold, denoise, denoise_strength, separation, shape, min_size_voxels, chunks)
     if thickness_um is not None and not (isinstance(thickness_um, (int, float, np.number))
                                          and np.isfinite(thickness_um) and thickness_um > 0):
@@ -355,8 +361,12 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
     junction_info = {}
     if separation == "watershed":
         mask = np.asarray(cls) > 0
-        t_vox = (thickness_um / min(vs)) if thickness_um else 10.0
-        final_src = distance_watershed(mask, voxel_size_um=vs, min_distance_vox=max(1, int(round(t_vox / 2))))
+        if thickness_um or shape == "platelet":  # seeds half a platelet thickness apart (10 voxels when unknown)
+            t_vox = (thickness_um / min(vs)) if thickness_um else 10.0
+            min_distance = max(1, int(round(t_vox / 2)))
+        else:  # convex bodies: seeds a half-size apart, from the distance map
+            min_distance = None
+        final_src = distance_watershed(mask, voxel_size_um=vs, min_distance_vox=min_distance)
         n = int(final_src.max())
         del mask
     elif separation == "none":

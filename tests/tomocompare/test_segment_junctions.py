@@ -120,6 +120,27 @@ def test_cubes_with_edges_at_0_and_90_degrees_get_their_full_quaternion(angle_de
         assert t["radius"][row] == pytest.approx(0.9, rel=0.03)
 
 
+def test_a_deposited_wall_of_touching_cubes_at_every_angle_comes_back_with_the_true_quaternions():
+    # 16 cubes (half-edge 1 µm) dropped at isotropic orientations onto x = 0 (analysis.deposited_packing: touching,
+    # never overlapping), 0.1 µm voxels, PSF 0.1 µm, SNR 5; the reference is the packing's own table
+    table = deposited_packing("cube", box_yz_um=(0, 8, 0, 8), n=16, radius_mean_um=1.0, radius_sd_um=0.1,
+                              orientation="isotropic", trials=8, seed=5)
+    box = (0.0, table.meta["box_um"][1] + 0.3, 0.0, 8.0, 0.0, 8.0)
+    img = _image(table, box, halo=0.3)
+    res = segment(img, shape="cube", progress=False)
+    assert res.meta["separation"] == "watershed"  # the cubes' default
+    assert {"qw", "qx", "qy", "qz"} <= set(res.table.columns)
+    m = match_tables(table, res.table, box_um=box)  # cubes: misorientation up to the cube's symmetry
+    assert m["n_true"] >= 10
+    # measured 1.00 / 1.00, misorientation median 0.21°, p90 0.48°, half-edge error 0.5 %
+    assert m["recall"] >= 0.9 and m["precision"] >= 0.9, m
+    assert m["normal_err_median_deg"] <= 2.0 and m["normal_err_p90_deg"] <= 5.0
+    assert m["radius_err_median"] <= 0.03
+    # the platelet separation (dips, thickness cuts) leaves touching cubes merged: measured recall 0
+    assert match_tables(table, segment(img, shape="cube", separation="oriented", progress=False).table,
+                        box_um=box)["recall"] <= 0.3
+
+
 @pytest.mark.parametrize("axis", ["x", "y", "z"])
 def test_density_check_finds_a_table_that_sticks_out_of_its_voxels_along_any_axis(axis):
     # one platelet (R 2 µm, t 0.5 µm) lying across ``axis``, labelled from its exact voxelization; the table of

@@ -35,9 +35,9 @@ def register(subparsers) -> None:
                    help="denoising filter (auto: Gaussian with σ from the measured SNR)")
     p.add_argument("--denoise-strength", type=opt.nonnegative_float, metavar="S",
                    help="Gaussian σ or median half-width (voxels), nl-means h (in noise σ)")
-    p.add_argument("--separation", default="oriented", choices=("oriented", "watershed", "none"),
-                   help="separation of touching particles (default oriented: grey-value dips and thickness "
-                        "along the particle normal)")
+    p.add_argument("--separation", default=None, choices=("oriented", "watershed", "none"),
+                   help="separation of touching particles (default by shape: oriented for platelets and spheres, "
+                        "grey-value dips and thickness along the particle normal; watershed for cubes)")
     p.add_argument("--shape", default="platelet", choices=("platelet", "cube", "sphere"),
                    help="particle shape for sizes and orientation")
     p.add_argument("--min-size", type=opt.int_range(1), metavar="N", help="smallest particle in voxels (default 64)")
@@ -84,7 +84,7 @@ def _run(args, table_file, labels_file) -> int:
     if labels_file is not None:
         write_volume(result.labels, args.labels)
     write_particles(result.table, args.output)  # both are committed together when both are written
-    print(f"{len(result.table)} particles (threshold {result.threshold:g}, separation {args.separation}) "
+    print(f"{len(result.table)} particles (threshold {result.threshold:g}, separation {result.meta['separation']}) "
           f"→ {table_file}" + (f", labels → {labels_file}" if labels_file else ""))
     grey = result.meta["volume_fraction_grey"]
     print(f"solid volume fraction: {result.meta['volume_fraction_binary']:.4f} segmented voxels, "
