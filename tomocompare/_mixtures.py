@@ -23,7 +23,8 @@ blurred), but each part continues a neighbour's slab. So, for each such region, 
 
 Decided from the moments of all regions and each candidate's box, so the chunked and the whole-volume pipelines
 agree. Cost: one pass for the touching pairs (:func:`tomocompare._pieces.touching_pairs`) and a few passes over the
-voxels of the candidates (a handful per wall): < 1 s on the 31 M-voxel walls of benchmarks/results_roundtrip.md.
+voxels of the candidates (a handful per wall): 1.3–1.7 s, with the moments pass before it, on the 31 M-voxel
+platelets 10 % wall at 0.1 µm (shared 2-core machine; benchmarks/results_roundtrip.md).
 """
 
 from __future__ import annotations

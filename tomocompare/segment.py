@@ -17,9 +17,11 @@ Pipeline (each step a private module, run block by block with halos):
 4. separation of touching particles (:mod:`tomocompare._separation`): ``"oriented"`` (grey-
    value dips along the local normal + thickness cuts along the particle normal, then
    growth back over the cuts; then regions that are not one disk are split where the local
-   sheet normal jumps, :mod:`tomocompare._junctions`, and touching parts of one disk left in
-   different regions are joined, :func:`tomocompare._pieces.merge_fragments`), ``"watershed"`` (plain distance-map
-   watershed, whole volume only) or ``"none"`` (connected components);
+   sheet normal jumps, :mod:`tomocompare._junctions`; regions left mixing parts of platelets at small angles
+   give their voxels to the neighbours whose slabs hold them, :mod:`tomocompare._mixtures`; and touching parts
+   of one disk left in different regions are joined, :func:`tomocompare._pieces.merge_fragments`),
+   ``"watershed"`` (plain distance-map watershed, whole volume only; the default for cubes) or ``"none"``
+   (connected components);
 5. clean-up: enclosed holes filled, components below ``min_size_voxels`` dropped;
 6. per-label moments in one pass (:mod:`tomocompare._regions`) → table; a platelet region whose
    moment cylinder exceeds its voxels by more than ``FIT_TOLERANCE`` is flagged ``merged`` and
@@ -120,7 +122,8 @@ class SegmentResult:
         Global threshold in raw grey units (solid ``>=``, as ImageJ).
     meta : dict
         Parameters used and measured: noise σ, SNR, denoising, τ, thickness used, timings;
-        the junction split's counts; ``n_merged``, ``table_density_max``,
+        the junction split's counts (and the mixtures': ``n_mixture_candidates``, ``n_mixtures_split``,
+        ``n_mixture_voxels``); ``n_merged``, ``table_density_max``,
         ``voxel_density_max``, ``density_excess_max`` and ``warnings`` (the density check).
     """
 
