@@ -27,9 +27,9 @@ def _labels(rows, box):
     return lab  # 0 background, 1.. the platelets in table order
 
 
-def _run(lab):
+def _run(lab, chunks=None):
     acc = MomentAccumulator(int(lab.max())).add(lab)
-    grid = BlockGrid(lab.shape, None)
+    grid = BlockGrid(lab.shape, chunks)
     info = split_mixtures(lab, acc, grid, np.zeros(grid.n_blocks, bool), voxel_size_um=(VS,) * 3, thickness_um=T,
                           min_size=64)
     return info
@@ -49,6 +49,7 @@ def test_a_region_mixing_the_rims_of_two_platelets_at_15_degrees_goes_back_to_th
     z, y, x = np.nonzero(lab)
     near = np.abs(x * VS - 2.85) < 0.4  # a band across the contact: parts of both rims, under one label
     lab[z[near], y[near], x[near]] = 3
+    mixed = lab.copy()
     assert _ratio(lab, 3) > MIX_FIT_RATIO  # the band is no disk
     solid = true > 0
     assert (lab[solid] == true[solid]).mean() < 0.93
@@ -56,6 +57,10 @@ def test_a_region_mixing_the_rims_of_two_platelets_at_15_degrees_goes_back_to_th
     assert info["n_mixtures_split"] == 1
     assert (lab[solid] == true[solid]).mean() > 0.97  # the band's voxels went back to their own platelets
     assert not (lab == 3).sum() > 0.03 * solid.sum()
+    # decided from the moments and each region's box: blocks of 16 voxels give the same labels
+    blocks = mixed.copy()
+    assert _run(blocks, chunks=16) == info
+    np.testing.assert_array_equal(blocks, lab)
 
 
 def test_the_rim_of_a_platelet_against_a_face_is_left_to_its_platelet():
