@@ -47,7 +47,9 @@ def check_options(volume, threshold, denoise, denoise_strength, separation, shap
     if min_size_voxels is not None and (int(min_size_voxels) != min_size_voxels or min_size_voxels < 1):
         raise InputError(f"minimum size must be a positive integer (voxels), got {min_size_voxels!r}", file=source)
     if chunks is not None and separation == "watershed":
-        raise InputError("the plain watershed needs the whole volume: use separation='oriented' with chunks",
+        why = (" (the cubes' default; 'oriented' processes blocks but leaves touching cubes merged)"
+               if shape == "cube" else "")
+        raise InputError(f"the plain watershed needs the whole volume: use separation='oriented' with chunks{why}",
                          file=source)
     if chunks is not None and int(np.min(chunks)) < 8:
         raise InputError(f"chunks must be at least 8 voxels per axis, got {chunks!r}", file=source)
