@@ -9,9 +9,14 @@ from analysis import SHAPES, InputError, Volume
 
 from . import _intensity as _int
 
-__all__ = ["SEPARATIONS", "THRESHOLD_METHODS", "DEFAULT_THRESHOLD", "DENOISE_METHODS", "check_options"]
+__all__ = ["SEPARATIONS", "DEFAULT_SEPARATION", "THRESHOLD_METHODS", "DEFAULT_THRESHOLD", "DENOISE_METHODS", "check_options"]
 
 SEPARATIONS = ("oriented", "watershed", "none")
+#: Separation when none is given, by particle shape: platelets are thin sheets whose contacts the distance map does
+#: not see (``"oriented"``: grey-value dips, thickness cuts, junction split); cubes are convex bodies whose centres
+#: are the distance map's maxima (``"watershed"``; benchmarks/results_roundtrip.md: recall 1.00 against 0.02–0.09
+#: with ``"oriented"`` on the cubes 18 % wall).
+DEFAULT_SEPARATION = {"platelet": "oriented", "cube": "watershed", "sphere": "oriented"}
 #: Threshold names: ImageJ's Auto Threshold methods and ``midpoint`` (:mod:`analysis`).
 THRESHOLD_METHODS = an.THRESHOLD_METHODS
 #: Threshold when none is given.
@@ -42,7 +47,9 @@ def check_options(volume, threshold, denoise, denoise_strength, separation, shap
     if min_size_voxels is not None and (int(min_size_voxels) != min_size_voxels or min_size_voxels < 1):
         raise InputError(f"minimum size must be a positive integer (voxels), got {min_size_voxels!r}", file=source)
     if chunks is not None and separation == "watershed":
-        raise InputError("the plain watershed needs the whole volume: use separation='oriented' with chunks",
+        why = (" (the cubes' default; 'oriented' processes blocks but leaves touching cubes merged)"
+               if shape == "cube" else "")
+        raise InputError(f"the plain watershed needs the whole volume: use separation='oriented' with chunks{why}",
                          file=source)
     if chunks is not None and int(np.min(chunks)) < 8:
         raise InputError(f"chunks must be at least 8 voxels per axis, got {chunks!r}", file=source)

@@ -17,9 +17,11 @@ Pipeline (each step a private module, run block by block with halos):
 4. separation of touching particles (:mod:`tomocompare._separation`): ``"oriented"`` (grey-
    value dips along the local normal + thickness cuts along the particle normal, then
    growth back over the cuts; then regions that are not one disk are split where the local
-   sheet normal jumps, :mod:`tomocompare._junctions`, and touching parts of one disk left in
-   different regions are joined, :func:`tomocompare._pieces.merge_fragments`), ``"watershed"`` (plain distance-map
-   watershed, whole volume only) or ``"none"`` (connected components);
+   sheet normal jumps, :mod:`tomocompare._junctions`; regions left mixing parts of platelets at small angles
+   give their voxels to the neighbours whose slabs hold them, :mod:`tomocompare._mixtures`; and touching parts
+   of one disk left in different regions are joined, :func:`tomocompare._pieces.merge_fragments`),
+   ``"watershed"`` (plain distance-map watershed, whole volume only; the default for cubes) or ``"none"``
+   (connected components);
 5. clean-up: enclosed holes filled, components below ``min_size_voxels`` dropped;
 6. per-label moments in one pass (:mod:`tomocompare._regions`) → table; a platelet region whose
    moment cylinder exceeds its voxels by more than ``FIT_TOLERANCE`` is flagged ``merged`` and
@@ -68,9 +70,11 @@ from ._chunked import BlockGrid, Scratch, apply_lut_blocks, grow_labels_blocks, 
 from ._partial_volume import grey_levels
 from ._regions import MomentAccumulator, QuarticAccumulator, moments_table
 from ._junctions import MERGE_ANGLE_DEG, split_at_junctions
+from ._mixtures import split_mixtures
 from ._physical_fit import DENSITY_SLACK, FIT_TOLERANCE, physical_fit
 from ._pieces import merge_fragments, typical_thickness
-from ._segment_options import DEFAULT_THRESHOLD, DENOISE_METHODS, SEPARATIONS, THRESHOLD_METHODS, check_options
+from ._segment_options import (DEFAULT_SEPARATION, DEFAULT_THRESHOLD, DENOISE_METHODS, SEPARATIONS, THRESHOLD_METHODS,
+                               check_options)
 from ._separation import (DIP_KAPPA, DIP_Z, FaceTensorAccumulator, curvature_noise, dip_classes, distance_watershed,
                           parent_labels, plan_thickness_split)
 
@@ -118,7 +122,8 @@ class SegmentResult:
         Global threshold in raw grey units (solid ``>=``, as ImageJ).
     meta : dict
         Parameters used and measured: noise σ, SNR, denoising, τ, thickness used, timings;
-        the junction split's counts; ``n_merged``, ``table_density_max``,
+        the junction split's counts (and the mixtures': ``n_mixture_candidates``, ``n_mixtures_split``,
+        ``n_mixture_voxels``); ``n_merged``, ``table_density_max``,
         ``voxel_density_max``, ``density_excess_max`` and ``warnings`` (the density check).
     """
 
@@ -134,7 +139,7 @@ class SegmentResult:
 
 
 def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto", denoise_strength: float | None = None,
-            separation: str = "oriented", shape: str = "platelet", min_size_voxels: int | None = None,
+            separation: str | None = None, shape: str = "platelet", min_size_voxels: int | None = None,
             fill_holes: bool = True, thickness_um: float | None = None, junctions: bool = True, chunks=None,
             on_disk: bool | None = None, memory_limit=None, scheduler=None, progress: bool = True) -> SegmentResult:
     """Segment a grey-value stack into particles.
@@ -159,8 +164,11 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
     denoise_strength : float, optional
         Gaussian σ (voxels), median half-width (voxels), or nl-means ``h`` in noise σ.
         Default: from the SNR (auto/gaussian), 1 (median), 0.8 (nl-means).
-    separation : {"oriented", "watershed", "none"}
-        See :mod:`tomocompare._separation`.
+    separation : {"oriented", "watershed", "none"}, optional
+        See :mod:`tomocompare._separation`. Default by ``shape``
+        (:data:`tomocompare._segment_options.DEFAULT_SEPARATION`): ``"oriented"`` for platelets and
+        spheres, ``"watershed"`` for cubes (their centres are the distance map's maxima; seeds at least
+        the cubes' half-edge apart, estimated from the distance map).
     shape : {"platelet", "cube", "sphere"}
         How sizes and orientation are derived from the moments.
     min_size_voxels : int, optional
@@ -201,6 +209,8 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
         outside the data range — naming the source file.
     """
     t_start = time.perf_counter()
+    if separation is None:
+        separation = DEFAULT_SEPARATION.get(shape, "oriented")
     source, thr_arg = check_options(volume, threshold, denoise, denoise_strength, separation, shape, min_size_voxels, chunks)
     if thickness_um is not None and not (isinstance(thickness_um, (int, float, np.number))
                                          and np.isfinite(thickness_um) and thickness_um > 0):
@@ -354,8 +364,12 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
     junction_info = {}
     if separation == "watershed":
         mask = np.asarray(cls) > 0
-        t_vox = (thickness_um / min(vs)) if thickness_um else 10.0
-        final_src = distance_watershed(mask, voxel_size_um=vs, min_distance_vox=max(1, int(round(t_vox / 2))))
+        if thickness_um or shape == "platelet":  # seeds half a platelet thickness apart (10 voxels when unknown)
+            t_vox = (thickness_um / min(vs)) if thickness_um else 10.0
+            min_distance = max(1, int(round(t_vox / 2)))
+        else:  # convex bodies: seeds a half-size apart, from the distance map
+            min_distance = None
+        final_src = distance_watershed(mask, voxel_size_um=vs, min_distance_vox=min_distance)
         n = int(final_src.max())
         del mask
     elif separation == "none":
@@ -461,6 +475,13 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
             if t_split:
                 n, junction_info = split_at_junctions(final_src, den_all, acc_j, voxel_size_um=vs,
                                                       thickness_um=t_split, min_size=min_size)
+                # regions left mixing parts of platelets at small angles give their voxels to the neighbours
+                # whose slabs hold them
+                acc_x = MomentAccumulator(n)
+                for core in solid:
+                    acc_x.add(final_src[core], [s.start for s in core])
+                junction_info.update(split_mixtures(final_src, acc_x, grid, empty, voxel_size_um=vs,
+                                                    thickness_um=t_split, min_size=min_size))
                 # parts of one platelet left in different regions (cut apart by a dip, or by the splits of two
                 # regions) are joined again
                 acc_m = MomentAccumulator(n)
