@@ -48,6 +48,12 @@ MAX_DISPLACEMENT_PER_CHUNK_SIGMA = 0.5
 _SAFE_PATH = re.compile(r"^[A-Za-z0-9_./+-]+$")
 
 
+#: The rigid integrator's share of the virial is a diagnostic (the pressure) the model never reads; tallying it
+#: cost a third of every step (perf, half-size box: ``FixRigidSmall::set_xv``/``set_v`` with ``v_tally``), and it
+#: does not enter the forces or the integration (the frames are the same bit for bit: test_run).
+_NO_RIGID_VIRIAL = "\nfix_modify rig virial no"
+
+
 def _num(value) -> str:
     """A finite real number as LAMMPS input text (anything else is refused: no text reaches LAMMPS)."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
@@ -239,7 +245,7 @@ thermo_modify lost error
         with each body's mass and inertia read from ``rigid_bodies.txt`` (:func:`sim._drag.rigid_infile_text`:
         mass γ_t·τ, inertia γ_r·τ), written now from the present positions and velocities."""
         if not self._body_drag_now:
-            return "fix rig rigidfree rigid/small molecule"
+            return "fix rig rigidfree rigid/small molecule" + _NO_RIGID_VIRIAL
         free = np.nonzero(~self.frozen & (self.counts > 1))[0]
         if free.size == 0:
             return ""  # fix rigid refuses a group without bodies; nothing left to integrate
@@ -247,7 +253,7 @@ thermo_modify lost error
         if not self._noise_now:
             tdamp = f"0 0 {_num(self.d['damp_micro'])}"
         if self.drag == "free_draining":
-            return f"fix rig rigidfree rigid molecule langevin {tdamp} {seed}"
+            return f"fix rig rigidfree rigid molecule langevin {tdamp} {seed}" + _NO_RIGID_VIRIAL
         x = U.to_lammps(self.positions_um(), "length_um")
         text = rigid_infile_text(free, self.shape, self.counts, x, self.velocities_um_us(), self.starts,
                                  self.d["sigma_um"], self.d["scaled_mass_micro"], period_um=self.period_now_um(),
@@ -255,7 +261,8 @@ thermo_modify lost error
         if self.rank == 0:
             with atomic_path(self.run_dir / RIGID_INFILE) as tmp:
                 tmp.write_text(text)
-        return f"fix rig rigidfree rigid molecule langevin {tdamp} {seed} infile {self.files(RIGID_INFILE)}"
+        return (f"fix rig rigidfree rigid molecule langevin {tdamp} {seed} infile {self.files(RIGID_INFILE)}"
+                + _NO_RIGID_VIRIAL)
 
     def _drag_fixes(self, *, noise: bool | None = None, drag: str | None = None) -> str:
         """Drag (with or without Langevin noise) on the free spheres; integrators on the free bodies only.

@@ -66,6 +66,23 @@ def test_checkpoint_interval_keeps_the_default_frames(tmp_path):
         np.testing.assert_array_equal(a.frame(i).centers_um, b.frame(i).centers_um)
 
 
+@pytest.mark.parametrize("model", [{}, {"drag": "stokes"}])
+def test_leaving_out_the_rigid_virial_keeps_the_frames(tmp_path, monkeypatch, model):
+    """``fix_modify rig virial no`` (sim._model: a third of every step) drops a diagnostic only: with and without
+    it, the same frames bit for bit."""
+    import sim._model
+
+    scene = _tiny_scene(model={"temperature_K": 0.0, **model})
+    fast = sim.run(scene, tmp_path / "without").trajectory()
+    monkeypatch.setattr(sim._model, "_NO_RIGID_VIRIAL", "")
+    full = sim.run(scene, tmp_path / "with").trajectory()
+    assert fast.n_frames == full.n_frames >= 5
+    for i in range(fast.n_frames):
+        np.testing.assert_array_equal(fast.frame(i).centers_um, full.frame(i).centers_um)
+    assert "fix_modify rig virial no" in (tmp_path / "without" / "log.lammps").read_text()
+    assert "fix_modify rig virial no" not in (tmp_path / "with" / "log.lammps").read_text()
+
+
 def test_resume_with_other_scene_is_refused(tmp_path):
     sim.run(_tiny_scene(), tmp_path / "r", max_steps=100)
     with pytest.raises(InputError, match="differs"):
