@@ -181,7 +181,8 @@ def test_timestep_at_stability_edge_is_refused_or_accurate(tmp_path, mass_scale,
 def test_blow_up_is_stopped_naming_the_step_and_keeps_last_good_frame(tmp_path, case):
     """Beyond dt = 2 m/γ the explicit drag amplifies the velocity every step: the run must stop with a
     SimulationError naming the step, mark run.json failed, write no final.csv, and keep the frames before the
-    blow-up (trajectory.h5, checkpoint and restart file of the last good frame, which names the same step).
+    blow-up (trajectory.h5 up to the last good frame, which names the same step, and the checkpoint and restart
+    file of the last checkpoint frame at or before it: every ``[output] checkpoint_every_frames``-th).
 
     ``front``: a sphere 1.5 µm from the lower front at 100 µm/s, dt = 2.9 m/γ; the first frames (before the
     front reaches it) are good. ``pair``: two spheres in contact, fronts at rest, dt = 2.3 m/γ."""
@@ -205,8 +206,10 @@ def test_blow_up_is_stopped_naming_the_step_and_keeps_last_good_frame(tmp_path, 
     last = tr.frame(-1)
     assert last.meta["step"] == step  # the message's step is the last good frame's (the failed chunk starts there)
     assert _all_finite(tr) and last["engulfed"].sum() == 0
-    ck = json.loads((run_dir / "checkpoint.json").read_text())
-    assert ck["frame"] == tr.n_frames - 1 and ck["step"] == step and (run_dir / ck["restart"]).exists()
+    ck = json.loads((run_dir / "checkpoint.json").read_text())  # the last checkpoint frame at or before it
+    every = scene.params["output"]["checkpoint_every_frames"]
+    assert ck["frame"] == (tr.n_frames - 1) // every * every and (run_dir / ck["restart"]).exists()
+    assert ck["step"] == tr.frame(ck["frame"]).meta["step"] <= step
     if case == "front":  # the good frames: the sphere has barely moved (the front is just reaching it)
         assert abs(last["x"][0] - 2.0) < 0.01
 
