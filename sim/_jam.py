@@ -12,8 +12,8 @@ Definition (``[stop]`` of the scene, :mod:`sim.scene`):
   maximum lies, and so took a short transient above v_c for a jam: φ_free 1.00, 1.00, 1.09, 1.07, 0.76 × its
   start at 40 µm/s (Stokes drag, φ 0.10, seed 3 of the half-size grid), "jammed" at frame 2 with 27 %
   engulfed, although the swept suspension was engulfed, not pushed. Of the 216 half-size grid runs of
-  ``validate-model`` the two rules differ on 3, all of this kind (docs/model.md). Otherwise there is no jam: the fronts engulf the suspension as
-  they sweep it, without pushing it denser (the engulfed regime). Measured: the per-sphere-rule runs checked
+  ``validate-model`` the two rules differ on 3, all of this kind (docs/model.md). Otherwise there is no
+  jam: the fronts engulf the suspension as they sweep it, without pushing it denser (the engulfed regime). Measured: the per-sphere-rule runs checked
   (platelets-18-15, full and reduced scale: maximum at frame 0), the ``small`` preset at 25 µm/s (φ_free
   0.150 → 0.152 at frame 1, then falling) and the demo's quick scene (0.122 → 0.130 at frame 1, then
   falling): a one-frame peak is the start transient (the first bodies the fronts touch are pushed for a

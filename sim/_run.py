@@ -56,9 +56,10 @@ last frame) the frame is also a checkpoint: its restart file and checkpoint are 
 system from that restart file, as ``--resume`` does, so interrupted and resumed anywhere a run gives the
 uninterrupted frames (the frames after the last checkpoint are redone, identically). Between checkpoints the
 run integrates on in memory: a reload (``clear``, ``read_restart``, every fix and the neighbour lists set up
-again) costs about as much as a few hundred steps (benchmarks/results_simulate.md §1), and reloading changes
-the trajectory at round-off level (rigid-body state recomputed from the atoms), so the interval is part of
-the scene.
+again) costs about as much as a few hundred steps (benchmarks/results_simulate.md §1). For the default physics
+(``rigid/small``) a reload restores the bodies exactly and the interval does not change the frames (tested);
+with Stokes drag the reload rewrites ``rigid_bodies.txt`` from the atoms (round-off), and with noise the
+Langevin seed follows the step at each reload (another realisation), so the interval is part of the scene.
 
 Initial state: random sequential addition in a dilute box (:func:`sim._bodies.place_bodies`), compressed
 isotropically to the final box by six harmonic walls moving at ``compress_speed_um_s``, at
