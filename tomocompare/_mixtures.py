@@ -113,9 +113,7 @@ def split_mixtures(labels, acc, grid, zero, *, voxel_size_um, thickness_um, min_
         nb = nb[~is_cand[nb]]
         if nb.size == 0:
             continue
-        lo = np.maximum(acc.bbmin[lab_id] - 1, 0)
-        hi = np.minimum(acc.bbmax[lab_id] + 2, shape)
-        box = tuple(slice(a, b) for a, b in zip(lo, hi))
+        lo, box = acc.halo_box(lab_id, shape)
         lab_box = np.asarray(labels[box])
         region = lab_box == lab_id
         idx = np.nonzero(region)

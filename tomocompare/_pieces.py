@@ -137,9 +137,7 @@ def absorb_slivers(labels, acc, *, max_voxels, voxel_size_um, min_extent_um):
     for s in small[np.argsort(acc.count[small], kind="stable")]:
         if acc.count[s] == 0:
             continue
-        lo = np.maximum(acc.bbmin[s] - 1, 0)
-        hi = np.minimum(acc.bbmax[s] + 2, shape)
-        box = tuple(slice(a, b) for a, b in zip(lo, hi))
+        _, box = acc.halo_box(s, shape)
         lab_box = np.asarray(labels[box])
         reg = lab_box == s
         ring = lab_box[ndi.binary_dilation(reg) & ~reg]
@@ -151,14 +149,7 @@ def absorb_slivers(labels, acc, *, max_voxels, voxel_size_um, min_extent_um):
         out = lab_box.copy()
         out[reg] = to
         labels[box] = out
-        acc.count[to] += acc.count[s]
-        acc.s1[to] += acc.s1[s]
-        acc.s2[to] += acc.s2[s]
-        acc.bbmin[to] = np.minimum(acc.bbmin[to], acc.bbmin[s])
-        acc.bbmax[to] = np.maximum(acc.bbmax[to], acc.bbmax[s])
-        acc.count[s] = 0
-        acc.s1[s] = 0
-        acc.s2[s] = 0
+        acc.absorb(to, s)
         done += 1
     return done
 
@@ -291,13 +282,5 @@ def merge_fragments(labels, acc, grid, zero, *, voxel_size_um, thickness_um, max
         if (new != lab).any():
             labels[core] = new
     for x in np.nonzero(lut != np.arange(n + 1))[0]:
-        r = lut[x]
-        acc.count[r] += acc.count[x]
-        acc.s1[r] += acc.s1[x]
-        acc.s2[r] += acc.s2[x]
-        acc.bbmin[r] = np.minimum(acc.bbmin[r], acc.bbmin[x])
-        acc.bbmax[r] = np.maximum(acc.bbmax[r], acc.bbmax[x])
-        acc.count[x] = 0
-        acc.s1[x] = 0
-        acc.s2[x] = 0
+        acc.absorb(lut[x], x)
     return n_merged

@@ -89,6 +89,23 @@ class MomentAccumulator:
                         self.bbmin, self.bbmax)
         return self
 
+    def absorb(self, into: int, src: int) -> None:
+        """Add label ``src``'s moments and bounding box to ``into`` and empty ``src`` (a merge of two labels)."""
+        self.count[into] += self.count[src]
+        self.s1[into] += self.s1[src]
+        self.s2[into] += self.s2[src]
+        self.bbmin[into] = np.minimum(self.bbmin[into], self.bbmin[src])
+        self.bbmax[into] = np.maximum(self.bbmax[into], self.bbmax[src])
+        self.count[src] = 0
+        self.s1[src] = 0
+        self.s2[src] = 0
+
+    def halo_box(self, label: int, shape) -> tuple[np.ndarray, tuple]:
+        """Label ``label``'s bounding box grown by one voxel and clipped to ``shape``: (lower corner, slices)."""
+        lo = np.maximum(self.bbmin[label] - 1, 0)
+        hi = np.minimum(self.bbmax[label] + 2, np.asarray(shape))
+        return lo, tuple(slice(a, b) for a, b in zip(lo, hi))
+
     def centroid_index(self) -> np.ndarray:
         """Centroids in voxel-index units (z, y, x), shape (n+1, 3); row 0 unused."""
         m = np.maximum(self.count, 1)[:, None].astype(np.float64)
