@@ -53,6 +53,12 @@ _SAFE_PATH = re.compile(r"^[A-Za-z0-9_./+-]+$")
 #: does not enter the forces or the integration (the frames are the same bit for bit: test_run).
 _NO_RIGID_VIRIAL = "\nfix_modify rig virial no"
 
+#: The default pressure compute that every LAMMPS instance creates (``thermo_press``) is never read here either,
+#: but a wall at a variable position (the fronts' ``v_flo``/``v_fhi``) schedules it for every step, so the pair
+#: style tallied its virial at every step (``Pair::virial_fdotr_compute``, 4 % of a step, perf, half-size box).
+#: Without the compute nothing asks for a virial; the forces and the frames are unchanged (test_run).
+_NO_PRESSURE = "\nuncompute thermo_press"
+
 
 def _num(value) -> str:
     """A finite real number as LAMMPS input text (anything else is refused: no text reaches LAMMPS)."""
@@ -221,7 +227,7 @@ comm_modify cutoff {_num(extent + rc + skin)}
 timestep {_num(d['dt_micro'])}
 thermo_style custom step time atoms
 thermo_modify lost error
-"""
+""" + _NO_PRESSURE
 
     def _langevin(self) -> tuple[str, str]:
         """Temperature, damp and a seed for the Langevin fixes issued now (the seed follows the step, so an

@@ -67,20 +67,22 @@ def test_checkpoint_interval_keeps_the_default_frames(tmp_path):
 
 
 @pytest.mark.parametrize("model", [{}, {"drag": "stokes"}])
-def test_leaving_out_the_rigid_virial_keeps_the_frames(tmp_path, monkeypatch, model):
-    """``fix_modify rig virial no`` (sim._model: a third of every step) drops a diagnostic only: with and without
-    it, the same frames bit for bit."""
+def test_leaving_out_the_virial_keeps_the_frames(tmp_path, monkeypatch, model):
+    """``fix_modify rig virial no`` and ``uncompute thermo_press`` (sim._model: a third and 4 % of every step)
+    drop a diagnostic only, the pressure: with and without them, the same frames bit for bit."""
     import sim._model
 
     scene = _tiny_scene(model={"temperature_K": 0.0, **model})
     fast = sim.run(scene, tmp_path / "without").trajectory()
     monkeypatch.setattr(sim._model, "_NO_RIGID_VIRIAL", "")
+    monkeypatch.setattr(sim._model, "_NO_PRESSURE", "")
     full = sim.run(scene, tmp_path / "with").trajectory()
     assert fast.n_frames == full.n_frames >= 5
     for i in range(fast.n_frames):
         np.testing.assert_array_equal(fast.frame(i).centers_um, full.frame(i).centers_um)
-    assert "fix_modify rig virial no" in (tmp_path / "without" / "log.lammps").read_text()
-    assert "fix_modify rig virial no" not in (tmp_path / "with" / "log.lammps").read_text()
+    for directive in ("fix_modify rig virial no", "uncompute thermo_press"):
+        assert directive in (tmp_path / "without" / "log.lammps").read_text()
+        assert directive not in (tmp_path / "with" / "log.lammps").read_text()
 
 
 def test_resume_with_other_scene_is_refused(tmp_path):
