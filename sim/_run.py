@@ -452,15 +452,37 @@ def run(scene, out_dir, *, n_procs: int = 1, resume: bool = False, max_steps: in
             raise InputError("no scene given and nothing to resume", file=out_dir)
     else:
         scene = load_scene(scene)
-        if can_resume:
-            old = load_scene(_read_run_json(out_dir)["scene"], label=str(out_dir / "run.json"))
-            if old.params != json.loads(json.dumps(scene.params)):
-                raise InputError("--resume with a scene that differs from the run's scene.toml", file=out_dir)
+        if can_resume and not holds_scene(out_dir, scene):
+            raise InputError("--resume with a scene that differs from the run's scene.toml", file=out_dir)
     if not can_resume:
         prepare_run(scene, out_dir)
     if n_procs == 1:
         return execute(out_dir, resume=can_resume, max_steps=max_steps, show_progress=show_progress)
     return _run_mpi(out_dir, n_procs, resume=can_resume, max_steps=max_steps)
+
+
+def holds_scene(run_dir, scene) -> bool:
+    """Whether the run directory ``run_dir`` was made from ``scene`` (its run.json records the same parameters).
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        A run directory made by :func:`run`.
+    scene : Scene
+        The scene to compare with.
+
+    Returns
+    -------
+    bool
+
+    Raises
+    ------
+    InputError
+        ``run_dir`` has no readable run.json with a scene.
+    """
+    run_dir = Path(run_dir)
+    old = load_scene(_read_run_json(run_dir)["scene"], label=str(run_dir / "run.json"))
+    return old.params == json.loads(json.dumps(load_scene(scene).params))
 
 
 def _run_mpi(run_dir: Path, n_procs: int, *, resume: bool, max_steps) -> RunResult:

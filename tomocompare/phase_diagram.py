@@ -16,8 +16,9 @@ The points are tasks on a Dask distributed cluster: a :class:`distributed.LocalC
 (``scheduler="tcp://host:8786"``; the workers must see ``out_dir`` on a shared file system).
 Each task writes only its own folder ``out_dir/points/<key>/``: the run directory ``run/`` and,
 when it has finished and been measured, ``point.json`` (written atomically). A rerun skips points
-whose ``point.json`` exists with the same parameters (resume) and continues unfinished runs from
-their restart files (``sim.run(..., resume=True)``). A point that raises is reported (status
+whose ``point.json`` exists with the same parameters and whose run is of the same scene (resume), and
+continues unfinished runs from their restart files (``sim.run(..., resume=True)``); a point folder made
+from another base scene is reported, never reused or overwritten. A point that raises is reported (status
 ``failed`` with the error) and does not stop the others; it is retried on the next run.
 """
 
@@ -148,7 +149,9 @@ def run_point(point: dict, base, out_dir, *, n_procs: int = 1, measure_options: 
     """Run, measure and classify one sweep point (the Dask task).
 
     Never raises: an exception becomes ``status="failed"`` with the error text. A finished point
-    (``point.json`` with the same parameters) is returned as ``status="cached"`` without running.
+    (``point.json`` with the same parameters, its run of the same scene) is returned as ``status="cached"``
+    without running; a point folder whose run is of another scene (a base-scene key changed) fails with a
+    one-line error and is left as it is.
 
     Parameters
     ----------
@@ -171,18 +174,22 @@ def run_point(point: dict, base, out_dir, *, n_procs: int = 1, measure_options: 
     folder = Path(out_dir) / "points" / key
     record = dict(point, key=key, run_dir=str(folder / "run"))
     done = folder / _POINT_FILE
-    if done.exists():
-        try:
-            old = json.loads(done.read_text())
-            if all(old.get(k) == point.get(k) for k in point) and old.get("status") == "ok":
-                return dict(old, status="cached")
-        except (OSError, ValueError):
-            pass
+    run_dir = folder / "run"
     try:
         sim = importlib.import_module("sim")
         profile = importlib.import_module("tomocompare.profile")
         scene = scene_with(base, **point)
-        run_dir = folder / "run"
+        if (run_dir / "run.json").exists() and not sim.holds_scene(run_dir, scene):
+            raise InputError("holds a run of another scene (a key of the base scene changed since it ran); give "
+                             "another output folder, or move this point's folder away to rerun it",
+                             file=run_dir / "run.json")
+        if done.exists():
+            try:
+                old = json.loads(done.read_text())
+            except (OSError, ValueError):
+                old = {}
+            if all(old.get(k) == point.get(k) for k in point) and old.get("status") == "ok":
+                return dict(old, status="cached")
         folder.mkdir(parents=True, exist_ok=True)
         sim.run(scene, run_dir, n_procs=n_procs, resume=run_dir.exists() and any(run_dir.iterdir()))
         result = profile.measure(run_dir, **(measure_options or {}))

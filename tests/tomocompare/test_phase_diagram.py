@@ -98,6 +98,28 @@ def test_sweep_on_a_local_cluster_reports_failures_and_resumes(tmp_path):
     assert again["r2_v25_phi0.9"]["status"] == "failed"  # failures are retried, not remembered
 
 
+def test_a_point_run_with_another_base_scene_is_neither_reused_nor_overwritten(tmp_path):
+    """A finished point is reused only if its run is of the scene asked for now: after a key of the base scene
+    changed, the point reports the stale folder (one line) and leaves the earlier run as it was."""
+    import sim
+
+    from tomocompare.demo import quick_scene
+    from tomocompare.phase_diagram import run_point
+
+    base = quick_scene(sim.preset("small"))
+    point = {"radius_mean_um": 2.0, "front_velocity_um_s": 25.0, "volume_fraction": 0.12}
+    first = run_point(point, base, tmp_path)
+    assert first["status"] == "ok", first.get("error")
+    assert run_point(point, base, tmp_path)["status"] == "cached"
+    folder = tmp_path / "points" / first["key"]
+    before = {f: f.stat().st_mtime_ns for f in folder.rglob("*") if f.is_file()}
+    changed = scene_with(base).replace(model={"thermal_noise": "on"})
+    stale = run_point(point, changed, tmp_path)
+    assert stale["status"] == "failed" and "holds a run of another scene" in stale["error"]
+    assert "\n" not in stale["error"] and "run.json" in stale["error"]
+    assert {f: f.stat().st_mtime_ns for f in folder.rglob("*") if f.is_file()} == before
+
+
 def test_cli_rejects_bad_values_in_one_line(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "tomocompare.cli", "phase-diagram", "-o", str(tmp_path / "x"),
                            "--radii", "3,-1"], capture_output=True, text=True)
