@@ -407,31 +407,22 @@ read_restart {self.files(restart_name)}
         limit = lammps_limit_expression(self.drag, self.shape, d["sigma_um"], "c_nspheres")
         speed = " + ".join(f"(c_vmax[{i}]>{_num(vmax)})+(c_vmin[{i}]<{_num(-vmax)})" for i in (1, 2, 3))
         table = self.files("front.table")
-        # the side walls act within R of a face: spheres that can get there before the group's next update
-        side_reach = R + MAX_DISPLACEMENT_PER_CHUNK_SIGMA * d["sigma_um"]
-        side = ("" if self._periodic_now() else f"""
-region nearylo block INF INF INF {_num(y0 + side_reach)} INF INF units box
-region nearyhi block INF INF {_num(y1 - side_reach)} INF INF INF units box
-region nearzlo block INF INF INF INF INF {_num(z0 + side_reach)} units box
-region nearzhi block INF INF INF INF {_num(z1 - side_reach)} INF units box
-region nearsides union 4 nearylo nearyhi nearzlo nearzhi
-group nears dynamic mobile region nearsides every {_int(chunk)}
-fix side nears wall/harmonic ylo {_num(y0)} {_num(eps)} 1.0 {_num(R)} yhi {_num(y1)} {_num(eps)} \
-    1.0 {_num(R)} zlo {_num(z0)} {_num(eps)} 1.0 {_num(R)} zhi {_num(z1)} {_num(eps)} 1.0 {_num(R)} units box""")
-        # fronts and side walls act on the spheres that can reach them before the next check (dynamic groups
-        # updated every chunk); the others would get no force from them, only the fixes' loop over them
+        side = ("" if self._periodic_now() else
+                f"fix side mobile wall/harmonic ylo {_num(y0)} {_num(eps)} 1.0 {_num(R)} yhi {_num(y1)} {_num(eps)} "
+                f"1.0 {_num(R)} zlo {_num(z0)} {_num(eps)} 1.0 {_num(R)} zhi {_num(z1)} {_num(eps)} 1.0 {_num(R)} "
+                "units box")
         return f"""
 variable flo equal {_num(x0)}+{_num(v)}*step*dt
 variable fhi equal {_num(x1)}-{_num(v)}*step*dt
+fix front_lo mobile wall/table linear 40000 xlo v_flo {table} FRONT {_num(cut)} units box
+fix front_hi mobile wall/table linear 40000 xhi v_fhi {table} FRONT {_num(cut)} units box
+{side}
 variable dflo equal {_num(v)}*step*dt
 variable dfhi equal -{_num(v)}*step*dt
 region nearlo block INF {_num(x0 + reach)} INF INF INF INF move v_dflo NULL NULL units box
 region nearhi block {_num(x1 - reach)} INF INF INF INF INF move v_dfhi NULL NULL units box
 region nearfronts union 2 nearlo nearhi
 group nearf dynamic mobile region nearfronts every {_int(chunk)}
-fix front_lo nearf wall/table linear 40000 xlo v_flo {table} FRONT {_num(cut)} units box
-fix front_hi nearf wall/table linear 40000 xhi v_fhi {table} FRONT {_num(cut)} units box
-{side}
 variable frontforce atom ({force(gap_lo)}+{force(gap_hi)})/{_num(gvc)}
 variable gap atom ternary({gap_lo}<{gap_hi},{gap_lo},{gap_hi})
 compute bodyofnear nearf chunk/atom molecule nchunk once limit {_int(self.n_bodies)} exact compress no
