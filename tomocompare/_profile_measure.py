@@ -201,6 +201,7 @@ def measure(source, *, axis="x", wavelength=None, bins: int = 40, connectivity: 
                                     memory_limit=memory_limit, scheduler=scheduler)
         result.walls = _named_axis_walls(result, normal, bins)
     else:
+        _check_walls_route_fits(data, memory_limit)
         result = _measure_walls(data, mode=mode, normal=normal, name=axis_name, wavelength=wavelength, bins=bins,
                                 connectivity=connectivity, threshold=threshold, percolation=percolation,
                                 orientation=orientation, sigma_window_um=sigma_window_um, density=density,
@@ -238,6 +239,22 @@ def _named_axis_walls(result: ProfileResult, normal, bins):
     s.update(wall_normal=[float(c) for c in normal], wall_normal_uncertainty_deg=0.0, n_walls=len(wr["walls"]),
              wavelength_sd_um=wr["wavelength_sd_um"])
     return walls_dict(wr)
+
+
+def _check_walls_route_fits(data, memory_limit) -> None:
+    """Refuse, in one line, a stack beyond a quarter of the budget that is still on disk (:func:`load`) on the
+    walls route, which reads the stack whole (:func:`_measure_walls`): a clear error, not an exhausted memory."""
+    if not isinstance(data, Volume) or isinstance(data.data, np.ndarray):
+        return
+    from ._budget import parse_memory_limit
+
+    budget = parse_memory_limit(memory_limit)
+    if 4 * int(data.data.nbytes) <= budget:
+        return
+    raise InputError(f"a wall normal other than x, y or z, or a sample (--mask, --fov, --roi, --flatten), reads the "
+                     f"stack whole: {data.data.nbytes / 2**30:.3g} GiB of voxels is more than a quarter of the memory "
+                     f"budget ({budget / 2**30:.3g} GiB); raise --memory-limit, crop the stack, or measure along a "
+                     "named axis without sample options (block by block)", file=data.meta.get("source"))
 
 
 def _measure_walls(data, *, mode, normal, name, wavelength, bins, connectivity, threshold, percolation, orientation,

@@ -295,3 +295,21 @@ def test_cylindrical_stack_without_fov_warns_and_keeps_the_result(tmp_path, caps
                  "--threshold", "127.5", "--bins", "20"]) == 0
     err = [ln for ln in capsys.readouterr().err.splitlines() if "cylindrical reconstruction" in ln]
     assert len(err) == 1 and err[0].startswith("tomocompare profile: warning:")
+
+
+def test_walls_route_beyond_the_budget_is_refused_in_one_line_and_the_named_axis_still_runs(tmp_path, capsys):
+    """The walls route reads a stack whole: beyond a quarter of ``--memory-limit`` it says so (exit 2, nothing
+    written) instead of exhausting the memory; the named-axis route goes block by block under the same budget."""
+    _, stack = _sample(_normal(30), seed=2)
+    write_volume(stack, tmp_path / "s.tif")
+    limit = f"{4 * stack.data.nbytes // 2 - 1}"  # the stack is twice a quarter of this budget
+    out = tmp_path / "p.csv"
+    for extra in (["--axis", "auto"], ["--axis", "x", "--fov", "auto"], ["--axis", "1,1,0"]):
+        capsys.readouterr()
+        rc = main(["profile", str(tmp_path / "s.tif"), "-o", str(out), "--memory-limit", limit, *extra])
+        err = capsys.readouterr().err.strip()
+        assert rc == 2 and not out.exists()
+        assert len(err.splitlines()) == 1 and "s.tif" in err and "reads the stack whole" in err
+    assert main(["profile", str(tmp_path / "s.tif"), "-o", str(out), "--memory-limit", limit, "--axis", "x",
+                 "--threshold", "127.5"]) == 0
+    assert out.exists()
