@@ -71,16 +71,18 @@ def owner_extent_bound_um(offsets_um: np.ndarray, starts: np.ndarray, counts: np
     float
         The bound over all bodies of more than one sphere (0 when there are none), µm.
     """
-    bound = 0.0
+    bound, seen = 0.0, {}
     for start, count in zip(np.asarray(starts), np.asarray(counts)):
         if count < 2:
             continue
         o = np.asarray(offsets_um[start:start + count], dtype=float)
-        d = np.linalg.norm(o, axis=1)
-        scale = max(float(d.max()), 1.0)
-        key = np.round(o / scale, 9)
-        symmetric = np.array_equal(np.unique(key, axis=0), np.unique(-key, axis=0))
-        bound = max(bound, float(d.max() + d.min()) if symmetric else 2 * float(d.max()))
+        template = o.tobytes()  # bodies share a few templates (one per radius): each is examined once
+        if template not in seen:
+            d = np.linalg.norm(o, axis=1)
+            key = np.round(o / max(float(d.max()), 1.0), 9)
+            symmetric = np.array_equal(np.unique(key, axis=0), np.unique(-key, axis=0))
+            seen[template] = float(d.max() + d.min()) if symmetric else 2 * float(d.max())
+        bound = max(bound, seen[template])
     return bound
 
 
