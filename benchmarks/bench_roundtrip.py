@@ -22,10 +22,15 @@ errors of the matches, the RMS difference of the two tables' density profiles ac
 slabs, exact slab volumes; whole boxes only: the tables are not clipped to a cube) and the maximum
 of the segmented table's profile; run time of ``segment`` (numba compiled beforehand).
 
+Existing runs (``--run-dir LABEL=PATH``, repeatable) are walls of their own: their wall is read by
+``tomocompare._run_dir.run_wall_table`` (the jam frame), their box from run.json, the particle shape from
+the table and the noise seed from run.json's ``seed``; the imaging and scoring are those above.
+
 Usage::
 
     nice -n 19 python benchmarks/bench_roundtrip.py --json benchmarks/results_roundtrip.json \\
-        --page benchmarks/results_roundtrip.md [--frames DIR] [--quick]
+        --page benchmarks/results_roundtrip.md [--frames DIR] [--quick] [--run-dir LABEL=PATH ...] \\
+        [--setting full]
 """
 
 from __future__ import annotations
@@ -48,8 +53,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 from _common import machine, write_rows  # noqa: E402
 
-from analysis import read_particles  # noqa: E402
+from analysis import read_particles, write_particles  # noqa: E402
 from tomocompare import _junctions  # noqa: E402
+from tomocompare._run_dir import read_run_json, run_wall_table  # noqa: E402
 from tomocompare._roundtrip import density_profile_rms, match_tables  # noqa: E402
 from tomocompare.imaging import synthetic_tomogram  # noqa: E402
 from tomocompare.segment import segment  # noqa: E402
@@ -80,7 +86,27 @@ def jam_frame(preset: str, scale: float, seed: int, frames: Path):
         box = [v * scale for v in scene.params["box"]["size_um"]]
         scene = scene.replace(seed=int(seed), box={"size_um": box}, name=out.name)
         sim.run(scene, out, show_progress=False)
-    return read_particles(out / "jammed.csv") if (out / "jammed.csv").exists() else read_particles(out / "final.csv")
+    return run_wall_table(out)
+
+
+def run_dir_frame(spec: str):
+    """A wall of ``--run-dir LABEL=PATH``: (label, the run's wall table, noise seed, box µm, particle shape).
+
+    The wall is :func:`tomocompare._run_dir.run_wall_table`'s (the jam frame); the box is run.json's
+    ``box_um`` (else the table's meta), the seed run.json's ``seed`` (else 1), the shape the table's.
+    """
+    label, sep, path = spec.partition("=")
+    if not sep or not label or not path:
+        raise SystemExit(f"--run-dir takes LABEL=PATH, got {spec!r}")
+    table = run_wall_table(path)
+    meta = read_run_json(path)
+    box = meta.get("box_um") or table.meta.get("box_um")
+    if box is None:
+        raise SystemExit(f"--run-dir {spec!r}: run.json records no box_um")
+    shapes = set(np.asarray(table["shape"]).tolist())
+    if len(shapes) != 1 or shapes.pop() not in ("platelet", "cube"):
+        raise SystemExit(f"--run-dir {spec!r}: expected one particle shape (platelet or cube)")
+    return label, table, int(meta.get("seed", 1)), tuple(float(v) for v in box), str(table["shape"][0])
 
 
 def crop_box(box):
@@ -165,6 +191,12 @@ def main(argv=None):
                         "same walls and voxel sizes in an existing --json, the others are kept")
     p.add_argument("--voxel", metavar="UM", type=float, action="append",
                    help="only these voxel sizes (repeatable; of 0.25, 0.1, 0.05)")
+    p.add_argument("--run-dir", metavar="LABEL=PATH", action="append", default=[],
+                   help="also score this existing simulation run directory as a wall labelled LABEL (repeatable; "
+                        "with --run-dir and no --only, only these walls)")
+    p.add_argument("--tables", metavar="DIR", help="write each wall's true table and each row's segmented table here")
+    p.add_argument("--setting", metavar="NAME", action="append",
+                   help="only these settings (repeatable; of full, no stacks, baseline)")
     p.add_argument("--baseline-commit", metavar="REV",
                    help="also segment every stack with this commit's defaults (a temporary worktree, its own "
                         "process), in the same run: the setting 'before (REV)'")
@@ -172,6 +204,8 @@ def main(argv=None):
     frames = FRAMES[:1] if args.quick else FRAMES
     if args.only:
         frames = [f for f in frames if any(o in f[0] for o in args.only)]
+    elif args.run_dir:
+        frames = []
     settings = SETTINGS[:2] if args.quick else SETTINGS
     if args.voxel:
         settings = [s for s in settings if s[0] in args.voxel]
@@ -182,9 +216,17 @@ def main(argv=None):
         where = Path(args.frames) if args.frames else Path(tmp)
         where.mkdir(parents=True, exist_ok=True)
         base = _Baseline(args.baseline_commit, tmp) if args.baseline_commit else None
+        walls = [(label, lambda f=(preset, scale, seed): jam_frame(*f, where), seed, box, shape)
+                 for label, preset, scale, seed, box, shape in frames]
+        for spec in args.run_dir:
+            label, table, seed, box, shape = run_dir_frame(spec)
+            walls.append((label, lambda t=table: t, seed, box, shape))
         try:
-            for label, preset, scale, seed, box, shape in frames:
-                table = jam_frame(preset, scale, seed, where)
+            for label, load, seed, box, shape in walls:
+                table = load()
+                if args.tables:
+                    Path(args.tables).mkdir(parents=True, exist_ok=True)
+                    write_particles(table, Path(args.tables) / f"{_slug(label)}-true.csv")
                 for vs, psf, crop in settings:
                     if crop and label not in FINE:
                         continue
@@ -198,11 +240,15 @@ def main(argv=None):
                         rows.append(_row(label, f"before ({args.baseline_commit})", vs, psf, imaged, img, table, found,
                                          rep["time_s"], None, rep["n_merged"], rep["warnings"], crop))
                     for setting, kw in _settings(label, vs):
+                        if args.setting and setting not in args.setting:
+                            continue
                         _junctions._SPLIT_STACKS = kw.pop("_stacks", True)
                         t0 = time.perf_counter()
                         res = segment(img, shape=shape, progress=False, **kw)
                         dt = time.perf_counter() - t0
                         _junctions._SPLIT_STACKS = True
+                        if args.tables:
+                            write_particles(res.table, Path(args.tables) / f"{_slug(label)}-{vs:g}-{_slug(setting)}.csv")
                         rows.append(_row(label, setting, vs, psf, imaged, img, table, res.table, dt,
                                          res.meta["timings_s"].get("junctions_s", 0.0), res.meta["n_merged"],
                                          res.meta["warnings"], crop))
@@ -212,19 +258,28 @@ def main(argv=None):
                 base.close()
     total = time.perf_counter() - t_all
     rerun = None
-    if args.only and args.json and Path(args.json).exists():
-        done = {(r["case"], r["voxel_um"]) for r in rows}
+    if (args.only or args.run_dir) and args.json and Path(args.json).exists():
+        # with --setting, only the rows of those settings are replaced
+        key = (lambda r: (r["case"], r["voxel_um"], r["setting"])) if args.setting else (
+            lambda r: (r["case"], r["voxel_um"]))
+        done = {key(r) for r in rows}
         before = json.loads(Path(args.json).read_text())
-        old = [r for r in before["rows"] if (r["case"], r["voxel_um"]) not in done]
-        rerun = (f"the rows of {', '.join(sorted({c for c, _ in done}))} at "
-                 f"{', '.join(f'{v:g}' for v in sorted({v for _, v in done}, reverse=True))} µm rerun with `--only` "
-                 f"at commit {machine()['commit']}, the others from commit "
+        old = [r for r in before["rows"] if key(r) not in done]
+        rerun = (f"the rows of {', '.join(sorted({k[0] for k in done}))} at "
+                 f"{', '.join(f'{v:g}' for v in sorted({k[1] for k in done}, reverse=True))} µm"
+                 f"{' (settings ' + ', '.join(args.setting) + ')' if args.setting else ''} rerun with "
+                 f"{'`--only`/`--run-dir`' if args.run_dir else '`--only`'} at commit {machine()['commit']}, the others from commit "
                  f"{before.get('machine', {}).get('commit', '?')}")
         rows = old + rows
-        rows.sort(key=lambda r: [f[0] for f in FRAMES].index(r["case"]) if r["case"] in [f[0] for f in FRAMES] else 99)
+        order = [f[0] for f in FRAMES] + [spec.partition("=")[0] for spec in args.run_dir]
+        rows.sort(key=lambda r: order.index(r["case"]) if r["case"] in order else len(order))
     write_rows(rows, args.json)
     if args.page:
         Path(args.page).write_text(_page(rows, total, args.quick, rerun, argv if argv is not None else sys.argv[1:]))
+
+
+def _slug(text):
+    return "".join(c if c.isalnum() or c in ".-" else "_" for c in text)
 
 
 def _f(v, fmt):
