@@ -1,6 +1,22 @@
 """Particle fitting that cannot exceed physics: a segmented region's equivalent shape never holds more
-solid than its voxels, and the segmented table's density profile is checked against the voxels'
-(used by :func:`tomocompare.segment.segment`)."""
+solid than its voxels, the platelets' thickness is corrected for the threshold's shift of their faces,
+and the segmented table's density profile is checked against the voxels' (used by
+:func:`tomocompare.segment.segment`).
+
+Threshold shift of the faces. A blurred face (PSF and the voxels' own extent, effective width σ) crosses
+a threshold at the normalised grey level τ (0 background, 1 solid) at ``σ Φ⁻¹(1 − τ)`` outside the true
+face: the same offset δ for every face, whatever its orientation. Thin platelets make the histogram's
+solid mode dim (few voxels are wholly solid), so the automatic threshold sits below mid-grey and every
+segmented platelet is ``2 δ`` too thick: at 0.25 µm voxels (4 per thickness, PSF σ 0.2 µm) the moment
+thickness came out 17–26 % above the true 1 µm, the region volumes 10–15 % above, the radius within
+1–4 % (below, not above: the blur rounds the rim's corners), so that the table's density profile stood
+0.03–0.04 above the true one (benchmarks/results_roundtrip.md). The grey values themselves carry the
+solid volume V (:mod:`tomocompare._partial_volume`: blur, halo and noise preserve the mean), so the
+common offset follows from the volume balance of the fitted cylinders,
+``Σ π R² (t − Δt) = V``, i.e. ``Δt = (Σ π R² t − V) / Σ π R²`` (:func:`thickness_offset_um`), and
+every platelet's thickness is reduced by it (never below ``MIN_THICKNESS_SHARE`` of its moment
+thickness). The radius is left as fitted (its bias is the rim's, not the faces').
+"""
 
 from __future__ import annotations
 
@@ -8,15 +24,46 @@ import numpy as np
 
 from analysis import ParticleTable
 
-__all__ = ["physical_fit", "density_check", "FIT_TOLERANCE", "DENSITY_SLACK"]
+__all__ = ["physical_fit", "density_check", "thickness_offset_um", "FIT_TOLERANCE", "DENSITY_SLACK",
+           "MIN_THICKNESS_SHARE"]
 
 #: Largest relative excess of a fitted platelet cylinder over its region's voxel volume (the fit error
 #: of one disk at ≥ 4 voxels per thickness is below it); beyond it the region is flagged ``merged``.
 FIT_TOLERANCE = 0.12
 #: Absolute slack (solid fraction) of the density check per slab.
 DENSITY_SLACK = 0.01
+#: The threshold-shift correction leaves each platelet at least this share of its moment thickness.
+MIN_THICKNESS_SHARE = 0.5
 
-def physical_fit(table, acc, labels, grid, zero, vs, origin_um, shape):
+
+def thickness_offset_um(radius_um, thickness_um, solid_volume_um3):
+    """Common thickness excess Δt (µm) of fitted platelet cylinders over the solid they stand for.
+
+    Every face of a blurred image thresholded away from mid-grey moves by the same offset, so the
+    fitted cylinders ``(R_i, t_i)`` are ``t_i = t_true,i + Δt`` with one Δt; the solid volume measured
+    from the grey values fixes it: ``Σ π R_i² (t_i − Δt) = solid_volume_um3``.
+
+    Parameters
+    ----------
+    radius_um, thickness_um : array_like (n,)
+        Fitted radii and thicknesses, µm.
+    solid_volume_um3 : float
+        Solid volume of the same particles, µm³ (the partial-volume estimate).
+
+    Returns
+    -------
+    float
+        Δt in µm (negative when the cylinders hold less than the solid); 0 for an empty table.
+    """
+    r = np.asarray(radius_um, float)
+    t = np.asarray(thickness_um, float)
+    face_um2 = float(np.sum(np.pi * r**2))
+    if not face_um2 > 0:
+        return 0.0
+    return float((np.sum(np.pi * r**2 * t) - float(solid_volume_um3)) / face_um2)
+
+
+def physical_fit(table, acc, labels, grid, zero, vs, origin_um, shape, *, solid_volume_um3=None):
     """Equivalent shapes that cannot exceed the solid they stand for, and the density check.
 
     Platelets: ``fit_ratio`` = volume of the moment cylinder / voxel volume (1 for one solid disk,
@@ -25,11 +72,18 @@ def physical_fit(table, acc, labels, grid, zero, vs, origin_um, shape):
     ``merged = 1`` and its radius shrunk so that its cylinder holds exactly its voxel volume.
     Cubes and spheres are volume-equivalent by construction (``fit_ratio`` 1).
 
+    With ``solid_volume_um3`` (the grey-value solid volume of the labelled particles, µm³; None or
+    non-finite: no correction), the platelets' thicknesses are then reduced by the common threshold
+    offset of their faces, :func:`thickness_offset_um` (module notes), each to at least
+    ``MIN_THICKNESS_SHARE`` of its moment thickness; ``meta["thickness_offset_um"]`` is the offset
+    applied (None when none was).
+
     Then the table's own solid-fraction profiles across x, y and z (exact slab volumes, bins of 1 µm
     or 4 voxels) are compared with the voxels' (:func:`density_check`): slabs where the table exceeds
     the voxels by more than ``FIT_TOLERANCE`` × the voxel fraction + ``DENSITY_SLACK`` add one line to
     ``meta["warnings"]``. Returns the table and the meta entries ``n_merged``, ``table_density_max``,
-    ``voxel_density_max``, ``density_excess_max``, ``density_excess_axis``, ``warnings``.
+    ``voxel_density_max``, ``density_excess_max``, ``density_excess_axis``, ``thickness_offset_um``,
+    ``warnings``.
     """
     from ._junctions import fit_ratio as _fit_ratio
 
@@ -43,6 +97,10 @@ def physical_fit(table, acc, labels, grid, zero, vs, origin_um, shape):
         merged = (ratio > 1.0 + FIT_TOLERANCE).astype(np.int8)
         big = merged == 1
         cols["radius"] = np.where(big, np.sqrt(cols["volume_um3"] / (np.pi * cols["thickness"])), cols["radius"])
+    offset = None
+    if shape == "platelet" and n and solid_volume_um3 is not None and np.isfinite(solid_volume_um3):
+        offset = thickness_offset_um(cols["radius"], cols["thickness"], solid_volume_um3)
+        cols["thickness"] = np.maximum(cols["thickness"] - offset, MIN_THICKNESS_SHARE * cols["thickness"])
     cols["fit_ratio"] = ratio
     cols["merged"] = merged
     out = ParticleTable(cols, meta=dict(table.meta))
@@ -56,7 +114,7 @@ def physical_fit(table, acc, labels, grid, zero, vs, origin_um, shape):
         warnings.append(check["warning"])
     meta = {"n_merged": int(merged.sum()), "table_density_max": check["table_density_max"],
             "voxel_density_max": check["voxel_density_max"], "density_excess_max": check["density_excess_max"],
-            "density_excess_axis": check["axis"], "warnings": warnings}
+            "density_excess_axis": check["axis"], "thickness_offset_um": offset, "warnings": warnings}
     return out, meta
 
 

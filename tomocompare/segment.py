@@ -117,7 +117,9 @@ class SegmentResult:
         ``volume_um3``, ``touches_edge`` (0/1), ``fit_ratio`` (equivalent cylinder volume /
         voxel volume) and ``merged`` (0/1: not one whole disk — platelets left merged, or one
         missing a part; its radius is reduced so that
-        the cylinder holds the region's volume).
+        the cylinder holds the region's volume). Platelet thicknesses are corrected for the
+        threshold's shift of their faces, so that the cylinders hold the grey values' solid
+        volume (:mod:`tomocompare._physical_fit`; ``meta["thickness_offset_um"]``).
     threshold : float
         Global threshold in raw grey units (solid ``>=``, as ImageJ).
     meta : dict
@@ -519,14 +521,20 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
             quartic.add(labels[core], [s.start for s in core])
     table = moments_table(facc, voxel_size_um=vs, origin_um=volume.origin_um, shape_zyx=shape_zyx,
                           particle_shape=shape, quartic=quartic)
-    table, fit_meta = physical_fit(table, facc, labels, fgrid, zero, vs, volume.origin_um, shape)
     timings["measure_s"] = time.perf_counter() - t0
 
-    # 7: solid fraction from the grey values (partial volume), the labels telling where b and f lie
+    # 7: solid fraction from the grey values (partial volume), the labels telling where b and f lie;
+    # the fit takes the solid volume from it (the threshold's shift of the platelets' faces)
     t0 = time.perf_counter()
     levels = grey_levels(data, labels, mean_grey=stats["mean"],
                          progress_bar=lambda it: _progress(it, desc="grey levels", unit="slab", disable=disable))
     timings["grey_levels_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    phi = levels["volume_fraction"]
+    table, fit_meta = physical_fit(table, facc, labels, fgrid, zero, vs, volume.origin_um, shape,
+                                   solid_volume_um3=None if phi is None else
+                                   phi * float(np.prod(np.asarray(shape_zyx) * np.asarray(vs))))
+    timings["measure_s"] += time.perf_counter() - t0
     timings["total_s"] = time.perf_counter() - t_start
     lab = None  # release the first-pass labels (the closure above is done with them)
     meta = {"source": source, "threshold_method": thr_arg if isinstance(thr_arg, str) else "value",
