@@ -38,6 +38,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import subprocess
 import sys
 import tempfile
@@ -288,7 +289,7 @@ def _f(v, fmt):
 
 def _page(rows, total, quick, rerun=None, argv=None):
     mach = machine()
-    cmd = " ".join(["python benchmarks/bench_roundtrip.py", *(argv if argv is not None else
+    cmd = shlex.join(["python", "benchmarks/bench_roundtrip.py", *(argv if argv is not None else
                     ["--json", "benchmarks/results_roundtrip.json", "--page", "benchmarks/results_roundtrip.md"]
                     + (["--quick"] if quick else []))])
     lines = ["# Round trip on the model's own walls: jam frame → voxelize → image → segment", "",
@@ -298,6 +299,7 @@ def _page(rows, total, quick, rerun=None, argv=None):
              f"in the same run{'; ' + rerun if rerun else ''}.", "",
              __doc__.split("\n\n")[1].replace("\n", " "), "",
              __doc__.split("\n\n")[2].replace("\n", " "), "",
+             __doc__.split("\n\n")[3].replace("\n", " "), "",
              "| wall | voxel µm | setting | true/found | recall | precision | normal med / p90 ° | "
              "radius err | density RMS | max density true / found | merged | segment s (junctions s) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
