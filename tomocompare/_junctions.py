@@ -51,7 +51,8 @@ from analysis import njit
 import numpy as np
 
 from ._pieces import (MERGE_FIT_RATIO, SPLIT_FIT_RATIO, SPLIT_THICKNESS, absorb_slivers, coplanar_union_ratio,
-                      disk_axes, dissolve_fragments, fit_ratio, piece_cov, piece_moments, typical_thickness)
+                      disk_axes, dissolve_fragments, fit_ratio, piece_cov, piece_moments, smallest_piece_voxels,
+                      typical_thickness)
 from ._stacks import split_merged_pieces
 
 __all__ = ["fit_ratio", "local_normals", "orientation_regions", "split_at_junctions", "absorb_slivers", "SPLIT_FIT_RATIO",
@@ -364,8 +365,7 @@ def split_at_junctions(labels, den, acc, *, voxel_size_um, thickness_um, min_siz
     """
     vs = np.asarray(voxel_size_um, np.float64)
     n = acc.n
-    # smallest piece: a disk of radius t (a platelet piece is wider than it is thick)
-    min_piece = max(int(min_size), int(np.pi * thickness_um**3 / float(np.prod(vs))))
+    min_piece = smallest_piece_voxels(min_size, thickness_um, vs)
     n_absorbed = absorb_slivers(labels, acc, max_voxels=min_piece, voxel_size_um=vs,
                                 min_extent_um=MIN_SHEET_EXTENT * thickness_um)
     slab = typical_thickness(acc, vs, min_size)  # the segmented slab: t widened by the blur

@@ -17,9 +17,13 @@ blurred), but each part continues a neighbour's slab. So, for each such region, 
 2. a neighbour's claim is refused when the neighbour would become thicker than ``SPLIT_THICKNESS`` platelet
    thicknesses (a platelet stacked on it) or a worse disk (fit ratio above the larger of its own and
    ``MERGE_FIT_RATIO``);
-3. when the claims left take at least ``MIN_CLAIMED`` of the region, they are given; what is left keeps the
-   region's label, its connected parts below the minimum size going to the nearest region. Otherwise the
-   region is mostly its own — a platelet that lost a part to a neighbour, flagged ``merged`` later — and is left.
+3. when the claims left take at least ``MIN_CLAIMED`` of the region, they are given; what is left is cut into
+   its connected parts (26-connected): a particle is one connected solid, so the largest part keeps the
+   region's label, every other part at least as large as the smallest platelet piece
+   (:func:`tomocompare._pieces.smallest_piece_voxels`: a disk of radius and thickness t) becomes a region of
+   its own (a small platelet that the mixture held beside the parts it gave back), and smaller parts go to the
+   nearest region. Otherwise the region is mostly its own — a platelet that lost a part to a neighbour, flagged
+   ``merged`` later — and is left.
 
 Decided from the moments of all regions and each candidate's box, so the chunked and the whole-volume pipelines
 agree. Cost: one pass for the touching pairs (:func:`tomocompare._pieces.touching_pairs`) and a few passes over the
@@ -31,7 +35,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._pieces import MERGE_FIT_RATIO, SPLIT_THICKNESS, fit_ratio, touching_pairs
+from ._pieces import MERGE_FIT_RATIO, SPLIT_THICKNESS, fit_ratio, smallest_piece_voxels, touching_pairs
 
 __all__ = ["split_mixtures", "MIX_FIT_RATIO", "PLANE_MARGIN", "MIN_CLAIMED"]
 
@@ -64,7 +68,8 @@ def split_mixtures(labels, acc, grid, zero, *, voxel_size_um, thickness_um, min_
     Parameters
     ----------
     labels : uint32 array-like (nz, ny, nx)
-        Labels 1..n (numpy or memmap), modified in place; no label is added.
+        Labels 1..n (numpy or memmap), modified in place; detached parts of a split region take new labels
+        n+1, ...
     acc : tomocompare._regions.MomentAccumulator
         Moments of ``labels`` (not updated: recompute them after).
     grid : tomocompare._chunked.BlockGrid
@@ -79,26 +84,29 @@ def split_mixtures(labels, acc, grid, zero, *, voxel_size_um, thickness_um, min_
 
     Returns
     -------
-    dict
-        ``n_mixture_candidates`` (regions with fit ratio above ``MIX_FIT_RATIO``), ``n_mixtures_split`` (those
-        given away) and ``n_mixture_voxels`` (voxels that changed label).
+    (int, dict)
+        The new number of labels, and ``n_mixture_candidates`` (regions with fit ratio above ``MIX_FIT_RATIO``),
+        ``n_mixtures_split`` (those given away), ``n_mixture_voxels`` (voxels that changed label) and
+        ``n_mixture_parts`` (detached parts that became regions of their own).
     """
     from scipy import ndimage as ndi
 
     vs = np.asarray(voxel_size_um, np.float64)
     n = acc.n
-    info = {"n_mixture_candidates": 0, "n_mixtures_split": 0, "n_mixture_voxels": 0}
+    info = {"n_mixture_candidates": 0, "n_mixtures_split": 0, "n_mixture_voxels": 0, "n_mixture_parts": 0}
     ids = np.nonzero(acc.count >= min_size)[0]
     ids = ids[ids > 0]
     if ids.size == 0:
-        return info
+        return n, info
     cov = acc.covariance_um2(vs)
     ratio = np.zeros(n + 1)
     ratio[ids] = fit_ratio(acc.count[ids], cov[ids], float(np.prod(vs)))
     cand = ids[ratio[ids] > MIX_FIT_RATIO]
     info["n_mixture_candidates"] = int(cand.size)
     if cand.size == 0:
-        return info
+        return n, info
+    min_part = smallest_piece_voxels(min_size, thickness_um, vs)
+    n_new = n
     w, v = np.linalg.eigh(cov)
     nrm = v[:, :, 0]
     half = 0.5 * np.maximum(np.sqrt(12.0 * np.maximum(w[:, 0], 0.0)), thickness_um)
@@ -136,10 +144,17 @@ def split_mixtures(labels, acc, grid, zero, *, voxel_size_um, thickness_um, min_
             continue
         new = np.zeros(region.shape, np.int64)
         new[idx] = np.where(to > 0, to, lab_id)
-        rest, n_rest = ndi.label(new == lab_id)
+        rest, n_rest = ndi.label(new == lab_id, structure=np.ones((3, 3, 3), bool))
         if n_rest:
-            small = np.bincount(rest.ravel(), minlength=n_rest + 1) < min_size
-            small[0] = False
+            size = np.bincount(rest.ravel(), minlength=n_rest + 1)
+            size[0] = 0
+            big = int(np.argmax(size))
+            small = size < min_part
+            small[0] = small[big] = False
+            for part in np.nonzero((size >= min_part) & (np.arange(n_rest + 1) != big))[0]:
+                n_new += 1  # a detached part as large as a platelet piece: a region of its own
+                new[rest == part] = n_new
+                info["n_mixture_parts"] += 1
             drop = small[rest]
             if drop.any():  # the region's small leftovers go to the nearest region
                 keep = np.where(region, np.where(drop, 0, new), lab_box)
@@ -150,4 +165,4 @@ def split_mixtures(labels, acc, grid, zero, *, voxel_size_um, thickness_um, min_
         labels[box] = out
         info["n_mixtures_split"] += 1
         info["n_mixture_voxels"] += int((new[region] != lab_id).sum())
-    return info
+    return n_new, info

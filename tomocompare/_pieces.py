@@ -12,7 +12,7 @@ import numpy as np
 
 __all__ = ["fit_ratio", "piece_moments", "piece_cov", "thick_and_ratio", "dissolve_fragments", "absorb_slivers",
            "keep_pieces", "fill_from_nearest", "typical_thickness", "disk_axes", "coplanar_union_ratio", "touching_pairs",
-           "merge_fragments",
+           "merge_fragments", "smallest_piece_voxels",
            "SPLIT_FIT_RATIO", "SPLIT_THICKNESS", "MERGE_FIT_RATIO"]
 
 #: Regions whose equivalent cylinder exceeds their voxel volume by this factor are split.
@@ -22,6 +22,12 @@ SPLIT_THICKNESS = 1.4
 #: Pieces are merged only when their union's equivalent cylinder is within this factor of its voxels
 #: (two halves of a disk of radius R crossed by a platelet of thickness t: ≈ 1 / (1 − 2t/(πR))).
 MERGE_FIT_RATIO = 1.3
+
+
+def smallest_piece_voxels(min_size, thickness_um, voxel_size_um) -> int:
+    """Smallest piece of a platelet that may stand as a region, voxels: a disk of radius and thickness
+    ``thickness_um`` (a platelet is wider than it is thick), and at least ``min_size``."""
+    return max(int(min_size), int(np.pi * thickness_um**3 / float(np.prod(np.asarray(voxel_size_um, float)))))
 
 
 def fit_ratio(count, cov_um2, voxel_volume_um3):
@@ -112,13 +118,15 @@ def keep_pieces(pieces, keep, region, vs):
     return fill_from_nearest(lut[pieces], region, vs), int(keep.sum())
 
 
-def absorb_slivers(labels, acc, *, max_voxels, voxel_size_um, min_extent_um):
+def absorb_slivers(labels, acc, *, max_voxels, voxel_size_um, min_extent_um, keep_small_disks=False):
     """Slivers that touch another region join the one they touch most (in place).
 
     Cuts leave slivers (a band of a contact, the wedge between two tilted faces) that are no
     platelet: regions below ``max_voxels``, and, below 4 × ``max_voxels``, strips (second extent,
     sqrt(12 × middle covariance eigenvalue), below ``min_extent_um``) and regions that are no disk
-    (:func:`fit_ratio` above ``MERGE_FIT_RATIO``: a wedge). Regions touching the volume's
+    (:func:`fit_ratio` above ``MERGE_FIT_RATIO``: a wedge). With ``keep_small_disks``, regions below
+    ``max_voxels`` that are neither strips nor wedges stay (a small platelet: after the splits, a
+    region is a whole small disk rather than a piece of one). Regions touching the volume's
     faces are left (a platelet cut by the field of view). ``labels`` is modified and ``acc``
     (:class:`tomocompare._regions.MomentAccumulator`) updated (moments are additive). Returns the
     number of regions absorbed.
@@ -132,7 +140,8 @@ def absorb_slivers(labels, acc, *, max_voxels, voxel_size_um, min_extent_um):
     inner = np.all((acc.bbmin[ids] > 0) & (acc.bbmax[ids] < shape - 1), axis=1)
     cov = acc.covariance_um2(voxel_size_um)[ids]
     ratio = fit_ratio(acc.count[ids], cov, float(np.prod(voxel_size_um)))
-    small = ids[inner & ((acc.count[ids] < max_voxels) | (ext < min_extent_um) | (ratio > MERGE_FIT_RATIO))]
+    tiny = (acc.count[ids] < max_voxels) & (not keep_small_disks)
+    small = ids[inner & (tiny | (ext < min_extent_um) | (ratio > MERGE_FIT_RATIO))]
     done = 0
     for s in small[np.argsort(acc.count[small], kind="stable")]:
         if acc.count[s] == 0:

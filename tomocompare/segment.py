@@ -69,10 +69,10 @@ from ._budget import check_scratch, plan_blocks
 from ._chunked import BlockGrid, Scratch, apply_lut_blocks, grow_labels_blocks, label_blocks
 from ._partial_volume import grey_levels
 from ._regions import MomentAccumulator, QuarticAccumulator, moments_table
-from ._junctions import MERGE_ANGLE_DEG, split_at_junctions
+from ._junctions import MERGE_ANGLE_DEG, MIN_SHEET_EXTENT, split_at_junctions
 from ._mixtures import split_mixtures
 from ._physical_fit import DENSITY_SLACK, FIT_TOLERANCE, physical_fit
-from ._pieces import merge_fragments, typical_thickness
+from ._pieces import absorb_slivers, merge_fragments, smallest_piece_voxels, typical_thickness
 from ._segment_options import (DEFAULT_SEPARATION, DEFAULT_THRESHOLD, DENOISE_METHODS, SEPARATIONS, THRESHOLD_METHODS,
                                check_options)
 from ._separation import (DIP_KAPPA, DIP_Z, FaceTensorAccumulator, curvature_noise, dip_classes, distance_watershed,
@@ -482,8 +482,9 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
                 acc_x = MomentAccumulator(n)
                 for core in solid:
                     acc_x.add(final_src[core], [s.start for s in core])
-                junction_info.update(split_mixtures(final_src, acc_x, grid, empty, voxel_size_um=vs,
-                                                    thickness_um=t_split, min_size=min_size))
+                n, mix_info = split_mixtures(final_src, acc_x, grid, empty, voxel_size_um=vs, thickness_um=t_split,
+                                             min_size=min_size)
+                junction_info.update(mix_info)
                 # parts of one platelet left in different regions (cut apart by a dip, or by the splits of two
                 # regions) are joined again
                 acc_m = MomentAccumulator(n)
@@ -491,6 +492,11 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
                     acc_m.add(final_src[core], [s.start for s in core])
                 junction_info["n_fragments_merged"] = merge_fragments(
                     final_src, acc_m, grid, empty, voxel_size_um=vs, thickness_um=t_split, max_angle_deg=MERGE_ANGLE_DEG)
+                # the strips and wedges the last steps left join the region they touch most, as those before the
+                # split did (small disks stay: small platelets)
+                junction_info["n_slivers_absorbed"] += absorb_slivers(
+                    final_src, acc_m, max_voxels=smallest_piece_voxels(min_size, t_split, vs), voxel_size_um=vs,
+                    min_extent_um=MIN_SHEET_EXTENT * t_split, keep_small_disks=True)
             timings["junctions_s"] = time.perf_counter() - t_j
     timings["separation_s"] = time.perf_counter() - t0
     del den_all

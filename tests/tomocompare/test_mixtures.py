@@ -30,8 +30,8 @@ def _labels(rows, box):
 def _run(lab, chunks=None):
     acc = MomentAccumulator(int(lab.max())).add(lab)
     grid = BlockGrid(lab.shape, chunks)
-    info = split_mixtures(lab, acc, grid, np.zeros(grid.n_blocks, bool), voxel_size_um=(VS,) * 3, thickness_um=T,
-                          min_size=64)
+    _, info = split_mixtures(lab, acc, grid, np.zeros(grid.n_blocks, bool), voxel_size_um=(VS,) * 3, thickness_um=T,
+                             min_size=64)
     return info
 
 
