@@ -118,15 +118,13 @@ def keep_pieces(pieces, keep, region, vs):
     return fill_from_nearest(lut[pieces], region, vs), int(keep.sum())
 
 
-def absorb_slivers(labels, acc, *, max_voxels, voxel_size_um, min_extent_um, keep_small_disks=False):
+def absorb_slivers(labels, acc, *, max_voxels, voxel_size_um, min_extent_um):
     """Slivers that touch another region join the one they touch most (in place).
 
     Cuts leave slivers (a band of a contact, the wedge between two tilted faces) that are no
     platelet: regions below ``max_voxels``, and, below 4 × ``max_voxels``, strips (second extent,
     sqrt(12 × middle covariance eigenvalue), below ``min_extent_um``) and regions that are no disk
-    (:func:`fit_ratio` above ``MERGE_FIT_RATIO``: a wedge). With ``keep_small_disks``, regions below
-    ``max_voxels`` that are neither strips nor wedges stay (a small platelet: after the splits, a
-    region is a whole small disk rather than a piece of one). Regions touching the volume's
+    (:func:`fit_ratio` above ``MERGE_FIT_RATIO``: a wedge). Regions touching the volume's
     faces are left (a platelet cut by the field of view). ``labels`` is modified and ``acc``
     (:class:`tomocompare._regions.MomentAccumulator`) updated (moments are additive). Returns the
     number of regions absorbed.
@@ -140,8 +138,7 @@ def absorb_slivers(labels, acc, *, max_voxels, voxel_size_um, min_extent_um, kee
     inner = np.all((acc.bbmin[ids] > 0) & (acc.bbmax[ids] < shape - 1), axis=1)
     cov = acc.covariance_um2(voxel_size_um)[ids]
     ratio = fit_ratio(acc.count[ids], cov, float(np.prod(voxel_size_um)))
-    tiny = (acc.count[ids] < max_voxels) & (not keep_small_disks)
-    small = ids[inner & (tiny | (ext < min_extent_um) | (ratio > MERGE_FIT_RATIO))]
+    small = ids[inner & ((acc.count[ids] < max_voxels) | (ext < min_extent_um) | (ratio > MERGE_FIT_RATIO))]
     done = 0
     for s in small[np.argsort(acc.count[small], kind="stable")]:
         if acc.count[s] == 0:

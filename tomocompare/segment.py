@@ -492,11 +492,11 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
                     acc_m.add(final_src[core], [s.start for s in core])
                 junction_info["n_fragments_merged"] = merge_fragments(
                     final_src, acc_m, grid, empty, voxel_size_um=vs, thickness_um=t_split, max_angle_deg=MERGE_ANGLE_DEG)
-                # the strips and wedges the last steps left join the region they touch most, as those before the
-                # split did (small disks stay: small platelets)
+                # the slivers the last steps left (regions smaller than the smallest platelet piece, strips, wedges)
+                # join the region they touch most, as those before the junction split did
                 junction_info["n_slivers_absorbed"] += absorb_slivers(
                     final_src, acc_m, max_voxels=smallest_piece_voxels(min_size, t_split, vs), voxel_size_um=vs,
-                    min_extent_um=MIN_SHEET_EXTENT * t_split, keep_small_disks=True)
+                    min_extent_um=MIN_SHEET_EXTENT * t_split)
             timings["junctions_s"] = time.perf_counter() - t_j
     timings["separation_s"] = time.perf_counter() - t0
     del den_all
