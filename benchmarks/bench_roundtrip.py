@@ -139,7 +139,8 @@ def _row(label, setting, vs, psf, imaged, img, table, found, dt, junctions_s, n_
                snr=SNR, shape=list(img.shape), time_s=dt, junctions_s=junctions_s, error=1.0 - m["recall"],
                error_metric="1 - recall", **{k: v for k, v in m.items() if k != "pairs"},
                density_rms=d["rms"] if d else None, density_max_true=d["max_true"] if d else None,
-               density_max_found=d["max_found"] if d else None, n_merged=n_merged, warnings=warnings)
+               density_max_found=d["max_found"] if d else None, n_merged=n_merged, warnings=warnings,
+               commit=machine()["commit"])
     dens = f"rms {d['rms']:.3f} max {d['max_found']:.2f}" if d else "(cube of the wall)"
     print(f"{label} {vs:g} µm {setting:9s} R {m['recall']:.3f} P {m['precision']:.3f} "
           f"n {m['n_true']}/{m['n_found']} normal {m['normal_err_median_deg']:.2f}° "
@@ -270,7 +271,7 @@ def main(argv=None):
                  f"{', '.join(f'{v:g}' for v in sorted({k[1] for k in done}, reverse=True))} µm"
                  f"{' (settings ' + ', '.join(args.setting) + ')' if args.setting else ''} rerun with "
                  f"{'`--only`/`--run-dir`' if args.run_dir else '`--only`'} at commit {machine()['commit']}, the others from commit "
-                 f"{before.get('machine', {}).get('commit', '?')}")
+                 f"{', '.join(sorted({r.get('commit') or before.get('machine', {}).get('commit', '?') for r in old}))}")
         rows = old + rows
         order = [f[0] for f in FRAMES] + [spec.partition("=")[0] for spec in args.run_dir]
         rows.sort(key=lambda r: order.index(r["case"]) if r["case"] in order else len(order))
