@@ -1,6 +1,7 @@
-"""tomocompare._mixtures.split_mixtures: a region holding parts of two platelets at 15° gives them back.
+"""tomocompare._mixtures.split_mixtures: a region holding parts of two platelets at 15° gives them back; the
+detached parts it leaves become regions of their own; the smallest platelet piece.
 
-Ground truth: two platelets built here, labelled from their exact voxelization (tomocompare.voxelize, labels
+Ground truth: platelets built here, labelled from their exact voxelization (tomocompare.voxelize, labels
 mode); the mixture is made by relabelling the voxels near their contact. Every reference is the true labelling.
 """
 
@@ -9,7 +10,7 @@ import numpy as np
 from analysis import ParticleTable
 from tomocompare._chunked import BlockGrid
 from tomocompare._mixtures import MIX_FIT_RATIO, split_mixtures
-from tomocompare._pieces import fit_ratio
+from tomocompare._pieces import fit_ratio, smallest_piece_voxels
 from tomocompare._regions import MomentAccumulator
 from tomocompare.voxelize import voxelize
 
@@ -78,3 +79,34 @@ def test_the_rim_of_a_platelet_against_a_face_is_left_to_its_platelet():
     info = _run(lab)
     assert info["n_mixture_candidates"] == 1 and info["n_mixtures_split"] == 0
     np.testing.assert_array_equal(lab, before)
+
+
+def test_detached_parts_left_by_a_split_mixture_become_regions_of_their_own():
+    # one label holds a band across platelet 1 (coplanar with its rest, within its reach) and two small platelets
+    # lying 1.5 µm above it (not in its slab): the band goes back to platelet 1, and the two small platelets,
+    # apart from each other, become one region each (a particle is one connected solid; each is larger than a
+    # platelet piece, a disk of radius and thickness T: 393 voxels)
+    box = (0.0, 6.0, 0.0, 4.5, 0.0, 4.0)
+    true = _labels([(2.5, 2.0, 1.5, 2.0, 0, 0, 1), (4.0, 1.2, 3.0, 0.7, 0, 0, 1), (4.0, 3.2, 3.0, 0.55, 0, 0, 1)], box)
+    lab = true.copy()
+    z, y, x = np.nonzero(lab == 1)
+    band = (x * VS > 3.0) & (x * VS < 4.0)
+    lab[z[band], y[band], x[band]] = 3
+    lab[true == 2] = 3
+    lab[true == 3] = 3
+    assert _ratio(lab, 3) > MIX_FIT_RATIO
+    acc = MomentAccumulator(int(lab.max())).add(lab)
+    grid = BlockGrid(lab.shape, None)
+    n, info = split_mixtures(lab, acc, grid, np.zeros(grid.n_blocks, bool), voxel_size_um=(VS,) * 3,
+                             thickness_um=T, min_size=64)
+    assert info["n_mixtures_split"] == 1 and info["n_mixture_parts"] == 1 and n == 4
+    np.testing.assert_array_equal(lab == 1, true == 1)  # the rim is back
+    np.testing.assert_array_equal(lab == 3, true == 2)  # the larger detached platelet keeps the label
+    np.testing.assert_array_equal(lab == 4, true == 3)  # the other is a region of its own
+
+
+def test_the_smallest_platelet_piece_is_a_disk_of_radius_and_thickness_t():
+    # π t³ / voxel volume: t = 0.5 µm at 0.1 µm voxels, 392.7 voxels; never below min_size
+    assert smallest_piece_voxels(64, T, (VS,) * 3) == int(np.pi * T**3 / VS**3) == 392
+    assert smallest_piece_voxels(1000, T, (VS,) * 3) == 1000
+    assert smallest_piece_voxels(1, 1.0, (0.25, 0.25, 0.25)) == int(np.pi / 0.25**3)
