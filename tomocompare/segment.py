@@ -18,14 +18,18 @@ Pipeline (each step a private module, run block by block with halos):
    value dips along the local normal + thickness cuts along the particle normal, then
    growth back over the cuts; then regions that are not one disk are split where the local
    sheet normal jumps, :mod:`tomocompare._junctions`; regions left mixing parts of platelets at small angles
-   give their voxels to the neighbours whose slabs hold them, :mod:`tomocompare._mixtures`; and touching parts
-   of one disk left in different regions are joined, :func:`tomocompare._pieces.merge_fragments`),
+   give their voxels to the neighbours whose slabs hold them (their detached remains as large as a platelet
+   piece become regions of their own), :mod:`tomocompare._mixtures`; touching parts of one disk left in
+   different regions are joined, :func:`tomocompare._pieces.merge_fragments`; and the slivers these steps
+   left join the region they touch most, :func:`tomocompare._pieces.absorb_slivers`),
    ``"watershed"`` (plain distance-map watershed, whole volume only; the default for cubes) or ``"none"``
    (connected components);
 5. clean-up: enclosed holes filled, components below ``min_size_voxels`` dropped;
 6. per-label moments in one pass (:mod:`tomocompare._regions`) → table; a platelet region whose
    moment cylinder exceeds its voxels by more than ``FIT_TOLERANCE`` is flagged ``merged`` and
-   shrunk to its volume, and the table's density profile is checked against the voxels'.
+   shrunk to its volume; after the grey levels (7), the platelets' thickness is corrected for the
+   threshold's shift of their faces (:mod:`tomocompare._physical_fit`), and the table's density profile
+   is checked against the voxels'.
 
 With ``chunks`` the stack is processed in blocks (:mod:`tomocompare._chunked`): the labels
 and the table are identical to the whole-volume result (tested), and a lazy (dask/zarr/
