@@ -131,6 +131,10 @@ def _settings(label, vs):
         yield "baseline", {"junctions": False}
 
 
+#: the commit whose code runs (read once, at the start: commits made while a run goes on do not change it)
+_COMMIT = [None]
+
+
 def _row(label, setting, vs, psf, imaged, img, table, found, dt, junctions_s, n_merged, warnings, crop):
     """One result row: the found table scored against the true one (and printed)."""
     m = match_tables(table, found, box_um=imaged)
@@ -140,7 +144,7 @@ def _row(label, setting, vs, psf, imaged, img, table, found, dt, junctions_s, n_
                error_metric="1 - recall", **{k: v for k, v in m.items() if k != "pairs"},
                density_rms=d["rms"] if d else None, density_max_true=d["max_true"] if d else None,
                density_max_found=d["max_found"] if d else None, n_merged=n_merged, warnings=warnings,
-               commit=machine()["commit"])
+               commit=_COMMIT[0])
     dens = f"rms {d['rms']:.3f} max {d['max_found']:.2f}" if d else "(cube of the wall)"
     print(f"{label} {vs:g} µm {setting:9s} R {m['recall']:.3f} P {m['precision']:.3f} "
           f"n {m['n_true']}/{m['n_found']} normal {m['normal_err_median_deg']:.2f}° "
@@ -212,6 +216,7 @@ def main(argv=None):
     if args.voxel:
         settings = [s for s in settings if s[0] in args.voxel]
     rows = []
+    _COMMIT[0] = machine()["commit"]
     t_all = time.perf_counter()
     _warm_up()
     with tempfile.TemporaryDirectory() as tmp:
@@ -270,7 +275,7 @@ def main(argv=None):
         rerun = (f"the rows of {', '.join(sorted({k[0] for k in done}))} at "
                  f"{', '.join(f'{v:g}' for v in sorted({k[1] for k in done}, reverse=True))} µm"
                  f"{' (settings ' + ', '.join(args.setting) + ')' if args.setting else ''} rerun with "
-                 f"{'`--only`/`--run-dir`' if args.run_dir else '`--only`'} at commit {machine()['commit']}, the others from commit "
+                 f"{'`--only`/`--run-dir`' if args.run_dir else '`--only`'} at commit {_COMMIT[0]}, the others from commit "
                  f"{', '.join(sorted({r.get('commit') or before.get('machine', {}).get('commit', '?') for r in old}))}")
         rows = old + rows
         order = [f[0] for f in FRAMES] + [spec.partition("=")[0] for spec in args.run_dir]
@@ -296,7 +301,7 @@ def _page(rows, total, quick, rerun=None, argv=None):
     lines = ["# Round trip on the model's own walls: jam frame → voxelize → image → segment", "",
              f"Command: `nice -n 19 {cmd}` (total {total:.0f} s, "
              f"simulations included). Machine: {mach['cores']} cores, {mach['cpu']}, Python {mach['python']}, "
-             f"commit {mach['commit']}; shared with other jobs, so times are inflated; all settings of a wall ran "
+             f"commit {_COMMIT[0] or mach['commit']}; shared with other jobs, so times are inflated; all settings of a wall ran "
              f"in the same run{'; ' + rerun if rerun else ''}.", "",
              __doc__.split("\n\n")[1].replace("\n", " "), "",
              __doc__.split("\n\n")[2].replace("\n", " "), "",
