@@ -12,7 +12,7 @@ import numpy as np
 
 __all__ = ["fit_ratio", "piece_moments", "piece_cov", "thick_and_ratio", "dissolve_fragments", "absorb_slivers",
            "keep_pieces", "fill_from_nearest", "typical_thickness", "disk_axes", "coplanar_union_ratio", "touching_pairs",
-           "merge_fragments",
+           "merge_fragments", "smallest_piece_voxels",
            "SPLIT_FIT_RATIO", "SPLIT_THICKNESS", "MERGE_FIT_RATIO"]
 
 #: Regions whose equivalent cylinder exceeds their voxel volume by this factor are split.
@@ -22,6 +22,12 @@ SPLIT_THICKNESS = 1.4
 #: Pieces are merged only when their union's equivalent cylinder is within this factor of its voxels
 #: (two halves of a disk of radius R crossed by a platelet of thickness t: ≈ 1 / (1 − 2t/(πR))).
 MERGE_FIT_RATIO = 1.3
+
+
+def smallest_piece_voxels(min_size, thickness_um, voxel_size_um) -> int:
+    """Smallest piece of a platelet that may stand as a region, voxels: a disk of radius and thickness
+    ``thickness_um`` (a platelet is wider than it is thick), and at least ``min_size``."""
+    return max(int(min_size), int(np.pi * thickness_um**3 / float(np.prod(np.asarray(voxel_size_um, float)))))
 
 
 def fit_ratio(count, cov_um2, voxel_volume_um3):

@@ -18,14 +18,18 @@ Pipeline (each step a private module, run block by block with halos):
    value dips along the local normal + thickness cuts along the particle normal, then
    growth back over the cuts; then regions that are not one disk are split where the local
    sheet normal jumps, :mod:`tomocompare._junctions`; regions left mixing parts of platelets at small angles
-   give their voxels to the neighbours whose slabs hold them, :mod:`tomocompare._mixtures`; and touching parts
-   of one disk left in different regions are joined, :func:`tomocompare._pieces.merge_fragments`),
+   give their voxels to the neighbours whose slabs hold them (their detached remains as large as a platelet
+   piece become regions of their own), :mod:`tomocompare._mixtures`; touching parts of one disk left in
+   different regions are joined, :func:`tomocompare._pieces.merge_fragments`; and the slivers these steps
+   left join the region they touch most, :func:`tomocompare._pieces.absorb_slivers`),
    ``"watershed"`` (plain distance-map watershed, whole volume only; the default for cubes) or ``"none"``
    (connected components);
 5. clean-up: enclosed holes filled, components below ``min_size_voxels`` dropped;
 6. per-label moments in one pass (:mod:`tomocompare._regions`) → table; a platelet region whose
    moment cylinder exceeds its voxels by more than ``FIT_TOLERANCE`` is flagged ``merged`` and
-   shrunk to its volume, and the table's density profile is checked against the voxels'.
+   shrunk to its volume; after the grey levels (7), the platelets' thickness is corrected for the
+   threshold's shift of their faces (:mod:`tomocompare._physical_fit`), and the table's density profile
+   is checked against the voxels'.
 
 With ``chunks`` the stack is processed in blocks (:mod:`tomocompare._chunked`): the labels
 and the table are identical to the whole-volume result (tested), and a lazy (dask/zarr/
@@ -69,10 +73,10 @@ from ._budget import check_scratch, plan_blocks
 from ._chunked import BlockGrid, Scratch, apply_lut_blocks, grow_labels_blocks, label_blocks
 from ._partial_volume import grey_levels
 from ._regions import MomentAccumulator, QuarticAccumulator, moments_table
-from ._junctions import MERGE_ANGLE_DEG, split_at_junctions
+from ._junctions import MERGE_ANGLE_DEG, MIN_SHEET_EXTENT, split_at_junctions
 from ._mixtures import split_mixtures
 from ._physical_fit import DENSITY_SLACK, FIT_TOLERANCE, physical_fit
-from ._pieces import merge_fragments, typical_thickness
+from ._pieces import absorb_slivers, merge_fragments, smallest_piece_voxels, typical_thickness
 from ._segment_options import (DEFAULT_SEPARATION, DEFAULT_THRESHOLD, DENOISE_METHODS, SEPARATIONS, THRESHOLD_METHODS,
                                check_options)
 from ._separation import (DIP_KAPPA, DIP_Z, FaceTensorAccumulator, curvature_noise, dip_classes, distance_watershed,
@@ -117,7 +121,9 @@ class SegmentResult:
         ``volume_um3``, ``touches_edge`` (0/1), ``fit_ratio`` (equivalent cylinder volume /
         voxel volume) and ``merged`` (0/1: not one whole disk — platelets left merged, or one
         missing a part; its radius is reduced so that
-        the cylinder holds the region's volume).
+        the cylinder holds the region's volume). Platelet thicknesses are corrected for the
+        threshold's shift of their faces, so that the cylinders hold the grey values' solid
+        volume (:mod:`tomocompare._physical_fit`; ``meta["thickness_offset_um"]``).
     threshold : float
         Global threshold in raw grey units (solid ``>=``, as ImageJ).
     meta : dict
@@ -480,8 +486,9 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
                 acc_x = MomentAccumulator(n)
                 for core in solid:
                     acc_x.add(final_src[core], [s.start for s in core])
-                junction_info.update(split_mixtures(final_src, acc_x, grid, empty, voxel_size_um=vs,
-                                                    thickness_um=t_split, min_size=min_size))
+                n, mix_info = split_mixtures(final_src, acc_x, grid, empty, voxel_size_um=vs, thickness_um=t_split,
+                                             min_size=min_size)
+                junction_info.update(mix_info)
                 # parts of one platelet left in different regions (cut apart by a dip, or by the splits of two
                 # regions) are joined again
                 acc_m = MomentAccumulator(n)
@@ -489,6 +496,11 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
                     acc_m.add(final_src[core], [s.start for s in core])
                 junction_info["n_fragments_merged"] = merge_fragments(
                     final_src, acc_m, grid, empty, voxel_size_um=vs, thickness_um=t_split, max_angle_deg=MERGE_ANGLE_DEG)
+                # the slivers the last steps left (regions smaller than the smallest platelet piece, strips, wedges)
+                # join the region they touch most, as those before the junction split did
+                junction_info["n_slivers_absorbed"] += absorb_slivers(
+                    final_src, acc_m, max_voxels=smallest_piece_voxels(min_size, t_split, vs), voxel_size_um=vs,
+                    min_extent_um=MIN_SHEET_EXTENT * t_split)
             timings["junctions_s"] = time.perf_counter() - t_j
     timings["separation_s"] = time.perf_counter() - t0
     del den_all
@@ -519,14 +531,20 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
             quartic.add(labels[core], [s.start for s in core])
     table = moments_table(facc, voxel_size_um=vs, origin_um=volume.origin_um, shape_zyx=shape_zyx,
                           particle_shape=shape, quartic=quartic)
-    table, fit_meta = physical_fit(table, facc, labels, fgrid, zero, vs, volume.origin_um, shape)
     timings["measure_s"] = time.perf_counter() - t0
 
-    # 7: solid fraction from the grey values (partial volume), the labels telling where b and f lie
+    # 7: solid fraction from the grey values (partial volume), the labels telling where b and f lie;
+    # the fit takes the solid volume from it (the threshold's shift of the platelets' faces)
     t0 = time.perf_counter()
     levels = grey_levels(data, labels, mean_grey=stats["mean"],
                          progress_bar=lambda it: _progress(it, desc="grey levels", unit="slab", disable=disable))
     timings["grey_levels_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    phi = levels["volume_fraction"]
+    table, fit_meta = physical_fit(table, facc, labels, fgrid, zero, vs, volume.origin_um, shape,
+                                   solid_volume_um3=None if phi is None else
+                                   phi * float(np.prod(np.asarray(shape_zyx) * np.asarray(vs))))
+    timings["measure_s"] += time.perf_counter() - t0
     timings["total_s"] = time.perf_counter() - t_start
     lab = None  # release the first-pass labels (the closure above is done with them)
     meta = {"source": source, "threshold_method": thr_arg if isinstance(thr_arg, str) else "value",
