@@ -21,7 +21,7 @@ import numpy as np
 from analysis import InputError, ParticleTable, normal_to_quaternion, random_packing
 
 __all__ = ["platelet_offsets_um", "cube_offsets_um", "body_offsets_um", "place_bodies", "sphere_positions_um",
-           "min_interbody_distance_um", "body_poses", "periodic_tree", "minimum_image", "owner_extent_bound_um"]
+           "min_interbody_distance_um", "body_poses", "periodic_tree", "minimum_image"]
 
 
 def platelet_offsets_um(radius_um: float, sigma_um: float = 1.0) -> np.ndarray:
@@ -47,43 +47,6 @@ def body_offsets_um(shape: str, radius_um: float, sigma_um: float = 1.0) -> np.n
     if shape == "cube":
         return cube_offsets_um(int(round(2 * radius_um / sigma_um)), sigma_um)
     return np.zeros((1, 3))
-
-
-def owner_extent_bound_um(offsets_um: np.ndarray, starts: np.ndarray, counts: np.ndarray) -> float:
-    """An upper bound of ``fix rigid/small``'s "max distance from body owner to body atom", µm.
-
-    LAMMPS's owner of a body is its sphere closest to the centre of the spheres' bounding box, and every sphere
-    of the body must see the owner as a ghost: the ghost cutoff must reach this distance. For a body whose
-    spheres are point-symmetric about its centre of mass (every platelet and cube here: square lattices about
-    the origin), the bounding box is centred on the centre of mass in any orientation, so the owner lies at the
-    smallest centre distance ``d_min`` and no sphere is farther from it than ``d_max + d_min``; for any other
-    body the bound is its diameter, ``2 d_max``.
-
-    Parameters
-    ----------
-    offsets_um : ndarray (n_spheres, 3)
-        Body-frame sphere centres (centre of mass at the origin), µm, body after body.
-    starts, counts : ndarray of int
-        Each body's first row in ``offsets_um`` and its sphere count.
-
-    Returns
-    -------
-    float
-        The bound over all bodies of more than one sphere (0 when there are none), µm.
-    """
-    bound, seen = 0.0, {}
-    for start, count in zip(np.asarray(starts), np.asarray(counts)):
-        if count < 2:
-            continue
-        o = np.asarray(offsets_um[start:start + count], dtype=float)
-        template = o.tobytes()  # bodies share a few templates (one per radius): each is examined once
-        if template not in seen:
-            d = np.linalg.norm(o, axis=1)
-            key = np.round(o / max(float(d.max()), 1.0), 9)
-            symmetric = np.array_equal(np.unique(key, axis=0), np.unique(-key, axis=0))
-            seen[template] = float(d.max() + d.min()) if symmetric else 2 * float(d.max())
-        bound = max(bound, seen[template])
-    return bound
 
 
 def _explicit_bodies(scene) -> ParticleTable:

@@ -31,7 +31,7 @@ import numpy as np
 from analysis import ParticleTable, atomic_path, matrix_to_quaternion
 
 from . import _units as U
-from ._bodies import body_poses, owner_extent_bound_um
+from ._bodies import body_poses
 from ._drag import drag_ratios, lammps_limit_expression, rigid_infile_text
 from ._jam import free_fraction_between_fronts
 from ._lammps import SimulationError, new_lammps
@@ -213,9 +213,7 @@ class Model:
     def _settings(self) -> str:
         d, m = self.d, self.scene.params["model"]
         sigma, rc = d["sigma_um"], m["pair_cutoff_um"]
-        # ghosts must reach each body's owner sphere (rigid/small) and the pair's neighbours; the margin of σ/2
-        # covers LAMMPS choosing a sphere next to the closest one as owner
-        ghost_um = max(owner_extent_bound_um(self.offsets, self.starts, self.counts) + sigma / 2, rc)
+        extent = 2 * max(float(np.max(np.hypot(self.radius, self.thickness / 2))), sigma) + sigma
         skin = self.scene.params["integration"]["neighbor_skin_um"]
         return f"""
 pair_style table linear 4000
@@ -225,7 +223,7 @@ neighbor {_num(skin)} bin
 neigh_modify delay 0 every 1 check yes
 neigh_modify exclude molecule/intra all
 neigh_modify exclude group frozen frozen
-comm_modify cutoff {_num(ghost_um + skin)}
+comm_modify cutoff {_num(extent + rc + skin)}
 timestep {_num(d['dt_micro'])}
 thermo_style custom step time atoms
 thermo_modify lost error

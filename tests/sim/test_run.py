@@ -85,37 +85,6 @@ def test_leaving_out_the_virial_keeps_the_frames(tmp_path, monkeypatch, model):
         assert directive not in (tmp_path / "with" / "log.lammps").read_text()
 
 
-@pytest.mark.parametrize("shape, radius", [("platelet", 3.0), ("cube", 2.0)])
-def test_ghost_cutoff_reaches_lammps_own_body_extent_and_no_further_than_needed(tmp_path, shape, radius):
-    """The ghost cutoff (``comm_modify cutoff``) is set from a bound of rigid/small's "max distance from body
-    owner to body atom": the bound equals what LAMMPS reports for these point-symmetric bodies (a platelet's
-    centre sphere owns it: the radius of the sphere centres; a cube of 4 spheres per edge: d_max + d_min =
-    2·√3·σ), and the cutoff is that + σ/2 + skin."""
-    import re
-
-    from sim._bodies import owner_extent_bound_um
-
-    scene = _tiny_scene(particles={"shape": shape, "n": 4, "radius_mean_um": radius, "radius_sd_um": 0.0})
-    sim.run(scene, tmp_path / "r", max_steps=20)
-    log = (tmp_path / "r" / "log.lammps").read_text()
-    lammps_extent = float(re.search(r"([0-9.]+) = max distance from body owner to body atom", log).group(1))
-    b = np.load(tmp_path / "r" / "bodies.npz")
-    bound = owner_extent_bound_um(b["offsets"], b["starts"], b["counts"])
-    expected = 3.0 if shape == "platelet" else 2 * np.sqrt(3.0)
-    assert lammps_extent == pytest.approx(expected, abs=1e-6) and bound == pytest.approx(expected, abs=1e-9)
-    cutoff = float(re.search(r"comm_modify cutoff ([0-9.]+)", log).group(1))
-    assert cutoff == pytest.approx(bound + 0.5 + scene.params["integration"]["neighbor_skin_um"], abs=1e-6)
-
-
-def test_owner_extent_bound_of_a_body_without_point_symmetry_is_its_diameter():
-    from sim._bodies import owner_extent_bound_um
-
-    line = np.array([[0.0, 0, 0], [1, 0, 0], [3, 0, 0]])
-    line -= line.mean(axis=0)  # centres at -4/3, -1/3, 5/3: not symmetric about the centre of mass
-    assert owner_extent_bound_um(line, np.array([0]), np.array([3])) == pytest.approx(2 * 5 / 3)
-    assert owner_extent_bound_um(np.zeros((1, 3)), np.array([0]), np.array([1])) == 0.0  # single spheres: none
-
-
 def test_resume_with_other_scene_is_refused(tmp_path):
     sim.run(_tiny_scene(), tmp_path / "r", max_steps=100)
     with pytest.raises(InputError, match="differs"):
