@@ -73,15 +73,42 @@ def tiled_table(n_vox: int, path: Path) -> int:
     return n
 
 
-def timed(cmd, log: Path):
-    """(wall s, peak RSS GiB, exit code) of one command under /usr/bin/time -v."""
+def _disk_bytes(folder: Path) -> int:
+    """Bytes allocated on disk (st_blocks) by the files under ``folder`` now."""
+    total = 0
+    for root, _, files in os.walk(folder):
+        for f in files:
+            try:
+                total += os.stat(os.path.join(root, f)).st_blocks * 512
+            except FileNotFoundError:  # removed while walking
+                pass
+    return total
+
+
+def timed(cmd, log: Path, tmp: Path):
+    """(wall s, peak RSS GiB, exit code, peak scratch bytes) of one command under /usr/bin/time -v.
+
+    The command's temporary folder (``TMPDIR``) is ``tmp``, emptied first; the bytes allocated under it
+    are sampled every 0.5 s (the peak of the on-disk intermediates, to within the sampling).
+    """
+    import shutil
+
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
     t0 = time.perf_counter()
-    proc = subprocess.run(["/usr/bin/time", "-v"] + cmd, capture_output=True, text=True)
+    proc = subprocess.Popen(["/usr/bin/time", "-v"] + cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "TMPDIR": str(tmp)})
+    peak_scratch = 0
+    while proc.poll() is None:
+        peak_scratch = max(peak_scratch, _disk_bytes(tmp))
+        time.sleep(0.5)
+    out, err = proc.communicate()
     wall = time.perf_counter() - t0
-    log.write_text(proc.stdout[-4000:] + "\n----\n" + proc.stderr[-8000:])
-    m = re.search(r"Maximum resident set size \(kbytes\): (\d+)", proc.stderr)
+    shutil.rmtree(tmp, ignore_errors=True)
+    log.write_text(out[-4000:] + "\n----\n" + err[-8000:])
+    m = re.search(r"Maximum resident set size \(kbytes\): (\d+)", err)
     peak = int(m.group(1)) / 2**20 if m else float("nan")
-    return wall, peak, proc.returncode
+    return wall, peak, proc.returncode, peak_scratch
 
 
 def recall(truth_csv: Path, found_csv: Path) -> float:
@@ -186,16 +213,17 @@ def main(argv=None):
                     "segment": ["seg.csv", "lab.tif"], "profile": ["p.csv", "p.json"]}[stage]
             for f in outs:
                 (d / f).unlink(missing_ok=True)
-            wall, peak, rc = timed(tc + cmds[stage] + lim, d / f"{stage}.log")
+            wall, peak, rc, scratch = timed(tc + cmds[stage] + lim, d / f"{stage}.log", work / "tmp")
             err, metric = 0.0, "outputs tested equal to the whole-volume path"
             if stage == "segment" and rc == 0:
                 err, metric = 1.0 - recall(d / "t.csv", d / "seg.csv"), "1 - recall"
             row = {"stage": "memory", "case": stage, "setting": f"{n}³", "n_vox": n, "n_particles": n_part,
-                   "time_s": wall, "peak_rss_gib": peak, "error": err, "error_metric": metric, "ok": rc == 0,
+                   "time_s": wall, "peak_rss_gib": peak,
+                   "scratch_bytes_per_voxel": scratch / float(n) ** 3, "error": err, "error_metric": metric, "ok": rc == 0,
                    "command": "tomocompare " + " ".join(cmds[stage][:1] + [c.replace(str(d) + "/", "") for c in
                                                                         cmds[stage][1:]] + lim)}
             rows.append(row)
-            print(f"{stage:18s} {n:5d}³  {wall:8.1f} s  peak {peak:6.2f} GiB  "
+            print(f"{stage:18s} {n:5d}³  {wall:8.1f} s  peak {peak:6.2f} GiB  scratch {scratch / n**3:5.2f} B/voxel  "
                   f"{metric}: {err:.3f}  {'ok' if rc == 0 else f'FAILED (exit {rc})'}", flush=True)
             write_rows(rows, args.json)
         for f in ("b.tif", "l.tif"):
@@ -218,11 +246,13 @@ def _finish(rows, args, sizes):
                  f"{args.memory_limit or 'the default (1/8 of RAM)'}. Scene: platelets R ~ N(4, 1) µm, 1 µm "
                  "thick (4 voxels), isotropic, 5 % solid, voxel 0.25 µm; imaging PSF σ 0.25 µm, halo 0.15, "
                  "noise σ 0.05 (16-bit)." + (f" {args.note}" if args.note else ""), "",
-                 "| command | stack | platelets | time (s) | peak RSS (GiB) | error | metric | status |",
-                 "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+                 "| command | stack | platelets | time (s) | peak RSS (GiB) | scratch (B/voxel) | error | metric | status |",
+                 "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
         for r in rows:
+            scr = r.get("scratch_bytes_per_voxel")
             lines.append(f"| `{r['command']}` | {r['setting']} | {r['n_particles']} | {r['time_s']:.1f} | "
-                         f"{r['peak_rss_gib']:.2f} | {r['error']:.3f} | {r['error_metric']} | "
+                         f"{r['peak_rss_gib']:.2f} | {'–' if scr is None else f'{scr:.2f}'} | {r['error']:.3f} | "
+                         f"{r['error_metric']} | "
                          f"{'ok' if r['ok'] else 'FAILED'} |")
         lines += ["", "![peak RSS and time against stack size](benchmarks/plots/memory_scaling.png)", ""]
         if args.footer:

@@ -14,8 +14,8 @@ import re
 
 from analysis import InputError
 
-__all__ = ["DEFAULT_FRACTION", "default_memory_limit", "parse_memory_limit", "slab_planes", "block_edge", "plan_blocks",
-           "check_scratch"]
+__all__ = ["DEFAULT_FRACTION", "default_memory_limit", "parse_memory_limit", "slab_planes", "block_edge", "tiled_edge",
+           "plan_blocks", "check_scratch"]
 
 #: Default budget: this fraction of the machine's physical memory (3 GiB of 24).
 DEFAULT_FRACTION = 0.125
@@ -78,6 +78,22 @@ def block_edge(bytes_per_voxel: float, limit_bytes: int, *, halo: int = 0, least
     return int(max(least, int(halo), min(most, edge)))
 
 
+def tiled_edge(shape_zyx, edge: int, tile_edge: int) -> int:
+    """The block edge (≤ ``edge``) that cuts the stack into the fewest blocks whose edge is a multiple of
+    ``tile_edge``, so that the blocks' cores cover whole tiles of the on-disk intermediates
+    (:class:`tomocompare._diskarray.TileArray`); ``edge`` itself when it is below one tile."""
+    edge = int(edge)
+    if edge < tile_edge:
+        return edge
+    longest = int(max(shape_zyx))
+    n = -(-longest // edge)
+    while True:
+        balanced = -(-(-(-longest // n)) // tile_edge) * tile_edge
+        if balanced <= edge:
+            return balanced
+        n += 1
+
+
 def plan_blocks(shape_zyx, data, chunks, on_disk, memory_limit, *, halo: int, whole: float, block: float,
                 scratch: float, whole_only: bool = False):
     """(chunks, on_disk) of a block-wise stage that keep the budget.
@@ -97,6 +113,9 @@ def plan_blocks(shape_zyx, data, chunks, on_disk, memory_limit, *, halo: int, wh
         intermediates kept for the whole volume.
     whole_only : bool
         The stage has no block path: refuse a volume beyond the budget.
+
+    Blocks chosen here are cubes whose edge is a multiple of the tiles of the on-disk intermediates
+    where they are at least one tile (:func:`tiled_edge`).
     """
     import numpy as np
 
@@ -106,7 +125,9 @@ def plan_blocks(shape_zyx, data, chunks, on_disk, memory_limit, *, halo: int, wh
         if whole_only:
             raise InputError(f"this method needs the whole volume ({nvox * whole / 2**30:.2f} GiB), more than the "
                              f"memory limit ({limit / 2**30:.2f} GiB)")
-        edge = block_edge(block, limit, halo=halo, least=max(8, halo))
+        from ._diskarray import TILE_EDGE
+
+        edge = tiled_edge(shape_zyx, block_edge(block, limit, halo=halo, least=max(8, halo)), TILE_EDGE)
         chunks = edge if edge < max(shape_zyx) else None
     if on_disk is None:
         on_disk = chunks is not None and (not isinstance(data, np.ndarray) or nvox * scratch > limit)

@@ -15,9 +15,11 @@ True) can be declared to :func:`label_blocks`, and blocks known to hold only lab
 per-voxel pass (or not at all), with the same result.
 
 The source may be any array that slices to numpy (numpy, dask, zarr, h5py);
-intermediates are numpy arrays, or files in a temporary folder when ``on_disk``
-(out-of-core; :class:`tomocompare._diskarray.FileArray`, which maps only what one access needs). This plays the part of ``dask.array.map_overlap`` with a
-deterministic block order and exact label merging, which map_overlap does not provide.
+intermediates are numpy arrays, or folders of compressed tiles in a temporary folder when
+``on_disk`` (out-of-core; :class:`tomocompare._diskarray.TileArray`, read one access at a time).
+The labels of the block faces are kept compressed in memory while the blocks are labelled, so the
+merge reads no plane back. This plays the part of ``dask.array.map_overlap`` with a deterministic
+block order and exact label merging, which map_overlap does not provide.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from scipy import ndimage as ndi
 from analysis import progress
 from analysis import njit
 
-from ._diskarray import FileArray
+from ._diskarray import TileArray
 
 __all__ = ["BlockGrid", "Scratch", "label_blocks", "grow_labels_blocks", "apply_lut_blocks"]
 
@@ -82,9 +84,9 @@ class BlockGrid:
 
 
 class Scratch:
-    """Allocates intermediate arrays in memory, or on disk as :class:`tomocompare._diskarray.FileArray`
-    files in one temporary folder (mapped only for the duration of each access: the process's
-    resident memory does not grow with them)."""
+    """Allocates intermediate arrays in memory, or on disk as :class:`tomocompare._diskarray.TileArray`
+    folders of compressed tiles in one temporary folder (read and written one access at a time: the
+    process's resident memory does not grow with them, and the disk holds their compressed bytes)."""
 
     def __init__(self, on_disk: bool = False):
         self.on_disk = on_disk
@@ -92,11 +94,11 @@ class Scratch:
         self._n = 0
 
     def empty(self, shape, dtype):
-        """A zero-filled array (numpy, or a sparse file on disk)."""
+        """A zero-filled array (numpy, or compressed tiles on disk, none stored until written non-zero)."""
         if not self.on_disk:
             return np.zeros(shape, dtype)
         self._n += 1
-        arr = FileArray(os.path.join(self._dir.name, f"a{self._n}.raw"), shape, dtype, create=True)
+        arr = TileArray(os.path.join(self._dir.name, f"a{self._n}"), shape, dtype)
         arr.owner = self  # the folder lives as long as any of its arrays
         return arr
 
@@ -137,6 +139,45 @@ def _shifted(a, b, d0, d1):
     sa = (slice(max(0, -d0), n0 - max(0, d0)), slice(max(0, -d1), n1 - max(0, d1)))
     sb = (slice(max(0, d0), n0 + min(0, d0)), slice(max(0, d1), n1 + min(0, d1)))
     return a[sa].ravel(), b[sb].ravel()
+
+
+class _Faces:
+    """The labels of the block faces that border other blocks, kept compressed in memory as the blocks are
+    labelled, so that the merge across faces reads no plane back from the (on-disk) output."""
+
+    def __init__(self, grid: BlockGrid):
+        from ._diskarray import _codec
+
+        self.grid = grid
+        self.codec = _codec()
+        self.pieces = {}  # (axis, index) -> [(in-plane window, compressed labels, shape)]
+
+    def keep(self, core, lab=None, *, value=None):
+        """Store the faces of one block's labels that border other blocks: ``lab`` (uint32, the core's
+        shape), or ``value`` for a block of one label."""
+        for axis in range(3):
+            rest = tuple(c for a, c in enumerate(core) if a != axis)
+            width = core[axis].stop - core[axis].start
+            for index, local, inside in ((core[axis].start, 0, core[axis].start > 0),
+                                         (core[axis].stop - 1, width - 1, core[axis].stop < self.grid.shape[axis])):
+                if not inside:
+                    continue
+                if lab is None:
+                    face = np.full([c.stop - c.start for c in rest], value, np.uint32)
+                else:
+                    face = np.ascontiguousarray(np.take(lab, local, axis=axis))
+                if face.any():
+                    self.pieces.setdefault((axis, index), []).append((rest, self.codec.encode(face), face.shape))
+
+    def plane(self, axis, index):
+        """The labels of the whole plane ``index`` along ``axis`` (zeros where no block kept a face)."""
+        shape = tuple(n for a, n in enumerate(self.grid.shape) if a != axis)
+        out = np.zeros(shape, np.uint32)
+        for rest, buf, face_shape in self.pieces.pop((axis, index), []):
+            face = np.empty(face_shape, np.uint32)
+            self.codec.decode(buf, out=face)
+            out[rest] = face
+        return out
 
 
 def _label_task(get_mask, structure, core):
@@ -184,6 +225,7 @@ def label_blocks(get_mask, grid: BlockGrid, out, *, uniform=None, desc="labellin
     from ._blocks_dask import map_blocks
 
     labelled = map_blocks(functools.partial(_label_task, get_mask, structure), todo, client=client)
+    faces = _Faces(grid)
     for blk, core in enumerate(progress(cores, desc=desc, unit="block", disable=disable)):
         known = -1 if uniform is None else int(uniform[blk])
         if known == 0:
@@ -194,12 +236,14 @@ def label_blocks(get_mask, grid: BlockGrid, out, *, uniform=None, desc="labellin
             out[core] = np.uint32(total + 1)
             if grid.n_blocks > 1:
                 firsts.append(np.array([np.ravel_multi_index([s.start for s in core], grid.shape)], np.int64))
+                faces.keep(core, value=total + 1)
             total += 1
             continue
         lab, n = next(labelled)
         if n and grid.n_blocks > 1:
             firsts.append(_first_index(lab, n, core, grid.shape))
             lab[lab > 0] += np.uint32(total)
+            faces.keep(core, lab)
         out[core] = lab
         total += n
     if total == 0:
@@ -211,11 +255,7 @@ def label_blocks(get_mask, grid: BlockGrid, out, *, uniform=None, desc="labellin
     pairs = []
     for axis in range(3):
         for s in grid.starts[axis][1:]:
-            idx_a = [slice(None)] * 3
-            idx_b = [slice(None)] * 3
-            idx_a[axis], idx_b[axis] = s - 1, s
-            plane_a = np.asarray(out[tuple(idx_a)])
-            plane_b = np.asarray(out[tuple(idx_b)])
+            plane_a, plane_b = faces.plane(axis, s - 1), faces.plane(axis, s)
             for d0, d1 in shifts:
                 a, b = _shifted(plane_a, plane_b, d0, d1)
                 both = (a > 0) & (b > 0)

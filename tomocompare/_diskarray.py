@@ -6,10 +6,17 @@ A ``numpy.memmap`` held open keeps every page it has touched in the process's re
 and unmaps them before returning: the pages stay in the kernel's page cache (which the kernel
 reclaims at will) and the process's peak resident memory stays at the size of one access.
 
-Used for the out-of-core intermediates of :mod:`tomocompare.segment` (:class:`tomocompare._chunked.Scratch`)
-and for reading uncompressed contiguous TIFF stacks (:func:`tomocompare.io.read_volume` with ``lazy``).
+Used for reading uncompressed contiguous TIFF stacks (:func:`tomocompare.io.read_volume` with ``lazy``).
 Zero writes onto a region never written are skipped (the file is created sparse), so the
 intermediates of empty blocks cost no disk.
+
+:class:`TileArray` is the same array kept as a folder of losslessly compressed tiles (Blosc's
+BloscLZ, :data:`TILE_EDGE`³ voxels each; all-zero tiles are no file): the out-of-core
+intermediates of :mod:`tomocompare.segment` and :mod:`tomocompare.profile`
+(:class:`tomocompare._chunked.Scratch`). Labels and classes of a few % solid shrink 25–60×
+(compressed at ≈ 6 GB/s, decompressed at ≈ 10 GB/s on one core), and an access moves the compressed
+bytes only, so the intermediates of a 2048³ stack fit the disk and mostly the page cache. (Grey values
+do not shrink: a denoised float32 stack compresses about 1.3×; segment recomputes it instead.)
 """
 
 from __future__ import annotations
@@ -18,7 +25,7 @@ import os
 
 import numpy as np
 
-__all__ = ["FileArray", "MAX_MAP_BYTES"]
+__all__ = ["FileArray", "TileArray", "MAX_MAP_BYTES", "TILE_EDGE"]
 
 #: Largest mapping of one access (bytes); an access spanning more planes is done in batches.
 MAX_MAP_BYTES = 32 * 2**20
@@ -160,3 +167,135 @@ class FileArray:
             os.unlink(self.path)
         except FileNotFoundError:
             pass
+
+
+#: Edge (voxels) of the compressed tiles of a :class:`TileArray`.
+TILE_EDGE = 64
+
+
+def _codec():
+    import numcodecs
+
+    return numcodecs.Blosc(cname="blosclz", clevel=1, shuffle=numcodecs.Blosc.NOSHUFFLE)
+
+
+class TileArray(FileArray):
+    """A C-ordered 3-D array kept as a folder of compressed tiles, sliced like numpy (basic indexing).
+
+    Each tile of ``tile_edge``³ voxels (smaller at the far edges) is one file, ``z_y_x`` (tile
+    indices), compressed losslessly (Blosc's BloscLZ); a tile never written, or written all
+    zeros, is no file and reads 0. Reads decompress the tiles a window overlaps; writes recompress
+    them (a tile partly covered is read, updated and rewritten). Nothing is kept in memory between
+    accesses, so the array pickles as its folder and layout (Dask workers read it).
+
+    Parameters
+    ----------
+    path : str or Path
+        The folder; created empty (an existing one is emptied).
+    shape : tuple of 3 int
+    dtype : numpy dtype
+    tile_edge : int
+        Tile edge in voxels.
+    """
+
+    def __init__(self, path, shape, dtype, *, tile_edge: int = TILE_EDGE):
+        import shutil
+
+        self.path = str(path)
+        self.shape = tuple(int(s) for s in shape)
+        self._file_dtype = np.dtype(dtype).newbyteorder("=")
+        self.dtype = self._file_dtype
+        self.offset = 0
+        self.writable = True
+        self._clean = None
+        self.owner = None
+        self.tile_edge = int(tile_edge)
+        self._plane = self.shape[1] * self.shape[2] * self.dtype.itemsize
+        if os.path.isdir(self.path):
+            shutil.rmtree(self.path)
+        os.makedirs(self.path)
+
+    def __repr__(self) -> str:
+        return f"TileArray({self.path!r}, shape={self.shape}, dtype={self.dtype})"
+
+    def _tiles(self, sl):
+        """(tile file name, tile window (3 slices, global), window within the tile, window within the access)."""
+        t = self.tile_edge
+        ranges = [range(s.start // t, -(-s.stop // t)) for s in sl]
+        for iz in ranges[0]:
+            for iy in ranges[1]:
+                for ix in ranges[2]:
+                    idx = (iz, iy, ix)
+                    tile = tuple(slice(i * t, min((i + 1) * t, n)) for i, n in zip(idx, self.shape))
+                    both = [slice(max(a.start, b.start), min(a.stop, b.stop)) for a, b in zip(tile, sl)]
+                    in_tile = tuple(slice(b.start - a.start, b.stop - a.start) for a, b in zip(tile, both))
+                    in_access = tuple(slice(b.start - a.start, b.stop - a.start) for a, b in zip(sl, both))
+                    yield f"{iz}_{iy}_{ix}", tile, in_tile, in_access
+
+    def _read_tile(self, name, tile):
+        """The tile's values (a new writable array), or None where it is no file (zeros)."""
+        try:
+            with open(os.path.join(self.path, name), "rb") as f:
+                buf = f.read()
+        except FileNotFoundError:
+            return None
+        out = np.empty(tuple(s.stop - s.start for s in tile), self.dtype)
+        _codec().decode(buf, out=out)
+        return out
+
+    def _write_tile(self, name, values):
+        fname = os.path.join(self.path, name)
+        if not values.any():
+            try:
+                os.unlink(fname)
+            except FileNotFoundError:
+                pass
+            return
+        with open(fname, "wb") as f:
+            f.write(_codec().encode(np.ascontiguousarray(values)))
+
+    def __getitem__(self, key):
+        sl, drop = self._key(key)
+        out = np.empty([s.stop - s.start for s in sl], self.dtype)
+        if out.size:
+            for name, tile, in_tile, in_access in self._tiles(sl):
+                vals = self._read_tile(name, tile)
+                out[in_access] = 0 if vals is None else vals[in_tile]
+        if drop:
+            out = out.reshape([n for a, n in enumerate(out.shape) if a not in drop])
+            if out.ndim == 0:
+                return out[()]
+        return out
+
+    def __setitem__(self, key, value):
+        sl, drop = self._key(key)
+        shape = tuple(s.stop - s.start for s in sl)
+        if not all(shape):
+            return
+        value = np.asarray(value)
+        if drop and value.ndim == 3 - len(drop):
+            value = np.expand_dims(value, drop)
+        value = np.broadcast_to(value, shape)
+        for name, tile, in_tile, in_access in self._tiles(sl):
+            part = value[in_access]
+            if all(a.stop - a.start == b.stop - b.start for a, b in zip(in_tile, tile)):  # the whole tile
+                self._write_tile(name, part.astype(self.dtype, copy=False))
+                continue
+            vals = self._read_tile(name, tile)
+            if vals is None:
+                if not part.any():
+                    continue
+                vals = np.zeros(tuple(s.stop - s.start for s in tile), self.dtype)
+            vals[in_tile] = part
+            self._write_tile(name, vals)
+
+    @property
+    def stored_bytes(self) -> int:
+        """Bytes of the tile files (what the array takes on disk, before the file system's rounding)."""
+        return sum(e.stat().st_size for e in os.scandir(self.path))
+
+    def remove(self) -> None:
+        """Delete the folder (a scratch array's end)."""
+        import shutil
+
+        shutil.rmtree(self.path, ignore_errors=True)

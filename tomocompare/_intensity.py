@@ -9,6 +9,8 @@ one place for every tool: :func:`analysis.threshold_value` on :func:`analysis.st
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numba
 import numpy as np
 
@@ -17,7 +19,7 @@ from analysis import InputError
 from analysis import njit
 
 __all__ = ["histogram_stats", "estimate_noise_sigma", "gaussian3d", "denoise_block", "DENOISE_METHODS",
-           "auto_gaussian_sigma", "class_means"]
+           "auto_gaussian_sigma", "class_means", "DenoisedArray", "BlockRange", "denoised_range", "denoised_counts"]
 
 DENOISE_METHODS = ("auto", "none", "gaussian", "median", "nl-means")
 
@@ -213,6 +215,71 @@ def denoise_window(data, window, *, method: str, strength: float, noise_sigma: f
     run it)."""
     outer, inner = window
     return denoise_block(np.asarray(data[outer]), method, strength, noise_sigma)[inner]
+
+
+class DenoisedArray:
+    """The denoised stack as a read-only array, recomputed from the raw stack for each access.
+
+    ``a[box]`` (basic slices, unit step) denoises the raw values of ``box`` padded by the filter's
+    halo (clipped at the stack's faces, where the filter reflects as on the whole volume) and returns
+    the box: the same float32 values as denoising the whole volume, voxel for voxel. It stands for a
+    stored denoised stack where that would be 4 B/voxel of scratch (a 2048³ stack: 34 GB): the raw
+    stack (a lazy TIFF, HDF5, zarr or numpy) is read instead, at the cost of one filtering per access.
+
+    Parameters
+    ----------
+    data : array-like (nz, ny, nx)
+        Raw grey values; anything that slices to numpy.
+    method, strength, noise_sigma :
+        As :func:`denoise_block`.
+    """
+
+    ndim = 3
+    dtype = np.dtype(np.float32)
+
+    def __init__(self, data, method: str, strength: float, noise_sigma: float):
+        self.data = data
+        self.shape = tuple(int(s) for s in data.shape)
+        self.method, self.strength, self.noise_sigma = method, float(strength), float(noise_sigma)
+        self.halo_vox = denoise_radius(method, strength)
+
+    def __getitem__(self, key):
+        if not isinstance(key, tuple):
+            key = (key,)
+        key = key + (slice(None),) * (3 - len(key))
+        if len(key) != 3 or not all(isinstance(k, slice) and k.step in (None, 1) for k in key):
+            raise IndexError(f"DenoisedArray takes 3 unit-step slices, got {key!r}")
+        core = tuple(slice(*k.indices(n)[:2]) for k, n in zip(key, self.shape))
+        h = self.halo_vox
+        outer = tuple(slice(max(0, c.start - h), min(n, c.stop + h)) for c, n in zip(core, self.shape))
+        inner = tuple(slice(c.start - o.start, c.stop - o.start) for c, o in zip(core, outer))
+        return denoise_window(self.data, (outer, inner), method=self.method, strength=self.strength,
+                              noise_sigma=self.noise_sigma)
+
+    def __array__(self, dtype=None, copy=None):
+        a = self[...]
+        return a if dtype is None else a.astype(dtype, copy=False)
+
+
+@dataclass(frozen=True)
+class BlockRange:
+    """Smallest and largest denoised value of one block's core (raw units)."""
+
+    min: float
+    max: float
+
+
+def denoised_range(data, window, *, method: str, strength: float, noise_sigma: float) -> BlockRange:
+    """:class:`BlockRange` of the denoised core of one block (``window`` as :func:`denoise_window`; a Dask task)."""
+    d = denoise_window(data, window, method=method, strength=strength, noise_sigma=noise_sigma)
+    return BlockRange(float(d.min()), float(d.max()))
+
+
+def denoised_counts(data, window, *, method: str, strength: float, noise_sigma: float, value_range) -> np.ndarray:
+    """ImageJ's 256-bin counts (:func:`analysis.stack_histogram` over ``value_range``) of one block's denoised
+    core; summed over the blocks they are the whole denoised stack's counts (a Dask task)."""
+    d = denoise_window(data, window, method=method, strength=strength, noise_sigma=noise_sigma)
+    return an.stack_histogram(d, value_range=value_range).counts
 
 
 def denoise_block(block: np.ndarray, method: str, strength: float, noise_sigma: float) -> np.ndarray:

@@ -67,7 +67,9 @@ def _chessboard(seed, kmax):
     """Chessboard distance (voxels) to the nearest ``seed`` voxel, clamped at ``kmax + 1`` (≤ 254).
 
     Two raster passes over the 26-neighbourhood with unit weights (exact for this metric), on a
-    copy padded by one far voxel so that the 13 causal neighbours need no bounds checks.
+    copy padded by one far voxel so that the 13 causal neighbours need no bounds checks. Per row, the
+    minimum of the 12 neighbours in rows already final is taken first (a loop that vectorises), then
+    the scan along the row adds the 13th.
     """
     nz, ny, nx = seed.shape
     d = np.full((nz + 2, ny + 2, nx + 2), np.uint8(kmax + 1), np.uint8)
@@ -76,24 +78,31 @@ def _chessboard(seed, kmax):
             for x in range(nx):
                 if seed[z, y, x]:
                     d[z + 1, y + 1, x + 1] = 0
+    m12 = np.empty(nx + 2, np.uint8)  # per row, the 12 causal neighbours outside the row (vectorised)
     for z in range(1, nz + 1):
         for y in range(1, ny + 1):
             a, b, c, e, r = d[z - 1, y - 1], d[z - 1, y], d[z - 1, y + 1], d[z, y - 1], d[z, y]
             for x in range(1, nx + 1):
+                m12[x] = min(min(min(a[x - 1], a[x]), min(a[x + 1], b[x - 1])),
+                             min(min(b[x], b[x + 1]), min(c[x - 1], c[x])),
+                             min(min(c[x + 1], e[x - 1]), min(e[x], e[x + 1])))
+            for x in range(1, nx + 1):
                 if r[x] == 0:
                     continue
-                m = min(a[x - 1], a[x], a[x + 1], b[x - 1], b[x], b[x + 1], c[x - 1], c[x], c[x + 1],
-                        e[x - 1], e[x], e[x + 1], r[x - 1]) + 1
+                m = min(m12[x], r[x - 1]) + 1
                 if m < r[x]:
                     r[x] = m
     for z in range(nz, 0, -1):
         for y in range(ny, 0, -1):
             a, b, c, e, r = d[z + 1, y - 1], d[z + 1, y], d[z + 1, y + 1], d[z, y + 1], d[z, y]
+            for x in range(1, nx + 1):
+                m12[x] = min(min(min(a[x - 1], a[x]), min(a[x + 1], b[x - 1])),
+                             min(min(b[x], b[x + 1]), min(c[x - 1], c[x])),
+                             min(min(c[x + 1], e[x - 1]), min(e[x], e[x + 1])))
             for x in range(nx, 0, -1):
                 if r[x] == 0:
                     continue
-                m = min(a[x - 1], a[x], a[x + 1], b[x - 1], b[x], b[x + 1], c[x - 1], c[x], c[x + 1],
-                        e[x - 1], e[x], e[x + 1], r[x + 1]) + 1
+                m = min(m12[x], r[x + 1]) + 1
                 if m < r[x]:
                     r[x] = m
     return d[1:-1, 1:-1, 1:-1]

@@ -43,8 +43,10 @@ grey-level step (7) still reads every voxel. ``meta["n_blocks_skipped"]`` counts
 skipped.
 
 Peak memory, whole volume: input + 1 B/voxel classes + 2 × 4 B/voxel labels + 3 × 4 B/voxel
-float32 filter buffers (≈ 21 B/voxel: 2.8 GB for 512³); chunked: the same per block plus
-16 B/voxel on disk. A memory budget (``memory_limit``) picks the path: the whole volume when
+float32 filter buffers (≈ 21 B/voxel: 2.8 GB for 512³); chunked: the same per block, and on disk
+(:data:`SCRATCH_DISK_BYTES_PER_VOXEL`) the classes and labels as compressed tiles
+(:class:`tomocompare._diskarray.TileArray`) and no denoised stack: each access to it denoises the raw
+stack again over the window and the filter's halo (:class:`tomocompare._intensity.DenoisedArray`). A memory budget (``memory_limit``) picks the path: the whole volume when
 :data:`WHOLE_BYTES_PER_VOXEL` fits it, else blocks whose padded volume ×
 :data:`BLOCK_BYTES_PER_VOXEL` fits it, with the intermediates on disk (files mapped one access at
 a time, so that they never count in the resident memory). The stack is read block by block
@@ -97,8 +99,12 @@ _SKIP_EMPTY_BLOCKS = True
 WHOLE_BYTES_PER_VOXEL = 24
 #: Peak bytes per voxel of one halo-padded block (filters, Hessian, classes, labels of the block).
 BLOCK_BYTES_PER_VOXEL = 64
-#: Bytes per voxel of the intermediates (denoised, classes ×2, labels ×2, output labels).
+#: Bytes per voxel of the intermediates in memory (denoised, classes ×2, labels ×2, output labels).
 SCRATCH_BYTES_PER_VOXEL = 16
+#: Bytes per voxel of the intermediates on disk, as compressed tiles (classes ×2, labels ×2, output labels;
+#: the denoised stack is recomputed): ≈ 0.3 measured for 5 % solid (benchmarks/results_memory.md), with a
+#: margin for denser stacks, whose labels compress less. The free space checked before reading a lazy stack.
+SCRATCH_DISK_BYTES_PER_VOXEL = 2
 
 
 @dataclass
@@ -218,7 +224,7 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
     disable = (not progress) or None
     data = volume.data
     if not isinstance(data, np.ndarray):  # a lazy stack may need its intermediates on disk: refuse it now if they cannot fit
-        check_scratch(volume.shape, SCRATCH_BYTES_PER_VOXEL, source=source)
+        check_scratch(volume.shape, SCRATCH_DISK_BYTES_PER_VOXEL, source=source)
     if np.dtype(data.dtype).kind == "b":
         data = data.astype(np.uint8) if isinstance(data, np.ndarray) else data
     shape_zyx = tuple(int(s) for s in volume.shape)
@@ -277,23 +283,38 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
     # 3: denoise, and the threshold on the histogram of the stack thresholded (as one thresholds a
     # filtered stack in Fiji)
     t0 = time.perf_counter()
-    den_all = scratch.empty(shape_zyx, np.float32)
-    block_max = np.empty(grid.n_blocks, np.float32)  # denoised maximum of each core
-    block_min = np.empty(grid.n_blocks, np.float32)
     cores = list(grid.cores())
     windows = [grid.padded(core, halo_d) for core in cores]
     if scheduler is not None:
         check_shippable(data, source=source)
+    filtered = method != "none" and strength > 0
+    den_opts = dict(method=method, strength=strength, noise_sigma=noise)
     with client_for(scheduler) as client:
         src = client.scatter(data, broadcast=True) if client is not None and isinstance(data, np.ndarray) else data
-        work = partial(_int.denoise_window, method=method, strength=strength, noise_sigma=noise)
-        done = map_blocks(work, windows, client=client, args=(src,))
-        for blk, (core, d) in enumerate(zip(_progress(cores, desc="denoising", unit="block", disable=disable), done)):
-            den_all[core] = d
-            block_max[blk], block_min[blk] = d.max(), d.min()
-    filtered = method != "none" and strength > 0
-    hist = (an.stack_histogram(den_all, value_range=(float(block_min.min()), float(block_max.max())))
-            if filtered else stats["hist"])
+        if on_disk:
+            # the denoised stack is not stored (4 B/voxel): each later access recomputes it from the raw
+            # stack (DenoisedArray); here, each block's range, then (the threshold's histogram) its counts
+            ranges = list(map_blocks(partial(_int.denoised_range, **den_opts), windows, client=client, args=(src,)))
+            den_all = _int.DenoisedArray(data, method, strength, noise)
+        else:
+            den_all = scratch.empty(shape_zyx, np.float32)
+            ranges = []
+            work = partial(_int.denoise_window, **den_opts)
+            for core, d in zip(_progress(cores, desc="denoising", unit="block", disable=disable),
+                               map_blocks(work, windows, client=client, args=(src,))):
+                den_all[core] = d
+                ranges.append(_int.BlockRange(float(d.min()), float(d.max())))
+        block_max = np.array([r.max for r in ranges], np.float32)  # denoised maximum of each core
+        block_min = np.array([r.min for r in ranges], np.float32)
+        hist = stats["hist"]
+        if filtered:  # ImageJ's histogram of the denoised stack over its own range, summed block by block
+            value_range = (float(block_min.min()), float(block_max.max()))
+            if on_disk:
+                counts = sum(map_blocks(partial(_int.denoised_counts, **den_opts, value_range=value_range), windows,
+                                        client=client, args=(src,)))
+            else:
+                counts = sum(an.stack_histogram(den_all[core], value_range=value_range).counts for core in cores)
+            hist = an.StackHistogram(np.asarray(counts, np.int64), *value_range, 32, float32=True)
     thr = an.threshold_value(thr_arg, hist)
     m0, m1 = _int.class_means(hist, thr)
     contrast = m1 - m0
@@ -381,12 +402,12 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
         n1 = label_blocks(lambda core: np.asarray(cls[core]) == 1, grid, lab, uniform=np.where(empty, 0, -1),
                           disable=disable)
         acc1 = MomentAccumulator(n1)
-        for core in solid:
-            acc1.add(lab[core], [s.start for s in core])
         faces = FaceTensorAccumulator(n1, vs)
-        for core in solid:
+        for core in solid:  # one read of each block's labels for both
+            lb = np.asarray(lab[core])
+            acc1.add(lb, [s.start for s in core])
             outer, inner = grid.padded(core, 1)
-            faces.add(lab[core], den_all[outer], [s.start for s in inner])
+            faces.add(lb, den_all[outer], [s.start for s in inner])
         plan, t_used = plan_thickness_split(acc1, vs, faces=faces, thickness_um=thickness_um, min_voxels=min_size)
         small = acc1.count < min_size
         small[0] = False

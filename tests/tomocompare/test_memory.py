@@ -1,6 +1,8 @@
 """Issue 13: every stage in a memory budget, block by block, with the whole-volume result bit for bit.
 
-* :class:`tomocompare._diskarray.FileArray` slices like numpy and keeps no page mapped;
+* :class:`tomocompare._diskarray.FileArray` slices like numpy and keeps no page mapped; so does the compressed
+  :class:`tomocompare._diskarray.TileArray` (stores no all-zero tile), and the recomputed denoised stack
+  (:class:`tomocompare._intensity.DenoisedArray`) equals the stored one;
 * segment, voxelize (+ imaging) and profile under a small ``memory_limit`` equal their whole-volume
   results (labels, tables, stacks, profiles), also from a lazy TIFF and on a Dask cluster of two
   worker processes started here;
@@ -22,7 +24,7 @@ import numpy as np
 import pytest
 
 from analysis import InputError, Volume, random_packing
-from tomocompare._diskarray import FileArray
+from tomocompare._diskarray import FileArray, TileArray
 from tomocompare.imaging import synthetic_tomogram
 from tomocompare.io import read_volume, write_volume
 from tomocompare.segment import segment
@@ -65,6 +67,51 @@ def test_file_array_slices_like_numpy(tmp_path, rng):
     assert np.asarray(fa).dtype == np.uint16
     with pytest.raises(IndexError):
         fa[::2]
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint32, np.float32])
+def test_tile_array_slices_and_writes_like_numpy(tmp_path, rng, dtype):
+    shape = (37, 21, 50)
+    ta = TileArray(tmp_path / "t", shape, dtype, tile_edge=8)
+    want = np.zeros(shape, dtype)
+    ta[...] = 0  # zeros: no tile stored, still reads 0
+    assert not ta[...].any() and ta.stored_bytes == 0
+    for _ in range(60):  # windows across partial tiles (read, update, rewrite) and whole ones
+        key = tuple(slice(*sorted(rng.integers(0, n + 1, 2))) for n in shape)
+        vals = (rng.integers(0, 4, [k.stop - k.start for k in key]) * rng.integers(0, 2)).astype(dtype)
+        ta[key] = vals
+        want[key] = vals
+        probe = tuple(slice(*sorted(rng.integers(0, n + 1, 2))) for n in shape)
+        np.testing.assert_array_equal(ta[probe], want[probe])
+    ta[:, 4, :] = 7
+    want[:, 4, :] = 7
+    np.testing.assert_array_equal(ta[...], want)
+    for key in [(5, 3, 2), (slice(1, 4), 2), (slice(None), slice(None), 7), (-1,), (slice(3, 3),)]:
+        np.testing.assert_array_equal(ta[key], want[key])
+    ta[...] = 0  # all-zero tiles are removed
+    assert ta.stored_bytes == 0 and not os.listdir(tmp_path / "t")
+    with pytest.raises(IndexError):
+        ta[::2]
+
+
+def test_denoised_array_equals_the_denoised_volume(stack):
+    from tomocompare import _intensity as _int
+
+    img = stack[2].data
+    for method, strength in [("gaussian", 0.8), ("median", 1.0), ("none", 0.0)]:
+        whole = _int.denoise_block(img, method, strength, 0.05)
+        lazy = _int.DenoisedArray(img, method, strength, 0.05)
+        for key in [(slice(None),) * 3, (slice(0, 9), slice(30, 41), slice(75, 80)), (slice(40, 41), slice(2, 3))]:
+            np.testing.assert_array_equal(lazy[key], whole[key], err_msg=f"{method} {key}")
+
+
+def test_block_edges_cover_whole_tiles():
+    from tomocompare._budget import tiled_edge
+
+    assert tiled_edge((512,) * 3, 353, 64) == 256  # 2 blocks per axis
+    assert tiled_edge((1024,) * 3, 353, 64) == 256  # 3 × 384 exceeds the budget: 4 × 256
+    assert tiled_edge((2048,) * 3, 353, 64) == 320  # 7 blocks: 6 × 320 + 128
+    assert tiled_edge((80,) * 3, 40, 64) == 40  # below one tile: unchanged
 
 
 def test_lazy_tiff_reads_pages_not_the_whole_file(tmp_path, stack):
