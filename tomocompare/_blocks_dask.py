@@ -12,9 +12,13 @@ memory stays bounded.
 from __future__ import annotations
 
 import contextlib
+import os
 from collections import deque
 
-__all__ = ["map_blocks", "client_for", "check_shippable"]
+__all__ = ["map_blocks", "client_for", "check_shippable", "LOCAL_THREADS"]
+
+#: Threads of :func:`map_blocks` where a stage runs GIL-releasing block work here (the machine's cores, at most 2).
+LOCAL_THREADS = max(1, min(2, os.cpu_count() or 1))
 
 
 @contextlib.contextmanager
@@ -37,8 +41,9 @@ def client_for(scheduler):
         client.close()
 
 
-def map_blocks(fn, items, *, client=None, window: int = 4, args=()):
-    """Yield ``fn(*args, item)`` for each item, in order; on ``client``'s workers when given.
+def map_blocks(fn, items, *, client=None, window: int = 4, args=(), threads: int = 1):
+    """Yield ``fn(*args, item)`` for each item, in order; on ``client``'s workers when given, else here on
+    ``threads`` threads.
 
     Parameters
     ----------
@@ -51,10 +56,31 @@ def map_blocks(fn, items, *, client=None, window: int = 4, args=()):
     args : tuple
         Leading arguments; futures among them (``client.scatter`` of a numpy array) reach the
         workers as their values.
+    threads : int
+        Without ``client``: threads computing ahead (for functions that release the GIL, such as
+        ``scipy.ndimage.label``; not for numba ``parallel`` kernels, which must not run in two threads
+        at once). The results and their order are the same.
     """
-    if client is None:
+    if client is None and threads <= 1:
         for item in items:
             yield fn(*args, item)
+        return
+    if client is None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(threads) as pool:
+            pending = deque()
+            it = iter(items)
+            for item in it:
+                pending.append(pool.submit(fn, *args, item))
+                if len(pending) >= window:
+                    break
+            while pending:
+                result = pending.popleft().result()
+                for item in it:
+                    pending.append(pool.submit(fn, *args, item))
+                    break
+                yield result
         return
     pending = deque()
     it = iter(items)

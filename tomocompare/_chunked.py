@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import functools
 import itertools
+from dataclasses import dataclass
 import os
 import tempfile
 
@@ -37,7 +38,7 @@ from analysis import njit
 
 from ._diskarray import TileArray
 
-__all__ = ["BlockGrid", "Scratch", "label_blocks", "grow_labels_blocks", "apply_lut_blocks"]
+__all__ = ["BlockGrid", "Scratch", "BlockMerge", "merge_label_blocks", "label_blocks", "grow_labels_blocks", "apply_lut_blocks"]
 
 
 
@@ -185,6 +186,114 @@ def _label_task(get_mask, structure, core):
     return ndi.label(get_mask(core), structure=structure, output=np.uint32)
 
 
+@dataclass
+class BlockMerge:
+    """Block labels merged across faces (:func:`merge_label_blocks`).
+
+    Attributes
+    ----------
+    n : int
+        Number of components.
+    lut : uint32 ndarray (total + 1,)
+        Provisional label → component label 1..n, numbered as ``scipy.ndimage.label`` numbers the
+        whole volume (``lut[0] = 0``).
+    offsets : int64 ndarray (n_blocks,)
+        Per block (order of ``grid.cores()``): the provisional label of its local label k is
+        ``offsets[blk] + k`` (a block of one known label: that label is ``offsets[blk] + 1``).
+    """
+
+    n: int
+    lut: np.ndarray
+    offsets: np.ndarray
+
+
+def merge_label_blocks(get_mask, grid: BlockGrid, *, out=None, uniform=None, desc="labelling", disable=None,
+                       connectivity: int = 6, client=None, on_block=None) -> BlockMerge:
+    """Label a mask block by block and merge the labels across block faces, without writing the final labels.
+
+    Parameters are those of :func:`label_blocks`; ``out`` (optional) receives the provisional labels
+    (then :func:`label_blocks` maps them through the lut). ``on_block(blk, core, lab, k, offset)``, when
+    given, is called for each block not known to be all False, with its local labels ``lab`` (uint32,
+    1..k; None for a block known to be all True, which is one label: k = 1) and its provisional offset.
+
+    Returns
+    -------
+    BlockMerge
+    """
+    structure = ndi.generate_binary_structure(3, {6: 1, 18: 2, 26: 3}[connectivity])
+    shifts = _face_shifts(connectivity)
+    total = 0
+    firsts = []
+    cores = list(grid.cores())
+    offsets = np.full(len(cores), -1, np.int64)
+    todo = [core for blk, core in enumerate(cores) if uniform is None or int(uniform[blk]) == -1]
+    from ._blocks_dask import LOCAL_THREADS, map_blocks
+
+    # scipy's labelling releases the GIL: two blocks at a time here, at most 2 ahead (bounded memory)
+    labelled = map_blocks(functools.partial(_label_task, get_mask, structure), todo, client=client,
+                          threads=LOCAL_THREADS, window=2)
+    faces = _Faces(grid)
+    for blk, core in enumerate(progress(cores, desc=desc, unit="block", disable=disable)):
+        known = -1 if uniform is None else int(uniform[blk])
+        if known == 0:
+            if out is not None:
+                out[core] = 0
+            continue
+        offsets[blk] = total
+        if known == 1:
+            if on_block is not None:
+                on_block(blk, core, None, 1, total)
+            if out is not None:
+                out[core] = np.uint32(total + 1)
+            if grid.n_blocks > 1:
+                firsts.append(np.array([np.ravel_multi_index([s.start for s in core], grid.shape)], np.int64))
+                faces.keep(core, value=total + 1)
+            total += 1
+            continue
+        lab, n = next(labelled)
+        if on_block is not None:
+            on_block(blk, core, lab, n, total)
+        if n and grid.n_blocks > 1:
+            firsts.append(_first_index(lab, n, core, grid.shape))
+            lab[lab > 0] += np.uint32(total)
+            faces.keep(core, lab)
+        if out is not None:
+            out[core] = lab
+        total += n
+    if total == 0 or grid.n_blocks == 1:  # scipy already numbers by first voxel in raster order
+        return BlockMerge(total, np.arange(total + 1, dtype=np.uint32), offsets)
+    first = np.concatenate(firsts)
+    # union across block faces
+    pairs = []
+    for axis in range(3):
+        for s in grid.starts[axis][1:]:
+            plane_a, plane_b = faces.plane(axis, s - 1), faces.plane(axis, s)
+            for d0, d1 in shifts:
+                a, b = _shifted(plane_a, plane_b, d0, d1)
+                both = (a > 0) & (b > 0)
+                if both.any():  # distinct pairs as one key each, < total² ≤ 2⁶⁴ (a 1-D sort, not a row sort)
+                    ka, kb = a[both].astype(np.uint64) - np.uint64(1), b[both].astype(np.uint64) - np.uint64(1)
+                    pairs.append(np.unique(ka * np.uint64(total) + kb))
+    if pairs:
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        p = np.unique(np.concatenate(pairs))
+        rows, cols = (p // np.uint64(total)).astype(np.int64), (p % np.uint64(total)).astype(np.int64)
+        g = coo_matrix((np.ones(len(p), np.int8), (rows, cols)), shape=(total, total))
+        _, comp = connected_components(g, directed=False)
+    else:
+        comp = np.arange(total)
+    n_comp = int(comp.max()) + 1
+    comp_first = np.full(n_comp, np.iinfo(np.int64).max)
+    np.minimum.at(comp_first, comp, first)
+    rank = np.empty(n_comp, np.int64)
+    rank[np.argsort(comp_first, kind="stable")] = np.arange(1, n_comp + 1)
+    lut = np.zeros(total + 1, np.uint32)
+    lut[1:] = rank[comp]
+    return BlockMerge(n_comp, lut, offsets)
+
+
 def label_blocks(get_mask, grid: BlockGrid, out, *, uniform=None, desc="labelling", disable=None,
                  connectivity: int = 6, client=None) -> int:
     """Label 6- (18-, 26-) connected components of a mask block by block, merged across borders.
@@ -215,76 +324,16 @@ def label_blocks(get_mask, grid: BlockGrid, out, *, uniform=None, desc="labellin
     int
         N, the number of components.
     """
-    structure = ndi.generate_binary_structure(3, {6: 1, 18: 2, 26: 3}[connectivity])
-    shifts = _face_shifts(connectivity)
-    total = 0
-    firsts = []
-    full = {}  # block index -> its one provisional label, for uniform all-True blocks
-    cores = list(grid.cores())
-    todo = [core for blk, core in enumerate(cores) if uniform is None or int(uniform[blk]) == -1]
-    from ._blocks_dask import map_blocks
-
-    labelled = map_blocks(functools.partial(_label_task, get_mask, structure), todo, client=client)
-    faces = _Faces(grid)
-    for blk, core in enumerate(progress(cores, desc=desc, unit="block", disable=disable)):
-        known = -1 if uniform is None else int(uniform[blk])
-        if known == 0:
-            out[core] = 0
-            continue
-        if known == 1:
-            full[blk] = total + 1
-            out[core] = np.uint32(total + 1)
-            if grid.n_blocks > 1:
-                firsts.append(np.array([np.ravel_multi_index([s.start for s in core], grid.shape)], np.int64))
-                faces.keep(core, value=total + 1)
-            total += 1
-            continue
-        lab, n = next(labelled)
-        if n and grid.n_blocks > 1:
-            firsts.append(_first_index(lab, n, core, grid.shape))
-            lab[lab > 0] += np.uint32(total)
-            faces.keep(core, lab)
-        out[core] = lab
-        total += n
-    if total == 0:
-        return 0
-    if grid.n_blocks == 1:  # scipy already numbers by first voxel in raster order
-        return total
-    first = np.concatenate(firsts)
-    # union across block faces
-    pairs = []
-    for axis in range(3):
-        for s in grid.starts[axis][1:]:
-            plane_a, plane_b = faces.plane(axis, s - 1), faces.plane(axis, s)
-            for d0, d1 in shifts:
-                a, b = _shifted(plane_a, plane_b, d0, d1)
-                both = (a > 0) & (b > 0)
-                if both.any():  # distinct pairs as one key each, < total² ≤ 2⁶⁴ (a 1-D sort, not a row sort)
-                    ka, kb = a[both].astype(np.uint64) - np.uint64(1), b[both].astype(np.uint64) - np.uint64(1)
-                    pairs.append(np.unique(ka * np.uint64(total) + kb))
-    if pairs:
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import connected_components
-
-        p = np.unique(np.concatenate(pairs))
-        rows, cols = (p // np.uint64(total)).astype(np.int64), (p % np.uint64(total)).astype(np.int64)
-        g = coo_matrix((np.ones(len(p), np.int8), (rows, cols)), shape=(total, total))
-        _, comp = connected_components(g, directed=False)
-    else:
-        comp = np.arange(total)
-    n_comp = int(comp.max()) + 1
-    comp_first = np.full(n_comp, np.iinfo(np.int64).max)
-    np.minimum.at(comp_first, comp, first)
-    rank = np.empty(n_comp, np.int64)
-    rank[np.argsort(comp_first, kind="stable")] = np.arange(1, n_comp + 1)
-    lut = np.zeros(total + 1, np.uint32)
-    lut[1:] = rank[comp]
-    for blk, core in enumerate(cores):
-        if blk in full:
-            out[core] = lut[full[blk]]
+    merged = merge_label_blocks(get_mask, grid, out=out, uniform=uniform, desc=desc, disable=disable,
+                                connectivity=connectivity, client=client)
+    if merged.n == 0 or grid.n_blocks == 1:
+        return merged.n
+    for blk, core in enumerate(grid.cores()):
+        if uniform is not None and uniform[blk] == 1:
+            out[core] = merged.lut[merged.offsets[blk] + 1]
         elif uniform is None or uniform[blk] != 0:
-            out[core] = lut[np.asarray(out[core])]
-    return n_comp
+            out[core] = merged.lut[np.asarray(out[core])]
+    return merged.n
 
 
 def apply_lut_blocks(src, lut, grid: BlockGrid, out, *, zero_blocks=None):

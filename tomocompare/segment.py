@@ -61,6 +61,7 @@ from dataclasses import dataclass, field
 from functools import partial
 
 import numpy as np
+from scipy import ndimage as ndi
 
 import analysis as an
 from analysis import InputError, ParticleTable, Volume, progress as _progress
@@ -68,7 +69,7 @@ from analysis import InputError, ParticleTable, Volume, progress as _progress
 from . import _intensity as _int
 from ._blocks_dask import check_shippable, client_for, map_blocks
 from ._budget import check_scratch, plan_blocks
-from ._chunked import BlockGrid, Scratch, apply_lut_blocks, grow_labels_blocks, label_blocks
+from ._chunked import BlockGrid, Scratch, apply_lut_blocks, grow_labels_blocks, label_blocks, merge_label_blocks
 from ._partial_volume import grey_levels
 from ._regions import MomentAccumulator, QuarticAccumulator, moments_table
 from ._junctions import MERGE_ANGLE_DEG, split_at_junctions
@@ -348,32 +349,58 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
     lab = scratch.empty(shape_zyx, np.uint32)
     n_holes = 0
     if fill_holes:
-        n_bg = label_blocks(lambda core: np.asarray(cls[core]) == 0, grid, lab, uniform=np.where(empty, 1, -1),
-                            desc="holes", disable=disable)
-        if n_bg:
-            max_hole = MAX_HOLE_FACTOR * min_size
-            acc_bg = MomentAccumulator(n_bg)
-            too_large = []  # labels of empty blocks larger than any hole: their component is none
-            for blk, core in enumerate(cores):
-                if empty[blk] and np.prod([s.stop - s.start for s in core]) > max_hole:
-                    too_large.append(lab[tuple(s.start for s in core)])
-                    continue
-                acc_bg.add(lab[core], [s.start for s in core])
+        # background components labelled block by block: their sizes and boxes come from each block's own
+        # labels and the merge (no label volume is written); a block is labelled again only to fill its holes
+        max_hole = MAX_HOLE_FACTOR * min_size
+        counts, lows, highs, n_local = [], [], [], np.zeros(grid.n_blocks, np.int64)
+
+        def bg_stats(blk, core, lab_block, k, offset):
+            n_local[blk] = k
+            if lab_block is None:  # one label: the whole block
+                counts.append(np.array([np.prod([s.stop - s.start for s in core])], np.int64))
+                lows.append(np.array([[s.start for s in core]], np.int64))
+                highs.append(np.array([[s.stop - 1 for s in core]], np.int64))
+                return
+            acc_b = MomentAccumulator(k)
+            acc_b.add(lab_block, [s.start for s in core])
+            counts.append(acc_b.count[1:].astype(np.int64))
+            lows.append(acc_b.bbmin[1:].astype(np.int64))
+            highs.append(acc_b.bbmax[1:].astype(np.int64))
+
+        def bg_mask(core):
+            return np.asarray(cls[core]) == 0
+
+        merged = merge_label_blocks(bg_mask, grid, uniform=np.where(empty, 1, -1), desc="holes", disable=disable,
+                                    on_block=bg_stats)
+        if merged.n:
+            comp = merged.lut[1:].astype(np.int64)
+            count = np.zeros(merged.n + 1, np.int64)
+            np.add.at(count, comp, np.concatenate(counts))
+            bbmin = np.full((merged.n + 1, 3), np.iinfo(np.int64).max)
+            np.minimum.at(bbmin, comp, np.concatenate(lows))
+            bbmax = np.full((merged.n + 1, 3), -1, np.int64)
+            np.maximum.at(bbmax, comp, np.concatenate(highs))
             top = np.asarray(shape_zyx) - 1
-            inside = ~((acc_bg.bbmin <= 0) | (acc_bg.bbmax >= top)).any(axis=1)
-            inside &= acc_bg.count <= max_hole
-            inside[too_large] = False
+            inside = ~((bbmin <= 0) | (bbmax >= top)).any(axis=1)
+            inside &= count <= max_hole
             inside[0] = False
             n_holes = int(inside.sum())
             if n_holes:
+                hole = inside[merged.lut]  # per provisional label
+                structure = ndi.generate_binary_structure(3, 1)
                 for blk, core in enumerate(cores):
-                    if empty[blk]:  # one background label: the whole block is a hole or none of it
-                        if inside[lab[tuple(s.start for s in core)]]:
-                            cls[core] = 1
-                            empty[blk] = False
+                    off, k = int(merged.offsets[blk]), int(n_local[blk])
+                    if not hole[off + 1:off + k + 1].any():
                         continue
+                    if empty[blk]:  # one background label: the whole block is a hole
+                        cls[core] = 1
+                        empty[blk] = False
+                        continue
+                    lab_block, _ = ndi.label(bg_mask(core), structure=structure, output=np.uint32)
+                    table = np.zeros(k + 1, bool)
+                    table[1:] = hole[off + 1:off + k + 1]
                     c = np.asarray(cls[core]).copy()
-                    c[inside[np.asarray(lab[core])]] = 1
+                    c[table[lab_block]] = 1
                     cls[core] = c
     timings["holes_s"] = time.perf_counter() - t0
 
