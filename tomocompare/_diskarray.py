@@ -173,6 +173,27 @@ class FileArray:
 TILE_EDGE = 64
 
 
+_POOL = None
+
+
+def _each(fn, jobs):
+    """``fn(job)`` for every job (tiles: disjoint files and windows), on 2 threads from the main thread (the
+    codec, the file reads and the copies release the GIL), in this thread elsewhere (a block worker)."""
+    import threading
+
+    global _POOL
+    if len(jobs) < 4 or threading.current_thread() is not threading.main_thread() or (os.cpu_count() or 1) < 2:
+        for job in jobs:
+            fn(job)
+        return
+    if _POOL is None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _POOL = ThreadPoolExecutor(2, thread_name_prefix="tiles")
+    for _ in _POOL.map(fn, jobs):
+        pass
+
+
 def _codec():
     import numcodecs
 
@@ -258,9 +279,12 @@ class TileArray(FileArray):
         sl, drop = self._key(key)
         out = np.empty([s.stop - s.start for s in sl], self.dtype)
         if out.size:
-            for name, tile, in_tile, in_access in self._tiles(sl):
+            def get(job):
+                name, tile, in_tile, in_access = job
                 vals = self._read_tile(name, tile)
                 out[in_access] = 0 if vals is None else vals[in_tile]
+
+            _each(get, list(self._tiles(sl)))
         if drop:
             out = out.reshape([n for a, n in enumerate(out.shape) if a not in drop])
             if out.ndim == 0:
@@ -276,18 +300,21 @@ class TileArray(FileArray):
         if drop and value.ndim == 3 - len(drop):
             value = np.expand_dims(value, drop)
         value = np.broadcast_to(value, shape)
-        for name, tile, in_tile, in_access in self._tiles(sl):
+        def put(job):
+            name, tile, in_tile, in_access = job
             part = value[in_access]
             if all(a.stop - a.start == b.stop - b.start for a, b in zip(in_tile, tile)):  # the whole tile
                 self._write_tile(name, part.astype(self.dtype, copy=False))
-                continue
+                return
             vals = self._read_tile(name, tile)
             if vals is None:
                 if not part.any():
-                    continue
+                    return
                 vals = np.zeros(tuple(s.stop - s.start for s in tile), self.dtype)
             vals[in_tile] = part
             self._write_tile(name, vals)
+
+        _each(put, list(self._tiles(sl)))
 
     @property
     def stored_bytes(self) -> int:
