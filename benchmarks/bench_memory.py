@@ -21,8 +21,10 @@ Scene: platelets R ~ N(4, 1) µm, thickness 1 µm (4 voxels), isotropic, 5 % sol
 1/8 of RAM, 3 GiB here) unless ``--memory-limit`` is given.
 
 JSON rows: stage ``memory``, case = the command (``voxelize+imaging``, ``segment``, ...), setting = ``N³``,
-``time_s``, ``peak_rss_gib``, ``error`` (segment: 1 − recall; others 0: their outputs are tested equal to the
-whole-volume path), ``error_metric``. Writes ``benchmarks/results_memory.md`` and
+``time_s``, ``peak_rss_gib``, ``scratch_bytes_per_voxel`` (the peak of the bytes allocated under the command's
+``TMPDIR``, sampled every 0.5 s, over N³), ``code`` (``--label``: which code ran, for before/after rows),
+``error`` (segment: 1 − recall; others 0: their outputs are tested equal to the whole-volume path),
+``error_metric``. Writes ``benchmarks/results_memory.md`` and
 ``benchmarks/plots/memory_scaling.png``.
 """
 
@@ -145,8 +147,11 @@ def plot(rows, path: Path):
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    for case in dict.fromkeys(r["case"] for r in rows):
-        rs = sorted((r for r in rows if r["case"] == case and r["ok"]), key=lambda r: r["n_vox"])
+    def series(r):
+        return r["case"] + (f" ({r['code']})" if r.get("code") else "")
+
+    for case in dict.fromkeys(series(r) for r in rows):
+        rs = sorted((r for r in rows if series(r) == case and r["ok"]), key=lambda r: r["n_vox"])
         if not rs:
             continue
         n = [r["n_vox"] for r in rs]
@@ -180,6 +185,8 @@ def main(argv=None):
                     help="run nothing: merge the rows of earlier runs (their --json files) into one page and plot")
     ap.add_argument("--note", default="", help="a sentence for the page (e.g. which commit ran which rows)")
     ap.add_argument("--footer", default="", help="a paragraph after the table (conclusions, what was not run)")
+    ap.add_argument("--label", default=None,
+                    help="the code the rows ran (e.g. 'main 1faa8e6'): a column of the table, for before/after rows")
     args = ap.parse_args(argv)
     if args.merge:
         rows = [r for f in args.merge for r in json.loads(Path(f).read_text())["rows"]]
@@ -219,7 +226,7 @@ def main(argv=None):
                 err, metric = 1.0 - recall(d / "t.csv", d / "seg.csv"), "1 - recall"
             row = {"stage": "memory", "case": stage, "setting": f"{n}³", "n_vox": n, "n_particles": n_part,
                    "time_s": wall, "peak_rss_gib": peak,
-                   "scratch_bytes_per_voxel": scratch / float(n) ** 3, "error": err, "error_metric": metric, "ok": rc == 0,
+                   "scratch_bytes_per_voxel": scratch / float(n) ** 3, "code": args.label, "error": err, "error_metric": metric, "ok": rc == 0,
                    "command": "tomocompare " + " ".join(cmds[stage][:1] + [c.replace(str(d) + "/", "") for c in
                                                                         cmds[stage][1:]] + lim)}
             rows.append(row)
@@ -246,11 +253,12 @@ def _finish(rows, args, sizes):
                  f"{args.memory_limit or 'the default (1/8 of RAM)'}. Scene: platelets R ~ N(4, 1) µm, 1 µm "
                  "thick (4 voxels), isotropic, 5 % solid, voxel 0.25 µm; imaging PSF σ 0.25 µm, halo 0.15, "
                  "noise σ 0.05 (16-bit)." + (f" {args.note}" if args.note else ""), "",
-                 "| command | stack | platelets | time (s) | peak RSS (GiB) | scratch (B/voxel) | error | metric | status |",
-                 "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+                 "| command | code | stack | platelets | time (s) | peak RSS (GiB) | scratch (B/voxel) | error | metric "
+                 "| status |",
+                 "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
         for r in rows:
             scr = r.get("scratch_bytes_per_voxel")
-            lines.append(f"| `{r['command']}` | {r['setting']} | {r['n_particles']} | {r['time_s']:.1f} | "
+            lines.append(f"| `{r['command']}` | {r.get('code') or '–'} | {r['setting']} | {r['n_particles']} | {r['time_s']:.1f} | "
                          f"{r['peak_rss_gib']:.2f} | {'–' if scr is None else f'{scr:.2f}'} | {r['error']:.3f} | "
                          f"{r['error_metric']} | "
                          f"{'ok' if r['ok'] else 'FAILED'} |")

@@ -38,7 +38,8 @@ from analysis import njit
 
 from ._diskarray import TileArray
 
-__all__ = ["BlockGrid", "Scratch", "BlockMerge", "merge_label_blocks", "label_blocks", "grow_labels_blocks", "apply_lut_blocks"]
+__all__ = ["BlockGrid", "Scratch", "BlockMerge", "merge_label_blocks", "label_blocks", "grow_labels_blocks",
+           "apply_lut_blocks", "moments_blocks"]
 
 
 
@@ -334,6 +335,37 @@ def label_blocks(get_mask, grid: BlockGrid, out, *, uniform=None, desc="labellin
         elif uniform is None or uniform[blk] != 0:
             out[core] = merged.lut[np.asarray(out[core])]
     return merged.n
+
+
+def moments_blocks(labels, cores, n_labels: int):
+    """:class:`tomocompare._regions.MomentAccumulator` of labels 1..``n_labels`` over the blocks ``cores``.
+
+    Each block is read once; two threads take every other block into their own accumulator (the
+    numba kernel releases the GIL), and the two are summed. The moments are integer sums and the
+    boxes minima and maxima, so the result is the one of a single pass in block order.
+    """
+    from ._blocks_dask import LOCAL_THREADS
+    from ._regions import MomentAccumulator
+
+    def run(part):
+        acc = MomentAccumulator(n_labels)
+        for core in part:
+            acc.add(np.asarray(labels[core]), [s.start for s in core])
+        return acc
+
+    cores = list(cores)
+    if LOCAL_THREADS < 2 or len(cores) < 2:
+        return run(cores)
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(2) as pool:
+        a, b = pool.map(run, [cores[0::2], cores[1::2]])
+    a.count += b.count
+    a.s1 += b.s1
+    a.s2 += b.s2
+    np.minimum(a.bbmin, b.bbmin, out=a.bbmin)
+    np.maximum(a.bbmax, b.bbmax, out=a.bbmax)
+    return a
 
 
 def apply_lut_blocks(src, lut, grid: BlockGrid, out, *, zero_blocks=None):

@@ -19,7 +19,7 @@ from analysis import InputError
 from analysis import njit
 
 __all__ = ["histogram_stats", "estimate_noise_sigma", "gaussian3d", "denoise_block", "DENOISE_METHODS",
-           "auto_gaussian_sigma", "class_means", "DenoisedArray", "BlockRange", "denoised_range", "denoised_counts"]
+           "auto_gaussian_sigma", "class_means", "DenoisedArray", "BlockRange", "block_range", "block_counts"]
 
 DENOISE_METHODS = ("auto", "none", "gaussian", "median", "nl-means")
 
@@ -209,12 +209,14 @@ def gaussian3d(a: np.ndarray, sigma: float) -> np.ndarray:
     return t1
 
 
-def denoise_window(data, window, *, method: str, strength: float, noise_sigma: float) -> np.ndarray:
+def denoise_window(data, window, *, method: str, strength: float, noise_sigma: float, reduce=None):
     """The denoised core of one block: ``window`` = (outer slices, core slices within them)
     of :meth:`tomocompare._chunked.BlockGrid.padded`; ``data`` any sliceable array (picklable: Dask workers
-    run it)."""
+    run it). ``reduce`` (optional, picklable): what is returned instead of the block, ``reduce(block)``
+    (:func:`block_range`, :func:`block_counts`)."""
     outer, inner = window
-    return denoise_block(np.asarray(data[outer]), method, strength, noise_sigma)[inner]
+    den = denoise_block(np.asarray(data[outer]), method, strength, noise_sigma)[inner]
+    return den if reduce is None else reduce(den)
 
 
 class DenoisedArray:
@@ -269,17 +271,15 @@ class BlockRange:
     max: float
 
 
-def denoised_range(data, window, *, method: str, strength: float, noise_sigma: float) -> BlockRange:
-    """:class:`BlockRange` of the denoised core of one block (``window`` as :func:`denoise_window`; a Dask task)."""
-    d = denoise_window(data, window, method=method, strength=strength, noise_sigma=noise_sigma)
-    return BlockRange(float(d.min()), float(d.max()))
+def block_range(den: np.ndarray) -> BlockRange:
+    """:class:`BlockRange` of a denoised block (a ``reduce`` of :func:`denoise_window`)."""
+    return BlockRange(float(den.min()), float(den.max()))
 
 
-def denoised_counts(data, window, *, method: str, strength: float, noise_sigma: float, value_range) -> np.ndarray:
-    """ImageJ's 256-bin counts (:func:`analysis.stack_histogram` over ``value_range``) of one block's denoised
-    core; summed over the blocks they are the whole denoised stack's counts (a Dask task)."""
-    d = denoise_window(data, window, method=method, strength=strength, noise_sigma=noise_sigma)
-    return an.stack_histogram(d, value_range=value_range).counts
+def block_counts(den: np.ndarray, *, value_range) -> np.ndarray:
+    """ImageJ's 256-bin counts (:func:`analysis.stack_histogram` over ``value_range``) of a denoised block (a
+    ``reduce`` of :func:`denoise_window`); summed over the blocks they are the whole denoised stack's counts."""
+    return an.stack_histogram(den, value_range=value_range).counts
 
 
 def denoise_block(block: np.ndarray, method: str, strength: float, noise_sigma: float) -> np.ndarray:

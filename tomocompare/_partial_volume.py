@@ -37,6 +37,8 @@ levels were reached (``warnings``).
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 
 from analysis import njit
@@ -217,18 +219,21 @@ def grey_levels(data, labels, *, mean_grey: float, far_voxels: int = FAR_VOXELS,
     counts_in = np.zeros(kmax + 2, np.int64)
     it = order if progress_bar is None else progress_bar(order)
     n_read = 0
-    for z0 in it:
-        if n_read * SLAB_SLICES * ny * nx >= sample_voxels and _enough(counts_out, counts_in, kmax):
-            break  # a sparse stack reads on until both levels have their voxels
-        n_read += 1
-        z1 = min(nz, z0 + SLAB_SLICES)
-        a, b = max(0, z0 - pad), min(nz, z1 + pad)
-        lab = np.ascontiguousarray(labels[a:b])
-        raw = np.ascontiguousarray(data[a:b])
-        sample = np.ones(lab.shape, np.bool_) if mask is None else np.ascontiguousarray(mask[a:b], np.bool_)
-        d_out = _chessboard(lab != 0, kmax)
-        d_in = _chessboard(_surface_seeds(lab), kmax)
-        _shell_sums(raw, lab, d_out, d_in, sample, z0 - a, z1 - a, sums_out, counts_out, sums_in, counts_in)
+    with ThreadPoolExecutor(1) as pool:
+        for z0 in it:
+            if n_read * SLAB_SLICES * ny * nx >= sample_voxels and _enough(counts_out, counts_in, kmax):
+                break  # a sparse stack reads on until both levels have their voxels
+            n_read += 1
+            z1 = min(nz, z0 + SLAB_SLICES)
+            a, b = max(0, z0 - pad), min(nz, z1 + pad)
+            lab = np.ascontiguousarray(labels[a:b])
+            raw = np.ascontiguousarray(data[a:b])
+            sample = np.ones(lab.shape, np.bool_) if mask is None else np.ascontiguousarray(mask[a:b], np.bool_)
+            # the two distances at once (numba releases the GIL): the same values as one after the other
+            inside = pool.submit(lambda lab_slab: _chessboard(_surface_seeds(lab_slab), kmax), lab)
+            d_out = _chessboard(lab != 0, kmax)
+            d_in = inside.result()
+            _shell_sums(raw, lab, d_out, d_in, sample, z0 - a, z1 - a, sums_out, counts_out, sums_in, counts_in)
     sampled = n_read * SLAB_SLICES / max(nz, 1)
     shells_out = np.where(counts_out > 0, sums_out / np.maximum(counts_out, 1), np.nan)[1:]
     shells_in = np.where(counts_in > 0, sums_in / np.maximum(counts_in, 1), np.nan)[1:]

@@ -46,10 +46,12 @@ Peak memory, whole volume: input + 1 B/voxel classes + 2 × 4 B/voxel labels + 3
 float32 filter buffers (≈ 21 B/voxel: 2.8 GB for 512³); chunked: the same per block, and on disk
 (:data:`SCRATCH_DISK_BYTES_PER_VOXEL`) the classes and labels as compressed tiles
 (:class:`tomocompare._diskarray.TileArray`) and no denoised stack: each access to it denoises the raw
-stack again over the window and the filter's halo (:class:`tomocompare._intensity.DenoisedArray`). A memory budget (``memory_limit``) picks the path: the whole volume when
+stack again over the window and the filter's halo (:class:`tomocompare._intensity.DenoisedArray`).
+A memory budget (``memory_limit``) picks the path: the whole volume when
 :data:`WHOLE_BYTES_PER_VOXEL` fits it, else blocks whose padded volume ×
-:data:`BLOCK_BYTES_PER_VOXEL` fits it, with the intermediates on disk (files mapped one access at
-a time, so that they never count in the resident memory). The stack is read block by block
+:data:`BLOCK_BYTES_PER_VOXEL` fits it (edges on whole tiles, :func:`tomocompare._budget.tiled_edge`),
+with the intermediates on disk (read and written one access at a time, so that they never count in
+the resident memory). The stack is read block by block
 (lazy TIFF, HDF5, zarr, dask); peak resident memory stays about the budget plus the interpreter,
 whatever the stack's size (benchmarks/results_memory.md).
 """
@@ -69,7 +71,8 @@ from analysis import InputError, ParticleTable, Volume, progress as _progress
 from . import _intensity as _int
 from ._blocks_dask import check_shippable, client_for, map_blocks
 from ._budget import check_scratch, plan_blocks
-from ._chunked import BlockGrid, Scratch, apply_lut_blocks, grow_labels_blocks, label_blocks, merge_label_blocks
+from ._chunked import (BlockGrid, Scratch, apply_lut_blocks, grow_labels_blocks, label_blocks, merge_label_blocks,
+                       moments_blocks)
 from ._partial_volume import grey_levels
 from ._regions import MomentAccumulator, QuarticAccumulator, moments_table
 from ._junctions import MERGE_ANGLE_DEG, split_at_junctions
@@ -295,7 +298,8 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
         if on_disk:
             # the denoised stack is not stored (4 B/voxel): each later access recomputes it from the raw
             # stack (DenoisedArray); here, each block's range, then (the threshold's histogram) its counts
-            ranges = list(map_blocks(partial(_int.denoised_range, **den_opts), windows, client=client, args=(src,)))
+            ranges = list(map_blocks(partial(_int.denoise_window, **den_opts, reduce=_int.block_range), windows,
+                                     client=client, args=(src,)))
             den_all = _int.DenoisedArray(data, method, strength, noise)
         else:
             den_all = scratch.empty(shape_zyx, np.float32)
@@ -304,17 +308,18 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
             for core, d in zip(_progress(cores, desc="denoising", unit="block", disable=disable),
                                map_blocks(work, windows, client=client, args=(src,))):
                 den_all[core] = d
-                ranges.append(_int.BlockRange(float(d.min()), float(d.max())))
+                ranges.append(_int.block_range(d))
         block_max = np.array([r.max for r in ranges], np.float32)  # denoised maximum of each core
         block_min = np.array([r.min for r in ranges], np.float32)
         hist = stats["hist"]
         if filtered:  # ImageJ's histogram of the denoised stack over its own range, summed block by block
             value_range = (float(block_min.min()), float(block_max.max()))
             if on_disk:
-                counts = sum(map_blocks(partial(_int.denoised_counts, **den_opts, value_range=value_range), windows,
-                                        client=client, args=(src,)))
+                counts = sum(map_blocks(partial(_int.denoise_window, **den_opts,
+                                                reduce=partial(_int.block_counts, value_range=value_range)),
+                                        windows, client=client, args=(src,)))
             else:
-                counts = sum(an.stack_histogram(den_all[core], value_range=value_range).counts for core in cores)
+                counts = sum(_int.block_counts(den_all[core], value_range=value_range) for core in cores)
             hist = an.StackHistogram(np.asarray(counts, np.int64), *value_range, 32, float32=True)
     thr = an.threshold_value(thr_arg, hist)
     m0, m1 = _int.class_means(hist, thr)
@@ -516,25 +521,19 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
         final_src, n = grown, n1
         if junctions and shape == "platelet":
             t_j = time.perf_counter()
-            acc_j = MomentAccumulator(n)
-            for core in solid:
-                acc_j.add(final_src[core], [s.start for s in core])
+            acc_j = moments_blocks(final_src, solid, n)
             t_split = t_used if t_used else typical_thickness(acc_j, vs, min_size)
             if t_split:
                 n, junction_info = split_at_junctions(final_src, den_all, acc_j, voxel_size_um=vs,
                                                       thickness_um=t_split, min_size=min_size)
                 # regions left mixing parts of platelets at small angles give their voxels to the neighbours
                 # whose slabs hold them
-                acc_x = MomentAccumulator(n)
-                for core in solid:
-                    acc_x.add(final_src[core], [s.start for s in core])
+                acc_x = moments_blocks(final_src, solid, n)
                 junction_info.update(split_mixtures(final_src, acc_x, grid, empty, voxel_size_um=vs,
                                                     thickness_um=t_split, min_size=min_size))
                 # parts of one platelet left in different regions (cut apart by a dip, or by the splits of two
                 # regions) are joined again
-                acc_m = MomentAccumulator(n)
-                for core in solid:
-                    acc_m.add(final_src[core], [s.start for s in core])
+                acc_m = moments_blocks(final_src, solid, n)
                 junction_info["n_fragments_merged"] = merge_fragments(
                     final_src, acc_m, grid, empty, voxel_size_um=vs, thickness_um=t_split, max_angle_deg=MERGE_ANGLE_DEG)
             timings["junctions_s"] = time.perf_counter() - t_j
@@ -543,12 +542,10 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
 
     # 5b–6: drop small, renumber, measure -------------------------------------------------
     t0 = time.perf_counter()
-    acc = MomentAccumulator(n)
     fgrid = grid if separation != "watershed" else BlockGrid(shape_zyx, None)
     zero = empty if fgrid is grid else np.zeros(fgrid.n_blocks, bool)  # final_src is 0 in empty blocks
     fcores = [core for blk, core in enumerate(fgrid.cores()) if not zero[blk]]
-    for core in fcores:
-        acc.add(final_src[core], [s.start for s in core])
+    acc = moments_blocks(final_src, fcores, n)
     keep = np.nonzero(acc.count >= min_size)[0]
     keep = keep[keep > 0]
     n_final = int(keep.size)

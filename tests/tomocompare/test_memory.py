@@ -105,6 +105,20 @@ def test_denoised_array_equals_the_denoised_volume(stack):
             np.testing.assert_array_equal(lazy[key], whole[key], err_msg=f"{method} {key}")
 
 
+def test_block_moments_on_two_threads_equal_one_pass(rng):
+    from scipy import ndimage as ndi
+
+    from tomocompare._chunked import BlockGrid, moments_blocks
+    from tomocompare._regions import MomentAccumulator
+
+    lab, n = ndi.label(rng.random((41, 37, 45)) < 0.3)
+    grid = BlockGrid(lab.shape, 10)
+    got = moments_blocks(lab, list(grid.cores()), n)
+    want = MomentAccumulator(n).add(lab)
+    for name in ("count", "s1", "s2", "bbmin", "bbmax"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+
+
 def test_block_edges_cover_whole_tiles():
     from tomocompare._budget import tiled_edge
 
