@@ -39,7 +39,7 @@ from analysis import njit
 from ._diskarray import TileArray
 
 __all__ = ["BlockGrid", "Scratch", "BlockMerge", "merge_label_blocks", "label_blocks", "grow_labels_blocks",
-           "apply_lut_blocks", "moments_blocks"]
+           "apply_lut_blocks", "moments_blocks", "lut_take", "LabelBoxes", "label_boxes"]
 
 
 
@@ -110,20 +110,82 @@ class Scratch:
 
 
 @njit(cache=True, nogil=True)
-def _first_occurrence(flat, n):
+def _offset_first_occurrence(flat, n, offset):
+    """Flat index of the first voxel of each label 1..n (int64, n), and ``offset`` added to every label > 0 in
+    place (one pass)."""
     out = np.full(n, -1, np.int64)
     for i in range(flat.size):
         v = flat[i]
-        if v > 0 and out[v - 1] < 0:
-            out[v - 1] = i
+        if v > 0:
+            if out[v - 1] < 0:
+                out[v - 1] = i
+            flat[i] = v + offset
     return out
 
 
-def _first_index(lab_block, n, core, shape):
-    """Global raster index of the first voxel of each local label 1..n (int64, n)."""
-    local = np.unravel_index(_first_occurrence(lab_block.ravel(), n), lab_block.shape)
-    glob = [local[a] + core[a].start for a in range(3)]
-    return np.ravel_multi_index(glob, shape)
+@njit(cache=True, nogil=True)
+def _take3(lut, src, out):
+    nz, ny, nx = src.shape
+    for k in range(nz):
+        for j in range(ny):
+            for i in range(nx):
+                out[k, j, i] = lut[src[k, j, i]]
+
+
+def lut_take(lut, src):
+    """``lut[src]`` of a 3-D block of labels (any layout), in one pass without an index copy; every value of
+    ``src`` must index ``lut`` (labels 0..len(lut) − 1, as the label merges make them)."""
+    src = np.asarray(src)
+    out = np.empty(src.shape, lut.dtype)
+    _take3(lut, src, out)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _count_box_kernel(labels, z0, y0, x0, cnt, bbmin, bbmax):
+    nz, ny, nx = labels.shape
+    for k in range(nz):
+        z = k + z0
+        for j in range(ny):
+            y = j + y0
+            for i in range(nx):
+                lab = labels[k, j, i]
+                if lab == 0:
+                    continue
+                x = i + x0
+                cnt[lab] += 1
+                if z < bbmin[lab, 0]:
+                    bbmin[lab, 0] = z
+                if y < bbmin[lab, 1]:
+                    bbmin[lab, 1] = y
+                if x < bbmin[lab, 2]:
+                    bbmin[lab, 2] = x
+                if z > bbmax[lab, 0]:
+                    bbmax[lab, 0] = z
+                if y > bbmax[lab, 1]:
+                    bbmax[lab, 1] = y
+                if x > bbmax[lab, 2]:
+                    bbmax[lab, 2] = x
+
+
+@dataclass
+class LabelBoxes:
+    """Voxel counts and bounding boxes (global voxel indices, inclusive) of labels 1..n of one block."""
+
+    count: np.ndarray  # int64 (n,)
+    bbmin: np.ndarray  # int64 (n, 3)
+    bbmax: np.ndarray  # int64 (n, 3)
+
+
+def label_boxes(lab_block, n: int, start) -> LabelBoxes:
+    """:class:`LabelBoxes` of labels 1..n of a block whose first voxel is at ``start`` (z, y, x): the count and
+    box part of :class:`tomocompare._regions.MomentAccumulator`, without the moments."""
+    cnt = np.zeros(n + 1, np.int64)
+    bbmin = np.full((n + 1, 3), np.iinfo(np.int64).max, np.int64)
+    bbmax = np.full((n + 1, 3), -1, np.int64)
+    _count_box_kernel(np.asarray(lab_block), np.int64(start[0]), np.int64(start[1]), np.int64(start[2]), cnt, bbmin,
+                      bbmax)
+    return LabelBoxes(cnt[1:], bbmin[1:], bbmax[1:])
 
 
 def _face_shifts(connectivity: int):
@@ -255,8 +317,8 @@ def merge_label_blocks(get_mask, grid: BlockGrid, *, out=None, uniform=None, des
         if on_block is not None:
             on_block(blk, core, lab, n, total)
         if n and grid.n_blocks > 1:
-            firsts.append(_first_index(lab, n, core, grid.shape))
-            lab[lab > 0] += np.uint32(total)
+            local = np.unravel_index(_offset_first_occurrence(lab.reshape(-1), n, np.uint32(total)), lab.shape)
+            firsts.append(np.ravel_multi_index([local[a] + core[a].start for a in range(3)], grid.shape))
             faces.keep(core, lab)
         if out is not None:
             out[core] = lab
@@ -333,7 +395,7 @@ def label_blocks(get_mask, grid: BlockGrid, out, *, uniform=None, desc="labellin
         if uniform is not None and uniform[blk] == 1:
             out[core] = merged.lut[merged.offsets[blk] + 1]
         elif uniform is None or uniform[blk] != 0:
-            out[core] = merged.lut[np.asarray(out[core])]
+            out[core] = lut_take(merged.lut, out[core])
     return merged.n
 
 
@@ -376,7 +438,7 @@ def apply_lut_blocks(src, lut, grid: BlockGrid, out, *, zero_blocks=None):
     """
     for blk, core in enumerate(grid.cores()):
         if zero_blocks is None or not zero_blocks[blk]:
-            out[core] = lut[np.asarray(src[core])]
+            out[core] = lut_take(lut, src[core])
 
 
 @njit(cache=True, nogil=True)

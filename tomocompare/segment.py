@@ -72,7 +72,7 @@ from . import _intensity as _int
 from ._blocks_dask import check_shippable, client_for, map_blocks
 from ._budget import check_scratch, plan_blocks
 from ._chunked import (BlockGrid, Scratch, apply_lut_blocks, grow_labels_blocks, label_blocks, merge_label_blocks,
-                       moments_blocks)
+                       label_boxes, moments_blocks)
 from ._partial_volume import grey_levels
 from ._regions import MomentAccumulator, QuarticAccumulator, moments_table
 from ._junctions import MERGE_ANGLE_DEG, split_at_junctions
@@ -366,11 +366,10 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
                 lows.append(np.array([[s.start for s in core]], np.int64))
                 highs.append(np.array([[s.stop - 1 for s in core]], np.int64))
                 return
-            acc_b = MomentAccumulator(k)
-            acc_b.add(lab_block, [s.start for s in core])
-            counts.append(acc_b.count[1:].astype(np.int64))
-            lows.append(acc_b.bbmin[1:].astype(np.int64))
-            highs.append(acc_b.bbmax[1:].astype(np.int64))
+            boxes = label_boxes(lab_block, k, [s.start for s in core])
+            counts.append(boxes.count)
+            lows.append(boxes.bbmin)
+            highs.append(boxes.bbmax)
 
         def bg_mask(core):
             return np.asarray(cls[core]) == 0
