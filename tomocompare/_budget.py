@@ -79,9 +79,23 @@ def block_edge(bytes_per_voxel: float, limit_bytes: int, *, halo: int = 0, least
 
 
 def tiled_edge(shape_zyx, edge: int, tile_edge: int) -> int:
-    """The block edge (≤ ``edge``) that cuts the stack into the fewest blocks whose edge is a multiple of
-    ``tile_edge``, so that the blocks' cores cover whole tiles of the on-disk intermediates
-    (:class:`tomocompare._diskarray.TileArray`); ``edge`` itself when it is below one tile."""
+    """The block edge that cuts the stack into the fewest blocks on whole tiles.
+
+    Parameters
+    ----------
+    shape_zyx : tuple of 3 int
+    edge : int
+        Largest block edge the budget allows (voxels).
+    tile_edge : int
+        Edge of the tiles of the on-disk intermediates (:class:`tomocompare._diskarray.TileArray`).
+
+    Returns
+    -------
+    int
+        The smallest multiple of ``tile_edge`` that is ≤ ``edge`` and cuts the longest axis into as few
+        blocks as such a multiple can (the blocks' cores then cover whole tiles: no tile is read and
+        rewritten when a block is written); ``edge`` itself when it is below one tile.
+    """
     edge = int(edge)
     if edge < tile_edge:
         return edge

@@ -133,8 +133,20 @@ def _take3(lut, src, out):
 
 
 def lut_take(lut, src):
-    """``lut[src]`` of a 3-D block of labels (any layout), in one pass without an index copy; every value of
-    ``src`` must index ``lut`` (labels 0..len(lut) − 1, as the label merges make them)."""
+    """``lut[src]`` of a 3-D block of labels, in one pass without numpy's int64 index copy.
+
+    Parameters
+    ----------
+    lut : 1-D ndarray
+        Indexed by label; its dtype is the result's.
+    src : 3-D array of unsigned labels (any layout)
+        Every value must index ``lut`` (labels 0..len(lut) − 1, as the label merges make them): it is
+        not checked.
+
+    Returns
+    -------
+    ndarray, ``src``'s shape, ``lut``'s dtype
+    """
     src = np.asarray(src)
     out = np.empty(src.shape, lut.dtype)
     _take3(lut, src, out)
@@ -178,8 +190,20 @@ class LabelBoxes:
 
 
 def label_boxes(lab_block, n: int, start) -> LabelBoxes:
-    """:class:`LabelBoxes` of labels 1..n of a block whose first voxel is at ``start`` (z, y, x): the count and
-    box part of :class:`tomocompare._regions.MomentAccumulator`, without the moments."""
+    """Voxel counts and boxes of the labels of one block (the count and box part of
+    :class:`tomocompare._regions.MomentAccumulator`, without the moments).
+
+    Parameters
+    ----------
+    lab_block : 3-D array of labels 0..n (0 ignored)
+    n : int
+    start : (z, y, x) int
+        Global index of the block's first voxel.
+
+    Returns
+    -------
+    LabelBoxes
+    """
     cnt = np.zeros(n + 1, np.int64)
     bbmin = np.full((n + 1, 3), np.iinfo(np.int64).max, np.int64)
     bbmax = np.full((n + 1, 3), -1, np.int64)
@@ -400,11 +424,22 @@ def label_blocks(get_mask, grid: BlockGrid, out, *, uniform=None, desc="labellin
 
 
 def moments_blocks(labels, cores, n_labels: int):
-    """:class:`tomocompare._regions.MomentAccumulator` of labels 1..``n_labels`` over the blocks ``cores``.
+    """Moments of labels 1..``n_labels`` over the blocks ``cores``, two blocks at a time.
 
     Each block is read once; two threads take every other block into their own accumulator (the
     numba kernel releases the GIL), and the two are summed. The moments are integer sums and the
     boxes minima and maxima, so the result is the one of a single pass in block order.
+
+    Parameters
+    ----------
+    labels : 3-D array-like of labels (numpy, :class:`tomocompare._diskarray.TileArray`, ...)
+    cores : list of tuples of 3 slices
+        The blocks read (e.g. those not known to be empty).
+    n_labels : int
+
+    Returns
+    -------
+    tomocompare._regions.MomentAccumulator
     """
     from ._blocks_dask import LOCAL_THREADS
     from ._regions import MomentAccumulator
