@@ -471,9 +471,13 @@ def apply_lut_blocks(src, lut, grid: BlockGrid, out, *, zero_blocks=None):
     ``zero_blocks`` (bool per block, in the order of ``grid.cores()``): blocks where ``src``
     is known to be 0 throughout and ``out`` already holds ``lut[0]``; they are not touched.
     """
-    for blk, core in enumerate(grid.cores()):
-        if zero_blocks is None or not zero_blocks[blk]:
-            out[core] = lut_take(lut, src[core])
+    from ._blocks_dask import LOCAL_THREADS, map_blocks
+
+    todo = [core for blk, core in enumerate(grid.cores()) if zero_blocks is None or not zero_blocks[blk]]
+    # read and mapped on 2 threads (the gather releases the GIL), written here in block order
+    mapped = map_blocks(lambda core: lut_take(lut, src[core]), todo, threads=LOCAL_THREADS, window=2)
+    for core, values in zip(todo, mapped):
+        out[core] = values
 
 
 @njit(cache=True, nogil=True)
@@ -542,12 +546,16 @@ def grow_labels_blocks(labels, cls, grid: BlockGrid, out, n_iter: int, *, zero_b
     ``labels == 0`` and ``cls == 0`` throughout. Nothing grows into such a core, whatever its
     halo holds, so it is written 0 without reading the halo.
     """
-    for blk, core in enumerate(progress(list(grid.cores()), desc="growing", unit="block", disable=disable)):
-        if zero_blocks is not None and zero_blocks[blk]:
-            out[core] = 0
-            continue
+    from ._blocks_dask import LOCAL_THREADS, map_blocks
+
+    def grow(core):
         outer, inner = grid.padded(core, n_iter)
         lab = np.array(labels[outer], dtype=np.uint32, copy=True)
-        c = np.asarray(cls[outer])
-        _grow(lab, c, n_iter)
-        out[core] = lab[inner]
+        _grow(lab, np.asarray(cls[outer]), n_iter)
+        return lab[inner]
+
+    cores = list(grid.cores())
+    todo = [core for blk, core in enumerate(cores) if zero_blocks is None or not zero_blocks[blk]]
+    grown = map_blocks(grow, todo, threads=LOCAL_THREADS, window=2)  # 2 blocks at a time (numba releases the GIL)
+    for blk, core in enumerate(progress(cores, desc="growing", unit="block", disable=disable)):
+        out[core] = 0 if zero_blocks is not None and zero_blocks[blk] else next(grown)
