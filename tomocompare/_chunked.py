@@ -15,15 +15,18 @@ True) can be declared to :func:`label_blocks`, and blocks known to hold only lab
 per-voxel pass (or not at all), with the same result.
 
 The source may be any array that slices to numpy (numpy, dask, zarr, h5py);
-intermediates are numpy arrays, or files in a temporary folder when ``on_disk``
-(out-of-core; :class:`tomocompare._diskarray.FileArray`, which maps only what one access needs). This plays the part of ``dask.array.map_overlap`` with a
-deterministic block order and exact label merging, which map_overlap does not provide.
+intermediates are numpy arrays, or folders of compressed tiles in a temporary folder when
+``on_disk`` (out-of-core; :class:`tomocompare._diskarray.TileArray`, read one access at a time).
+The labels of the block faces are kept compressed in memory while the blocks are labelled, so the
+merge reads no plane back. This plays the part of ``dask.array.map_overlap`` with a deterministic
+block order and exact label merging, which map_overlap does not provide.
 """
 
 from __future__ import annotations
 
 import functools
 import itertools
+from dataclasses import dataclass
 import os
 import tempfile
 
@@ -33,9 +36,10 @@ from scipy import ndimage as ndi
 from analysis import progress
 from analysis import njit
 
-from ._diskarray import FileArray
+from ._diskarray import TileArray
 
-__all__ = ["BlockGrid", "Scratch", "label_blocks", "grow_labels_blocks", "apply_lut_blocks"]
+__all__ = ["BlockGrid", "Scratch", "BlockMerge", "merge_label_blocks", "label_blocks", "grow_labels_blocks",
+           "apply_lut_blocks", "moments_blocks", "lut_take", "LabelBoxes", "label_boxes"]
 
 
 
@@ -82,9 +86,9 @@ class BlockGrid:
 
 
 class Scratch:
-    """Allocates intermediate arrays in memory, or on disk as :class:`tomocompare._diskarray.FileArray`
-    files in one temporary folder (mapped only for the duration of each access: the process's
-    resident memory does not grow with them)."""
+    """Allocates intermediate arrays in memory, or on disk as :class:`tomocompare._diskarray.TileArray`
+    folders of compressed tiles in one temporary folder (read and written one access at a time: the
+    process's resident memory does not grow with them, and the disk holds their compressed bytes)."""
 
     def __init__(self, on_disk: bool = False):
         self.on_disk = on_disk
@@ -92,11 +96,11 @@ class Scratch:
         self._n = 0
 
     def empty(self, shape, dtype):
-        """A zero-filled array (numpy, or a sparse file on disk)."""
+        """A zero-filled array (numpy, or compressed tiles on disk, none stored until written non-zero)."""
         if not self.on_disk:
             return np.zeros(shape, dtype)
         self._n += 1
-        arr = FileArray(os.path.join(self._dir.name, f"a{self._n}.raw"), shape, dtype, create=True)
+        arr = TileArray(os.path.join(self._dir.name, f"a{self._n}"), shape, dtype)
         arr.owner = self  # the folder lives as long as any of its arrays
         return arr
 
@@ -106,20 +110,106 @@ class Scratch:
 
 
 @njit(cache=True, nogil=True)
-def _first_occurrence(flat, n):
+def _offset_first_occurrence(flat, n, offset):
+    """Flat index of the first voxel of each label 1..n (int64, n), and ``offset`` added to every label > 0 in
+    place (one pass)."""
     out = np.full(n, -1, np.int64)
     for i in range(flat.size):
         v = flat[i]
-        if v > 0 and out[v - 1] < 0:
-            out[v - 1] = i
+        if v > 0:
+            if out[v - 1] < 0:
+                out[v - 1] = i
+            flat[i] = v + offset
     return out
 
 
-def _first_index(lab_block, n, core, shape):
-    """Global raster index of the first voxel of each local label 1..n (int64, n)."""
-    local = np.unravel_index(_first_occurrence(lab_block.ravel(), n), lab_block.shape)
-    glob = [local[a] + core[a].start for a in range(3)]
-    return np.ravel_multi_index(glob, shape)
+@njit(cache=True, nogil=True)
+def _take3(lut, src, out):
+    nz, ny, nx = src.shape
+    for k in range(nz):
+        for j in range(ny):
+            for i in range(nx):
+                out[k, j, i] = lut[src[k, j, i]]
+
+
+def lut_take(lut, src):
+    """``lut[src]`` of a 3-D block of labels, in one pass without numpy's int64 index copy.
+
+    Parameters
+    ----------
+    lut : 1-D ndarray
+        Indexed by label; its dtype is the result's.
+    src : 3-D array of unsigned labels (any layout)
+        Every value must index ``lut`` (labels 0..len(lut) − 1, as the label merges make them): it is
+        not checked.
+
+    Returns
+    -------
+    ndarray, ``src``'s shape, ``lut``'s dtype
+    """
+    src = np.asarray(src)
+    out = np.empty(src.shape, lut.dtype)
+    _take3(lut, src, out)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _count_box_kernel(labels, z0, y0, x0, cnt, bbmin, bbmax):
+    nz, ny, nx = labels.shape
+    for k in range(nz):
+        z = k + z0
+        for j in range(ny):
+            y = j + y0
+            for i in range(nx):
+                lab = labels[k, j, i]
+                if lab == 0:
+                    continue
+                x = i + x0
+                cnt[lab] += 1
+                if z < bbmin[lab, 0]:
+                    bbmin[lab, 0] = z
+                if y < bbmin[lab, 1]:
+                    bbmin[lab, 1] = y
+                if x < bbmin[lab, 2]:
+                    bbmin[lab, 2] = x
+                if z > bbmax[lab, 0]:
+                    bbmax[lab, 0] = z
+                if y > bbmax[lab, 1]:
+                    bbmax[lab, 1] = y
+                if x > bbmax[lab, 2]:
+                    bbmax[lab, 2] = x
+
+
+@dataclass
+class LabelBoxes:
+    """Voxel counts and bounding boxes (global voxel indices, inclusive) of labels 1..n of one block."""
+
+    count: np.ndarray  # int64 (n,)
+    bbmin: np.ndarray  # int64 (n, 3)
+    bbmax: np.ndarray  # int64 (n, 3)
+
+
+def label_boxes(lab_block, n: int, start) -> LabelBoxes:
+    """Voxel counts and boxes of the labels of one block (the count and box part of
+    :class:`tomocompare._regions.MomentAccumulator`, without the moments).
+
+    Parameters
+    ----------
+    lab_block : 3-D array of labels 0..n (0 ignored)
+    n : int
+    start : (z, y, x) int
+        Global index of the block's first voxel.
+
+    Returns
+    -------
+    LabelBoxes
+    """
+    cnt = np.zeros(n + 1, np.int64)
+    bbmin = np.full((n + 1, 3), np.iinfo(np.int64).max, np.int64)
+    bbmax = np.full((n + 1, 3), -1, np.int64)
+    _count_box_kernel(np.asarray(lab_block), np.int64(start[0]), np.int64(start[1]), np.int64(start[2]), cnt, bbmin,
+                      bbmax)
+    return LabelBoxes(cnt[1:], bbmin[1:], bbmax[1:])
 
 
 def _face_shifts(connectivity: int):
@@ -139,9 +229,156 @@ def _shifted(a, b, d0, d1):
     return a[sa].ravel(), b[sb].ravel()
 
 
+class _Faces:
+    """The labels of the block faces that border other blocks, kept compressed in memory as the blocks are
+    labelled, so that the merge across faces reads no plane back from the (on-disk) output."""
+
+    def __init__(self, grid: BlockGrid):
+        from ._diskarray import _codec
+
+        self.grid = grid
+        self.codec = _codec()
+        self.pieces = {}  # (axis, index) -> [(in-plane window, compressed labels, shape)]
+
+    def keep(self, core, lab=None, *, value=None):
+        """Store the faces of one block's labels that border other blocks: ``lab`` (uint32, the core's
+        shape), or ``value`` for a block of one label."""
+        for axis in range(3):
+            rest = tuple(c for a, c in enumerate(core) if a != axis)
+            width = core[axis].stop - core[axis].start
+            for index, local, inside in ((core[axis].start, 0, core[axis].start > 0),
+                                         (core[axis].stop - 1, width - 1, core[axis].stop < self.grid.shape[axis])):
+                if not inside:
+                    continue
+                if lab is None:
+                    face = np.full([c.stop - c.start for c in rest], value, np.uint32)
+                else:
+                    face = np.ascontiguousarray(np.take(lab, local, axis=axis))
+                if face.any():
+                    self.pieces.setdefault((axis, index), []).append((rest, self.codec.encode(face), face.shape))
+
+    def plane(self, axis, index):
+        """The labels of the whole plane ``index`` along ``axis`` (zeros where no block kept a face)."""
+        shape = tuple(n for a, n in enumerate(self.grid.shape) if a != axis)
+        out = np.zeros(shape, np.uint32)
+        for rest, buf, face_shape in self.pieces.pop((axis, index), []):
+            face = np.empty(face_shape, np.uint32)
+            self.codec.decode(buf, out=face)
+            out[rest] = face
+        return out
+
+
 def _label_task(get_mask, structure, core):
     """ndimage's labels of one block's mask (a Dask task when :func:`label_blocks` has a client)."""
     return ndi.label(get_mask(core), structure=structure, output=np.uint32)
+
+
+@dataclass
+class BlockMerge:
+    """Block labels merged across faces (:func:`merge_label_blocks`).
+
+    Attributes
+    ----------
+    n : int
+        Number of components.
+    lut : uint32 ndarray (total + 1,)
+        Provisional label → component label 1..n, numbered as ``scipy.ndimage.label`` numbers the
+        whole volume (``lut[0] = 0``).
+    offsets : int64 ndarray (n_blocks,)
+        Per block (order of ``grid.cores()``): the provisional label of its local label k is
+        ``offsets[blk] + k`` (a block of one known label: that label is ``offsets[blk] + 1``).
+    """
+
+    n: int
+    lut: np.ndarray
+    offsets: np.ndarray
+
+
+def merge_label_blocks(get_mask, grid: BlockGrid, *, out=None, uniform=None, desc="labelling", disable=None,
+                       connectivity: int = 6, client=None, on_block=None) -> BlockMerge:
+    """Label a mask block by block and merge the labels across block faces, without writing the final labels.
+
+    Parameters are those of :func:`label_blocks`; ``out`` (optional) receives the provisional labels
+    (then :func:`label_blocks` maps them through the lut). ``on_block(blk, core, lab, k, offset)``, when
+    given, is called for each block not known to be all False, with its local labels ``lab`` (uint32,
+    1..k; None for a block known to be all True, which is one label: k = 1) and its provisional offset.
+
+    Returns
+    -------
+    BlockMerge
+    """
+    structure = ndi.generate_binary_structure(3, {6: 1, 18: 2, 26: 3}[connectivity])
+    shifts = _face_shifts(connectivity)
+    total = 0
+    firsts = []
+    cores = list(grid.cores())
+    offsets = np.full(len(cores), -1, np.int64)
+    todo = [core for blk, core in enumerate(cores) if uniform is None or int(uniform[blk]) == -1]
+    from ._blocks_dask import LOCAL_THREADS, map_blocks
+
+    # scipy's labelling releases the GIL: two blocks at a time here, at most 2 ahead (bounded memory)
+    labelled = map_blocks(functools.partial(_label_task, get_mask, structure), todo, client=client,
+                          threads=LOCAL_THREADS, window=2)
+    faces = _Faces(grid)
+    for blk, core in enumerate(progress(cores, desc=desc, unit="block", disable=disable)):
+        known = -1 if uniform is None else int(uniform[blk])
+        if known == 0:
+            if out is not None:
+                out[core] = 0
+            continue
+        offsets[blk] = total
+        if known == 1:
+            if on_block is not None:
+                on_block(blk, core, None, 1, total)
+            if out is not None:
+                out[core] = np.uint32(total + 1)
+            if grid.n_blocks > 1:
+                firsts.append(np.array([np.ravel_multi_index([s.start for s in core], grid.shape)], np.int64))
+                faces.keep(core, value=total + 1)
+            total += 1
+            continue
+        lab, n = next(labelled)
+        if on_block is not None:
+            on_block(blk, core, lab, n, total)
+        if n and grid.n_blocks > 1:
+            local = np.unravel_index(_offset_first_occurrence(lab.reshape(-1), n, np.uint32(total)), lab.shape)
+            firsts.append(np.ravel_multi_index([local[a] + core[a].start for a in range(3)], grid.shape))
+            faces.keep(core, lab)
+        if out is not None:
+            out[core] = lab
+        total += n
+    if total == 0 or grid.n_blocks == 1:  # scipy already numbers by first voxel in raster order
+        return BlockMerge(total, np.arange(total + 1, dtype=np.uint32), offsets)
+    first = np.concatenate(firsts)
+    # union across block faces
+    pairs = []
+    for axis in range(3):
+        for s in grid.starts[axis][1:]:
+            plane_a, plane_b = faces.plane(axis, s - 1), faces.plane(axis, s)
+            for d0, d1 in shifts:
+                a, b = _shifted(plane_a, plane_b, d0, d1)
+                both = (a > 0) & (b > 0)
+                if both.any():  # distinct pairs as one key each, < total² ≤ 2⁶⁴ (a 1-D sort, not a row sort)
+                    ka, kb = a[both].astype(np.uint64) - np.uint64(1), b[both].astype(np.uint64) - np.uint64(1)
+                    pairs.append(np.unique(ka * np.uint64(total) + kb))
+    if pairs:
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        p = np.unique(np.concatenate(pairs))
+        rows, cols = (p // np.uint64(total)).astype(np.int64), (p % np.uint64(total)).astype(np.int64)
+        g = coo_matrix((np.ones(len(p), np.int8), (rows, cols)), shape=(total, total))
+        _, comp = connected_components(g, directed=False)
+    else:
+        comp = np.arange(total)
+    n_comp = int(comp.max()) + 1
+    comp_first = np.full(n_comp, np.iinfo(np.int64).max)
+    np.minimum.at(comp_first, comp, first)
+    rank = np.empty(n_comp, np.int64)
+    rank[np.argsort(comp_first, kind="stable")] = np.arange(1, n_comp + 1)
+    lut = np.zeros(total + 1, np.uint32)
+    lut[1:] = rank[comp]
+    return BlockMerge(n_comp, lut, offsets)
 
 
 def label_blocks(get_mask, grid: BlockGrid, out, *, uniform=None, desc="labelling", disable=None,
@@ -174,77 +411,58 @@ def label_blocks(get_mask, grid: BlockGrid, out, *, uniform=None, desc="labellin
     int
         N, the number of components.
     """
-    structure = ndi.generate_binary_structure(3, {6: 1, 18: 2, 26: 3}[connectivity])
-    shifts = _face_shifts(connectivity)
-    total = 0
-    firsts = []
-    full = {}  # block index -> its one provisional label, for uniform all-True blocks
-    cores = list(grid.cores())
-    todo = [core for blk, core in enumerate(cores) if uniform is None or int(uniform[blk]) == -1]
-    from ._blocks_dask import map_blocks
-
-    labelled = map_blocks(functools.partial(_label_task, get_mask, structure), todo, client=client)
-    for blk, core in enumerate(progress(cores, desc=desc, unit="block", disable=disable)):
-        known = -1 if uniform is None else int(uniform[blk])
-        if known == 0:
-            out[core] = 0
-            continue
-        if known == 1:
-            full[blk] = total + 1
-            out[core] = np.uint32(total + 1)
-            if grid.n_blocks > 1:
-                firsts.append(np.array([np.ravel_multi_index([s.start for s in core], grid.shape)], np.int64))
-            total += 1
-            continue
-        lab, n = next(labelled)
-        if n and grid.n_blocks > 1:
-            firsts.append(_first_index(lab, n, core, grid.shape))
-            lab[lab > 0] += np.uint32(total)
-        out[core] = lab
-        total += n
-    if total == 0:
-        return 0
-    if grid.n_blocks == 1:  # scipy already numbers by first voxel in raster order
-        return total
-    first = np.concatenate(firsts)
-    # union across block faces
-    pairs = []
-    for axis in range(3):
-        for s in grid.starts[axis][1:]:
-            idx_a = [slice(None)] * 3
-            idx_b = [slice(None)] * 3
-            idx_a[axis], idx_b[axis] = s - 1, s
-            plane_a = np.asarray(out[tuple(idx_a)])
-            plane_b = np.asarray(out[tuple(idx_b)])
-            for d0, d1 in shifts:
-                a, b = _shifted(plane_a, plane_b, d0, d1)
-                both = (a > 0) & (b > 0)
-                if both.any():  # distinct pairs as one key each, < total² ≤ 2⁶⁴ (a 1-D sort, not a row sort)
-                    ka, kb = a[both].astype(np.uint64) - np.uint64(1), b[both].astype(np.uint64) - np.uint64(1)
-                    pairs.append(np.unique(ka * np.uint64(total) + kb))
-    if pairs:
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import connected_components
-
-        p = np.unique(np.concatenate(pairs))
-        rows, cols = (p // np.uint64(total)).astype(np.int64), (p % np.uint64(total)).astype(np.int64)
-        g = coo_matrix((np.ones(len(p), np.int8), (rows, cols)), shape=(total, total))
-        _, comp = connected_components(g, directed=False)
-    else:
-        comp = np.arange(total)
-    n_comp = int(comp.max()) + 1
-    comp_first = np.full(n_comp, np.iinfo(np.int64).max)
-    np.minimum.at(comp_first, comp, first)
-    rank = np.empty(n_comp, np.int64)
-    rank[np.argsort(comp_first, kind="stable")] = np.arange(1, n_comp + 1)
-    lut = np.zeros(total + 1, np.uint32)
-    lut[1:] = rank[comp]
-    for blk, core in enumerate(cores):
-        if blk in full:
-            out[core] = lut[full[blk]]
+    merged = merge_label_blocks(get_mask, grid, out=out, uniform=uniform, desc=desc, disable=disable,
+                                connectivity=connectivity, client=client)
+    if merged.n == 0 or grid.n_blocks == 1:
+        return merged.n
+    for blk, core in enumerate(grid.cores()):
+        if uniform is not None and uniform[blk] == 1:
+            out[core] = merged.lut[merged.offsets[blk] + 1]
         elif uniform is None or uniform[blk] != 0:
-            out[core] = lut[np.asarray(out[core])]
-    return n_comp
+            out[core] = lut_take(merged.lut, out[core])
+    return merged.n
+
+
+def moments_blocks(labels, cores, n_labels: int):
+    """Moments of labels 1..``n_labels`` over the blocks ``cores``, two blocks at a time.
+
+    Each block is read once; two threads take every other block into their own accumulator (the
+    numba kernel releases the GIL), and the two are summed. The moments are integer sums and the
+    boxes minima and maxima, so the result is the one of a single pass in block order.
+
+    Parameters
+    ----------
+    labels : 3-D array-like of labels (numpy, :class:`tomocompare._diskarray.TileArray`, ...)
+    cores : list of tuples of 3 slices
+        The blocks read (e.g. those not known to be empty).
+    n_labels : int
+
+    Returns
+    -------
+    tomocompare._regions.MomentAccumulator
+    """
+    from ._blocks_dask import LOCAL_THREADS
+    from ._regions import MomentAccumulator
+
+    def run(part):
+        acc = MomentAccumulator(n_labels)
+        for core in part:
+            acc.add(np.asarray(labels[core]), [s.start for s in core])
+        return acc
+
+    cores = list(cores)
+    if LOCAL_THREADS < 2 or len(cores) < 2:
+        return run(cores)
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(2) as pool:
+        a, b = pool.map(run, [cores[0::2], cores[1::2]])
+    a.count += b.count
+    a.s1 += b.s1
+    a.s2 += b.s2
+    np.minimum(a.bbmin, b.bbmin, out=a.bbmin)
+    np.maximum(a.bbmax, b.bbmax, out=a.bbmax)
+    return a
 
 
 def apply_lut_blocks(src, lut, grid: BlockGrid, out, *, zero_blocks=None):
@@ -253,9 +471,13 @@ def apply_lut_blocks(src, lut, grid: BlockGrid, out, *, zero_blocks=None):
     ``zero_blocks`` (bool per block, in the order of ``grid.cores()``): blocks where ``src``
     is known to be 0 throughout and ``out`` already holds ``lut[0]``; they are not touched.
     """
-    for blk, core in enumerate(grid.cores()):
-        if zero_blocks is None or not zero_blocks[blk]:
-            out[core] = lut[np.asarray(src[core])]
+    from ._blocks_dask import LOCAL_THREADS, map_blocks
+
+    todo = [core for blk, core in enumerate(grid.cores()) if zero_blocks is None or not zero_blocks[blk]]
+    # read and mapped on 2 threads (the gather releases the GIL), written here in block order
+    mapped = map_blocks(lambda core: lut_take(lut, src[core]), todo, threads=LOCAL_THREADS, window=2)
+    for core, values in zip(todo, mapped):
+        out[core] = values
 
 
 @njit(cache=True, nogil=True)
@@ -324,12 +546,16 @@ def grow_labels_blocks(labels, cls, grid: BlockGrid, out, n_iter: int, *, zero_b
     ``labels == 0`` and ``cls == 0`` throughout. Nothing grows into such a core, whatever its
     halo holds, so it is written 0 without reading the halo.
     """
-    for blk, core in enumerate(progress(list(grid.cores()), desc="growing", unit="block", disable=disable)):
-        if zero_blocks is not None and zero_blocks[blk]:
-            out[core] = 0
-            continue
+    from ._blocks_dask import LOCAL_THREADS, map_blocks
+
+    def grow(core):
         outer, inner = grid.padded(core, n_iter)
         lab = np.array(labels[outer], dtype=np.uint32, copy=True)
-        c = np.asarray(cls[outer])
-        _grow(lab, c, n_iter)
-        out[core] = lab[inner]
+        _grow(lab, np.asarray(cls[outer]), n_iter)
+        return lab[inner]
+
+    cores = list(grid.cores())
+    todo = [core for blk, core in enumerate(cores) if zero_blocks is None or not zero_blocks[blk]]
+    grown = map_blocks(grow, todo, threads=LOCAL_THREADS, window=2)  # 2 blocks at a time (numba releases the GIL)
+    for blk, core in enumerate(progress(cores, desc="growing", unit="block", disable=disable)):
+        out[core] = 0 if zero_blocks is not None and zero_blocks[blk] else next(grown)

@@ -37,6 +37,8 @@ levels were reached (``warnings``).
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 
 from analysis import njit
@@ -67,7 +69,9 @@ def _chessboard(seed, kmax):
     """Chessboard distance (voxels) to the nearest ``seed`` voxel, clamped at ``kmax + 1`` (≤ 254).
 
     Two raster passes over the 26-neighbourhood with unit weights (exact for this metric), on a
-    copy padded by one far voxel so that the 13 causal neighbours need no bounds checks.
+    copy padded by one far voxel so that the 13 causal neighbours need no bounds checks. Per row, the
+    minimum of the 12 neighbours in rows already final is taken first (a loop that vectorises), then
+    the scan along the row adds the 13th.
     """
     nz, ny, nx = seed.shape
     d = np.full((nz + 2, ny + 2, nx + 2), np.uint8(kmax + 1), np.uint8)
@@ -76,24 +80,31 @@ def _chessboard(seed, kmax):
             for x in range(nx):
                 if seed[z, y, x]:
                     d[z + 1, y + 1, x + 1] = 0
+    m12 = np.empty(nx + 2, np.uint8)  # per row, the 12 causal neighbours outside the row (vectorised)
     for z in range(1, nz + 1):
         for y in range(1, ny + 1):
             a, b, c, e, r = d[z - 1, y - 1], d[z - 1, y], d[z - 1, y + 1], d[z, y - 1], d[z, y]
             for x in range(1, nx + 1):
+                m12[x] = min(min(min(a[x - 1], a[x]), min(a[x + 1], b[x - 1])),
+                             min(min(b[x], b[x + 1]), min(c[x - 1], c[x])),
+                             min(min(c[x + 1], e[x - 1]), min(e[x], e[x + 1])))
+            for x in range(1, nx + 1):
                 if r[x] == 0:
                     continue
-                m = min(a[x - 1], a[x], a[x + 1], b[x - 1], b[x], b[x + 1], c[x - 1], c[x], c[x + 1],
-                        e[x - 1], e[x], e[x + 1], r[x - 1]) + 1
+                m = min(m12[x], r[x - 1]) + 1
                 if m < r[x]:
                     r[x] = m
     for z in range(nz, 0, -1):
         for y in range(ny, 0, -1):
             a, b, c, e, r = d[z + 1, y - 1], d[z + 1, y], d[z + 1, y + 1], d[z, y + 1], d[z, y]
+            for x in range(1, nx + 1):
+                m12[x] = min(min(min(a[x - 1], a[x]), min(a[x + 1], b[x - 1])),
+                             min(min(b[x], b[x + 1]), min(c[x - 1], c[x])),
+                             min(min(c[x + 1], e[x - 1]), min(e[x], e[x + 1])))
             for x in range(nx, 0, -1):
                 if r[x] == 0:
                     continue
-                m = min(a[x - 1], a[x], a[x + 1], b[x - 1], b[x], b[x + 1], c[x - 1], c[x], c[x + 1],
-                        e[x - 1], e[x], e[x + 1], r[x + 1]) + 1
+                m = min(m12[x], r[x + 1]) + 1
                 if m < r[x]:
                     r[x] = m
     return d[1:-1, 1:-1, 1:-1]
@@ -208,18 +219,21 @@ def grey_levels(data, labels, *, mean_grey: float, far_voxels: int = FAR_VOXELS,
     counts_in = np.zeros(kmax + 2, np.int64)
     it = order if progress_bar is None else progress_bar(order)
     n_read = 0
-    for z0 in it:
-        if n_read * SLAB_SLICES * ny * nx >= sample_voxels and _enough(counts_out, counts_in, kmax):
-            break  # a sparse stack reads on until both levels have their voxels
-        n_read += 1
-        z1 = min(nz, z0 + SLAB_SLICES)
-        a, b = max(0, z0 - pad), min(nz, z1 + pad)
-        lab = np.ascontiguousarray(labels[a:b])
-        raw = np.ascontiguousarray(data[a:b])
-        sample = np.ones(lab.shape, np.bool_) if mask is None else np.ascontiguousarray(mask[a:b], np.bool_)
-        d_out = _chessboard(lab != 0, kmax)
-        d_in = _chessboard(_surface_seeds(lab), kmax)
-        _shell_sums(raw, lab, d_out, d_in, sample, z0 - a, z1 - a, sums_out, counts_out, sums_in, counts_in)
+    with ThreadPoolExecutor(1) as pool:
+        for z0 in it:
+            if n_read * SLAB_SLICES * ny * nx >= sample_voxels and _enough(counts_out, counts_in, kmax):
+                break  # a sparse stack reads on until both levels have their voxels
+            n_read += 1
+            z1 = min(nz, z0 + SLAB_SLICES)
+            a, b = max(0, z0 - pad), min(nz, z1 + pad)
+            lab = np.ascontiguousarray(labels[a:b])
+            raw = np.ascontiguousarray(data[a:b])
+            sample = np.ones(lab.shape, np.bool_) if mask is None else np.ascontiguousarray(mask[a:b], np.bool_)
+            # the two distances at once (numba releases the GIL): the same values as one after the other
+            inside = pool.submit(lambda lab_slab: _chessboard(_surface_seeds(lab_slab), kmax), lab)
+            d_out = _chessboard(lab != 0, kmax)
+            d_in = inside.result()
+            _shell_sums(raw, lab, d_out, d_in, sample, z0 - a, z1 - a, sums_out, counts_out, sums_in, counts_in)
     sampled = n_read * SLAB_SLICES / max(nz, 1)
     shells_out = np.where(counts_out > 0, sums_out / np.maximum(counts_out, 1), np.nan)[1:]
     shells_in = np.where(counts_in > 0, sums_in / np.maximum(counts_in, 1), np.nan)[1:]

@@ -47,11 +47,15 @@ grey-level step (7) still reads every voxel. ``meta["n_blocks_skipped"]`` counts
 skipped.
 
 Peak memory, whole volume: input + 1 B/voxel classes + 2 × 4 B/voxel labels + 3 × 4 B/voxel
-float32 filter buffers (≈ 21 B/voxel: 2.8 GB for 512³); chunked: the same per block plus
-16 B/voxel on disk. A memory budget (``memory_limit``) picks the path: the whole volume when
+float32 filter buffers (≈ 21 B/voxel: 2.8 GB for 512³); chunked: the same per block, and on disk
+(:data:`SCRATCH_DISK_BYTES_PER_VOXEL`) the classes and labels as compressed tiles
+(:class:`tomocompare._diskarray.TileArray`) and no denoised stack: each access to it denoises the raw
+stack again over the window and the filter's halo (:class:`tomocompare._intensity.DenoisedArray`).
+A memory budget (``memory_limit``) picks the path: the whole volume when
 :data:`WHOLE_BYTES_PER_VOXEL` fits it, else blocks whose padded volume ×
-:data:`BLOCK_BYTES_PER_VOXEL` fits it, with the intermediates on disk (files mapped one access at
-a time, so that they never count in the resident memory). The stack is read block by block
+:data:`BLOCK_BYTES_PER_VOXEL` fits it (edges on whole tiles, :func:`tomocompare._budget.tiled_edge`),
+with the intermediates on disk (read and written one access at a time, so that they never count in
+the resident memory). The stack is read block by block
 (lazy TIFF, HDF5, zarr, dask); peak resident memory stays about the budget plus the interpreter,
 whatever the stack's size (benchmarks/results_memory.md).
 """
@@ -63,6 +67,7 @@ from dataclasses import dataclass, field
 from functools import partial
 
 import numpy as np
+from scipy import ndimage as ndi
 
 import analysis as an
 from analysis import InputError, ParticleTable, Volume, progress as _progress
@@ -70,7 +75,8 @@ from analysis import InputError, ParticleTable, Volume, progress as _progress
 from . import _intensity as _int
 from ._blocks_dask import check_shippable, client_for, map_blocks
 from ._budget import check_scratch, plan_blocks
-from ._chunked import BlockGrid, Scratch, apply_lut_blocks, grow_labels_blocks, label_blocks
+from ._chunked import (BlockGrid, Scratch, apply_lut_blocks, grow_labels_blocks, label_blocks, merge_label_blocks,
+                       label_boxes, moments_blocks)
 from ._partial_volume import grey_levels
 from ._regions import MomentAccumulator, QuarticAccumulator, moments_table
 from ._junctions import MERGE_ANGLE_DEG, MIN_SHEET_EXTENT, split_at_junctions
@@ -101,8 +107,12 @@ _SKIP_EMPTY_BLOCKS = True
 WHOLE_BYTES_PER_VOXEL = 24
 #: Peak bytes per voxel of one halo-padded block (filters, Hessian, classes, labels of the block).
 BLOCK_BYTES_PER_VOXEL = 64
-#: Bytes per voxel of the intermediates (denoised, classes ×2, labels ×2, output labels).
+#: Bytes per voxel of the intermediates in memory (denoised, classes ×2, labels ×2, output labels).
 SCRATCH_BYTES_PER_VOXEL = 16
+#: Bytes per voxel of the intermediates on disk, as compressed tiles (classes ×2, labels ×2, output labels;
+#: the denoised stack is recomputed): ≈ 0.3 measured for 5 % solid (benchmarks/results_memory.md), with a
+#: margin for denser stacks, whose labels compress less. The free space checked before reading a lazy stack.
+SCRATCH_DISK_BYTES_PER_VOXEL = 2
 
 
 @dataclass
@@ -224,7 +234,7 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
     disable = (not progress) or None
     data = volume.data
     if not isinstance(data, np.ndarray):  # a lazy stack may need its intermediates on disk: refuse it now if they cannot fit
-        check_scratch(volume.shape, SCRATCH_BYTES_PER_VOXEL, source=source)
+        check_scratch(volume.shape, SCRATCH_DISK_BYTES_PER_VOXEL, source=source)
     if np.dtype(data.dtype).kind == "b":
         data = data.astype(np.uint8) if isinstance(data, np.ndarray) else data
     shape_zyx = tuple(int(s) for s in volume.shape)
@@ -283,23 +293,40 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
     # 3: denoise, and the threshold on the histogram of the stack thresholded (as one thresholds a
     # filtered stack in Fiji)
     t0 = time.perf_counter()
-    den_all = scratch.empty(shape_zyx, np.float32)
-    block_max = np.empty(grid.n_blocks, np.float32)  # denoised maximum of each core
-    block_min = np.empty(grid.n_blocks, np.float32)
     cores = list(grid.cores())
     windows = [grid.padded(core, halo_d) for core in cores]
     if scheduler is not None:
         check_shippable(data, source=source)
+    filtered = method != "none" and strength > 0
+    den_opts = dict(method=method, strength=strength, noise_sigma=noise)
     with client_for(scheduler) as client:
         src = client.scatter(data, broadcast=True) if client is not None and isinstance(data, np.ndarray) else data
-        work = partial(_int.denoise_window, method=method, strength=strength, noise_sigma=noise)
-        done = map_blocks(work, windows, client=client, args=(src,))
-        for blk, (core, d) in enumerate(zip(_progress(cores, desc="denoising", unit="block", disable=disable), done)):
-            den_all[core] = d
-            block_max[blk], block_min[blk] = d.max(), d.min()
-    filtered = method != "none" and strength > 0
-    hist = (an.stack_histogram(den_all, value_range=(float(block_min.min()), float(block_max.max())))
-            if filtered else stats["hist"])
+        if on_disk:
+            # the denoised stack is not stored (4 B/voxel): each later access recomputes it from the raw
+            # stack (DenoisedArray); here, each block's range, then (the threshold's histogram) its counts
+            ranges = list(map_blocks(partial(_int.denoise_window, **den_opts, reduce=_int.block_range), windows,
+                                     client=client, args=(src,)))
+            den_all = _int.DenoisedArray(data, method, strength, noise)
+        else:
+            den_all = scratch.empty(shape_zyx, np.float32)
+            ranges = []
+            work = partial(_int.denoise_window, **den_opts)
+            for core, d in zip(_progress(cores, desc="denoising", unit="block", disable=disable),
+                               map_blocks(work, windows, client=client, args=(src,))):
+                den_all[core] = d
+                ranges.append(_int.block_range(d))
+        block_max = np.array([r.max for r in ranges], np.float32)  # denoised maximum of each core
+        block_min = np.array([r.min for r in ranges], np.float32)
+        hist = stats["hist"]
+        if filtered:  # ImageJ's histogram of the denoised stack over its own range, summed block by block
+            value_range = (float(block_min.min()), float(block_max.max()))
+            if on_disk:
+                counts = sum(map_blocks(partial(_int.denoise_window, **den_opts,
+                                                reduce=partial(_int.block_counts, value_range=value_range)),
+                                        windows, client=client, args=(src,)))
+            else:
+                counts = sum(_int.block_counts(den_all[core], value_range=value_range) for core in cores)
+            hist = an.StackHistogram(np.asarray(counts, np.int64), *value_range, 32, float32=True)
     thr = an.threshold_value(thr_arg, hist)
     m0, m1 = _int.class_means(hist, thr)
     contrast = m1 - m0
@@ -333,32 +360,57 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
     lab = scratch.empty(shape_zyx, np.uint32)
     n_holes = 0
     if fill_holes:
-        n_bg = label_blocks(lambda core: np.asarray(cls[core]) == 0, grid, lab, uniform=np.where(empty, 1, -1),
-                            desc="holes", disable=disable)
-        if n_bg:
-            max_hole = MAX_HOLE_FACTOR * min_size
-            acc_bg = MomentAccumulator(n_bg)
-            too_large = []  # labels of empty blocks larger than any hole: their component is none
-            for blk, core in enumerate(cores):
-                if empty[blk] and np.prod([s.stop - s.start for s in core]) > max_hole:
-                    too_large.append(lab[tuple(s.start for s in core)])
-                    continue
-                acc_bg.add(lab[core], [s.start for s in core])
+        # background components labelled block by block: their sizes and boxes come from each block's own
+        # labels and the merge (no label volume is written); a block is labelled again only to fill its holes
+        max_hole = MAX_HOLE_FACTOR * min_size
+        counts, lows, highs, n_local = [], [], [], np.zeros(grid.n_blocks, np.int64)
+
+        def bg_stats(blk, core, lab_block, k, offset):
+            n_local[blk] = k
+            if lab_block is None:  # one label: the whole block
+                counts.append(np.array([np.prod([s.stop - s.start for s in core])], np.int64))
+                lows.append(np.array([[s.start for s in core]], np.int64))
+                highs.append(np.array([[s.stop - 1 for s in core]], np.int64))
+                return
+            boxes = label_boxes(lab_block, k, [s.start for s in core])
+            counts.append(boxes.count)
+            lows.append(boxes.bbmin)
+            highs.append(boxes.bbmax)
+
+        def bg_mask(core):
+            return np.asarray(cls[core]) == 0
+
+        merged = merge_label_blocks(bg_mask, grid, uniform=np.where(empty, 1, -1), desc="holes", disable=disable,
+                                    on_block=bg_stats)
+        if merged.n:
+            comp = merged.lut[1:].astype(np.int64)
+            count = np.zeros(merged.n + 1, np.int64)
+            np.add.at(count, comp, np.concatenate(counts))
+            bbmin = np.full((merged.n + 1, 3), np.iinfo(np.int64).max)
+            np.minimum.at(bbmin, comp, np.concatenate(lows))
+            bbmax = np.full((merged.n + 1, 3), -1, np.int64)
+            np.maximum.at(bbmax, comp, np.concatenate(highs))
             top = np.asarray(shape_zyx) - 1
-            inside = ~((acc_bg.bbmin <= 0) | (acc_bg.bbmax >= top)).any(axis=1)
-            inside &= acc_bg.count <= max_hole
-            inside[too_large] = False
+            inside = ~((bbmin <= 0) | (bbmax >= top)).any(axis=1)
+            inside &= count <= max_hole
             inside[0] = False
             n_holes = int(inside.sum())
             if n_holes:
+                hole = inside[merged.lut]  # per provisional label
+                structure = ndi.generate_binary_structure(3, 1)
                 for blk, core in enumerate(cores):
-                    if empty[blk]:  # one background label: the whole block is a hole or none of it
-                        if inside[lab[tuple(s.start for s in core)]]:
-                            cls[core] = 1
-                            empty[blk] = False
+                    off, k = int(merged.offsets[blk]), int(n_local[blk])
+                    if not hole[off + 1:off + k + 1].any():
                         continue
+                    if empty[blk]:  # one background label: the whole block is a hole
+                        cls[core] = 1
+                        empty[blk] = False
+                        continue
+                    lab_block, _ = ndi.label(bg_mask(core), structure=structure, output=np.uint32)
+                    table = np.zeros(k + 1, bool)
+                    table[1:] = hole[off + 1:off + k + 1]
                     c = np.asarray(cls[core]).copy()
-                    c[inside[np.asarray(lab[core])]] = 1
+                    c[table[lab_block]] = 1
                     cls[core] = c
     timings["holes_s"] = time.perf_counter() - t0
 
@@ -387,12 +439,12 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
         n1 = label_blocks(lambda core: np.asarray(cls[core]) == 1, grid, lab, uniform=np.where(empty, 0, -1),
                           disable=disable)
         acc1 = MomentAccumulator(n1)
-        for core in solid:
-            acc1.add(lab[core], [s.start for s in core])
         faces = FaceTensorAccumulator(n1, vs)
-        for core in solid:
+        for core in solid:  # one read of each block's labels for both
+            lb = np.asarray(lab[core])
+            acc1.add(lb, [s.start for s in core])
             outer, inner = grid.padded(core, 1)
-            faces.add(lab[core], den_all[outer], [s.start for s in inner])
+            faces.add(lb, den_all[outer], [s.start for s in inner])
         plan, t_used = plan_thickness_split(acc1, vs, faces=faces, thickness_um=thickness_um, min_voxels=min_size)
         small = acc1.count < min_size
         small[0] = False
@@ -474,26 +526,20 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
         final_src, n = grown, n1
         if junctions and shape == "platelet":
             t_j = time.perf_counter()
-            acc_j = MomentAccumulator(n)
-            for core in solid:
-                acc_j.add(final_src[core], [s.start for s in core])
+            acc_j = moments_blocks(final_src, solid, n)
             t_split = t_used if t_used else typical_thickness(acc_j, vs, min_size)
             if t_split:
                 n, junction_info = split_at_junctions(final_src, den_all, acc_j, voxel_size_um=vs,
                                                       thickness_um=t_split, min_size=min_size)
                 # regions left mixing parts of platelets at small angles give their voxels to the neighbours
                 # whose slabs hold them
-                acc_x = MomentAccumulator(n)
-                for core in solid:
-                    acc_x.add(final_src[core], [s.start for s in core])
+                acc_x = moments_blocks(final_src, solid, n)
                 n, mix_info = split_mixtures(final_src, acc_x, grid, empty, voxel_size_um=vs, thickness_um=t_split,
                                              min_size=min_size)
                 junction_info.update(mix_info)
                 # parts of one platelet left in different regions (cut apart by a dip, or by the splits of two
                 # regions) are joined again
-                acc_m = MomentAccumulator(n)
-                for core in solid:
-                    acc_m.add(final_src[core], [s.start for s in core])
+                acc_m = moments_blocks(final_src, solid, n)
                 junction_info["n_fragments_merged"] = merge_fragments(
                     final_src, acc_m, grid, empty, voxel_size_um=vs, thickness_um=t_split, max_angle_deg=MERGE_ANGLE_DEG)
                 # the slivers the last steps left (regions smaller than the smallest platelet piece, strips, wedges)
@@ -507,12 +553,10 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
 
     # 5b–6: drop small, renumber, measure -------------------------------------------------
     t0 = time.perf_counter()
-    acc = MomentAccumulator(n)
     fgrid = grid if separation != "watershed" else BlockGrid(shape_zyx, None)
     zero = empty if fgrid is grid else np.zeros(fgrid.n_blocks, bool)  # final_src is 0 in empty blocks
     fcores = [core for blk, core in enumerate(fgrid.cores()) if not zero[blk]]
-    for core in fcores:
-        acc.add(final_src[core], [s.start for s in core])
+    acc = moments_blocks(final_src, fcores, n)
     keep = np.nonzero(acc.count >= min_size)[0]
     keep = keep[keep > 0]
     n_final = int(keep.size)
