@@ -15,5 +15,6 @@ from ._units import critical_distance_um
 from .scene import SCHEMA_VERSION, Scene, load_scene
 from .trajectory import Trajectory, open_trajectory
 
-__all__ = ["Scene", "load_scene", "SCHEMA_VERSION", "preset", "list_presets", "run", "holds_scene", "RunResult", "SimulationError",
-           "open_trajectory", "Trajectory", "critical_distance_um", "jam_state", "JAM_RULES", "free_fraction_between_fronts"]
+__all__ = ["Scene", "load_scene", "SCHEMA_VERSION", "preset", "list_presets", "run", "holds_scene", "RunResult",
+           "SimulationError", "open_trajectory", "Trajectory", "critical_distance_um", "jam_state", "JAM_RULES",
+           "free_fraction_between_fronts"]

@@ -172,9 +172,8 @@ def run_point(point: dict, base, out_dir, *, n_procs: int = 1, measure_options: 
     """
     key = point_key(point["radius_mean_um"], point["front_velocity_um_s"], point.get("volume_fraction"))
     folder = Path(out_dir) / "points" / key
-    record = dict(point, key=key, run_dir=str(folder / "run"))
-    done = folder / _POINT_FILE
-    run_dir = folder / "run"
+    done, run_dir = folder / _POINT_FILE, folder / "run"
+    record = dict(point, key=key, run_dir=str(run_dir))
     try:
         sim = importlib.import_module("sim")
         profile = importlib.import_module("tomocompare.profile")
