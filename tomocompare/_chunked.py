@@ -39,7 +39,7 @@ from analysis import njit
 from ._diskarray import TileArray
 
 __all__ = ["BlockGrid", "Scratch", "BlockMerge", "merge_label_blocks", "label_blocks", "grow_labels_blocks",
-           "apply_lut_blocks", "moments_blocks", "lut_take", "LabelBoxes", "label_boxes"]
+           "apply_lut_blocks", "moments_blocks", "lut_take"]
 
 
 
@@ -151,65 +151,6 @@ def lut_take(lut, src):
     out = np.empty(src.shape, lut.dtype)
     _take3(lut, src, out)
     return out
-
-
-@njit(cache=True, nogil=True)
-def _count_box_kernel(labels, z0, y0, x0, cnt, bbmin, bbmax):
-    nz, ny, nx = labels.shape
-    for k in range(nz):
-        z = k + z0
-        for j in range(ny):
-            y = j + y0
-            for i in range(nx):
-                lab = labels[k, j, i]
-                if lab == 0:
-                    continue
-                x = i + x0
-                cnt[lab] += 1
-                if z < bbmin[lab, 0]:
-                    bbmin[lab, 0] = z
-                if y < bbmin[lab, 1]:
-                    bbmin[lab, 1] = y
-                if x < bbmin[lab, 2]:
-                    bbmin[lab, 2] = x
-                if z > bbmax[lab, 0]:
-                    bbmax[lab, 0] = z
-                if y > bbmax[lab, 1]:
-                    bbmax[lab, 1] = y
-                if x > bbmax[lab, 2]:
-                    bbmax[lab, 2] = x
-
-
-@dataclass
-class LabelBoxes:
-    """Voxel counts and bounding boxes (global voxel indices, inclusive) of labels 1..n of one block."""
-
-    count: np.ndarray  # int64 (n,)
-    bbmin: np.ndarray  # int64 (n, 3)
-    bbmax: np.ndarray  # int64 (n, 3)
-
-
-def label_boxes(lab_block, n: int, start) -> LabelBoxes:
-    """Voxel counts and boxes of the labels of one block (the count and box part of
-    :class:`tomocompare._regions.MomentAccumulator`, without the moments).
-
-    Parameters
-    ----------
-    lab_block : 3-D array of labels 0..n (0 ignored)
-    n : int
-    start : (z, y, x) int
-        Global index of the block's first voxel.
-
-    Returns
-    -------
-    LabelBoxes
-    """
-    cnt = np.zeros(n + 1, np.int64)
-    bbmin = np.full((n + 1, 3), np.iinfo(np.int64).max, np.int64)
-    bbmax = np.full((n + 1, 3), -1, np.int64)
-    _count_box_kernel(np.asarray(lab_block), np.int64(start[0]), np.int64(start[1]), np.int64(start[2]), cnt, bbmin,
-                      bbmax)
-    return LabelBoxes(cnt[1:], bbmin[1:], bbmax[1:])
 
 
 def _face_shifts(connectivity: int):

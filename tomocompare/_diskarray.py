@@ -33,6 +33,15 @@ MAX_MAP_BYTES = 32 * 2**20
 _TILE = 16
 
 
+def _without_axes(out: np.ndarray, drop) -> np.ndarray:
+    """``out`` without the axes an integer index took (a scalar when none is left), as numpy indexing gives."""
+    if drop:
+        out = out.reshape([n for a, n in enumerate(out.shape) if a not in drop])
+        if out.ndim == 0:
+            return out[()]
+    return out
+
+
 class FileArray:
     """A C-ordered 3-D array in a file, sliced like numpy (basic indexing: ints and unit-step slices).
 
@@ -106,6 +115,18 @@ class FileArray:
                 drop.append(a)
         return tuple(out), tuple(drop)
 
+    def _window(self, key, value):
+        """(slices (3), ``value`` broadcast to their 3-D shape) of an assignment; the value is None for an empty
+        window."""
+        sl, drop = self._key(key)
+        shape = tuple(s.stop - s.start for s in sl)
+        if not all(shape):
+            return sl, None
+        value = np.asarray(value)
+        if drop and value.ndim == 3 - len(drop):
+            value = np.expand_dims(value, drop)
+        return sl, np.broadcast_to(value, shape)
+
     def _batches(self, zs):
         step = max(1, MAX_MAP_BYTES // max(1, self._plane))
         for b0 in range(zs.start, zs.stop, step):
@@ -124,23 +145,14 @@ class FileArray:
                 m = self._map(b0, b1, "r")
                 out[b0 - zs.start:b1 - zs.start] = m[:, ys, xs]
                 del m
-        if drop:
-            out = out.reshape([n for a, n in enumerate(out.shape) if a not in drop])
-            if out.ndim == 0:
-                return out[()]
-        return out
+        return _without_axes(out, drop)
 
     def __setitem__(self, key, value):
         if not self.writable:
             raise ValueError(f"{self.path} is opened read-only")
-        sl, drop = self._key(key)
-        shape = tuple(s.stop - s.start for s in sl)
-        if not all(shape):
+        sl, value = self._window(key, value)
+        if value is None:
             return
-        value = np.asarray(value)
-        if drop and value.ndim == 3 - len(drop):
-            value = np.expand_dims(value, drop)
-        value = np.broadcast_to(value, shape)
         tiles = None
         if self._clean is not None:
             tiles = tuple(slice(s.start // _TILE, -(-s.stop // _TILE)) for s in sl)
@@ -285,21 +297,13 @@ class TileArray(FileArray):
                 out[in_access] = 0 if vals is None else vals[in_tile]
 
             _each(get, list(self._tiles(sl)))
-        if drop:
-            out = out.reshape([n for a, n in enumerate(out.shape) if a not in drop])
-            if out.ndim == 0:
-                return out[()]
-        return out
+        return _without_axes(out, drop)
 
     def __setitem__(self, key, value):
-        sl, drop = self._key(key)
-        shape = tuple(s.stop - s.start for s in sl)
-        if not all(shape):
+        sl, value = self._window(key, value)
+        if value is None:
             return
-        value = np.asarray(value)
-        if drop and value.ndim == 3 - len(drop):
-            value = np.expand_dims(value, drop)
-        value = np.broadcast_to(value, shape)
+
         def put(job):
             name, tile, in_tile, in_access = job
             part = value[in_access]

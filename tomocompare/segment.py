@@ -24,7 +24,7 @@ Pipeline (each step a private module, run block by block with halos):
    left join the region they touch most, :func:`tomocompare._pieces.absorb_slivers`),
    ``"watershed"`` (plain distance-map watershed, whole volume only; the default for cubes) or ``"none"``
    (connected components);
-5. clean-up: enclosed holes filled, components below ``min_size_voxels`` dropped;
+5. clean-up: enclosed holes filled (:mod:`tomocompare._holes`), components below ``min_size_voxels`` dropped;
 6. per-label moments in one pass (:mod:`tomocompare._regions`) → table; a platelet region whose
    moment cylinder exceeds its voxels by more than ``FIT_TOLERANCE`` is flagged ``merged`` and
    shrunk to its volume; after the grey levels (7), the platelets' thickness is corrected for the
@@ -67,7 +67,6 @@ from dataclasses import dataclass, field
 from functools import partial
 
 import numpy as np
-from scipy import ndimage as ndi
 
 import analysis as an
 from analysis import InputError, ParticleTable, Volume, progress as _progress
@@ -75,9 +74,9 @@ from analysis import InputError, ParticleTable, Volume, progress as _progress
 from . import _intensity as _int
 from ._blocks_dask import check_shippable, client_for, map_blocks
 from ._budget import check_scratch, plan_blocks
-from ._chunked import (BlockGrid, Scratch, apply_lut_blocks, grow_labels_blocks, label_blocks, merge_label_blocks,
-                       label_boxes, moments_blocks)
+from ._chunked import BlockGrid, Scratch, apply_lut_blocks, grow_labels_blocks, label_blocks, moments_blocks
 from ._partial_volume import grey_levels
+from ._holes import fill_holes_blocks
 from ._regions import MomentAccumulator, QuarticAccumulator, moments_table
 from ._junctions import MERGE_ANGLE_DEG, MIN_SHEET_EXTENT, split_at_junctions
 from ._mixtures import split_mixtures
@@ -358,60 +357,8 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
     # 5a: fill enclosed holes -------------------------------------------------------------
     t0 = time.perf_counter()
     lab = scratch.empty(shape_zyx, np.uint32)
-    n_holes = 0
-    if fill_holes:
-        # background components labelled block by block: their sizes and boxes come from each block's own
-        # labels and the merge (no label volume is written); a block is labelled again only to fill its holes
-        max_hole = MAX_HOLE_FACTOR * min_size
-        counts, lows, highs, n_local = [], [], [], np.zeros(grid.n_blocks, np.int64)
-
-        def bg_stats(blk, core, lab_block, k, offset):
-            n_local[blk] = k
-            if lab_block is None:  # one label: the whole block
-                counts.append(np.array([np.prod([s.stop - s.start for s in core])], np.int64))
-                lows.append(np.array([[s.start for s in core]], np.int64))
-                highs.append(np.array([[s.stop - 1 for s in core]], np.int64))
-                return
-            boxes = label_boxes(lab_block, k, [s.start for s in core])
-            counts.append(boxes.count)
-            lows.append(boxes.bbmin)
-            highs.append(boxes.bbmax)
-
-        def bg_mask(core):
-            return np.asarray(cls[core]) == 0
-
-        merged = merge_label_blocks(bg_mask, grid, uniform=np.where(empty, 1, -1), desc="holes", disable=disable,
-                                    on_block=bg_stats)
-        if merged.n:
-            comp = merged.lut[1:].astype(np.int64)
-            count = np.zeros(merged.n + 1, np.int64)
-            np.add.at(count, comp, np.concatenate(counts))
-            bbmin = np.full((merged.n + 1, 3), np.iinfo(np.int64).max)
-            np.minimum.at(bbmin, comp, np.concatenate(lows))
-            bbmax = np.full((merged.n + 1, 3), -1, np.int64)
-            np.maximum.at(bbmax, comp, np.concatenate(highs))
-            top = np.asarray(shape_zyx) - 1
-            inside = ~((bbmin <= 0) | (bbmax >= top)).any(axis=1)
-            inside &= count <= max_hole
-            inside[0] = False
-            n_holes = int(inside.sum())
-            if n_holes:
-                hole = inside[merged.lut]  # per provisional label
-                structure = ndi.generate_binary_structure(3, 1)
-                for blk, core in enumerate(cores):
-                    off, k = int(merged.offsets[blk]), int(n_local[blk])
-                    if not hole[off + 1:off + k + 1].any():
-                        continue
-                    if empty[blk]:  # one background label: the whole block is a hole
-                        cls[core] = 1
-                        empty[blk] = False
-                        continue
-                    lab_block, _ = ndi.label(bg_mask(core), structure=structure, output=np.uint32)
-                    table = np.zeros(k + 1, bool)
-                    table[1:] = hole[off + 1:off + k + 1]
-                    c = np.asarray(cls[core]).copy()
-                    c[table[lab_block]] = 1
-                    cls[core] = c
+    n_holes = fill_holes_blocks(cls, grid, empty, shape_zyx, max_hole_voxels=MAX_HOLE_FACTOR * min_size,
+                                disable=disable) if fill_holes else 0
     timings["holes_s"] = time.perf_counter() - t0
 
     # 4b: separation --------------------------------------------------------------------
