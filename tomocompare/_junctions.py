@@ -30,8 +30,13 @@ thicker than ``SPLIT_THICKNESS`` platelets, the split:
    by the planes of their visible faces and in their plane (:mod:`tomocompare._stacks`);
 5. merges pieces of the same region whose normals agree, whose planes coincide and whose union
    is itself a disk (fit ratio ≤ ``MERGE_FIT_RATIO``): the two halves of a platelet crossed by
-   another in an X, or a platelet cut by a rim lying on it; small pieces that are no disk (the
-   wedge the blur fills between two tilted faces) go to their nearest neighbour.
+   another in an X, or a platelet cut by a rim lying on it — but a piece that is a whole disk by
+   itself only with a piece that makes it a better one (a whole disk and a part of a neighbour
+   tilted by less than the merge angle make a worse disk); small pieces that are no disk take back
+   the voxels of their neighbours that lie on their own plane (:func:`reclaim_fragments`: the
+   growth of a large piece runs on into a small platelet tilted by less than its angle bound), and
+   what is still no disk (the wedge the blur fills between two tilted faces) goes to its nearest
+   neighbour.
 
 Before the split, slivers that earlier cuts left against a larger region (:func:`absorb_slivers`)
 join it.
@@ -51,8 +56,8 @@ from analysis import njit
 import numpy as np
 
 from ._pieces import (MERGE_FIT_RATIO, SPLIT_FIT_RATIO, SPLIT_THICKNESS, absorb_slivers, coplanar_union_ratio,
-                      disk_axes, dissolve_fragments, fit_ratio, piece_cov, piece_moments, smallest_piece_voxels,
-                      typical_thickness)
+                      disk_axes, dissolve_fragments, fit_ratio, piece_cov, piece_moments, reclaim_fragments,
+                      smallest_piece_voxels, typical_thickness)
 from ._stacks import split_merged_pieces
 
 __all__ = ["fit_ratio", "local_normals", "orientation_regions", "split_at_junctions", "absorb_slivers", "SPLIT_FIT_RATIO",
@@ -246,7 +251,12 @@ def orientation_regions(mask, normals, coherence, *, max_angle_deg=None, min_coh
 
 
 def _merge_pieces(lab, n, vs, thickness_um):
-    """Greedy merge of parallel, coplanar pieces whose union is one disk; returns relabelled ``lab``, count."""
+    """Greedy merge of parallel, coplanar pieces whose union is one disk; returns relabelled ``lab``, count.
+
+    A piece that is a whole disk by itself (fit ratio ≤ ``SPLIT_FIT_RATIO``) is merged only with a piece
+    that makes it a better one: a whole disk and a part of a tilted neighbour, or two whole disks side
+    by side, make a worse disk than the whole one alone.
+    """
     cnt, s1, s2 = piece_moments(lab, n, vs)
     parent = np.arange(n + 1)
     while True:
@@ -254,13 +264,17 @@ def _merge_pieces(lab, n, vs, thickness_um):
         if len(groups) < 2:
             break
         c, nrm, thick = disk_axes(cnt[groups], s1[groups], s2[groups], vs)
+        _, cov = piece_cov(cnt[groups], s1[groups], s2[groups], vs)
+        own = fit_ratio(cnt[groups], cov, float(np.prod(vs)))
         best = None
         for a in range(len(groups)):
             for b in range(a + 1, len(groups)):
                 ga, gb = groups[a], groups[b]
                 ratio = coplanar_union_ratio(cnt, s1, s2, ga, gb, vs, thickness_um, max_angle_deg=MERGE_ANGLE_DEG,
                                              axes=(c[[a, b]], nrm[[a, b]], thick[[a, b]]))
-                if ratio is not None and ratio <= MERGE_FIT_RATIO and (best is None or ratio < best[0]):
+                whole = min(own[a], own[b])
+                if ratio is not None and ratio <= MERGE_FIT_RATIO and (whole > SPLIT_FIT_RATIO or ratio < whole) and (
+                        best is None or ratio < best[0]):
                     best = (ratio, ga, gb)
         if best is None:
             break
@@ -306,6 +320,7 @@ def split_region(den_box, region, *, voxel_size_um, thickness_um, min_piece, sol
     if n < 2:
         return None, 1
     pieces, n = _merge_pieces(pieces, n, vs, thickness_um)
+    pieces = reclaim_fragments(pieces, region, n, vs, min_piece, slab_um or thickness_um, max_angle_deg=MERGE_ANGLE_DEG)
     pieces, n = dissolve_fragments(pieces, region, n, vs, min_piece)
     if n < 2:
         return None, 1

@@ -168,9 +168,19 @@ def _slab_order(nz: int, slab: int) -> list[int]:
 
 
 def _enough(counts_out, counts_in, kmax) -> bool:
-    """Both levels measurable from these shell counts (see :func:`grey_levels`)."""
-    need = max(MIN_LEVEL_VOXELS, SHELL_SHARE * counts_in[1])
-    return counts_out[-1] >= MIN_LEVEL_VOXELS and bool((counts_in[FRINGE_VOXELS:kmax + 1] >= need).any())
+    """Both levels measurable from these shell counts (see :func:`grey_levels`).
+
+    Thin particles (no shell ``FRINGE_VOXELS`` or more deep holds ``SHELL_SHARE`` of the surface shell's
+    voxels: 4-voxel platelets have none) are done once a shell ≥ 2 deep holds ``MIN_SHELL_VOXELS``:
+    reading on adds voxels to every shell in the same proportion, so it would not make a deep shell count.
+    """
+    if counts_out[-1] < MIN_LEVEL_VOXELS:
+        return False
+    deep = counts_in[FRINGE_VOXELS:kmax + 1]
+    if (deep >= max(MIN_LEVEL_VOXELS, SHELL_SHARE * counts_in[1])).any():
+        return True
+    thin = not (deep >= SHELL_SHARE * counts_in[1]).any()
+    return thin and bool((counts_in[2:kmax + 1] >= MIN_SHELL_VOXELS).any())
 
 
 def grey_levels(data, labels, *, mean_grey: float, far_voxels: int = FAR_VOXELS,

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["fit_ratio", "piece_moments", "piece_cov", "thick_and_ratio", "dissolve_fragments", "absorb_slivers",
+__all__ = ["fit_ratio", "piece_moments", "piece_cov", "thick_and_ratio", "dissolve_fragments", "reclaim_fragments", "absorb_slivers",
            "keep_pieces", "fill_from_nearest", "typical_thickness", "disk_axes", "coplanar_union_ratio", "touching_pairs",
            "merge_fragments", "smallest_piece_voxels",
            "SPLIT_FIT_RATIO", "SPLIT_THICKNESS", "MERGE_FIT_RATIO"]
@@ -97,6 +97,77 @@ def dissolve_fragments(pieces, region, n, vs, min_piece):
     if keep[1:].all() or not keep.any():
         return pieces, n
     return keep_pieces(pieces, keep, region, vs)
+
+
+def reclaim_fragments(pieces, region, n, vs, min_piece, slab_um, *, max_angle_deg):
+    """Fragments take back the voxels of their neighbours that lie on their own plane (in place; returns ``pieces``).
+
+    The growth of a large piece runs on into a small platelet tilted by less than its angle bound near
+    their contact, and leaves the rest of the small one a fragment (a piece below 4 × ``min_piece``
+    that is no disk, fit ratio > ``MERGE_FIT_RATIO``) that :func:`dissolve_fragments` would give to
+    the large piece. Before that, each fragment takes the voxels of other pieces that lie in its own
+    slab (within ``0.5 slab_um`` of its mid-plane, within twice its in-plane radius of its centre) and
+    nearer its plane than their own piece's by at least a quarter slab, and that connect to it
+    (6-connected). A fragment takes nothing from a piece it may be one disk with
+    (:func:`coplanar_union_ratio` with ``max_angle_deg``: parts of one platelet are left to the merge);
+    the voxels move only when the fragment and what it takes are one whole disk (fit ratio ≤
+    ``SPLIT_FIT_RATIO``) at least 0.6 slab thick (not a face layer of a neighbour); else nothing
+    moves and the fragment is dissolved as before.
+    """
+    from scipy import ndimage as ndi
+
+    if n < 2:
+        return pieces
+    cnt, s1, s2 = piece_moments(pieces, n, vs)
+    c, cov = piece_cov(cnt, s1, s2, vs)
+    w, v = np.linalg.eigh(cov)
+    nrm = v[..., :, 0]
+    reach = 2.0 * 2.0 * np.sqrt(np.maximum(w[:, 2], 0.0))  # twice the radius of a disk with this extent
+    ratio = fit_ratio(cnt, cov, float(np.prod(vs)))
+    frags = np.nonzero((cnt >= 1) & (cnt < 4 * min_piece) & (ratio > MERGE_FIT_RATIO))[0]
+    frags = frags[frags > 0]
+    if frags.size == 0:
+        return pieces
+    vs = np.asarray(vs, np.float64)
+    idx = np.nonzero(region)
+    p_um = np.stack(idx, axis=1) * vs
+    lab = pieces[idx]
+    half = 0.5 * float(slab_um)
+    for f in frags[np.argsort(cnt[frags], kind="stable")]:
+        d = p_um - c[f]
+        near = np.all(np.abs(d) <= reach[f], axis=1) & (lab != f) & (lab > 0)
+        if not near.any():
+            continue
+        dn = d[near]
+        own = np.abs(dn @ nrm[f])
+        inplane = np.linalg.norm(dn - np.outer(dn @ nrm[f], nrm[f]), axis=1)
+        other = lab[near]
+        tilted = {int(b): coplanar_union_ratio(cnt, s1, s2, int(f), int(b), vs, slab_um, max_angle_deg=max_angle_deg)
+                  is None for b in np.unique(other)}
+        allowed = np.array([tilted[int(b)] for b in other], bool)
+        theirs = np.abs(np.einsum("ij,ij->i", p_um[near] - c[other], nrm[other]))
+        take = allowed & (own <= half) & (inplane <= reach[f]) & (own + 0.5 * half <= theirs)
+        if not take.any():
+            continue
+        moved = np.zeros(region.shape, bool)
+        sel = tuple(a[near][take] for a in idx)
+        moved[sel] = True
+        comp, _ = ndi.label(moved | (pieces == f))
+        keep = np.unique(comp[pieces == f])
+        ok = moved & np.isin(comp, keep[keep > 0])
+        if not ok.any():
+            continue
+        # kept only when the fragment and what it takes are one whole disk, a slab as thick as a platelet
+        mine = (pieces == f) | ok
+        pts = np.stack(np.nonzero(mine), axis=1) * vs
+        q = pts - pts.mean(axis=0)
+        cov_f = q.T @ q / len(pts) + np.diag(vs ** 2 / 12.0)
+        thick_f = np.sqrt(12.0 * max(float(np.linalg.eigvalsh(cov_f)[0]), 0.0))
+        if fit_ratio(np.array([len(pts)]), cov_f[None], float(np.prod(vs)))[0] <= MERGE_FIT_RATIO and \
+                thick_f >= 0.6 * float(slab_um):
+            pieces[ok] = f
+            lab = pieces[idx]
+    return pieces
 
 
 def fill_from_nearest(pieces, region, vs):

@@ -83,6 +83,27 @@ def test_chunked_and_sampled_levels_agree_with_the_whole_volume():
     assert abs(sampled["volume_fraction"] / phi - 1) < 0.015
 
 
+def test_thin_platelets_stop_reading_once_their_levels_are_measured():
+    # platelets 4 voxels thick, blurred by one voxel: shell 3 holds almost nothing (well under SHELL_SHARE of
+    # the surface shell), so the level comes from the thin-particle shell 2, and reading the rest of the stack
+    # would not change that: the sample stops at sample_voxels and gives the whole stack's fraction
+    from analysis import random_packing
+
+    box = (0.0, 32.0, 0.0, 32.0, 0.0, 32.0)
+    table = random_packing("platelet", box_um=box, volume_fraction=0.05, radius_mean_um=4.0, radius_sd_um=1.0,
+                           thickness_um=1.0, orientation="isotropic", min_gap_um=1.0, seed=1)
+    img = synthetic_tomogram(voxelize(table, voxel_size=0.25, box_um=box, mode="fraction"), psf_sigma_um=0.25,
+                             halo=0.15, noise_sigma=0.05, bit_depth=16, seed=1)
+    labels = segment(img, progress=False).labels.data
+    mean = float(np.mean(img.data, dtype=np.float64))
+    whole = grey_levels(img.data, labels, mean_grey=mean, sample_voxels=img.data.size)
+    sampled = grey_levels(img.data, labels, mean_grey=mean, sample_voxels=2 * 16 * 128 * 128)
+    assert whole["counts_in"][2] < 0.05 * whole["counts_in"][0]  # shell 3: thin particles
+    assert whole["foreground_depth_voxels"] == sampled["foreground_depth_voxels"] == 2
+    assert sampled["sampled_fraction"] <= 0.25
+    assert abs(sampled["volume_fraction"] / whole["volume_fraction"] - 1) < 0.01
+
+
 def test_grey_density_profile_matches_the_exact_profile_where_voxel_counts_do_not(monkeypatch):
     import dask.array as da
 

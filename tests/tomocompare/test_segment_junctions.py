@@ -186,3 +186,57 @@ def test_the_demos_compact_wall_at_four_voxels_per_thickness_comes_back_platelet
     d = density_profile_rms(table, res.table, box_um=box)
     assert d["max_found"] <= 1.0 and d["rms"] <= 0.03, d
     assert res.meta["density_excess_max"] <= FIT_TOLERANCE * res.meta["voxel_density_max"] + DENSITY_SLACK
+
+
+def _voxel_disks(shape, h=0.1):
+    """(disk(centre_zyx, normal_zyx, R, t) -> bool mask) on a grid of ``shape`` voxels of ``h`` µm."""
+    grid = np.stack(np.meshgrid(*[(np.arange(n) + 0.5) * h for n in shape], indexing="ij"), axis=-1)
+
+    def disk(c, n, radius, t=T):
+        n = np.asarray(n, float) / np.linalg.norm(n)
+        d = grid - np.asarray(c, float)
+        a = d @ n
+        return (np.abs(a) <= t / 2) & (np.linalg.norm(d - a[..., None] * n, axis=-1) <= radius)
+
+    return disk, grid
+
+
+def test_a_whole_disk_is_not_merged_with_a_part_of_a_tilted_neighbour_but_two_halves_are():
+    from tomocompare._junctions import _merge_pieces
+
+    vs = np.full(3, 0.1)
+    disk, grid = _voxel_disks((60, 140, 120))
+    a = disk((3.0, 6.0, 6.0), (1, 0, 0), 4.0)
+    tilt = np.radians(6.0)
+    # the far half of a small platelet tilted 6° beyond A's rim (its centroid on A's plane): parallel and
+    # coplanar within the merge's tolerances, and the union is a fair disk (fit ratio 1.06)
+    b = disk((3.0 + 0.96 * np.tan(tilt), 10.6, 6.0), (np.cos(tilt), np.sin(tilt), 0.0), 1.5) & ~a
+    pieces = np.zeros(a.shape, np.uint32)
+    pieces[a] = 1
+    pieces[b & (grid[..., 1] > 10.6)] = 2
+    assert _merge_pieces(pieces, 2, vs, T)[1] == 2
+    halves = np.where(a, np.where(grid[..., 2] < 6.0, 1, 2), 0).astype(np.uint32)
+    assert _merge_pieces(halves, 2, vs, T)[1] == 1
+
+
+def test_a_fragment_takes_back_its_voxels_from_the_piece_that_grew_into_it():
+    from tomocompare._pieces import reclaim_fragments
+
+    vs = np.full(3, 0.1)
+    disk, grid = _voxel_disks((60, 140, 120))
+    a = disk((3.0, 6.0, 6.0), (1, 0, 0), 4.0)
+    tilt = np.radians(12.0)
+    # B rests on A's face near its rim, tilted 12°; A's piece ran on into B's half near A
+    b = disk((3.0 + T, 9.0, 6.0), (np.cos(tilt), np.sin(tilt), 0.0), 1.5) & ~a
+    pieces = np.zeros(a.shape, np.uint32)
+    pieces[a | (b & (grid[..., 1] < 9.2))] = 1
+    pieces[b & (grid[..., 1] >= 9.2)] = 2
+    before = np.count_nonzero(pieces == 2)
+    out = reclaim_fragments(pieces.copy(), a | b, 2, vs, min_piece=600, slab_um=T, max_angle_deg=10.0)
+    assert before < 0.5 * b.sum()
+    # what stays with A is B's contact layer, as near A's plane as B's; the rest comes back, so that the
+    # fragment is B again: its centroid near B's centre, and nothing of A
+    assert np.count_nonzero((out == 2) & b) >= 0.75 * b.sum()
+    assert not ((out == 2) & a).any()
+    centre = grid[out == 2].mean(axis=0)
+    assert np.linalg.norm(centre - (3.0 + T, 9.0, 6.0)) < 0.25 * 1.5
