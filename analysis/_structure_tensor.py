@@ -293,7 +293,8 @@ def structure_tensor_normals(data, *, voxel_size, sigma_window_um: float, sigma_
 def structure_tensor_orientation(volume, *, axis="x", edges_um, sigma_window_um: float = 2.0,
                                  sigma_gradient_um: float = 0.0, threshold_value=None, weights_kind=None,
                                  chunk_z: int | None = None, stride: int | None = None,
-                                 max_samples: int = 200_000, progress_bar=None, frame=None, mask=None) -> dict:
+                                 max_samples: int = 200_000, progress_bar=None, frame=None, mask=None,
+                                 max_block_voxels: int = 2**26) -> dict:
     """Orientation statistics of a grayscale stack from its structure tensor, weighted by solid fraction.
 
     Parameters
@@ -312,6 +313,12 @@ def structure_tensor_orientation(volume, *, axis="x", edges_um, sigma_window_um:
         Override ``volume.kind`` for the weights (``fraction`` uses the values as weights).
     chunk_z : int, optional
         z-slices per slab (default: about 32 M voxels a slab, peak ≈ 1.2 GB).
+    max_block_voxels : int
+        Largest block read at once, halos included: a slab whose halo-padded size exceeds it goes in
+        y-strips (with the same halo), so that memory does not grow with the stack's cross-section
+        (a 2048² plane: 44 halo-padded slices are 185 M voxels). The tensor at every sample is the same
+        bit for bit (the halo covers both filters' support); the sums differ at round-off and the
+        per-sample arrays are another random draw.
     stride : int, optional
         Orientation evaluated on every ``stride``-th voxel per axis (exact tensor values there, see
         ``_tensor_block``); default ``floor(σ_window)`` voxels clipped to 1–4: the smoothed field
@@ -374,24 +381,32 @@ def structure_tensor_orientation(volume, *, axis="x", edges_um, sigma_window_um:
         bin_of[(bin_of < 0) | (bin_of >= nb)] = -1
     n_samples_est = max(1, int(np.prod([-(-n // stride) for n in data.shape])))
     keep_p = min(1.0, 2.0 * max_samples / n_samples_est)
-    starts = range(0, nz, chunk_z)
+    ny, nx = int(data.shape[1]), int(data.shape[2])
+    # y-strips when a halo-padded slab is too large: strip edges and halos on the sampling grid
+    halo_y = -(-halo // stride) * stride
+    rows = max(1, max_block_voxels // max(1, (chunk_z + 2 * halo) * nx) - 2 * halo_y)
+    chunk_y = ny if (chunk_z + 2 * halo) * ny * nx <= max_block_voxels else max(stride, rows - rows % stride)
+    blocks = [(z0, y0) for z0 in range(0, nz, chunk_z) for y0 in range(0, ny, chunk_y)]
     if progress_bar is not None:
-        starts = progress_bar(starts, desc="structure tensor", unit="slab")
-    for z0 in starts:
-        z1 = min(nz, z0 + chunk_z)
+        blocks = progress_bar(blocks, desc="structure tensor", unit="block")
+    for z0, y0 in blocks:
+        z1, y1 = min(nz, z0 + chunk_z), min(ny, y0 + chunk_y)
         a0, a1 = max(0, z0 - halo), min(nz, z1 + halo)
-        raw = np.asarray(data[a0:a1])
+        b0, b1 = max(0, y0 - halo_y), min(ny, y1 + halo_y)
+        raw = np.asarray(data[a0:a1, b0:b1])
         core = slice(z0 - a0, z1 - a0)
-        w = solid_mask(raw[core][::stride, ::stride, ::stride], kind, threshold_value).astype(np.float32)
+        w = solid_mask(raw[core, y0 - b0:y1 - b0][::stride, ::stride, ::stride], kind,
+                       threshold_value).astype(np.float32)
         if mask is not None:
-            w *= (np.asarray(mask[z0:z1])[::stride, ::stride, ::stride] != 0)
+            w *= (np.asarray(mask[z0:z1, y0:y1])[::stride, ::stride, ::stride] != 0)
         sel = w > 0
         if not sel.any():
             continue
         comps = _tensor_block(raw, sg, sw, stride, core)
+        ys = slice((y0 - b0) // stride, (y0 - b0) // stride + w.shape[1])  # the strip's core samples
         t = np.empty((int(sel.sum()), 6), dtype=np.float32)
         for j, c in enumerate(comps):
-            t[:, j] = c[sel]
+            t[:, j] = c[:, ys][sel]
         del comps
         tilt, sec = _orient_kernel(t, w_zyx, u_zyx)
         del t
@@ -403,10 +418,10 @@ def structure_tensor_orientation(volume, *, axis="x", edges_um, sigma_window_um:
         if tilt.size == 0:
             continue
         if ax is not None:
-            b = bin_of[(where[arr_axis] * stride + (z0 if arr_axis == 0 else 0))[ok]]
+            b = bin_of[(where[arr_axis] * stride + (z0, y0, 0)[arr_axis])[ok]]
         else:  # position r·w of each sample's voxel centre
             s_pos = np.zeros(int(ok.sum()))
-            for i, off in enumerate((z0, 0, 0)):
+            for i, off in enumerate((z0, y0, 0)):
                 centre = volume.origin_um[i] + ((where[i][ok] * stride + off) + 0.5) * vs[i]
                 s_pos += centre * w_zyx[i]
             b = np.searchsorted(edges, s_pos, side="right") - 1

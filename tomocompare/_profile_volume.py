@@ -124,6 +124,13 @@ def _st_chunk_z(volume, memory_limit):
     return None if fit * plane >= 32 * 2**20 else int(max(1, fit))
 
 
+def _st_block_voxels(memory_limit):
+    """Largest halo-padded structure-tensor block within the budget, voxels (beyond it: y-strips)."""
+    from ._budget import parse_memory_limit
+
+    return max(2**20, parse_memory_limit(memory_limit) // _ST_BYTES_PER_VOXEL)
+
+
 def measure_volume(volume: Volume, *, axis, wavelength, bins, connectivity, threshold, percolation, orientation,
                    sigma_window_um, density="voxels", grey_levels=None, memory_limit=None,
                    scheduler=None) -> ProfileResult:
@@ -174,7 +181,8 @@ def measure_volume(volume: Volume, *, axis, wavelength, bins, connectivity, thre
         sw = sigma_window_um if sigma_window_um is not None else WINDOW_VOXELS * vmin
         st = an.structure_tensor_orientation(volume, axis=axis, edges_um=edges, sigma_window_um=sw,
                                              sigma_gradient_um=vmin, threshold_value=thr, progress_bar=an.progress,
-                                             chunk_z=_st_chunk_z(volume, memory_limit))
+                                             chunk_z=_st_chunk_z(volume, memory_limit),
+                                             max_block_voxels=_st_block_voxels(memory_limit))
         omean, ofwhm = st["mean_deg"], st["fwhm_deg"]
         tilt, sec = orientation_summary(st, s, warnings)
     labels = None

@@ -204,3 +204,20 @@ def test_fwhm_does_not_depend_on_where_the_fold_is(rng):
         f, _ = fwhm_deg(turned)
         assert f == pytest.approx(f0, abs=0.3), delta  # histogram bins of 0.1°
         assert fold_angle_deg(axial_mean_deg(turned) - m0 - delta) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_structure_tensor_in_y_strips_gives_the_slab_result():
+    # a block cap below one halo-padded slab: the slabs go in y-strips with the same halo; the weights and
+    # histograms are those of whole slabs (the tensor at each sample is the same, sums differ at round-off)
+    th = np.radians(10.0)
+    img = _layers((24, 40, 48), (np.cos(th), np.sin(th), 0.0), 6.0)
+    img += 0.2 * np.random.default_rng(1).random(img.shape)
+    vol = Volume(img, 1.0, kind="grayscale")
+    kw = dict(edges_um=np.linspace(0, 48, 5), sigma_window_um=2.0, sigma_gradient_um=1.0, threshold_value=1.0,
+              chunk_z=8)
+    whole = structure_tensor_orientation(vol, **kw)
+    strips = structure_tensor_orientation(vol, max_block_voxels=30 * 16 * 48, **kw)
+    np.testing.assert_allclose(strips["weight"], whole["weight"], rtol=1e-12)
+    np.testing.assert_allclose(strips["hist"], whole["hist"], rtol=1e-12, atol=1e-12)
+    for key in ("order_parameter_S", "tilt_mean_deg", "section_mean_deg", "section_fwhm_deg"):
+        assert strips[key] == pytest.approx(whole[key], rel=1e-12), key
