@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["fit_ratio", "piece_moments", "piece_cov", "thick_and_ratio", "dissolve_fragments", "reclaim_fragments", "absorb_slivers",
-           "keep_pieces", "fill_from_nearest", "typical_thickness", "disk_axes", "coplanar_union_ratio", "touching_pairs",
+__all__ = ["fit_ratio", "piece_moments", "piece_cov", "thick_and_ratio", "dissolve_fragments", "reclaim_fragments",
+           "absorb_slivers", "keep_pieces", "fill_from_nearest", "typical_thickness", "disk_axes", "coplanar_union_ratio", "touching_pairs",
            "merge_fragments", "smallest_piece_voxels",
            "SPLIT_FIT_RATIO", "SPLIT_THICKNESS", "MERGE_FIT_RATIO"]
 
@@ -110,9 +110,10 @@ def reclaim_fragments(pieces, region, n, vs, min_piece, slab_um, *, max_angle_de
     nearer its plane than their own piece's by at least a quarter slab, and that connect to it
     (6-connected). A fragment takes nothing from a piece it may be one disk with
     (:func:`coplanar_union_ratio` with ``max_angle_deg``: parts of one platelet are left to the merge);
-    the voxels move only when the fragment and what it takes are one whole disk (fit ratio ≤
-    ``SPLIT_FIT_RATIO``) at least 0.6 slab thick (not a face layer of a neighbour); else nothing
-    moves and the fragment is dissolved as before.
+    the voxels move only when the fragment and what it takes are a disk (fit ratio ≤
+    ``MERGE_FIT_RATIO``: no fragment any more) at least 0.6 slab thick (not a face layer of a
+    neighbour); else nothing moves and the fragment is dissolved as before. Cost: one labelling of
+    the region's box per fragment that takes voxels.
     """
     from scipy import ndimage as ndi
 
@@ -157,7 +158,7 @@ def reclaim_fragments(pieces, region, n, vs, min_piece, slab_um, *, max_angle_de
         ok = moved & np.isin(comp, keep[keep > 0])
         if not ok.any():
             continue
-        # kept only when the fragment and what it takes are one whole disk, a slab as thick as a platelet
+        # kept only when the fragment and what it takes are a disk, a slab as thick as a platelet
         mine = (pieces == f) | ok
         pts = np.stack(np.nonzero(mine), axis=1) * vs
         q = pts - pts.mean(axis=0)
