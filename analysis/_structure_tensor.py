@@ -312,7 +312,7 @@ def structure_tensor_orientation(volume, *, axis="x", edges_um, sigma_window_um:
     weights_kind : str, optional
         Override ``volume.kind`` for the weights (``fraction`` uses the values as weights).
     chunk_z : int, optional
-        z-slices per slab (default: about 32 M voxels a slab, peak ≈ 1.2 GB).
+        z-slices per slab (default: blocks about as deep in z as wide in y, within ``max_block_voxels``).
     max_block_voxels : int
         Largest block read at once, halos included: a slab whose halo-padded size exceeds it goes in
         y-strips (with the same halo), so that memory does not grow with the stack's cross-section
@@ -359,9 +359,13 @@ def structure_tensor_orientation(volume, *, axis="x", edges_um, sigma_window_um:
         stride = int(max(1, min(4, np.floor(min(sw)))))
     halo = int(np.ceil(4.0 * (sg[0] + sw[0]))) + 2
     data = volume.data
-    nz = data.shape[0]
+    nz, ny, nx = (int(n) for n in data.shape)
+    halo_y = -(-halo // stride) * stride
     if chunk_z is None:
-        chunk_z = int(max(8, min(nz, 2**25 // max(1, data.shape[1] * data.shape[2]))))
+        # blocks square in z and y (the fewest halo voxels per core voxel) within max_block_voxels; a thin
+        # slab of a large plane spends most of its filtering on its halos (8 slices + 2 × 18 at 2048²)
+        edge = int(np.sqrt(max_block_voxels / max(1, nx))) - 2 * max(halo, halo_y)
+        chunk_z = int(min(nz, max(8, edge)))
     chunk_z = max(stride, chunk_z - chunk_z % stride)  # slabs start on the sampling grid
     kind = weights_kind or volume.kind
     if kind == "grayscale" and threshold_value is None:
@@ -381,9 +385,7 @@ def structure_tensor_orientation(volume, *, axis="x", edges_um, sigma_window_um:
         bin_of[(bin_of < 0) | (bin_of >= nb)] = -1
     n_samples_est = max(1, int(np.prod([-(-n // stride) for n in data.shape])))
     keep_p = min(1.0, 2.0 * max_samples / n_samples_est)
-    ny, nx = int(data.shape[1]), int(data.shape[2])
     # y-strips when a halo-padded slab is too large: strip edges and halos on the sampling grid
-    halo_y = -(-halo // stride) * stride
     rows = max(1, max_block_voxels // max(1, (chunk_z + 2 * halo) * nx) - 2 * halo_y)
     chunk_y = ny if (chunk_z + 2 * halo) * ny * nx <= max_block_voxels else max(stride, rows - rows % stride)
     blocks = [(z0, y0) for z0 in range(0, nz, chunk_z) for y0 in range(0, ny, chunk_y)]

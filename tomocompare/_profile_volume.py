@@ -115,17 +115,9 @@ def grey_layers(volume: Volume, axis, warnings, given=None):
     return (mean_grey - levels["background"]) / (levels["foreground"] - levels["background"]), levels
 
 
-def _st_chunk_z(volume, memory_limit):
-    """z-slices per structure-tensor slab within the budget (None: the default ≈ 32 M voxels, 1.2 GB)."""
-    from ._budget import parse_memory_limit
-
-    plane = int(volume.shape[1]) * int(volume.shape[2])
-    fit = parse_memory_limit(memory_limit) // (_ST_BYTES_PER_VOXEL * plane)
-    return None if fit * plane >= 32 * 2**20 else int(max(1, fit))
-
-
 def _st_block_voxels(memory_limit):
-    """Largest halo-padded structure-tensor block within the budget, voxels (beyond it: y-strips)."""
+    """Largest halo-padded structure-tensor block within the budget, voxels (the blocks' depth and y-strips
+    follow from it: :func:`analysis.structure_tensor_orientation`)."""
     from ._budget import parse_memory_limit
 
     return max(2**20, parse_memory_limit(memory_limit) // _ST_BYTES_PER_VOXEL)
@@ -181,7 +173,6 @@ def measure_volume(volume: Volume, *, axis, wavelength, bins, connectivity, thre
         sw = sigma_window_um if sigma_window_um is not None else WINDOW_VOXELS * vmin
         st = an.structure_tensor_orientation(volume, axis=axis, edges_um=edges, sigma_window_um=sw,
                                              sigma_gradient_um=vmin, threshold_value=thr, progress_bar=an.progress,
-                                             chunk_z=_st_chunk_z(volume, memory_limit),
                                              max_block_voxels=_st_block_voxels(memory_limit))
         omean, ofwhm = st["mean_deg"], st["fwhm_deg"]
         tilt, sec = orientation_summary(st, s, warnings)
