@@ -15,8 +15,9 @@ inside the first pass). Only sampled voxels with solid weight > 0 are decomposed
 eigenvalues of a symmetric 3×3 matrix, trigonometric method, then the eigenvector as the largest
 cross product of two rows of ``T − λI``; tilt and section angle in the same numba kernel).
 Statistics are accumulated per slab as weighted angle histograms per position bin, so the full
-orientation field is never held. Peak memory ≈ 6 float32 copies of one slab (+ halo; default
-slabs of about 32 M voxels) plus the input: 0.9 GB traced at 512³ (benchmarks/results_profile.md).
+orientation field is never held. Peak memory ≈ 6 float32 copies of one block (halo included; at most
+``max_block_voxels``, blocks about as deep in z as wide in y, x whole) plus the input: 0.9 GB traced at
+512³ (benchmarks/results_profile.md, with the earlier 32 M-voxel slabs).
 Compared with ``skimage.feature.structure_tensor`` + ``numpy.linalg.eigh`` on the same σ and
 Sobel derivatives (``sigma_gradient_um = 0``) the angles agree within float32 rounding away
 from the stack borders (benchmarks/bench_profile.py measures both).

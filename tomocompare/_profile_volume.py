@@ -15,7 +15,7 @@ from ._profile_walls import WINDOW_VOXELS
 
 __all__ = ["measure_volume", "threshold_value", "stack_grey_levels", "LAZY_CHUNK_VOXELS"]
 
-#: Peak bytes per voxel of a structure-tensor slab (analysis: ≈ 1.2 GB for 32 M voxels).
+#: Peak bytes per voxel of a halo-padded structure-tensor block (analysis: ≈ 1.2 GB for 32 M voxels).
 _ST_BYTES_PER_VOXEL = 40
 
 #: Block edge (voxels) of the segmentation behind ``density="grey"`` for a lazy (out-of-core) stack.

@@ -32,8 +32,8 @@ Conventions
   (:func:`analysis.structure_tensor_orientation`, Gaussian derivatives of 1 voxel, window
   ``sigma_window_um``, default :data:`tomocompare._profile_walls.WINDOW_VOXELS` voxels), weighted by the solid fraction. Fraction volumes are
   solid for percolation where ≥ 0.5.
-* Memory: the volume profile streams z-slabs; the structure tensor works on slabs of about
-  32 M voxels (≈ 1.2 GB peak); connected regions load the solid mask (1 B a voxel) and the labels
+* Memory: the volume profile streams z-slabs; the structure tensor works on blocks (halos included)
+  of at most ``--memory-limit`` / 40 B voxels, about as deep in z as wide in y; connected regions load the solid mask (1 B a voxel) and the labels
   (4 B a voxel) whole, as ``scipy.ndimage.label`` needs.
 * Time-lapse: ``interface_position_um`` Δ is the distance each front has travelled,
   ``((hi₀ − lo₀) − (hi − lo)) / 2`` from the fronts of the first frame.
