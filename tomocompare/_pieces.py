@@ -159,13 +159,11 @@ def reclaim_fragments(pieces, region, n, vs, min_piece, slab_um, *, max_angle_de
         if not ok.any():
             continue
         # kept only when the fragment and what it takes are a disk, a slab as thick as a platelet
-        mine = (pieces == f) | ok
-        pts = np.stack(np.nonzero(mine), axis=1) * vs
-        q = pts - pts.mean(axis=0)
-        cov_f = q.T @ q / len(pts) + np.diag(vs ** 2 / 12.0)
-        thick_f = np.sqrt(12.0 * max(float(np.linalg.eigvalsh(cov_f)[0]), 0.0))
-        if fit_ratio(np.array([len(pts)]), cov_f[None], float(np.prod(vs)))[0] <= MERGE_FIT_RATIO and \
-                thick_f >= 0.6 * float(slab_um):
+        cnt_f, s1_f, s2_f = piece_moments(((pieces == f) | ok).astype(np.uint8), 1, vs)
+        _, cov_f = piece_cov(cnt_f, s1_f, s2_f, vs)
+        _, _, thick_f = disk_axes(cnt_f, s1_f, s2_f, vs)
+        if fit_ratio(cnt_f[1:], cov_f[1:], float(np.prod(vs)))[0] <= MERGE_FIT_RATIO and \
+                thick_f[1] >= 0.6 * float(slab_um):
             pieces[ok] = f
             lab = pieces[idx]
     return pieces
