@@ -25,6 +25,8 @@ __all__ = ["iter_slabs", "slab_planes_for", "value_range", "write_slabs", "write
 
 #: Size of one slab read or written (bytes of the stored type).
 SLAB_BYTES = 32 * 2**20
+#: Largest slab of an array kept in tiles (read one tile deep; a 2048² uint32 label volume: 1 GiB).
+TILED_SLAB_BYTES = 2**30
 #: Above this many bytes of pixel data a TIFF is written as BigTIFF.
 _BIGTIFF_BYTES = 2**32 - 2**25
 
@@ -36,9 +38,19 @@ def slab_planes_for(shape, dtype, slab_bytes: int = SLAB_BYTES) -> int:
 
 
 def iter_slabs(data, planes: int | None = None):
-    """Yield ``(z0, numpy slab)`` over the z-axis of a sliceable 3-D array."""
+    """Yield ``(z0, numpy slab)`` over the z-axis of a sliceable 3-D array.
+
+    By default (``planes`` not given) a slab is :data:`SLAB_BYTES`; an array kept in compressed tiles
+    (:class:`tomocompare._diskarray.TileArray`, ``tile_edge``) is read a whole number of tiles deep (up to
+    :data:`TILED_SLAB_BYTES`), so that each tile is decompressed once rather than once per slab.
+    """
     nz = int(data.shape[0])
-    planes = planes or slab_planes_for(data.shape, data.dtype)
+    if not planes:
+        planes = slab_planes_for(data.shape, data.dtype)
+        edge = int(getattr(data, "tile_edge", 0) or 0)
+        plane = int(data.shape[1]) * int(data.shape[2]) * np.dtype(data.dtype).itemsize
+        if edge and planes % edge and edge * plane <= TILED_SLAB_BYTES:
+            planes = edge * max(1, planes // edge)
     for z0 in range(0, nz, planes):
         slab = data[z0:min(nz, z0 + planes)]
         yield z0, np.asarray(slab.compute() if hasattr(slab, "compute") else slab)
@@ -107,8 +119,8 @@ def write_slabs(path, key, shape, dtype, slabs, *, attrs=None, tiff=None, chunks
             for z0, slab in slabs:
                 for _ in range(nxt, z0):
                     yield np.zeros(shape[1:], dtype)
-                for plane in np.asarray(slab, dtype=dtype):
-                    yield plane
+                for plane in slab:  # converted plane by plane: a slab of the stored type stays the one copy
+                    yield np.asarray(plane, dtype=dtype)
                 nxt = z0 + len(slab)
             for _ in range(nxt, shape[0]):
                 yield np.zeros(shape[1:], dtype)
@@ -156,19 +168,39 @@ def write_slabs(path, key, shape, dtype, slabs, *, attrs=None, tiff=None, chunks
     return path
 
 
-def write_tiff_slabs(volume, path, compression):
-    """A lazy or on-disk volume written page by page (:func:`write_volume_slabs`)."""
+def write_tiff_slabs(volume, path, compression, *, max_value=None):
+    """A lazy or on-disk volume written page by page (:func:`write_volume_slabs`).
+
+    Labels and integers wider than 16 bits need their largest value (the TIFF type and display range): a
+    pass over the volume finds it, unless ``max_value`` gives it; then every slab is checked to lie in
+    0..``max_value`` as it is written.
+    """
     data = volume.data
     dtype = np.dtype(data.dtype)
     hi = None
+    slabs = iter_slabs(data)
     if dtype.kind in "iu" and dtype not in (np.uint8, np.uint16) or volume.kind == "labels":
-        lo, hi = value_range(data)
-        if lo < 0 and dtype.kind == "i" and max(-int(lo), int(hi)) >= 2**24:
-            raise InputError(f"cannot store {dtype} values down to {lo} in an ImageJ TIFF; use HDF5 or zarr")
-    slabs = ((z0, _io._binary_255(s)) for z0, s in iter_slabs(data)) if volume.kind == "binary" else iter_slabs(data)
+        if max_value is not None:
+            hi = max_value
+            slabs = _within(slabs, max_value, path)
+        else:
+            lo, hi = value_range(data)
+            if lo < 0 and dtype.kind == "i" and max(-int(lo), int(hi)) >= 2**24:
+                raise InputError(f"cannot store {dtype} values down to {lo} in an ImageJ TIFF; use HDF5 or zarr")
+    if volume.kind == "binary":
+        slabs = ((z0, _io._binary_255(s)) for z0, s in slabs)
     write_volume_slabs(path, volume.shape, np.uint8 if volume.kind == "binary" else dtype, slabs,
                        voxel_size_um=volume.voxel_size_um, kind=volume.kind, origin_um=volume.origin_um,
                        max_value=hi, compression=compression)
+
+
+def _within(slabs, max_value, path):
+    """The slabs, each checked to hold values in 0..``max_value`` (the stated range of what is written)."""
+    for z0, slab in slabs:
+        if slab.size and (slab.min() < 0 or slab.max() > max_value):
+            raise InputError(f"slices {z0}–{z0 + len(slab) - 1}: values outside the stated range 0..{max_value}",
+                             file=path)
+        yield z0, slab
 
 
 def _tiff_dtype(dtype, max_value):
@@ -214,8 +246,7 @@ def write_volume_slabs(path, shape, dtype, slabs, *, voxel_size_um, kind: str, o
         probe = np.full((1, 1, 1), max_value if max_value is not None else 0, out)
         info = Volume(probe, vs, origin_um, kind)
         extratags = [(320, "H", 768, (_io.label_lut().astype(np.uint16) * 257).ravel(), True)] if kind == "labels" else []
-        conv = ((z0, np.asarray(s).astype(out, copy=False)) for z0, s in slabs)
-        return write_slabs(file, None, shape, out, conv, tiff={
+        return write_slabs(file, None, shape, out, slabs, tiff={
             "resolution": (1.0 / vs[2], 1.0 / vs[1]), "metadata": _io._imagej_metadata(info, probe),
             "compression": compression, "extratags": extratags})
     if fmt == "hdf5":

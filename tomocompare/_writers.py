@@ -97,13 +97,13 @@ def _imagej_metadata(volume, data) -> dict:
     return meta
 
 
-def _write_tiff(volume, path, key, compression):
+def _write_tiff(volume, path, key, compression, max_value=None):
     import tifffile
 
     if not isinstance(volume.data, np.ndarray):
         from ._stream_io import write_tiff_slabs
 
-        return write_tiff_slabs(volume, path, compression)
+        return write_tiff_slabs(volume, path, compression, max_value=max_value)
     data = _imagej_dtype(np.asarray(volume.data))
     if volume.kind == "binary":
         data = _binary_255(data)
@@ -258,7 +258,7 @@ def write_vti(volume: Volume, path) -> Path:
 WRITE_FORMATS = {"tiff": _write_tiff, "hdf5": _write_hdf5, "zarr": _write_zarr}
 
 
-def write_volume(volume: Volume, path, *, compression=None) -> Path:
+def write_volume(volume: Volume, path, *, compression=None, max_value=None) -> Path:
     """Write a calibrated volume; the format follows the file name.
 
     Parameters
@@ -275,6 +275,10 @@ def write_volume(volume: Volume, path, *, compression=None) -> Path:
     compression : str, optional
         TIFF compression (e.g. ``"zlib"``), any true value for gzip in HDF5, and for zarr one of
         :data:`ZARR_COMPRESSORS` (``True``: gzip). ``None``: uncompressed in every format.
+    max_value : int, optional
+        The volume's largest value when the caller knows it (a label volume: its number of labels). An
+        on-disk volume written to TIFF then needs no pass to find its type and display range; every slab is
+        checked against it as it is written (a larger value is an error, nothing is left written).
 
     Returns
     -------
@@ -286,5 +290,8 @@ def write_volume(volume: Volume, path, *, compression=None) -> Path:
         return write_vti(volume, file)
     if fmt not in WRITE_FORMATS:
         raise InputError(f"cannot write format {fmt!r}; writable: {sorted(WRITE_FORMATS) + ['vti']}", file=file)
-    WRITE_FORMATS[fmt](volume, file, key, compression)
+    if fmt == "tiff":
+        _write_tiff(volume, file, key, compression, max_value=max_value)
+    else:
+        WRITE_FORMATS[fmt](volume, file, key, compression)
     return file

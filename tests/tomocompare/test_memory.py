@@ -93,6 +93,32 @@ def test_tile_array_slices_and_writes_like_numpy(tmp_path, rng, dtype):
     with pytest.raises(IndexError):
         ta[::2]
 
+@pytest.mark.parametrize("n_labels", [300, 70_000])
+def test_tiled_labels_go_to_tiff_one_tile_deep_with_their_stated_range(tmp_path, rng, monkeypatch, n_labels):
+    """A tiled label volume is read in slabs a whole number of tiles deep (each tile decompressed once), and a
+    stated largest label replaces the pass that finds it: the same file as without it; a wrong one is an
+    error with nothing written."""
+    from tomocompare import _stream_io
+
+    shape = (40, 24, 16)
+    labels = np.where(rng.random(shape) < 0.1, rng.integers(1, n_labels + 1, shape), 0).astype(np.uint32)
+    labels.flat[0] = n_labels
+    ta = TileArray(tmp_path / "t", shape, np.uint32, tile_edge=8)
+    ta[...] = labels
+    monkeypatch.setattr(_stream_io, "slab_planes_for", lambda shape, dtype: 3)  # 3 planes: not a whole tile
+    assert [len(s) for _, s in _stream_io.iter_slabs(ta)] == [8] * 5
+    vol = Volume(ta, 0.5, kind="labels")
+    write_volume(vol, tmp_path / "scan.tif")
+    write_volume(vol, tmp_path / "stated.tif", max_value=n_labels)
+    assert (tmp_path / "stated.tif").read_bytes() == (tmp_path / "scan.tif").read_bytes()
+    back = read_volume(tmp_path / "stated.tif")
+    assert back.kind == "labels" and back.data.dtype == (np.uint16 if n_labels <= 65535 else np.float32)
+    np.testing.assert_array_equal(np.asarray(back.data).astype(np.uint32), labels)
+    with pytest.raises(InputError, match=r"slices 0–7: values outside the stated range 0\.\.%d" % (n_labels - 1)):
+        write_volume(vol, tmp_path / "wrong.tif", max_value=n_labels - 1)
+    assert not (tmp_path / "wrong.tif").exists() and sorted(os.listdir(tmp_path)) == ["scan.tif", "stated.tif", "t"]
+
+
 
 def test_denoised_array_equals_the_denoised_volume(stack):
     from tomocompare import _intensity as _int

@@ -67,6 +67,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args, table_file, labels_file) -> int:
+    import numpy as np
+
     from analysis import write_particles
     from tomocompare.io import read_volume, write_volume
     from tomocompare.segment import segment
@@ -82,7 +84,9 @@ def _run(args, table_file, labels_file) -> int:
                      fill_holes=not args.no_fill_holes, thickness_um=args.thickness_um, chunks=args.chunks,
                      memory_limit=args.memory_limit, scheduler=args.scheduler)
     if labels_file is not None:
-        write_volume(result.labels, args.labels)
+        ids = np.asarray(result.table["id"])
+        # label value = table id: the largest is known, no pass over the labels to find it
+        write_volume(result.labels, args.labels, max_value=int(ids.max()) if ids.size else 0)
     write_particles(result.table, args.output)  # both are committed together when both are written
     print(f"{len(result.table)} particles (threshold {result.threshold:g}, separation {result.meta['separation']}) "
           f"→ {table_file}" + (f", labels → {labels_file}" if labels_file else ""))
