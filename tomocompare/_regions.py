@@ -50,29 +50,49 @@ def _extend_box(bbmin, bbmax, lab, z, y, x):
         bbmax[lab, 2] = x
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _run_end(labels, k, j, i, lab):
+    """One past the last voxel of the run of ``lab`` that starts at x = ``i`` in row (k, j)."""
+    nx = labels.shape[2]
+    i1 = i + 1
+    while i1 < nx and labels[k, j, i1] == lab:
+        i1 += 1
+    return i1
+
+
 @njit(cache=True, nogil=True)
 def _moments_kernel(labels, z0, y0, x0, cnt, s1, s2, bbmin, bbmax):
+    # run by run along x: a run xa..xb of one label adds its length, Σx and Σx² in closed form (integers,
+    # exactly the voxel-by-voxel sums) and its two ends to the box
     nz, ny, nx = labels.shape
     for k in range(nz):
         z = np.int64(k + z0)
         for j in range(ny):
             y = np.int64(j + y0)
-            for i in range(nx):
+            i = 0
+            while i < nx:
                 lab = labels[k, j, i]
                 if lab == 0:
+                    i += 1
                     continue
-                x = np.int64(i + x0)
-                cnt[lab] += 1
-                s1[lab, 0] += z
-                s1[lab, 1] += y
-                s1[lab, 2] += x
-                s2[lab, 0] += z * z
-                s2[lab, 1] += y * y
-                s2[lab, 2] += x * x
-                s2[lab, 3] += z * y
-                s2[lab, 4] += z * x
-                s2[lab, 5] += y * x
-                _extend_box(bbmin, bbmax, lab, z, y, x)
+                i1 = _run_end(labels, k, j, i, lab)
+                xa, xb = np.int64(i + x0), np.int64(i1 - 1 + x0)
+                n = xb - xa + 1
+                sx = (xa + xb) * n // 2
+                sxx = (xb * (xb + 1) * (2 * xb + 1) - (xa - 1) * xa * (2 * xa - 1)) // 6
+                cnt[lab] += n
+                s1[lab, 0] += z * n
+                s1[lab, 1] += y * n
+                s1[lab, 2] += sx
+                s2[lab, 0] += z * z * n
+                s2[lab, 1] += y * y * n
+                s2[lab, 2] += sxx
+                s2[lab, 3] += z * y * n
+                s2[lab, 4] += z * sx
+                s2[lab, 5] += y * sx
+                _extend_box(bbmin, bbmax, lab, z, y, xa)
+                _extend_box(bbmin, bbmax, lab, z, y, xb)
+                i = i1
 
 
 @njit(cache=True, nogil=True)
@@ -82,13 +102,17 @@ def _count_box_kernel(labels, z0, y0, x0, cnt, bbmin, bbmax):
         z = k + z0
         for j in range(ny):
             y = j + y0
-            for i in range(nx):
+            i = 0
+            while i < nx:
                 lab = labels[k, j, i]
                 if lab == 0:
+                    i += 1
                     continue
-                x = i + x0
-                cnt[lab] += 1
-                _extend_box(bbmin, bbmax, lab, z, y, x)
+                i1 = _run_end(labels, k, j, i, lab)
+                cnt[lab] += i1 - i
+                _extend_box(bbmin, bbmax, lab, z, y, i + x0)
+                _extend_box(bbmin, bbmax, lab, z, y, i1 - 1 + x0)
+                i = i1
 
 
 @dataclass

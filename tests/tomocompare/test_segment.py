@@ -113,6 +113,38 @@ def test_isolated_platelets_normals_sizes_and_volume():
     assert abs(solid / float(frac.data.mean()) - 1) < 0.05
 
 
+@pytest.mark.parametrize("scene", ["background", "short runs"])
+def test_label_moments_and_boxes_are_the_voxel_by_voxel_sums(rng, scene):
+    """The kernels add whole runs along x in closed form: the sums must be those of every voxel (numpy here),
+    for one label filling most of a block (long runs) and for labels changing at every voxel."""
+    from scipy import ndimage as ndi
+
+    from tomocompare._regions import MomentAccumulator, label_boxes
+
+    solid = rng.random((23, 19, 41)) < (0.05 if scene == "background" else 0.5)
+    lab, n = ndi.label(~solid if scene == "background" else solid)
+    offset = (3, 1000, 70_000)
+    acc = MomentAccumulator(n).add(lab, offset)
+    boxes = label_boxes(lab, n, offset)
+    z, y, x = (np.nonzero(lab)[a] + offset[a] for a in range(3))
+    li = lab[lab > 0]
+    count = np.bincount(li, minlength=n + 1)
+    s1 = np.stack([np.bincount(li, c, n + 1) for c in (z, y, x)], 1)
+    s2 = np.stack([np.bincount(li, a * b, n + 1) for a, b in ((z, z), (y, y), (x, x), (z, y), (z, x), (y, x))], 1)
+    np.testing.assert_array_equal(acc.count, count)
+    np.testing.assert_array_equal(acc.s1, s1.astype(np.int64))
+    np.testing.assert_array_equal(acc.s2, s2.astype(np.int64))
+    for a, c in enumerate((z, y, x)):
+        lo, hi = np.full(n + 1, np.iinfo(np.int64).max), np.full(n + 1, -1)
+        np.minimum.at(lo, li, c)
+        np.maximum.at(hi, li, c)
+        np.testing.assert_array_equal(acc.bbmin[1:, a], lo[1:])
+        np.testing.assert_array_equal(acc.bbmax[1:, a], hi[1:])
+        np.testing.assert_array_equal(boxes.bbmin[:, a], lo[1:])
+        np.testing.assert_array_equal(boxes.bbmax[:, a], hi[1:])
+    np.testing.assert_array_equal(boxes.count, count[1:])
+
+
 def test_cylinder_moments_invert_to_radius_and_thickness():
     # noise-free binary cylinder, 0.05 µm voxels: I_axis = m R²/2, I_perp = m (3R² + t²)/12
     table = _platelets([(2.0, 2.0, 2.0, 1.5, 0.2, 0.3, 1.0)], thickness=0.6)
