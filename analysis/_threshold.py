@@ -205,6 +205,13 @@ def _float_hist(values, lo, scale, out):
         out[b] += 1
 
 
+@njit(cache=True, nogil=True)
+def _level_counts(values, out):
+    """``out[v] += 1`` for every value (8/16-bit levels; no conversion to a wider type as ``np.bincount``)."""
+    for i in range(values.size):
+        out[values[i]] += 1
+
+
 def stack_histogram(data, *, source=None, value_range=None, slab: int = 32, mask=None) -> StackHistogram:
     """ImageJ's 256-bin stack histogram of a stack (numpy, dask, zarr or h5py array).
 
@@ -249,8 +256,8 @@ def stack_histogram(data, *, source=None, value_range=None, slab: int = 32, mask
         n = 256 if depth == 8 else 65536
         per_level = np.zeros(n, np.int64)
         for _, block in _slabs(data, slab, mask):
-            per_level += np.bincount(block.reshape(-1).view(np.uint8) if block.dtype == np.bool_
-                                     else block.reshape(-1), minlength=n)
+            values = np.ascontiguousarray(block).reshape(-1)
+            _level_counts(values.view(np.uint8) if values.dtype == np.bool_ else values, per_level)
         present = np.flatnonzero(per_level)
         lo, hi = float(present[0]), float(present[-1])
         if depth == 8:

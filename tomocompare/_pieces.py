@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from analysis import njit
+
 __all__ = ["fit_ratio", "piece_moments", "piece_cov", "thick_and_ratio", "dissolve_fragments", "reclaim_fragments",
            "absorb_slivers", "keep_pieces", "fill_from_nearest", "typical_thickness", "disk_axes", "coplanar_union_ratio", "touching_pairs",
            "merge_fragments", "smallest_piece_voxels",
@@ -269,23 +271,55 @@ def coplanar_union_ratio(cnt, s1, s2, a, b, vs, thickness_um, *, max_angle_deg, 
     return float(fit_ratio(np.array([cnt[a] + cnt[b]]), ucov[None], float(np.prod(vs)))[0])
 
 
+@njit(cache=True, nogil=True)
+def _touching_keys(lab, count_only, keys):
+    """Keys min·2³² + max of the 6-neighbour voxel pairs of different non-zero labels in a block (each pair as
+    often as it occurs); with ``count_only`` only their number."""
+    nz, ny, nx = lab.shape
+    m = 0
+    for k in range(nz):
+        for j in range(ny):
+            for i in range(nx):
+                a = lab[k, j, i]
+                if a == 0:
+                    continue
+                for d in range(3):
+                    if d == 0:
+                        if k + 1 >= nz:
+                            continue
+                        b = lab[k + 1, j, i]
+                    elif d == 1:
+                        if j + 1 >= ny:
+                            continue
+                        b = lab[k, j + 1, i]
+                    else:
+                        if i + 1 >= nx:
+                            continue
+                        b = lab[k, j, i + 1]
+                    if b == 0 or b == a:
+                        continue
+                    if not count_only:
+                        lo, hi = (a, b) if a < b else (b, a)
+                        keys[m] = (np.int64(lo) << 32) | np.int64(hi)
+                    m += 1
+    return m
+
+
 def touching_pairs(labels, grid, zero):
     """Pairs (a < b) of labels that touch (6-neighbours), over the blocks of ``grid`` (cores + 1 voxel, so that
     pairs across block faces are found; ``zero``: blocks that are all background). Returns an (m, 2) int64 array."""
-    found = set()
+    found = [np.zeros(0, np.int64)]
     for blk, core in enumerate(grid.cores()):
         if zero[blk]:
             continue
         outer, _ = grid.padded(core, 1)
-        lab = np.asarray(labels[outer])
-        for ax in range(3):
-            lo = lab[tuple(slice(0, -1) if d == ax else slice(None) for d in range(3))].ravel()
-            hi = lab[tuple(slice(1, None) if d == ax else slice(None) for d in range(3))].ravel()
-            m = (lo != hi) & (lo > 0) & (hi > 0)
-            if m.any():
-                p = np.unique(np.stack([np.minimum(lo[m], hi[m]), np.maximum(lo[m], hi[m])], axis=1), axis=0)
-                found.update(map(tuple, p.tolist()))
-    return np.array(sorted(found), np.int64).reshape(-1, 2)
+        lab = np.ascontiguousarray(labels[outer])
+        keys = np.empty(_touching_keys(lab, True, np.zeros(0, np.int64)), np.int64)
+        if keys.size:
+            _touching_keys(lab, False, keys)
+            found.append(np.unique(keys))
+    keys = np.unique(np.concatenate(found))
+    return np.stack([keys >> 32, keys & 0xFFFFFFFF], axis=1).astype(np.int64).reshape(-1, 2)
 
 
 def merge_fragments(labels, acc, grid, zero, *, voxel_size_um, thickness_um, max_angle_deg):

@@ -240,3 +240,21 @@ def test_a_fragment_takes_back_its_voxels_from_the_piece_that_grew_into_it():
     assert not ((out == 2) & a).any()
     centre = grid[out == 2].mean(axis=0)
     assert np.linalg.norm(centre - (3.0 + T, 9.0, 6.0)) < 0.25 * 1.5
+
+
+def test_touching_pairs_are_every_pair_of_6_neighbours_across_block_faces(rng):
+    """The pairs of different labels that share a face, found block by block (cores + 1 voxel), are those of
+    the whole volume: every (a < b) once, none across the background."""
+    from tomocompare._chunked import BlockGrid
+    from tomocompare._pieces import touching_pairs
+
+    lab = rng.integers(0, 9, (17, 13, 21)).astype(np.uint32) * (rng.random((17, 13, 21)) < 0.6)
+    want = set()
+    for ax in range(3):
+        lo = np.moveaxis(lab, ax, 0)[:-1].ravel()
+        hi = np.moveaxis(lab, ax, 0)[1:].ravel()
+        keep = (lo > 0) & (hi > 0) & (lo != hi)
+        want |= set(zip(np.minimum(lo, hi)[keep].tolist(), np.maximum(lo, hi)[keep].tolist()))
+    grid = BlockGrid(lab.shape, 5)
+    got = touching_pairs(lab, grid, np.zeros(grid.n_blocks, bool))
+    assert got.dtype == np.int64 and got.tolist() == sorted(map(list, want))
