@@ -9,7 +9,8 @@ command at a time:
 
 * **voxelize + imaging**: ``voxelize t.csv -o s.tif --voxel-size 0.25 --box 0 E 0 E 0 E --psf-sigma 0.25
   --halo 0.15 --noise-sigma 0.05 --bit-depth 16 --seed 1`` (a 16-bit synthetic holo-tomography stack, E =
-  N/4 µm); **voxelize binary / labels**: the same table, ``--mode binary`` / ``--mode labels``;
+  N/4 µm); **voxelize binary / labels / fraction**: the same table, ``--mode binary`` / ``--mode labels`` /
+  ``--mode fraction`` (``--stages voxelize-fraction``: not in the default stages);
 * **segment**: ``segment s.tif -o seg.csv --labels lab.tif`` (defaults: Otsu, oriented separation);
   the error is 1 − recall of the table's platelets (a true platelet is found when a segmented centroid
   lies within half its radius, one-to-one, nearest first);
@@ -212,11 +213,14 @@ def main(argv=None):
             + ["--mode", "binary"],
             "voxelize-labels": ["voxelize", str(d / "t.csv"), "-o", str(d / "l.tif"), "--voxel-size", "0.25"] + box
             + ["--mode", "labels"],
+            "voxelize-fraction": ["voxelize", str(d / "t.csv"), "-o", str(d / "f.tif"), "--voxel-size", "0.25"] + box
+            + ["--mode", "fraction"],
             "segment": ["segment", str(d / "s.tif"), "-o", str(d / "seg.csv"), "--labels", str(d / "lab.tif")],
             "profile": ["profile", str(d / "s.tif"), "-o", str(d / "p.csv"), "--json", str(d / "p.json")],
         }
         for stage in stages:
             outs = {"voxelize+imaging": ["s.tif"], "voxelize-binary": ["b.tif"], "voxelize-labels": ["l.tif"],
+                    "voxelize-fraction": ["f.tif"],
                     "segment": ["seg.csv", "lab.tif"], "profile": ["p.csv", "p.json"]}[stage]
             for f in outs:
                 (d / f).unlink(missing_ok=True)
@@ -233,7 +237,7 @@ def main(argv=None):
             print(f"{stage:18s} {n:5d}³  {wall:8.1f} s  peak {peak:6.2f} GiB  scratch {scratch / n**3:5.2f} B/voxel  "
                   f"{metric}: {err:.3f}  {'ok' if rc == 0 else f'FAILED (exit {rc})'}", flush=True)
             write_rows(rows, args.json)
-        for f in ("b.tif", "l.tif"):
+        for f in ("b.tif", "l.tif", "f.tif"):
             (d / f).unlink(missing_ok=True)
     _finish(rows, args, sizes)
 
