@@ -148,16 +148,20 @@ def plot(rows, path: Path):
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    def series(r):
-        return r["case"] + (f" ({r['code']})" if r.get("code") else "")
-
-    for case in dict.fromkeys(series(r) for r in rows):
-        rs = sorted((r for r in rows if series(r) == case and r["ok"]), key=lambda r: r["n_vox"])
-        if not rs:
-            continue
-        n = [r["n_vox"] for r in rs]
-        axes[0].plot(n, [r["peak_rss_gib"] for r in rs], "o-", label=case)
-        axes[1].plot(n, [r["time_s"] for r in rs], "o-", label=case)
+    # one colour per stage; the first round's rows (no code) as lines, later codes' rows as open markers
+    stages = list(dict.fromkeys(r["case"] for r in rows))
+    colour = {c: plt.cm.tab10(i % 10) for i, c in enumerate(stages)}
+    for case in stages:
+        for coded in (False, True):
+            rs = sorted((r for r in rows if r["case"] == case and r["ok"] and bool(r.get("code")) == coded),
+                        key=lambda r: r["n_vox"])
+            if not rs:
+                continue
+            n = [r["n_vox"] for r in rs]
+            style = dict(ls="none", marker="o", mfc="none", ms=8) if coded else dict(ls="-", marker="o")
+            label = case + (" (later commits: see the tables)" if coded else "")
+            axes[0].plot(n, [r["peak_rss_gib"] for r in rs], color=colour[case], label=label, **style)
+            axes[1].plot(n, [r["time_s"] for r in rs], color=colour[case], **style)
     for ax, lab in zip(axes, ("peak resident memory (GiB)", "wall time (s)")):
         ax.set_xscale("log", base=2)
         ax.set_xlabel("stack edge N (N³ voxels)")
@@ -165,7 +169,7 @@ def plot(rows, path: Path):
         ax.grid(alpha=0.3)
     axes[0].axhline(4.0, color="k", ls="--", lw=0.8, label="4 GiB")
     axes[1].set_yscale("log")
-    axes[0].legend(fontsize=8)
+    axes[0].legend(fontsize=7)
     fig.suptitle("tomocompare: peak RSS and time against stack size (default memory budget)")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
