@@ -145,53 +145,60 @@ def _conv_axis0(a, w, out):
                     out[z, y, x] += wk * a[zz, y, x]
 
 
+@njit(cache=True, nogil=True, fastmath=True, error_model="numpy")
+def _row_x(row, w, buf, out):
+    # one row along x: copied into ``buf`` with its reflected ends, then tap by tap over the whole row
+    # (contiguous, vectorised)
+    nx = row.size
+    r = (w.size - 1) // 2
+    for x in range(nx):
+        buf[x + r] = row[x]
+    for x in range(r):
+        buf[r - 1 - x] = row[_reflect(-1 - x, nx)]
+        buf[nx + r + x] = row[_reflect(nx + x, nx)]
+    for x in range(nx):
+        out[x] = w[0] * buf[x]
+    for k in range(1, w.size):
+        wk = w[k]
+        for x in range(nx):
+            out[x] += wk * buf[x + k]
+
+
+@njit(cache=True, nogil=True)
+def _plane_y(plane, w, out):
+    ny, nx = plane.shape
+    r = (w.size - 1) // 2
+    for y in range(ny):
+        dst = out[y]
+        for x in range(nx):
+            dst[x] = 0.0
+        for k in range(w.size):
+            src = plane[_reflect(y + k - r, ny)]
+            wk = w[k]
+            for x in range(nx):
+                dst[x] += wk * src[x]
+
+
 @njit(cache=True, nogil=True, parallel=True)
-def _conv_axis1(a, w, out):
+def _conv_xy(a, w, out):
+    # x then y, plane by plane: the x-filtered plane stays in a buffer of the thread (in cache) instead of
+    # a whole intermediate volume
     nz, ny, nx = a.shape
     r = (w.size - 1) // 2
     for z in numba.prange(nz):
+        buf = np.empty(nx + 2 * r, np.float32)
+        plane = np.empty((ny, nx), np.float32)
         for y in range(ny):
-            for x in range(nx):
-                out[z, y, x] = 0.0
-            for k in range(w.size):
-                yy = _reflect(y + k - r, ny)
-                wk = w[k]
-                for x in range(nx):
-                    out[z, y, x] += wk * a[z, yy, x]
-
-
-@njit(cache=True, nogil=True, parallel=True, fastmath=True, error_model="numpy")
-def _conv_axis2(a, w, out):
-    nz, ny, nx = a.shape
-    r = (w.size - 1) // 2
-    m = nx - 2 * r
-    for z in numba.prange(nz):
-        for y in range(ny):
-            row = a[z, y]
-            dst = out[z, y]
-            for x in range(nx):
-                dst[x] = 0.0
-            if m > 0:  # interior: contiguous slices, vectorised
-                d = dst[r: nx - r]
-                for k in range(w.size):
-                    wk = w[k]
-                    src = row[k: k + m]
-                    for x in range(m):
-                        d[x] += wk * src[x]
-            for x in range(nx):
-                if r <= x < nx - r:
-                    continue
-                s = np.float32(0.0)
-                for k in range(w.size):
-                    s += w[k] * row[_reflect(x + k - r, nx)]
-                dst[x] = s
+            _row_x(a[z, y], w, buf, plane[y])
+        _plane_y(plane, w, out[z])
 
 
 def gaussian3d(a: np.ndarray, sigma: float) -> np.ndarray:
     """Separable Gaussian of σ voxels (kernel ±3σ, reflecting borders), float32 in and out.
 
     Same boundary rule as ``scipy.ndimage.gaussian_filter(mode="reflect")``; about 3× faster
-    on two cores because the kernels run over whole contiguous rows.
+    on two cores because the kernels run over whole contiguous rows, x and y plane by plane (one
+    intermediate volume, not two; benchmarks/bench_gaussian.py).
     """
     a = np.ascontiguousarray(a, dtype=np.float32)
     if sigma <= 0:
@@ -200,13 +207,13 @@ def gaussian3d(a: np.ndarray, sigma: float) -> np.ndarray:
     if min(a.shape) <= (w.size - 1) // 2:
         from scipy import ndimage as ndi
 
-        return ndi.gaussian_filter(a, sigma, truncate=3.0, mode="reflect").astype(np.float32)
-    t1 = np.empty_like(a)
-    t2 = np.empty_like(a)
-    _conv_axis2(a, w, t1)
-    _conv_axis1(t1, w, t2)
-    _conv_axis0(t2, w, t1)
-    return t1
+        # the same half-width (scipy's truncate would round 3σ to the nearest instead)
+        return ndi.gaussian_filter(a, sigma, radius=(w.size - 1) // 2, mode="reflect").astype(np.float32)
+    xy = np.empty_like(a)
+    out = np.empty_like(a)
+    _conv_xy(a, w, xy)
+    _conv_axis0(xy, w, out)
+    return out
 
 
 def denoise_window(data, window, *, method: str, strength: float, noise_sigma: float, reduce=None):

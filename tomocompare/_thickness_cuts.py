@@ -257,6 +257,8 @@ class ThicknessPlan:
         self.poff = np.concatenate([[0], np.cumsum(self.nb)[:-1]]).astype(np.int64)
         self.psum = np.zeros(int(self.nb.sum()))
         self.pcnt = np.zeros(int(self.nb.sum()), np.int64)
+        self.bbmin = np.asarray(bbmin, np.int64)
+        self.bbmax = np.asarray(bbmax, np.int64)
         self.cut_off = np.zeros(n + 1, np.int64)
         self.cut_pos = np.zeros(0)
         self.reset_counts()
@@ -265,6 +267,13 @@ class ThicknessPlan:
         return (self.slot_of, self.c[:, 0].copy(), self.c[:, 1].copy(), self.c[:, 2].copy(), self.nrm, self.e1,
                 self.e2, self.vs[0], self.vs[1], self.vs[2], self.h, self.umin, self.vmin, self.nu, self.nv,
                 self.offset, self.smin, self.smax)
+
+    def reaches(self, core) -> bool:
+        """Whether a candidate's bounding box meets the block ``core`` (slices): a block that no candidate
+        reaches adds nothing to the columns, and its grey values need not be read."""
+        lo = np.array([c.start for c in core])
+        hi = np.array([c.stop for c in core])
+        return bool(np.any(np.all((self.bbmin < hi) & (self.bbmax >= lo), axis=1)))
 
     def add_columns(self, labels_block, den_block, offset):
         """Accumulate column extents and the grey profile along the axis (pass 1)."""

@@ -396,8 +396,9 @@ def segment(volume: Volume, *, threshold=DEFAULT_THRESHOLD, denoise: str = "auto
         small = acc1.count < min_size
         small[0] = False
         if plan is not None:
-            for core in solid:
-                plan.add_columns(lab[core], den_all[core], [s.start for s in core])
+            for core in solid:  # the blocks no candidate reaches add nothing: not denoised again
+                if plan.reaches(core):
+                    plan.add_columns(lab[core], den_all[core], [s.start for s in core])
             if not np.isfinite(plan.t):
                 t_used = plan.estimate_thickness(PROFILE_DIP * contrast)
             if plan.active.any():

@@ -292,6 +292,20 @@ def test_stacking_period_survives_the_extra_dips_of_a_phase_halo(rng):
     assert plan._period_from_autocorrelation() == pytest.approx(period, abs=0.03)  # ...the period is kept
 
 
+def test_a_block_is_read_for_the_thickness_columns_only_where_a_candidates_box_reaches_it():
+    # bounding boxes are inclusive voxel indices (MomentAccumulator.bbmax), blocks half-open slices
+    from tomocompare._separation import ThicknessPlan
+
+    plan = ThicknessPlan.__new__(ThicknessPlan)
+    plan.bbmin, plan.bbmax = np.array([[10, 10, 10], [40, 0, 0]]), np.array([[19, 19, 19], [45, 5, 5]])
+    assert plan.reaches((slice(0, 11), slice(0, 11), slice(0, 11)))
+    assert plan.reaches((slice(19, 30), slice(19, 30), slice(19, 30)))
+    assert not plan.reaches((slice(0, 10), slice(0, 30), slice(0, 30)))  # ends where the box starts
+    assert not plan.reaches((slice(20, 30), slice(0, 30), slice(0, 30)))  # starts past the box's last voxel
+    assert not plan.reaches((slice(10, 20), slice(20, 30), slice(10, 20)))  # the first box in z and x, not in y
+    assert plan.reaches((slice(40, 41), slice(5, 9), slice(0, 1)))
+
+
 @pytest.mark.parametrize("denoise,threshold", [("median", "isodata"), ("nl-means", "li"), ("gaussian", "triangle"),
                                                ("none", "midpoint")])
 def test_every_denoising_and_threshold_finds_two_platelets(denoise, threshold):
