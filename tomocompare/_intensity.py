@@ -180,17 +180,18 @@ def _plane_y(plane, w, out):
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def _conv_xy(a, w, out):
+def _conv_xy(a, w, out, n_parts):
     # x then y, plane by plane: the x-filtered plane stays in a buffer of the thread (in cache) instead of
-    # a whole intermediate volume
+    # a whole intermediate volume; z in ``n_parts`` runs, each with its buffers allocated once
     nz, ny, nx = a.shape
     r = (w.size - 1) // 2
-    for z in numba.prange(nz):
+    for part in numba.prange(n_parts):
         buf = np.empty(nx + 2 * r, np.float32)
         plane = np.empty((ny, nx), np.float32)
-        for y in range(ny):
-            _row_x(a[z, y], w, buf, plane[y])
-        _plane_y(plane, w, out[z])
+        for z in range(part * nz // n_parts, (part + 1) * nz // n_parts):
+            for y in range(ny):
+                _row_x(a[z, y], w, buf, plane[y])
+            _plane_y(plane, w, out[z])
 
 
 def gaussian3d(a: np.ndarray, sigma: float) -> np.ndarray:
@@ -211,7 +212,7 @@ def gaussian3d(a: np.ndarray, sigma: float) -> np.ndarray:
         return ndi.gaussian_filter(a, sigma, radius=(w.size - 1) // 2, mode="reflect").astype(np.float32)
     xy = np.empty_like(a)
     out = np.empty_like(a)
-    _conv_xy(a, w, xy)
+    _conv_xy(a, w, xy, min(a.shape[0], 4 * numba.get_num_threads()))
     _conv_axis0(xy, w, out)
     return out
 
