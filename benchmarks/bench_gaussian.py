@@ -1,6 +1,6 @@
 """Benchmark: the denoising Gaussian (tomocompare._intensity.gaussian3d) against scipy and an earlier commit.
 
-    python benchmarks/bench_gaussian.py [--baseline-commit REV] [--json PATH] [--md PATH]
+    python benchmarks/bench_gaussian.py [--quick] [--baseline-commit REV] [--json PATH] [--md PATH]
 
 segment denoises every block again at each access (tomocompare._intensity.DenoisedArray), so this one
 kernel runs over the stack five to six times per segment. Timed on blocks of the sizes segment uses (the
@@ -11,8 +11,11 @@ after the other in one run:
 * ``scipy.ndimage.gaussian_filter(mode="reflect")`` with the same half-width (the library baseline);
 * with ``--baseline-commit REV``: that commit's ``gaussian3d`` (a temporary worktree, its own process).
 
+``--quick``: the first two blocks only. Writes ``benchmarks/results_gaussian.md`` unless ``--md`` is given.
+
 Error: the largest |difference| / value range against scipy in float64 (the reference), and whether the
-output equals the baseline commit's bit for bit.
+output equals the baseline commit's bit for bit. Memory: the peak of numpy's allocations during one call
+(``tracemalloc``) over the block's bytes (the output itself is 1).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import tracemalloc
 from pathlib import Path
 
 import numpy as np
@@ -36,7 +40,7 @@ CASES = [((136, 136, 136), 0.754), ((72, 264, 264), 0.754), ((24, 520, 520), 0.7
 REPEATS = 5
 
 _TIMER = """
-import json, sys, time
+import json, sys, time, tracemalloc
 import numpy as np
 from tomocompare._intensity import gaussian3d
 out = []
@@ -47,7 +51,9 @@ for shape, sigma in json.loads(sys.argv[1]):
     for _ in range({repeats}):
         t = time.perf_counter(); g = gaussian3d(a, sigma); ts.append(time.perf_counter() - t)
     np.save(sys.argv[2] + f"/{{len(out)}}.npy", g)
-    out.append(min(ts))
+    del g
+    tracemalloc.start(); gaussian3d(a, sigma); peak = tracemalloc.get_traced_memory()[1]; tracemalloc.stop()
+    out.append([min(ts), peak])
 print(json.dumps(out))
 """
 
@@ -62,8 +68,8 @@ def _best(f):
     return min(ts)
 
 
-def _baseline(rev, tmp):
-    """Times of ``rev``'s gaussian3d on CASES (a worktree, its own process) and the directory of its outputs."""
+def _baseline(rev, cases, tmp):
+    """Times of ``rev``'s gaussian3d on ``cases`` (a worktree, its own process) and the directory of its outputs."""
     wt = Path(tmp) / "wt"
     subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(wt), rev], check=True,
                    capture_output=True)
@@ -71,7 +77,7 @@ def _baseline(rev, tmp):
         outs = Path(tmp) / "outs"
         outs.mkdir()
         res = subprocess.run([sys.executable, "-c", _TIMER.format(repeats=REPEATS),
-                              json.dumps([[list(s), sg] for s, sg in CASES]), str(outs)],
+                              json.dumps([[list(s), sg] for s, sg in cases]), str(outs)],
                              cwd=wt, env={"PYTHONPATH": str(wt), "PATH": "/usr/bin:/bin"}, check=True,
                              capture_output=True, text=True)
         return json.loads(res.stdout.strip().splitlines()[-1]), outs
@@ -85,50 +91,59 @@ def main(argv=None):
     from tomocompare._intensity import gaussian3d, gaussian_radius
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="the first two blocks only")
     p.add_argument("--baseline-commit", metavar="REV")
     p.add_argument("--json", metavar="PATH")
     p.add_argument("--md", metavar="PATH")
     args = p.parse_args(argv)
+    cases = CASES[:2] if args.quick else CASES
     with tempfile.TemporaryDirectory() as tmp:
-        base, outs = _baseline(args.baseline_commit, tmp) if args.baseline_commit else (None, None)
+        base, outs = _baseline(args.baseline_commit, cases, tmp) if args.baseline_commit else (None, None)
         rows = []
-        for i, (shape, sigma) in enumerate(CASES):
+        for i, (shape, sigma) in enumerate(cases):
             a = np.random.default_rng(1).random(shape, dtype=np.float32) * 1000.0
             r = gaussian_radius(sigma)
             ours = _best(lambda: gaussian3d(a, sigma))
             lib = _best(lambda: ndi.gaussian_filter(a, sigma, radius=r, mode="reflect"))
+            tracemalloc.start()
             g = gaussian3d(a, sigma)
+            peak = tracemalloc.get_traced_memory()[1]
+            tracemalloc.stop()
             ref = ndi.gaussian_filter(a.astype(np.float64), sigma, radius=r, mode="reflect")
             err = float(np.abs(g - ref).max() / (ref.max() - ref.min()))
             same = None if outs is None else bool(np.array_equal(g, np.load(outs / f"{i}.npy")))
             row = {"stage": "gaussian", "case": "x".join(map(str, shape)), "setting": f"σ {sigma:g}",
                    "time_s": ours, "scipy_s": lib, "speedup_vs_scipy": lib / ours, "error": err,
-                   "error_metric": "max |Δ| / range against scipy float64", "mvox_per_s": a.size / ours / 1e6}
+                   "error_metric": "max |Δ| / range against scipy float64", "mvox_per_s": a.size / ours / 1e6,
+                   "peak_alloc_per_block": peak / a.nbytes}
             if base is not None:
-                row.update(baseline_commit=args.baseline_commit, baseline_s=base[i],
-                           speedup_vs_baseline=base[i] / ours, bit_identical_to_baseline=same)
+                row.update(baseline_commit=args.baseline_commit, baseline_s=base[i][0],
+                           speedup_vs_baseline=base[i][0] / ours, bit_identical_to_baseline=same,
+                           baseline_peak_alloc_per_block=base[i][1] / a.nbytes)
             rows.append(row)
             print(f"{row['case']:>12} {row['setting']:>7}  ours {ours * 1e3:7.1f} ms ({row['mvox_per_s']:.0f} Mvox/s)"
                   f"  scipy {lib * 1e3:7.1f} ms ({lib / ours:.2f}×)"
-                  + (f"  {args.baseline_commit} {base[i] * 1e3:7.1f} ms ({base[i] / ours:.2f}×, identical: {same})"
-                     if base is not None else "") + f"  error {err:.1e}")
+                  + (f"  {args.baseline_commit} {base[i][0] * 1e3:7.1f} ms ({base[i][0] / ours:.2f}×, identical: {same})"
+                     if base is not None else "") + f"  error {err:.1e}  peak {row['peak_alloc_per_block']:.2f} × block")
     write_rows(rows, args.json)
-    if args.md:
-        m = machine()
-        lines = [f"# Gaussian of the denoising: `gaussian3d` against scipy"
-                 + (f" and {args.baseline_commit}" if base is not None else ""), "",
-                 f"Command: `python benchmarks/bench_gaussian.py {' '.join(argv if argv is not None else sys.argv[1:])}`."
-                 f" Machine: {m.get('cores', '?')} cores, commit {m.get('commit', '?')}; best of {REPEATS} after a warm-up.",
-                 "", "| block | σ (voxels) | gaussian3d (ms) | Mvox/s | scipy (ms) | × scipy |"
-                 + (" before (ms) | × before | identical |" if base is not None else "") + " error |",
-                 "|---|---|---|---|---|---|" + ("---|---|---|" if base is not None else "") + "---|"]
-        for r in rows:
-            lines.append(f"| {r['case']} | {r['setting'][2:]} | {r['time_s'] * 1e3:.1f} | {r['mvox_per_s']:.0f} | "
-                         f"{r['scipy_s'] * 1e3:.1f} | {r['speedup_vs_scipy']:.2f} |"
-                         + (f" {r['baseline_s'] * 1e3:.1f} | {r['speedup_vs_baseline']:.2f} | "
-                            f"{'yes' if r['bit_identical_to_baseline'] else 'no'} |" if base is not None else "")
-                         + f" {r['error']:.1e} |")
-        Path(args.md).write_text("\n".join(lines) + "\n")
+    md = Path(args.md) if args.md else ROOT / "benchmarks" / "results_gaussian.md"
+    m = machine()
+    lines = ["# Gaussian of the denoising: `gaussian3d` against scipy"
+             + (f" and {args.baseline_commit}" if base is not None else ""), "",
+             f"Command: `python benchmarks/bench_gaussian.py {' '.join(argv if argv is not None else sys.argv[1:])}`."
+             f" Machine: {m.get('cores', '?')} cores, commit {m.get('commit', '?')}; best of {REPEATS} after a warm-up.",
+             "Peak: the most bytes numpy held during one call (tracemalloc), over the block's float32 bytes.",
+             "", "| block | σ (voxels) | gaussian3d (ms) | Mvox/s | peak (× block) | scipy (ms) | × scipy |"
+             + (" before (ms) | × before | before peak (× block) | identical |" if base is not None else "") + " error |",
+             "|---|---|---|---|---|---|---|" + ("---|---|---|---|" if base is not None else "") + "---|"]
+    for r in rows:
+        lines.append(f"| {r['case']} | {r['setting'][2:]} | {r['time_s'] * 1e3:.1f} | {r['mvox_per_s']:.0f} | "
+                     f"{r['peak_alloc_per_block']:.2f} | {r['scipy_s'] * 1e3:.1f} | {r['speedup_vs_scipy']:.2f} |"
+                     + (f" {r['baseline_s'] * 1e3:.1f} | {r['speedup_vs_baseline']:.2f} | "
+                        f"{r['baseline_peak_alloc_per_block']:.2f} | "
+                        f"{'yes' if r['bit_identical_to_baseline'] else 'no'} |" if base is not None else "")
+                     + f" {r['error']:.1e} |")
+    md.write_text("\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":

@@ -21,7 +21,7 @@ from pathlib import Path
 from analysis import InputError, atomic_path, progress
 
 STAGES = ("voxelize", "segment", "profile", "simulate", "sim_speed", "sim_stability", "render", "pipeline", "skip",
-          "walls", "roundtrip", "memory")
+          "walls", "roundtrip", "memory", "gaussian")
 
 
 #: The benchmarks folder when none is given, relative to the current folder.
