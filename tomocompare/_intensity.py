@@ -181,8 +181,8 @@ def _plane_y(plane, w, out):
 
 @njit(cache=True, nogil=True, parallel=True)
 def _conv_xy(a, w, out, n_parts):
-    # x then y, plane by plane: the x-filtered plane stays in a buffer of the thread (in cache) instead of
-    # a whole intermediate volume; z in ``n_parts`` runs, each with its buffers allocated once
+    # x then y, plane by plane: the x-filtered plane stays in a buffer of the thread (in cache), not in a
+    # volume written and read back; z in ``n_parts`` runs, each with its buffers allocated once
     nz, ny, nx = a.shape
     r = (w.size - 1) // 2
     for part in numba.prange(n_parts):
@@ -197,9 +197,10 @@ def _conv_xy(a, w, out, n_parts):
 def gaussian3d(a: np.ndarray, sigma: float) -> np.ndarray:
     """Separable Gaussian of σ voxels (kernel ±3σ, reflecting borders), float32 in and out.
 
-    Same boundary rule as ``scipy.ndimage.gaussian_filter(mode="reflect")``; about 3× faster
-    on two cores because the kernels run over whole contiguous rows, x and y plane by plane (one
-    intermediate volume, not two; benchmarks/bench_gaussian.py).
+    Same boundary rule as ``scipy.ndimage.gaussian_filter(mode="reflect")`` (same half-width); 6–7× faster
+    on two cores (benchmarks/results_gaussian.md) because the kernels run over whole contiguous rows and x and
+    y go plane by plane, the x-filtered plane in a buffer of the thread: two passes over the volume's memory
+    instead of three.
     """
     a = np.ascontiguousarray(a, dtype=np.float32)
     if sigma <= 0:
