@@ -3,7 +3,7 @@
     python benchmarks/bench_gaussian.py [--quick] [--baseline-commit REV] [--json PATH] [--md PATH]
 
 segment denoises every block again at each access (tomocompare._intensity.DenoisedArray), so this one
-kernel runs over the stack five to six times per segment. Timed on blocks of the sizes segment uses (the
+kernel runs over the stack five to six times per segment. Timed on blocks of a few million voxels (a
 float32 core plus the filter's halo), best of 5 after a warm-up (numba compiled), on this machine, one
 after the other in one run:
 
@@ -35,7 +35,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import machine, write_rows  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-#: (block shape, σ voxels): segment's blocks at 1024³ and 2048³ with the default budget, and a thin slab
+#: (block shape, σ voxels): cubic and slab-like blocks of 2.5–6.5 M voxels, at the σ segment chooses for the
+#: benchmark stacks of results_memory.md (SNR ≈ 4.6: 0.754) and at twice it
 CASES = [((136, 136, 136), 0.754), ((72, 264, 264), 0.754), ((24, 520, 520), 0.754), ((136, 136, 136), 1.5)]
 REPEATS = 5
 
