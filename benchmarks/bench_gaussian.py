@@ -35,8 +35,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import machine, write_rows  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-#: (block shape, σ voxels): cubic and slab-like blocks of 2.5–6.5 M voxels, at the σ segment chooses for the
-#: benchmark stacks of results_memory.md (SNR ≈ 4.6: 0.754) and at twice it
+#: (block shape, σ voxels): cubic and slab-like blocks of 2.5–6.5 M voxels, at the σ segment chose on the
+#: round-trip walls of results_roundtrip.md (SNR ≈ 4.6: 0.754) and at twice it
 CASES = [((136, 136, 136), 0.754), ((72, 264, 264), 0.754), ((24, 520, 520), 0.754), ((136, 136, 136), 1.5)]
 REPEATS = 5
 
