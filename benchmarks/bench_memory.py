@@ -183,6 +183,8 @@ def main(argv=None):
     ap.add_argument("--sizes", default=None, help="comma-separated stack edges (default 256,512,1024)")
     ap.add_argument("--json", default=None)
     ap.add_argument("--md", default=str(HERE / "results_memory.md"))
+    ap.add_argument("--plot", default=str(HERE / "plots" / "memory_scaling.png"),
+                    help="the scaling plot's path ('' for none: a scratch run leaves the committed plot alone)")
     ap.add_argument("--workdir", default="/tmp/tomocompare-bench-memory")
     ap.add_argument("--memory-limit", default=None)
     ap.add_argument("--stages", default="voxelize+imaging,voxelize-binary,voxelize-labels,segment,profile")
@@ -248,7 +250,8 @@ def main(argv=None):
 
 def _finish(rows, args, sizes):
     write_rows(rows, args.json)
-    plot(rows, HERE / "plots" / "memory_scaling.png")
+    if args.plot:
+        plot(rows, Path(args.plot))
     if args.md:
         m = machine()
         lines = ["# memory: peak RSS and time against stack size (issue 13)", "",
