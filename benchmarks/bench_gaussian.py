@@ -4,8 +4,8 @@
 
 segment denoises every block again at each access (tomocompare._intensity.DenoisedArray), so this one
 kernel runs over the stack five to six times per segment. Timed on blocks of a few million voxels (a
-float32 core plus the filter's halo), best of 5 after a warm-up (numba compiled), on this machine, one
-after the other in one run:
+float32 core plus the filter's halo), the median of 15 after a warm-up (numba compiled; ``_common.median_time``),
+on this machine, one after the other in one run:
 
 * ``gaussian3d`` of the checkout;
 * ``scipy.ndimage.gaussian_filter(mode="reflect")`` with the same half-width (the library baseline);
@@ -25,23 +25,22 @@ import json
 import subprocess
 import sys
 import tempfile
-import time
 import tracemalloc
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import machine, write_rows  # noqa: E402
+from _common import machine, median_time, write_rows  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 #: (block shape, σ voxels): cubic and slab-like blocks of 2.5–6.5 M voxels, at the σ segment chose on the
 #: round-trip walls of results_roundtrip.md (SNR ≈ 4.6: 0.754) and at twice it
 CASES = [((136, 136, 136), 0.754), ((72, 264, 264), 0.754), ((24, 520, 520), 0.754), ((136, 136, 136), 1.5)]
-REPEATS = 5
+REPEATS = 15
 
 _TIMER = """
-import json, sys, time, tracemalloc
+import json, statistics, sys, time, tracemalloc
 import numpy as np
 from tomocompare._intensity import gaussian3d
 out = []
@@ -54,19 +53,9 @@ for shape, sigma in json.loads(sys.argv[1]):
     np.save(sys.argv[2] + f"/{{len(out)}}.npy", g)
     del g
     tracemalloc.start(); gaussian3d(a, sigma); peak = tracemalloc.get_traced_memory()[1]; tracemalloc.stop()
-    out.append([min(ts), peak])
+    out.append([statistics.median(ts), peak])
 print(json.dumps(out))
 """
-
-
-def _best(f):
-    f()
-    ts = []
-    for _ in range(REPEATS):
-        t = time.perf_counter()
-        f()
-        ts.append(time.perf_counter() - t)
-    return min(ts)
 
 
 def _baseline(rev, cases, tmp):
@@ -104,8 +93,8 @@ def main(argv=None):
         for i, (shape, sigma) in enumerate(cases):
             a = np.random.default_rng(1).random(shape, dtype=np.float32) * 1000.0
             r = gaussian_radius(sigma)
-            ours = _best(lambda: gaussian3d(a, sigma))
-            lib = _best(lambda: ndi.gaussian_filter(a, sigma, radius=r, mode="reflect"))
+            ours, _ = median_time(lambda: gaussian3d(a, sigma), repeats=REPEATS)
+            lib, _ = median_time(lambda: ndi.gaussian_filter(a, sigma, radius=r, mode="reflect"), repeats=REPEATS)
             tracemalloc.start()
             g = gaussian3d(a, sigma)
             peak = tracemalloc.get_traced_memory()[1]
@@ -132,7 +121,7 @@ def main(argv=None):
     lines = ["# Gaussian of the denoising: `gaussian3d` against scipy"
              + (f" and {args.baseline_commit}" if base is not None else ""), "",
              f"Command: `python benchmarks/bench_gaussian.py {' '.join(argv if argv is not None else sys.argv[1:])}`."
-             f" Machine: {m.get('cores', '?')} cores, commit {m.get('commit', '?')}; best of {REPEATS} after a warm-up.",
+             f" Machine: {m.get('cores', '?')} cores, commit {m.get('commit', '?')}; median of {REPEATS} after a warm-up.",
              "Peak: the most bytes numpy held during one call (tracemalloc), over the block's float32 bytes.",
              "", "| block | σ (voxels) | gaussian3d (ms) | Mvox/s | peak (× block) | scipy (ms) | × scipy |"
              + (" before (ms) | × before | before peak (× block) | identical |" if base is not None else "") + " error |",

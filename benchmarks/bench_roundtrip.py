@@ -110,6 +110,13 @@ def run_dir_frame(spec: str):
     return label, table, int(meta.get("seed", 1)), tuple(float(v) for v in box), str(table["shape"][0])
 
 
+def image_wall(table, box_um, voxel_um, psf_um, seed):
+    """The synthetic tomogram of a wall: ``table`` voxelized in fraction mode over ``box_um``, then the imaging
+    model (PSF σ ``psf_um``, phase halo ``HALO``, Gaussian noise at ``SNR``, 16-bit, noise seed ``seed``)."""
+    frac = voxelize(table, voxel_size=voxel_um, box_um=box_um, mode="fraction")
+    return synthetic_tomogram(frac, psf_sigma_um=psf_um, halo=HALO, noise_sigma=0.6 / SNR, bit_depth=16, seed=seed)
+
+
 def crop_box(box):
     """The 16 µm cube of the wall: x 4–20 µm, centred in y and z."""
     cy, cz = 0.5 * (box[2] + box[3]), 0.5 * (box[4] + box[5])
@@ -238,10 +245,7 @@ def main(argv=None):
                     if crop and label not in FINE:
                         continue
                     imaged = crop_box(box) if crop else box
-                    frac = voxelize(table, voxel_size=vs, box_um=imaged, mode="fraction")
-                    img = synthetic_tomogram(frac, psf_sigma_um=psf, halo=HALO, noise_sigma=0.6 / SNR, bit_depth=16,
-                                             seed=seed)
-                    del frac
+                    img = image_wall(table, imaged, vs, psf, seed)
                     if base is not None:
                         found, rep = base.segment(img, shape)
                         rows.append(_row(label, f"before ({args.baseline_commit})", vs, psf, imaged, img, table, found,

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_roundtrip import HALO, SNR, run_dir_frame  # noqa: E402
+from bench_roundtrip import image_wall, run_dir_frame  # noqa: E402
 
 
 def _holders(pairs_true, pairs_seg, pairs_n, seg_label, top=5):
@@ -37,7 +37,6 @@ def _holders(pairs_true, pairs_seg, pairs_n, seg_label, top=5):
 
 def main(argv=None):
     from tomocompare._roundtrip import inside_box, match_tables
-    from tomocompare.imaging import synthetic_tomogram
     from tomocompare.segment import segment
     from tomocompare.voxelize import voxelize
 
@@ -47,9 +46,7 @@ def main(argv=None):
     args = p.parse_args(argv)
     label, table, seed, box, shape = run_dir_frame(args.run_dir)
     vs = args.voxel
-    frac = voxelize(table, voxel_size=vs, box_um=box, mode="fraction")
-    img = synthetic_tomogram(frac, psf_sigma_um=vs, halo=HALO, noise_sigma=0.6 / SNR, bit_depth=16, seed=seed)
-    del frac
+    img = image_wall(table, box, vs, vs, seed)
     truth = voxelize(table, voxel_size=vs, box_um=box, mode="labels")
     offset = int(truth.meta.get("label_offset", 0))
     res = segment(img, shape=shape, progress=False)
@@ -72,12 +69,14 @@ def main(argv=None):
         r = row_of_label.get(true_label)
         return f"id {ids[r]} (R {float(table['radius'][r]):.2f})" if r is not None else f"label {true_label}"
 
+    seg_voxels = np.bincount(ps, weights=n, minlength=int(s_lab.max()) + 1).astype(np.int64)
+
     def region(seg_label):
         r = f_row.get(seg_label)
         if r is None:
             return f"region {seg_label}"
-        return (f"region {seg_label} ({int(found['volume_um3'][r] / vs ** 3) if 'volume_um3' in found.columns else '?'}"
-                f" vox, fit {float(found['fit_ratio'][r]):.2f}, merged {int(found['merged'][r])})")
+        return (f"region {seg_label} ({seg_voxels[seg_label]} vox, fit {float(found['fit_ratio'][r]):.2f}, "
+                f"merged {int(found['merged'][r])})")
 
     matched_t = set(m["pairs"][:, 0].tolist())
     matched_f = set(m["pairs"][:, 1].tolist())

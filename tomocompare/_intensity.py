@@ -197,7 +197,7 @@ def _conv_xy(a, w, out, n_parts):
 def gaussian3d(a: np.ndarray, sigma: float) -> np.ndarray:
     """Separable Gaussian of σ voxels (kernel ±3σ, reflecting borders), float32 in and out.
 
-    Same boundary rule as ``scipy.ndimage.gaussian_filter(mode="reflect")`` (same half-width); 6–7× faster
+    Same boundary rule as ``scipy.ndimage.gaussian_filter(mode="reflect")`` (same half-width); 5–7× faster
     on two cores (benchmarks/results_gaussian.md) because the kernels run over whole contiguous rows and x and
     y go plane by plane, the x-filtered plane in a buffer of the thread: two passes over the volume's memory
     instead of three.

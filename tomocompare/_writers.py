@@ -141,7 +141,7 @@ def hdf5_attributes(voxel_size_um, kind: str, origin_um) -> dict:
             "origin_um": np.asarray(origin_um, dtype=np.float64), "unit": "µm"}
 
 
-def _write_hdf5(volume, path, key, compression):
+def _write_hdf5(volume, path, key, compression, max_value=None):  # max_value: only TIFF needs it
     import h5py
 
     key = key or "/volume"
@@ -193,7 +193,7 @@ def _zarr_compressors(compression, path):
     return codecs.GzipCodec()
 
 
-def _write_zarr(volume, path, key, compression):
+def _write_zarr(volume, path, key, compression, max_value=None):  # max_value: only TIFF needs it
     """Write a zarr store: OME-Zarr (a multiscale group, the array at ``0``:
     :func:`tomocompare._stream_io.write_slabs`), or the array at ``key`` (``store.zarr:/name``) beside the
     store's other arrays (an existing store is copied, then the array replaced, then renamed back)."""
@@ -290,8 +290,5 @@ def write_volume(volume: Volume, path, *, compression=None, max_value=None) -> P
         return write_vti(volume, file)
     if fmt not in WRITE_FORMATS:
         raise InputError(f"cannot write format {fmt!r}; writable: {sorted(WRITE_FORMATS) + ['vti']}", file=file)
-    if fmt == "tiff":
-        _write_tiff(volume, file, key, compression, max_value=max_value)
-    else:
-        WRITE_FORMATS[fmt](volume, file, key, compression)
+    WRITE_FORMATS[fmt](volume, file, key, compression, max_value=max_value)
     return file
