@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from . import _units as U
-from ._bodies import minimum_image, periodic_tree
+from ._bodies import body_poses, minimum_image
 
 __all__ = ["capture_rows", "append_captures", "truncate_captures", "COLUMNS"]
 
@@ -36,27 +36,28 @@ COLUMNS = ("body", "step", "time_s", "front", "n_spheres", "front_force_N", "lim
            "own_drag_N", "contact_load_N", "residual_N", "tilt_deg", "n_front_spheres", "capped", "cause")
 
 
-def _pair_forces_on(model, x_um: np.ndarray, atoms: np.ndarray, tree, y: np.ndarray, period) -> np.ndarray:
-    """ε(σ/r)¹² force (micro units) on each of ``atoms`` from the spheres of other bodies, shape (len, 3);
-    ``tree``, ``y``: :func:`sim._bodies.periodic_tree` of ``x_um`` with the periods ``period``."""
+def _pair_forces_on(model, x_um: np.ndarray, atoms: np.ndarray, period) -> np.ndarray:
+    """ε(σ/r)¹² force (micro units) on each of one body's spheres ``atoms`` from the spheres of other bodies
+    within the pair cutoff (minimum image across the periods ``period``), shape (len(atoms), 3)."""
     m = model.scene.params["model"]
     sigma, rc, eps = model.d["sigma_um"], m["pair_cutoff_um"], model.d["epsilon_micro"]
-    out = np.zeros((len(atoms), 3))
-    for k, i in enumerate(atoms):
-        js = np.asarray(tree.query_ball_point(y[i], rc), dtype=np.int64)
-        js = js[model.body_of_atom[js] != model.body_of_atom[i]]
-        if js.size == 0:
-            continue
-        d = minimum_image(x_um[i] - x_um[js], period)
-        r = np.linalg.norm(d, axis=1)
-        f = 12 * eps * sigma**12 / r**13
-        out[k] = (f[:, None] * d / r[:, None]).sum(axis=0)
-    return out
+    own = x_um[atoms]
+    centre = own.mean(axis=0)
+    reach = float(np.sqrt(((own - centre) ** 2).sum(axis=1).max())) + rc
+    others = np.nonzero(model.body_of_atom != model.body_of_atom[atoms[0]])[0]
+    to_centre = minimum_image(x_um[others] - centre, period)
+    near = others[(to_centre ** 2).sum(axis=1) <= reach ** 2]  # every sphere within rc of one of ``atoms``
+    d = minimum_image(own[:, None, :] - x_um[near][None, :, :], period)
+    r = np.sqrt((d ** 2).sum(axis=2))
+    with np.errstate(divide="ignore"):
+        f_over_r = np.where(r <= rc, 12 * eps * sigma**12 / r**14, 0.0)
+    return (f_over_r[:, :, None] * d).sum(axis=1)
 
 
-def capture_rows(model, x_um: np.ndarray, v_um_us: np.ndarray, bodies: np.ndarray, normals: np.ndarray) -> list:
-    """One row (dict, public units) per newly engulfed body; ``normals`` (n_bodies, 3) are the body axes."""
+def capture_rows(model, x_um: np.ndarray, v_um_us: np.ndarray, bodies: np.ndarray) -> list:
+    """One row (dict, public units) per newly engulfed body of ``bodies``."""
     d = model.d
+    bodies = np.asarray(bodies, dtype=np.int64)
     gap_lo, gap_hi, force = model.front_force_um(x_um)
     cap, cut = d["front_force_cap_gap_um"], model.scene.params["model"]["front_cutoff_um"]
     k = d["wall_prefactor_micro"]
@@ -66,15 +67,17 @@ def capture_rows(model, x_um: np.ndarray, v_um_us: np.ndarray, bodies: np.ndarra
     to_n = 1.0 / U.to_lammps(1.0, "force_N")
     rows = []
     period = model.period_now_um()
-    tree, y = periodic_tree(x_um, period)
-    for b in np.asarray(bodies, dtype=np.int64):
-        atoms = np.nonzero(model.body_of_atom == b)[0]
+    atoms_of = [np.arange(model.starts[b], model.starts[b] + model.counts[b]) for b in bodies]
+    counts = model.counts[bodies]
+    _, rot = body_poses(x_um[np.concatenate(atoms_of)], np.r_[0, np.cumsum(counts)[:-1]], counts,
+                        model.offsets[np.concatenate(atoms_of)])
+    for b, atoms, normal in zip(bodies, atoms_of, rot[:, :, 2]):
         lo_force, hi_force = f_lo[atoms].sum(), f_hi[atoms].sum()
         sign = 1.0 if lo_force >= hi_force else -1.0  # the capturing front pushes along sign·x
         n = len(atoms)
         drag = float(model.drag_ratio[b]) * gamma  # the body's drag (N·γ free draining; sim._drag)
         u = sign * float(v_um_us[atoms, 0].mean())
-        contact = -sign * float(_pair_forces_on(model, x_um, atoms, tree, y, period)[:, 0].sum())  # towards the front
+        contact = -sign * float(_pair_forces_on(model, x_um, atoms, period)[:, 0].sum())  # towards the front
         front = float(max(lo_force, hi_force))
         limit = drag * v_c
         gaps = gap_lo[atoms] if sign > 0 else gap_hi[atoms]
@@ -82,7 +85,7 @@ def capture_rows(model, x_um: np.ndarray, v_um_us: np.ndarray, bodies: np.ndarra
         alone = drag * v
         cause = ("contact" if contact >= 0.5 * max(limit - alone, 0.0) and contact > 0 else
                  "cap" if capped else "own_motion")
-        tilt = float(np.degrees(np.arccos(min(1.0, abs(normals[b, 0])))))
+        tilt = float(np.degrees(np.arccos(min(1.0, abs(normal[0])))))
         rows.append({"body": int(b), "step": int(model.step), "time_s": model.time_s(), "front": "lo" if sign > 0 else "hi",
                      "n_spheres": n, "front_force_N": front * to_n, "limit_N": limit * to_n,
                      "drag_at_front_speed_N": alone * to_n, "own_drag_N": drag * u * to_n,

@@ -201,6 +201,7 @@ class Model:
         self._noise_now = False  # whether the drag fixes now in LAMMPS carry noise
         self._body_drag_now = False  # whether the bodies' drag is now the rigid fix's (noise or Stokes)
         self._rig_defined = False  # whether LAMMPS has the rigid integrator 'rig' now
+        self._setup_due = True  # fixes or the system changed since the last run: the next needs LAMMPS's setup
 
     # ------------------------------------------------------------------ commands
     def cmd(self, text: str) -> None:
@@ -287,14 +288,28 @@ thermo_modify lost error
             drag_fix = f"fix drag {group} viscous {_num(self.d['gamma_micro'])}"
         rigid = self._rigid_fix()
         self._rig_defined = bool(rigid)
+        self._setup_due = True
         return f"""
 {drag_fix}
 fix setf frozen setforce 0.0 0.0 0.0
+{"" if self._body_drag_now else f"fix brake frozen viscous {_num(self._brake_gamma())}"}
 group rigidfree subtract rigidatoms frozen
 group singlesfree subtract singles frozen
 {rigid}
 fix nves singlesfree nve
 """
+
+    def _brake_gamma(self) -> float:
+        """The drag per sphere (micro units) that stops a captured body in one step of ``rigid/small``.
+
+        Velocity Verlet with a force −γ_b·v(t + dt/2) on every sphere multiplies a body's half-step velocity
+        and angular momentum by 1 − γ_b·dt/m per step (equal sphere masses m, so the torque is −(γ_b/m)·L):
+        at γ_b = m/dt the body moves on for the one step already begun and is at rest from the next (to
+        round-off, which the same factor removes at the following steps). A captured body is then held
+        without touching ``rigid/small``'s body velocities, which only LAMMPS's setup could zero: the run goes
+        on without it (:meth:`run_to`)."""
+        mass = float(f"{self.d['scaled_mass_micro']:.10g}")  # as initial.data states it
+        return mass / float(_num(self.d["dt_micro"]))
 
     def create(self) -> None:
         """Fresh system from initial.data, set up for the compression (drag without noise: the compression
@@ -332,6 +347,7 @@ read_restart {self.files(restart_name)}
         self._freeze(np.asarray(frozen_bodies, dtype=np.int64), zero_velocity=False)
         self.cmd(self._drag_fixes())
         self.cmd(self._production_fixes())
+        self._setup_due = True
 
     def reload(self, restart_name: str) -> None:
         """Continue from the frame just written exactly as ``--resume`` would (``clear`` + :meth:`restore`):
@@ -444,6 +460,7 @@ thermo_modify lost error
     def start_production(self) -> None:
         self.s0 = self.step = 0
         self.cmd(self._production_fixes())
+        self._setup_due = True
 
     def fronts_um(self, step: int | None = None) -> tuple[float, float]:
         """Front positions at ``step`` (default: now), µm."""
@@ -459,7 +476,8 @@ thermo_modify lost error
     def run_to(self, target_step: int) -> bool:
         """Integrate up to ``target_step``, stopping early at the first check step (every ``chunk_steps``)
         where a capture or a blow-up is possible. Returns True when it stopped early."""
-        self.cmd(f"run {_int(target_step)} upto pre yes post no")
+        self.cmd(f"run {_int(target_step)} upto pre {'yes' if self._setup_due else 'no'} post no")
+        self._setup_due = False
         self.step = int(self.lmp.extract_global("ntimestep"))
         self.halted = self.step < target_step
         return self.halted
@@ -506,13 +524,15 @@ thermo_modify lost error
         self.frozen[bodies] = True
         ids = " ".join(_int(int(b) + 1) for b in bodies)
         self.cmd(f"group frozen molecule {ids}\ngroup mobile clear\ngroup mobile subtract all frozen")
-        if zero_velocity:
+        if zero_velocity and self._body_drag_now:
+            # the rigid Langevin acts on the body, past setforce: integrate without them, from rest
             self.cmd("velocity frozen set 0.0 0.0 0.0 units box")
-            if self._body_drag_now:  # the rigid Langevin acts on the body, past setforce: integrate without them
-                rigid = self._rigid_fix()
-                self.cmd(("unfix rig\n" if self._rig_defined else "")
-                         + "group rigidfree clear\ngroup rigidfree subtract rigidatoms frozen\n" + rigid)
-                self._rig_defined = bool(rigid)
+            rigid = self._rigid_fix()
+            self.cmd(("unfix rig\n" if self._rig_defined else "")
+                     + "group rigidfree clear\ngroup rigidfree subtract rigidatoms frozen\n" + rigid)
+            self._rig_defined = bool(rigid)
+            self._setup_due = True
+        # otherwise ``fix brake`` stops them (:meth:`_brake_gamma`) and the run needs no setup
 
     def front_force_um(self, x_um: np.ndarray):
         """Per-sphere gaps to the lower and upper front and the fronts' force on each sphere (micro units)."""
@@ -589,6 +609,10 @@ thermo_modify lost error
         aux = self.run_dir / (name + ".rigid")  # fix rigid's infile copy: the next restore writes its own
         if self.rank == 0 and aux.exists():
             aux.unlink()
+
+    def sync(self) -> None:
+        """Wait until every rank has reached this call (a collective gather of one integer per atom)."""
+        self.lmp.gather_atoms("mask", 0, 1)
 
     def close(self) -> None:
         try:

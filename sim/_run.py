@@ -83,7 +83,7 @@ import numpy as np
 
 from analysis import InputError, progress, write_particles
 
-from ._bodies import body_poses, min_interbody_distance_um
+from ._bodies import min_interbody_distance_um
 from ._captures import append_captures, capture_rows, truncate_captures
 from ._checkpoint import (Checkpoint, h5_append_frame, h5_set_jam, h5_truncate, read_checkpoint, read_frame,
                           write_checkpoint)
@@ -190,6 +190,8 @@ def execute(run_dir, *, resume: bool = False, max_steps: int | None = None, show
     steps_per_frame = frame_steps(scene)
     resuming = resume and ckpt_path.exists()
     ck = None
+    if _is_root():
+        _remove_stale_temporaries(run_dir)
     if resuming:
         ck = read_checkpoint(run_dir, n_bodies=int(info["n_bodies"]), frame_steps=steps_per_frame)
         if ck.status == "complete":  # killed after its last frame: only the summary files were missing
@@ -262,8 +264,7 @@ def execute(run_dir, *, resume: bool = False, max_steps: int | None = None, show
                     engulfed_time[new] = model.time_s()
                     vel = model.velocities_um_us()
                     if root:
-                        _, rot = body_poses(x, model.starts, model.counts, model.offsets)
-                        append_captures(run_dir / "captures.csv", capture_rows(model, x, vel, new, rot[:, :, 2]))
+                        append_captures(run_dir / "captures.csv", capture_rows(model, x, vel, new))
                     model.freeze(new)
                 if model.frozen.all():
                     stop_reason = "all_engulfed"
@@ -287,6 +288,12 @@ def execute(run_dir, *, resume: bool = False, max_steps: int | None = None, show
         production = {"wall_time_s_last_call": time.perf_counter() - wall0,
                       "production_wall_s_last_call": time.perf_counter() - loop_t0,
                       "production_steps_last_call": model.step - first_step, "np": model.nprocs}
+        result = _summarise(run_dir, info, production, stop_reason, frame, wall0) if root else RunResult(
+            run_dir=run_dir, status="interrupted" if stop_reason == "max_steps" else "complete",
+            stop_reason=stop_reason, n_frames=frame + 1, steps=model.step, time_s=model.time_s(),
+            engulfed_fraction=float(model.frozen.mean()), wall_time_s=time.perf_counter() - wall0)
+        model.sync()  # no rank leaves before rank 0 has written the run's files (an MPI rank that exits first
+        # ends the launch, and rank 0 with it)
     except SimulationError as exc:
         if root:
             info.update(status="failed", error=str(exc))
@@ -294,13 +301,14 @@ def execute(run_dir, *, resume: bool = False, max_steps: int | None = None, show
         raise
     finally:
         model.close()
-    if not root:  # rank 0 alone writes (and reads back) the run's files
-        return RunResult(run_dir=run_dir, status="interrupted" if stop_reason == "max_steps" else "complete",
-                         stop_reason=stop_reason, n_frames=frame + 1, steps=model.step, time_s=model.time_s(),
-                         engulfed_fraction=float(model.frozen.mean()), wall_time_s=time.perf_counter() - wall0)
+    return result
+
+
+def _summarise(run_dir: Path, info: dict, production: dict, stop_reason: str, frame: int, wall0: float) -> RunResult:
+    """Rank 0's summary of the run that just stopped: :func:`finalize`, or the interrupted run's run.json."""
     if stop_reason != "max_steps":
         return finalize(run_dir, wall0=wall0, extra=production)
-    last = read_frame(traj, frame)
+    last = read_frame(run_dir / "trajectory.h5", frame)
     summary = {"status": "interrupted", "stop_reason": "max_steps", "n_frames": frame + 1,
                "steps": int(last.meta["step"]), "time_s": float(last.meta["time_s"]),
                "engulfed_fraction": float(np.mean(last["engulfed"]))}
@@ -309,6 +317,18 @@ def execute(run_dir, *, resume: bool = False, max_steps: int | None = None, show
     return RunResult(run_dir=run_dir, status="interrupted", stop_reason="max_steps", n_frames=frame + 1,
                      steps=summary["steps"], time_s=summary["time_s"], engulfed_fraction=summary["engulfed_fraction"],
                      wall_time_s=time.perf_counter() - wall0, meta=info, jam_frame=None)
+
+
+#: The files a run writes through a temporary beside them (:func:`analysis.atomic_path`, ``_h5_edit``).
+_RUN_FILES = ("trajectory", "final", "jammed", "run", "checkpoint", "captures", "rigid_bodies", "initial",
+              "initial_bodies", "bodies", "scene")
+
+
+def _remove_stale_temporaries(run_dir: Path) -> None:
+    """Delete the temporaries of this run's own files that a killed process (SIGKILL mid-write) left behind."""
+    for tmp in run_dir.glob(".*.tmp*"):
+        if tmp.is_file() and tmp.name[1:].split(".", 1)[0] in _RUN_FILES:
+            tmp.unlink()
 
 
 def _check_motion(model: Model, x, x_prev, n_steps: int) -> None:

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import sim
-from sim._run import frame_steps
+from sim import _units as U
+from sim._run import Model, frame_steps, prepare_run
 from analysis import InputError, read_particles
 
 
@@ -54,16 +55,54 @@ def test_resume_continues_without_losing_or_repeating_a_frame(tmp_path, noise, d
     assert (tmp_path / "part" / "log.lammps").exists()
 
 
-def test_checkpoint_interval_keeps_the_default_frames(tmp_path):
+def test_a_captured_body_is_held_by_the_brake_without_lammps_setup(one_body_scene, tmp_path):
+    """The default physics (free-draining drag, no noise) holds a captured body with ``fix brake``: a drag of
+    m/dt per sphere, which velocity Verlet turns into rest after the one step already begun
+    (sim._model.Model._brake_gamma). The run goes on with ``run ... pre no``: ``rigid/small``'s body velocities
+    are never reset, so the body must stop by the force alone. A moving, turning platelet is frozen mid-run: it
+    moves less than one step's travel afterwards, a millionth of that at the next step, then not at all."""
+    scene = one_body_scene("platelet", v_um_s=0.0, x_um=5.0, box=10.0, normal=(0.3, 0.5, 0.8), radius_um=2.0,
+                           mass_scale=1000.0, timestep_s=2e-5)
+    prepare_run(scene, tmp_path / "brake")
+    model = Model(tmp_path / "brake", log=True)
+    try:
+        model.create()
+        model.start_production()
+        f = U.to_lammps(2e-13, "force_N")
+        model.cmd(f"fix push mobile addforce {f:.12g} {f / 2:.12g} 0.0\nfix turn mobile addtorque 0.0 0.0 {f:.12g}")
+        model.run_to(400)  # steady drift and turning (relaxation time m/γ ≈ 3.5 steps)
+        v = model.velocities_um_us()
+        step_um = U.from_lammps(float(np.linalg.norm(v, axis=1).max()) * model.d["dt_micro"], "length_um")
+        assert step_um > 1e-4  # it moves: 0.1 nm per step at least
+        x0 = model.positions_um()
+        model.freeze(np.array([0]))
+        model.run_to(401)
+        x1 = model.positions_um()
+        model.run_to(403)
+        x3 = model.positions_um()
+        model.run_to(1000)
+        x_end = model.positions_um()
+    finally:
+        model.close()
+    assert np.abs(x1 - x0).max() <= 1.01 * step_um  # the step already begun
+    assert np.abs(x3 - x1).max() <= 1e-6 * step_um  # the round-off of the brake, removed at the next step
+    np.testing.assert_array_equal(x_end, x3)  # then at rest, bit for bit
+    log = (tmp_path / "brake" / "log.lammps").read_text()
+    assert "run 401 upto pre no" in log and "run 1000 upto pre no" in log  # no setup after the capture
+
+
+def test_checkpoint_interval_changes_the_default_frames_at_round_off_only(tmp_path):
     """Free-draining drag without noise (the default): a reload at every frame or only at frame 0 gives the
-    same frames bit for bit (``rigid/small`` restores its bodies exactly from the restart file), so
-    ``[output] checkpoint_every_frames`` trades resume granularity for speed only."""
+    same frames to round-off. A reload rebuilds the neighbour lists and re-sorts the atoms, so the pair sums are
+    added in another order than in the run that goes on; ``rigid/small`` restores its bodies exactly from the
+    restart file. So ``[output] checkpoint_every_frames`` trades resume granularity for speed."""
     runs = [sim.run(_tiny_scene(output={"frame_interval_s": 0.004, "checkpoint_every_frames": k}), tmp_path / f"k{k}")
             for k in (1, 100)]
     a, b = (r.trajectory() for r in runs)
     assert a.n_frames == b.n_frames >= 5
     for i in range(a.n_frames):
-        np.testing.assert_array_equal(a.frame(i).centers_um, b.frame(i).centers_um)
+        np.testing.assert_allclose(a.frame(i).centers_um, b.frame(i).centers_um, rtol=0, atol=1e-6)
+        np.testing.assert_array_equal(a.frame(i)["engulfed"], b.frame(i)["engulfed"])
 
 
 @pytest.mark.parametrize("model", [{}, {"drag": "stokes"}])
@@ -83,6 +122,18 @@ def test_leaving_out_the_virial_keeps_the_frames(tmp_path, monkeypatch, model):
     for directive in ("fix_modify rig virial no", "uncompute thermo_press"):
         assert directive in (tmp_path / "without" / "log.lammps").read_text()
         assert directive not in (tmp_path / "with" / "log.lammps").read_text()
+
+
+def test_resume_removes_the_temporaries_a_killed_run_left(tmp_path):
+    """A SIGKILL in the middle of a write leaves the writer's temporary beside its file; ``--resume`` deletes
+    those of the run's own files and nothing else."""
+    sim.run(_tiny_scene(), tmp_path / "r", max_steps=100)
+    stale = [tmp_path / "r" / name for name in (".final.k9x2.tmp.csv", ".trajectory.h5.tmp", ".run.a1b2.tmp.json")]
+    other = tmp_path / "r" / ".notes.tmp.txt"
+    for p in (*stale, other):
+        p.write_text("half")
+    sim.run(_tiny_scene(), tmp_path / "r", resume=True, max_steps=100)
+    assert not any(p.exists() for p in stale) and other.exists()
 
 
 def test_resume_with_other_scene_is_refused(tmp_path):
