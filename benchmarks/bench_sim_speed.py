@@ -30,6 +30,7 @@ import argparse
 import json
 import os
 import re
+import shutil
 import statistics
 import subprocess
 import sys
@@ -149,20 +150,33 @@ def physics(old: Path, tmp: Path, seeds, *, isolate: bool = False, only=None) ->
     return out
 
 
-def study(old: Path, tmp: Path, only=None) -> list[dict]:
+def study(old: Path, tmp: Path, only=None, previous: tuple[str, Path] | None = None) -> list[dict]:
+    before = [] if previous is None else [(f"previous {previous[0]}, default, {n} rank{'s' * (n > 1)}", previous[1], {}, n)
+                                          for n in (1, 2)]
+    default = [("default (noise off), 1 rank", ROOT, {}, 1), ("default (noise off), 2 ranks", ROOT, {}, 2)]
+    if before:  # the previous commit's run right before this checkout's, rank count by rank count
+        default = [before[0], default[0], before[1], default[1]]
     cases = [("baseline, 1 rank", old, {}, 1), ("noise on, 1 rank", ROOT, {"model": {"thermal_noise": "on"}}, 1),
-             ("noise on, 2 ranks", ROOT, {"model": {"thermal_noise": "on"}}, 2),
-             ("default (noise off), 1 rank", ROOT, {}, 1), ("default (noise off), 2 ranks", ROOT, {}, 2),
+             ("noise on, 2 ranks", ROOT, {"model": {"thermal_noise": "on"}}, 2), *default,
              ("default, checkpoint every frame, 1 rank", ROOT, EVERY_FRAME, 1),
              ("default, checkpoint every frame, 2 ranks", ROOT, EVERY_FRAME, 2)]
     keep = _selected([c[0] for c in cases], only)
-    cases = [c for c in cases if c[0] in keep]
+    ranks = {c[3] for c in cases if c[0] in keep and c[2] == {} and c[1] == ROOT}  # the defaults selected
+    cases = [c for c in cases if c[0] in keep or (c[0].startswith("previous") and c[3] in ranks)]
     out = []
     base_time = None
     for label, src, changes, n in cases:
         load = os.getloadavg()[0]
         run_dir = tmp / f"study-{len(out)}"
-        r = _one(src, "platelets-18-15", changes, run_dir, n)
+        try:
+            r = _one(src, "platelets-18-15", changes, run_dir, n)
+        except RuntimeError as exc:
+            if not label.startswith("previous"):
+                raise
+            # before 70c77ac a rank could leave before rank 0 had written run.json: that run fails, retry once
+            print(f"study {label}: failed ({str(exc).splitlines()[-1]}), once more", flush=True)
+            shutil.rmtree(run_dir, ignore_errors=True)
+            r = _one(src, "platelets-18-15", changes, run_dir, n)
         r.update(_measured(run_dir))
         base_time = base_time or r["wall_s"]
         row = {"stage": "simulate", "case": "platelets-18-15 (43,326 spheres), whole run", "setting": label,
@@ -175,6 +189,7 @@ def study(old: Path, tmp: Path, only=None) -> list[dict]:
               f"peak {r['peak_rss_mib']:.0f} MiB, load {load:.2f} -> {row['load_after']:.2f}", flush=True)
     by_label = {r["setting"]: r for r in out}
     for what, stem in (("same physics", "noise on"), ("default", "default (noise off)"),
+                       *((("previous", f"previous {previous[0]}, default"),) if previous else ()),
                        ("checkpoint every frame", "default, checkpoint every frame")):
         one, two = by_label.get(f"{stem}, 1 rank"), by_label.get(f"{stem}, 2 ranks")
         if one and two:
@@ -194,6 +209,9 @@ def main(argv=None) -> int:
     ap.add_argument("--first-seed", type=int, default=1, help="physics seeds first..first+seeds-1")
     ap.add_argument("--isolate", action="store_true",
                     help="physics only: this checkout with noise and the compression at the production step")
+    ap.add_argument("--previous-commit", metavar="COMMIT",
+                    help="also time this commit's default (1 and 2 ranks) at study scale, in its own worktree, for "
+                         "'faster than before' measured in the same run")
     ap.add_argument("--only", action="append", metavar="LABEL",
                     help="run only these settings (repeatable; the baseline always runs), e.g. "
                          "'default (noise off), 2 ranks'")
@@ -211,13 +229,19 @@ def main(argv=None) -> int:
         old = tmp / "baseline"
         subprocess.run(["git", "worktree", "add", "--detach", str(old), a.baseline_commit], cwd=ROOT, check=True,
                        capture_output=True)
+        prev = None
+        if a.previous_commit and a.study:
+            prev = (a.previous_commit, tmp / "previous")
+            subprocess.run(["git", "worktree", "add", "--detach", str(prev[1]), a.previous_commit], cwd=ROOT,
+                           check=True, capture_output=True)
         try:
             if not a.no_physics:
                 rows += physics(old, tmp, range(a.first_seed, a.first_seed + a.seeds), isolate=a.isolate, only=a.only)
             if a.study:
-                rows += study(old, tmp, only=a.only)
+                rows += study(old, tmp, only=a.only, previous=prev)
         finally:
-            subprocess.run(["git", "worktree", "remove", "--force", str(old)], cwd=ROOT, capture_output=True)
+            for tree in (old, *((prev[1],) if prev else ())):
+                subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, capture_output=True)
     if a.json:
         write_rows(rows, a.json)
         (a.json.parent / "results_sim_speed.md").write_text(page(rows, a.baseline_commit))

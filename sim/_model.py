@@ -572,7 +572,8 @@ thermo_modify lost error
         return np.unique(self.body_of_atom[hit])
 
     def freeze(self, bodies: np.ndarray) -> None:
-        """Hold ``bodies`` where they are (group ``frozen``, velocity zeroed, off the fronts, drag and walls)."""
+        """Hold ``bodies`` where they are (group ``frozen``: off the fronts, drag and walls; stopped by ``fix brake``
+        or, when the rigid fix carries the drag, by a zeroed velocity and that fix redefined without them)."""
         self._freeze(np.asarray(bodies, dtype=np.int64))
 
     def free_fraction(self, x_um: np.ndarray) -> float:

@@ -17,10 +17,14 @@ Model (study section 2.4, docs/contracts.md), in LAMMPS ``units micro`` (convert
   (benchmarks/results_simulate.md shows the results do not move with the scaling).
 
 Engulfment: every ``chunk_steps`` steps LAMMPS tests whether a capture is possible (``fix halt``,
-:mod:`sim._model`); the run stops only there, and the free bodies the fronts engulf are captured: put in group ``frozen`` (``fix setforce 0 0 0``), velocity zeroed, taken out of group ``mobile``
-(the fronts, drag and side walls act on ``mobile`` only), frozen–frozen pairs excluded from the neighbour
-lists: a body stays where the ice caught it and costs no integration work beyond its rigid-body bookkeeping;
-free bodies still collide with it. The rule is ``[model] engulfment`` (recorded in run.json ``engulfment``):
+:mod:`sim._model`); the run stops only there, and the free bodies the fronts engulf are captured: put in group
+``frozen`` (``fix setforce 0 0 0``), taken out of group ``mobile`` (the fronts, drag and side walls act on
+``mobile`` only), frozen–frozen pairs excluded from the neighbour lists, and stopped: by ``fix brake`` (a drag of
+m/dt per sphere, which leaves the body at rest one step after its capture, :meth:`sim._model.Model._brake_gamma`)
+when the bodies' drag is per sphere, so the run goes on without LAMMPS's setup; by a zeroed velocity and the
+rigid integrator redefined without them when it is the rigid fix's (noise or Stokes). A body stays where the ice
+caught it (0.3 nm on, the step already begun) and costs no integration work beyond its rigid-body bookkeeping
+until the next reload; free bodies still collide with it. The rule is ``[model] engulfment`` (recorded in run.json ``engulfment``):
 
 * ``"body"`` (the default, every preset): a body is engulfed when the fronts' total force on it,
   Σ|A|R/(6h²) over its spheres, exceeds N·γ·v_c (N spheres, γ = 6πη(σ/2)) — the study's force balance
@@ -57,9 +61,11 @@ system from that restart file, as ``--resume`` does, so interrupted and resumed 
 uninterrupted frames (the frames after the last checkpoint are redone, identically). Between checkpoints the
 run integrates on in memory: a reload (``clear``, ``read_restart``, every fix and the neighbour lists set up
 again) costs about as much as a few hundred steps (benchmarks/results_simulate.md §1). For the default physics
-(``rigid/small``) a reload restores the bodies exactly and the interval does not change the frames (tested);
-with Stokes drag the reload rewrites ``rigid_bodies.txt`` from the atoms (round-off), and with noise the
-Langevin seed follows the step at each reload (another realisation), so the interval is part of the scene.
+(``rigid/small``) a reload restores the bodies exactly, but it rebuilds the neighbour lists and re-sorts the
+atoms, so the pair sums are added in another order than in the run that goes on: the interval changes the frames
+at round-off (tested), which grows as any perturbation of a many-body run does; with Stokes drag the reload
+rewrites ``rigid_bodies.txt`` from the atoms (round-off), and with noise the Langevin seed follows the step at
+each reload (another realisation). So the interval is part of the scene.
 
 Initial state: random sequential addition in a dilute box (:func:`sim._bodies.place_bodies`), compressed
 isotropically to the final box by six harmonic walls moving at ``compress_speed_um_s``, at

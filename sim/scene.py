@@ -163,8 +163,9 @@ SCHEMA: tuple[Key, ...] = (
     K("output", "frame_interval_s", 0.05, positive=True),
     K("output", "checkpoint_every_frames", 10, "integer",
       "restart file + checkpoint (and the reload that makes --resume bit-exact) every this many frames;\n"
-      "between them the run integrates on in memory: 1.28x faster than 1 at the same frames for the default\n"
-      "physics (benchmarks/results_simulate.md §1); a resume redoes up to this many - 1 frames", lo=1),
+      "between them the run integrates on in memory: 1.28x faster than 1 (benchmarks/results_simulate.md §1);\n"
+      "part of the scene (a reload re-sorts the atoms: the frames change at round-off); a resume redoes up\n"
+      "to this many - 1 frames", lo=1),
     K("stop", "max_time_s", 10.0, doc="safety limit of simulated time", positive=True),
     K("stop", "min_front_gap_um", 1.0, nonneg=True),
     K("stop", "at_jam", True, "bool",
