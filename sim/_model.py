@@ -202,6 +202,7 @@ class Model:
         self._body_drag_now = False  # whether the bodies' drag is now the rigid fix's (noise or Stokes)
         self._rig_defined = False  # whether LAMMPS has the rigid integrator 'rig' now
         self._setup_due = True  # fixes or the system changed since the last run: the next needs LAMMPS's setup
+        self._braked_in_rig = False  # bodies held by the brake are still in the rigid integrator
 
     # ------------------------------------------------------------------ commands
     def cmd(self, text: str) -> None:
@@ -289,6 +290,7 @@ thermo_modify lost error
         rigid = self._rigid_fix()
         self._rig_defined = bool(rigid)
         self._setup_due = True
+        self._braked_in_rig = False
         return f"""
 {drag_fix}
 fix setf frozen setforce 0.0 0.0 0.0
@@ -532,7 +534,21 @@ thermo_modify lost error
                      + "group rigidfree clear\ngroup rigidfree subtract rigidatoms frozen\n" + rigid)
             self._rig_defined = bool(rigid)
             self._setup_due = True
-        # otherwise ``fix brake`` stops them (:meth:`_brake_gamma`) and the run needs no setup
+        elif zero_velocity:  # ``fix brake`` stops them (:meth:`_brake_gamma`) and the run needs no setup
+            self._braked_in_rig = True
+
+    def release_braked(self) -> None:
+        """Take the bodies held by the brake out of the rigid integrator (its per-atom work is 40 % of a step, and
+        at the jam half the bodies are captured): ``rigid/small`` redefined on the free bodies, ≈ 20 ms with
+        its setup at study scale on 2 ranks. Called at the frames between reloads (a reload does it too)."""
+        if not self._braked_in_rig:
+            return
+        free = np.any(~self.frozen & (self.counts > 1))
+        self.cmd(("unfix rig\n" if self._rig_defined else "") + "group rigidfree clear\n"
+                 "group rigidfree subtract rigidatoms frozen\n" + (self._rigid_fix() if free else ""))
+        self._rig_defined = bool(free)
+        self._braked_in_rig = False
+        self._setup_due = True
 
     def front_force_um(self, x_um: np.ndarray):
         """Per-sphere gaps to the lower and upper front and the fronts' force on each sphere (micro units)."""

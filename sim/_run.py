@@ -287,6 +287,8 @@ def execute(run_dir, *, resume: bool = False, max_steps: int | None = None, show
                                 stop_reason=stop_reason, checkpoint=checkpoint)
                     if stop_reason is None and checkpoint:
                         model.reload(_restart_name(frame))
+                    elif stop_reason is None:
+                        model.release_braked()
                 if stop_reason is None and interrupt_step is not None and model.step >= interrupt_step:
                     stop_reason = "max_steps"
         finally:
