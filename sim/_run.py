@@ -24,7 +24,8 @@ m/dt per sphere, which leaves the body at rest one step after its capture, :meth
 when the bodies' drag is per sphere, so the run goes on without LAMMPS's setup; by a zeroed velocity and the
 rigid integrator redefined without them when it is the rigid fix's (noise or Stokes). A body stays where the ice
 caught it (0.3 nm on, the step already begun) and costs no integration work beyond its rigid-body bookkeeping
-until the next reload; free bodies still collide with it. The rule is ``[model] engulfment`` (recorded in run.json ``engulfment``):
+until the next frame, where it leaves the rigid integrator (:meth:`sim._model.Model.release_braked`); free
+bodies still collide with it. The rule is ``[model] engulfment`` (recorded in run.json ``engulfment``):
 
 * ``"body"`` (the default, every preset): a body is engulfed when the fronts' total force on it,
   Σ|A|R/(6h²) over its spheres, exceeds N·γ·v_c (N spheres, γ = 6πη(σ/2)) — the study's force balance
