@@ -529,11 +529,7 @@ thermo_modify lost error
         if zero_velocity and self._body_drag_now:
             # the rigid Langevin acts on the body, past setforce: integrate without them, from rest
             self.cmd("velocity frozen set 0.0 0.0 0.0 units box")
-            rigid = self._rigid_fix()
-            self.cmd(("unfix rig\n" if self._rig_defined else "")
-                     + "group rigidfree clear\ngroup rigidfree subtract rigidatoms frozen\n" + rigid)
-            self._rig_defined = bool(rigid)
-            self._setup_due = True
+            self._redefine_rigid()
         elif zero_velocity:  # ``fix brake`` stops them (:meth:`_brake_gamma`) and the run needs no setup
             self._braked_in_rig = True
 
@@ -541,12 +537,16 @@ thermo_modify lost error
         """Take the bodies held by the brake out of the rigid integrator (its per-atom work is 40 % of a step, and
         at the jam half the bodies are captured): ``rigid/small`` redefined on the free bodies, ≈ 20 ms with
         its setup at study scale on 2 ranks. Called at the frames between reloads (a reload does it too)."""
-        if not self._braked_in_rig:
-            return
-        free = np.any(~self.frozen & (self.counts > 1))
-        self.cmd(("unfix rig\n" if self._rig_defined else "") + "group rigidfree clear\n"
-                 "group rigidfree subtract rigidatoms frozen\n" + (self._rigid_fix() if free else ""))
-        self._rig_defined = bool(free)
+        if self._braked_in_rig:
+            self._redefine_rigid()
+
+    def _redefine_rigid(self) -> None:
+        """The rigid integrator ``rig`` on the free bodies only (none when no free body is left)."""
+        free = bool(np.any(~self.frozen & (self.counts > 1)))
+        rigid = self._rigid_fix() if free else ""
+        self.cmd(("unfix rig\n" if self._rig_defined else "")
+                 + "group rigidfree clear\ngroup rigidfree subtract rigidatoms frozen\n" + rigid)
+        self._rig_defined = bool(rigid)
         self._braked_in_rig = False
         self._setup_due = True
 
