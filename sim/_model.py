@@ -1,6 +1,6 @@
 """The LAMMPS side of a run: one instance holding the system, built from validated values only.
 
-Every LAMMPS command is assembled here from numbers (formatted by :func:`_num`, which accepts finite reals
+Every LAMMPS command is assembled here from numbers (formatted by :func:`sim._input_text._num`, which accepts finite reals
 only) and from file names inside the run directory reached through :func:`lammps_safe_dir` (a path made of
 ``[A-Za-z0-9_./+-]`` only, a private symbolic link when the run directory's own path has other characters).
 No text read from a file (scene, checkpoint, run.json) is ever pasted into LAMMPS input: a value that is not
@@ -19,10 +19,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import re
-import shutil
-import tempfile
 import time
 from pathlib import Path
 
@@ -34,6 +30,7 @@ from . import _units as U
 from ._bodies import body_poses
 from ._drag import drag_ratios, lammps_limit_expression, rigid_infile_text
 from ._jam import free_fraction_between_fronts
+from ._input_text import _int, _num, lammps_safe_dir
 from ._lammps import SimulationError, new_lammps
 from .scene import load_scene
 
@@ -45,9 +42,6 @@ __all__ = ["Model", "lammps_safe_dir", "MAX_DISPLACEMENT_PER_CHUNK_SIGMA"]
 #: Blow-up guard: no sphere may move more than this (in σ) per chunk of ``chunk_steps`` steps.
 MAX_DISPLACEMENT_PER_CHUNK_SIGMA = 0.5
 
-_SAFE_PATH = re.compile(r"^[A-Za-z0-9_./+-]+$")
-
-
 #: The rigid integrator's share of the virial is a diagnostic (the pressure) the model never reads; tallying it
 #: cost a third of every step (perf, half-size box: ``FixRigidSmall::set_xv``/``set_v`` with ``v_tally``), and it
 #: does not enter the forces or the integration (the frames are the same bit for bit: test_run).
@@ -58,54 +52,6 @@ _NO_RIGID_VIRIAL = "\nfix_modify rig virial no"
 #: style tallied its virial at every step (``Pair::virial_fdotr_compute``, 4 % of a step, perf, half-size box).
 #: Without the compute nothing asks for a virial; the forces and the frames are unchanged (test_run).
 _NO_PRESSURE = "\nuncompute thermo_press"
-
-
-def _num(value) -> str:
-    """A finite real number as LAMMPS input text (anything else is refused: no text reaches LAMMPS)."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise SimulationError(f"internal: a non-number {value!r} was about to be written into LAMMPS input")
-    v = float(value)
-    if not np.isfinite(v):
-        raise SimulationError(f"internal: a non-finite value {v!r} was about to be written into LAMMPS input")
-    return f"{v:.12g}"
-
-
-def _int(value) -> str:
-    if isinstance(value, (bool, np.bool_)) or int(value) != value:
-        raise SimulationError(f"internal: a non-integer {value!r} was about to be written into LAMMPS input")
-    return str(int(value))
-
-
-class lammps_safe_dir:
-    """A path to ``run_dir`` that LAMMPS can read as one word: the directory's own absolute path when it is
-    made of ``[A-Za-z0-9_./+-]`` only, else a symbolic link to it in a private temporary directory (removed by
-    :meth:`close`). Paths with spaces, ``$``, ``#`` or quotes therefore work and cannot alter the input."""
-
-    def __init__(self, run_dir: Path):
-        real = Path(run_dir).resolve()
-        self._tmp = None
-        if _SAFE_PATH.match(real.as_posix()):
-            self.path = real.as_posix()
-        else:
-            self._tmp = tempfile.mkdtemp(prefix="tomocompare-lammps-")
-            link = Path(self._tmp) / "run"
-            os.symlink(real, link)
-            self.path = link.as_posix()
-            if not _SAFE_PATH.match(self.path):
-                self.close()
-                raise SimulationError(f"the temporary directory {self._tmp!r} has characters LAMMPS cannot read; "
-                                      "set TMPDIR to a plain path")
-
-    def __call__(self, name: str) -> str:
-        """``run_dir/name`` for LAMMPS (``name``: a file name of ours, checked)."""
-        if not _SAFE_PATH.match(name) or ".." in name.split("/"):
-            raise SimulationError(f"internal: unsafe run-directory file name {name!r}")
-        return f"{self.path}/{name}"
-
-    def close(self) -> None:
-        if self._tmp is not None:
-            shutil.rmtree(self._tmp, ignore_errors=True)
-            self._tmp = None
 
 
 def capture_barrier_kT(scene, n_spheres: int, drag_ratio: float | None = None) -> float:
