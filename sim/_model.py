@@ -54,6 +54,30 @@ _NO_RIGID_VIRIAL = "\nfix_modify rig virial no"
 _NO_PRESSURE = "\nuncompute thermo_press"
 
 
+def ghost_extent_um(offsets_um: np.ndarray, starts: np.ndarray, counts: np.ndarray) -> float:
+    """The ghost distance ``rigid/small`` needs: a bound on the distance from a body's owning atom to any of
+    its atoms (µm).
+
+    ``rigid/small`` keeps a body's data with the atom nearest the body's centre and reaches the others
+    through ghost atoms, so the ghost cutoff must span that distance (LAMMPS prints it as "max distance from
+    body owner to body atom"). For each body it is at most the nearest sphere's distance from the centre
+    plus the farthest one's (triangle inequality); the maximum over the bodies. Each MPI rank then keeps
+    ghosts of a slab this thick, not of a body's whole diameter plus the pair cutoff: 2 ranks move about
+    half as many ghost atoms.
+
+    Parameters
+    ----------
+    offsets_um : ndarray, shape (n_atoms, 3)
+        Each sphere's offset from its body's centre of mass.
+    starts, counts : ndarray of int
+        Each body's first sphere and number of spheres.
+    """
+    if len(counts) == 0:
+        return 0.0
+    r = np.linalg.norm(offsets_um, axis=1)
+    return float(np.max(np.maximum.reduceat(r, starts) + np.minimum.reduceat(r, starts)))
+
+
 def capture_barrier_kT(scene, n_spheres: int, drag_ratio: float | None = None) -> float:
     """Energy barrier, in kT, that thermal motion must cross to push a body pushed by a front at speed v
     into capture (``[model] engulfment = "body"``), for a body of ``n_spheres`` spheres facing the front.
@@ -160,8 +184,7 @@ class Model:
 
     def _settings(self) -> str:
         d, m = self.d, self.scene.params["model"]
-        sigma, rc = d["sigma_um"], m["pair_cutoff_um"]
-        extent = 2 * max(float(np.max(np.hypot(self.radius, self.thickness / 2))), sigma) + sigma
+        rc = m["pair_cutoff_um"]
         skin = self.scene.params["integration"]["neighbor_skin_um"]
         return f"""
 pair_style table linear 4000
@@ -171,7 +194,7 @@ neighbor {_num(skin)} bin
 neigh_modify delay 0 every 1 check yes
 neigh_modify exclude molecule/intra all
 neigh_modify exclude group frozen frozen
-comm_modify cutoff {_num(extent + rc + skin)}
+comm_modify cutoff {_num(max(ghost_extent_um(self.offsets, self.starts, self.counts), rc) + skin)}
 timestep {_num(d['dt_micro'])}
 thermo_style custom step time atoms
 thermo_modify lost error
@@ -221,9 +244,9 @@ thermo_modify lost error
     def _drag_fixes(self, *, noise: bool | None = None, drag: str | None = None) -> str:
         """Drag (with or without Langevin noise) on the free spheres; integrators on the free bodies only.
 
-        Bodies frozen before the last reload have no integrator at all (they cannot move and cost no
-        rigid-body work); bodies captured since are held by ``setforce`` and a zeroed velocity until then
-        (with noise, the rigid integrator is redefined without them: :meth:`_freeze`).
+        Bodies frozen before the rigid integrator was last defined have no integrator at all (they cannot move
+        and cost no rigid-body work); bodies captured since are in group ``braked``, held by :meth:`_hold_fixes`
+        until then (with noise, the rigid integrator is redefined without them at once: :meth:`_freeze`).
         """
         self._noise_now = self.noise if noise is None else noise
         self._body_drag_now = self._noise_now or (drag or self.drag) == "stokes"
@@ -239,13 +262,24 @@ thermo_modify lost error
         self._braked_in_rig = False
         return f"""
 {drag_fix}
-fix setf frozen setforce 0.0 0.0 0.0
-{"" if self._body_drag_now else f"fix brake frozen viscous {_num(self._brake_gamma())}"}
+{self._hold_fixes()}
 group rigidfree subtract rigidatoms frozen
 group singlesfree subtract singles frozen
 {rigid}
 fix nves singlesfree nve
 """
+
+    def _hold_fixes(self) -> str:
+        """``setforce`` and, for the default physics, ``fix brake`` on the captured atoms still integrated
+        (group ``braked``: captured since the rigid integrator was last defined, and frozen single spheres)."""
+        brake = "" if self._body_drag_now else f"\nfix brake braked viscous {_num(self._brake_gamma())}"
+        return "fix setf braked setforce 0.0 0.0 0.0" + brake
+
+    def _hold_fixes_last(self) -> str:
+        """The hold fixes moved to the end of LAMMPS's fix list. Post-force fixes act in the order they were
+        defined, and the fronts and side walls act on dynamic groups updated every chunk (:meth:`_production_fixes`),
+        which still hold a body captured since the last update: the hold must come after those forces."""
+        return "unfix setf\n" + ("" if self._body_drag_now else "unfix brake\n") + self._hold_fixes()
 
     def _brake_gamma(self) -> float:
         """The drag per sphere (micro units) that stops a captured body in one step of ``rigid/small``.
@@ -271,6 +305,7 @@ read_data {self.files('initial.data')}
 group rigidatoms type 1
 group singles type 2
 group frozen empty
+group braked empty
 group mobile type 1 2
 """ + self._settings() + self._drag_fixes(noise=False, drag="free_draining"))  # the compression prepares the
         # start: free-draining drag without noise, whatever the production's drag
@@ -290,11 +325,12 @@ read_restart {self.files(restart_name)}
             self.cmd(f"change_box all y final {_num(y0)} {_num(y1)} z final {_num(z0)} {_num(z1)} "
                      "boundary f p p units box")
         self.cmd(self._settings())
-        self.cmd("group frozen clear\ngroup mobile clear\ngroup mobile type 1 2")
+        self.cmd("group frozen clear\ngroup braked empty\ngroup braked clear\ngroup mobile clear\ngroup mobile type 1 2")
+        # (``empty`` first: a restart file written before the group existed)
         self.frozen[:] = False
         self._freeze(np.asarray(frozen_bodies, dtype=np.int64), zero_velocity=False)
         self.cmd(self._drag_fixes())
-        self.cmd(self._production_fixes())
+        self.cmd(self._production_fixes() + self._hold_fixes_last())
         self._setup_due = True
 
     def reload(self, restart_name: str) -> None:
@@ -371,22 +407,27 @@ read_restart {self.files(restart_name)}
         limit = lammps_limit_expression(self.drag, self.shape, d["sigma_um"], "c_nspheres")
         speed = " + ".join(f"(c_vmax[{i}]>{_num(vmax)})+(c_vmin[{i}]<{_num(-vmax)})" for i in (1, 2, 3))
         table = self.files("front.table")
+        # the side walls act on the spheres within their cutoff plus the guard's largest displacement per chunk
+        side_reach = R + MAX_DISPLACEMENT_PER_CHUNK_SIGMA * d["sigma_um"]
         side = ("" if self._periodic_now() else
-                f"fix side mobile wall/harmonic ylo {_num(y0)} {_num(eps)} 1.0 {_num(R)} yhi {_num(y1)} {_num(eps)} "
+                f"region nearside block INF INF {_num(y0 + side_reach)} {_num(y1 - side_reach)} "
+                f"{_num(z0 + side_reach)} {_num(z1 - side_reach)} side out units box\n"
+                f"group nears dynamic mobile region nearside every {_int(chunk)}\n"
+                f"fix side nears wall/harmonic ylo {_num(y0)} {_num(eps)} 1.0 {_num(R)} yhi {_num(y1)} {_num(eps)} "
                 f"1.0 {_num(R)} zlo {_num(z0)} {_num(eps)} 1.0 {_num(R)} zhi {_num(z1)} {_num(eps)} 1.0 {_num(R)} "
                 "units box")
         return f"""
 variable flo equal {_num(x0)}+{_num(v)}*step*dt
 variable fhi equal {_num(x1)}-{_num(v)}*step*dt
-fix front_lo mobile wall/table linear 40000 xlo v_flo {table} FRONT {_num(cut)} units box
-fix front_hi mobile wall/table linear 40000 xhi v_fhi {table} FRONT {_num(cut)} units box
-{side}
 variable dflo equal {_num(v)}*step*dt
 variable dfhi equal -{_num(v)}*step*dt
 region nearlo block INF {_num(x0 + reach)} INF INF INF INF move v_dflo NULL NULL units box
 region nearhi block {_num(x1 - reach)} INF INF INF INF INF move v_dfhi NULL NULL units box
 region nearfronts union 2 nearlo nearhi
 group nearf dynamic mobile region nearfronts every {_int(chunk)}
+fix front_lo nearf wall/table linear 40000 xlo v_flo {table} FRONT {_num(cut)} units box
+fix front_hi nearf wall/table linear 40000 xhi v_fhi {table} FRONT {_num(cut)} units box
+{side}
 variable frontforce atom ({force(gap_lo)}+{force(gap_hi)})/{_num(gvc)}
 variable gap atom ternary({gap_lo}<{gap_hi},{gap_lo},{gap_hi})
 compute bodyofnear nearf chunk/atom molecule nchunk once limit {_int(self.n_bodies)} exact compress no
@@ -407,7 +448,7 @@ thermo_modify lost error
 
     def start_production(self) -> None:
         self.s0 = self.step = 0
-        self.cmd(self._production_fixes())
+        self.cmd(self._production_fixes() + self._hold_fixes_last())
         self._setup_due = True
 
     def fronts_um(self, step: int | None = None) -> tuple[float, float]:
@@ -471,7 +512,8 @@ thermo_modify lost error
             return
         self.frozen[bodies] = True
         ids = " ".join(_int(int(b) + 1) for b in bodies)
-        self.cmd(f"group frozen molecule {ids}\ngroup mobile clear\ngroup mobile subtract all frozen")
+        self.cmd(f"group frozen molecule {ids}\ngroup mobile clear\ngroup mobile subtract all frozen"
+                 + (f"\ngroup braked molecule {ids}" if zero_velocity else ""))
         if zero_velocity and self._body_drag_now:
             # the rigid Langevin acts on the body, past setforce: integrate without them, from rest
             self.cmd("velocity frozen set 0.0 0.0 0.0 units box")
@@ -491,7 +533,8 @@ thermo_modify lost error
         free = bool(np.any(~self.frozen & (self.counts > 1)))
         rigid = self._rigid_fix() if free else ""
         self.cmd(("unfix rig\n" if self._rig_defined else "")
-                 + "group rigidfree clear\ngroup rigidfree subtract rigidatoms frozen\n" + rigid)
+                 + "group rigidfree clear\ngroup rigidfree subtract rigidatoms frozen\n" + rigid
+                 + "\ngroup braked clear\ngroup braked intersect frozen singlesfree")
         self._rig_defined = bool(rigid)
         self._braked_in_rig = False
         self._setup_due = True

@@ -18,8 +18,9 @@ Model (study section 2.4, docs/contracts.md), in LAMMPS ``units micro`` (convert
 
 Engulfment: every ``chunk_steps`` steps LAMMPS tests whether a capture is possible (``fix halt``,
 :mod:`sim._model`); the run stops only there, and the free bodies the fronts engulf are captured: put in group
-``frozen`` (``fix setforce 0 0 0``), taken out of group ``mobile`` (the fronts, drag and side walls act on
-``mobile`` only), frozen–frozen pairs excluded from the neighbour lists, and stopped: by ``fix brake`` (a drag of
+``frozen`` and, while still integrated, ``braked`` (``fix setforce 0 0 0``, after every other force), taken out of
+group ``mobile`` (the drag acts on ``mobile``, the fronts and side walls on the ``mobile`` spheres within their reach),
+frozen–frozen pairs excluded from the neighbour lists, and stopped: by ``fix brake`` (a drag of
 m/dt per sphere, which leaves the body at rest one step after its capture, :meth:`sim._model.Model._brake_gamma`)
 when the bodies' drag is per sphere, so the run goes on without LAMMPS's setup; by a zeroed velocity and the
 rigid integrator redefined without them when it is the rigid fix's (noise or Stokes). A body stays where the ice

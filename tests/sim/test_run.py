@@ -105,6 +105,57 @@ def test_checkpoint_interval_changes_the_default_frames_at_round_off_only(tmp_pa
         np.testing.assert_array_equal(a.frame(i)["engulfed"], b.frame(i)["engulfed"])
 
 
+@pytest.mark.parametrize("noise", ["off", "on"])
+def test_fronts_and_side_walls_on_the_spheres_near_them_keep_the_frames(tmp_path, monkeypatch, noise):
+    """The fronts and the side walls act on dynamic groups of the spheres within their reach (updated every
+    chunk), not on every free sphere: the same frames bit for bit, captures included (a body captured since
+    the last update is still in those groups; the hold fixes come after the walls: Model._hold_fixes_last)."""
+    import sim._model
+
+    scene = _tiny_scene(model={"temperature_K": 273.0, "thermal_noise": noise}, fronts={"speed_um_s": 45.0},
+                        output={"frame_interval_s": 0.01}, stop={"max_time_s": 0.12})  # above v_c: captures
+    near = sim.run(scene, tmp_path / "near")
+    production = sim._model.Model._production_fixes
+
+    def on_every_free_sphere(self):
+        text = production(self)
+        for fix in ("front_lo", "front_hi", "side"):
+            text = text.replace(f"fix {fix} near{'s' if fix == 'side' else 'f'} ", f"fix {fix} mobile ")
+        return text
+
+    monkeypatch.setattr(sim._model.Model, "_production_fixes", on_every_free_sphere)
+    every = sim.run(scene, tmp_path / "every")
+    assert "fix side mobile wall/harmonic" in (tmp_path / "every" / "log.lammps").read_text()
+    assert "fix side nears wall/harmonic" in (tmp_path / "near" / "log.lammps").read_text()
+    a, b = near.trajectory(), every.trajectory()
+    assert a.n_frames == b.n_frames >= 5 and a.frame(a.n_frames - 1)["engulfed"].sum() >= 1
+    for i in range(a.n_frames):
+        np.testing.assert_array_equal(a.frame(i).centers_um, b.frame(i).centers_um)
+        np.testing.assert_array_equal(a.frame(i)["engulfed"], b.frame(i)["engulfed"])
+
+
+def test_the_ghost_cutoff_spans_rigid_small_s_body_extent(tmp_path):
+    """The ghost cutoff is the bound of sim._model.ghost_extent_um (the nearest sphere's distance from the body
+    centre plus the farthest one's) plus the skin: not below the distance LAMMPS's ``rigid/small`` reports from
+    a body's owning atom to its atoms, for platelets and cubes."""
+    import re
+
+    from sim._model import ghost_extent_um
+
+    for shape, radius in (("platelet", 3.0), ("cube", 1.5)):
+        scene = _tiny_scene(particles={"shape": shape, "n": 6, "radius_mean_um": radius}, stop={"max_time_s": 0.004})
+        sim.run(scene, tmp_path / shape)
+        log = (tmp_path / shape / "log.lammps").read_text()
+        reported = max(float(v) for v in re.findall(r"([0-9.eE+-]+) = max distance from body owner to body atom", log))
+        b = np.load(tmp_path / shape / "bodies.npz")
+        extent = ghost_extent_um(b["offsets"], b["starts"], b["counts"])
+        assert reported <= extent + 1e-9
+        assert extent < 2 * float(np.linalg.norm(b["offsets"], axis=1).max())  # about a radius, not a diameter
+        cutoff = float(re.search(r"comm_modify cutoff ([0-9.eE+-]+)", log).group(1))
+        skin = scene.params["integration"]["neighbor_skin_um"]
+        assert cutoff == pytest.approx(max(extent, scene.params["model"]["pair_cutoff_um"]) + skin, abs=1e-9)
+
+
 @pytest.mark.parametrize("model", [{}, {"drag": "stokes"}])
 def test_leaving_out_the_virial_keeps_the_frames(tmp_path, monkeypatch, model):
     """``fix_modify rig virial no`` and ``uncompute thermo_press`` (sim._model: a third and 4 % of every step)
