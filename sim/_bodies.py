@@ -21,7 +21,7 @@ import numpy as np
 from analysis import InputError, ParticleTable, normal_to_quaternion, random_packing
 
 __all__ = ["platelet_offsets_um", "cube_offsets_um", "body_offsets_um", "place_bodies", "sphere_positions_um",
-           "min_interbody_distance_um", "body_poses", "periodic_tree", "minimum_image"]
+           "min_interbody_distance_um", "body_poses", "periodic_tree", "minimum_image", "ghost_extent_um"]
 
 
 def platelet_offsets_um(radius_um: float, sigma_um: float = 1.0) -> np.ndarray:
@@ -220,3 +220,26 @@ def body_poses(x_um: np.ndarray, starts: np.ndarray, counts: np.ndarray, offsets
         rot[single] = np.eye(3)
     return centres, rot
 
+
+def ghost_extent_um(offsets_um: np.ndarray, starts: np.ndarray, counts: np.ndarray) -> float:
+    """The ghost distance ``rigid/small`` needs: a bound on the distance from a body's owning atom to any of
+    its atoms (µm).
+
+    ``rigid/small`` keeps a body's data with the atom nearest the body's centre and reaches the others
+    through ghost atoms, so the ghost cutoff must span that distance (LAMMPS prints it as "max distance from
+    body owner to body atom"). For each body it is at most the nearest sphere's distance from the centre
+    plus the farthest one's (triangle inequality); the maximum over the bodies. Each MPI rank then keeps
+    ghosts of a slab this thick, not of a body's whole diameter plus the pair cutoff: 2 ranks move about
+    half as many ghost atoms.
+
+    Parameters
+    ----------
+    offsets_um : ndarray, shape (n_atoms, 3)
+        Each sphere's offset from its body's centre of mass.
+    starts, counts : ndarray of int
+        Each body's first sphere and number of spheres.
+    """
+    if len(counts) == 0:
+        return 0.0
+    r = np.linalg.norm(offsets_um, axis=1)
+    return float(np.max(np.maximum.reduceat(r, starts) + np.minimum.reduceat(r, starts)))

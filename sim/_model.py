@@ -18,7 +18,6 @@ fall on the same steps as the former fixed 20-step chunks, so the captures are t
 from __future__ import annotations
 
 import json
-import math
 import time
 from pathlib import Path
 
@@ -27,17 +26,18 @@ import numpy as np
 from analysis import ParticleTable, atomic_path, matrix_to_quaternion
 
 from . import _units as U
-from ._bodies import body_poses
+from ._bodies import body_poses, ghost_extent_um
 from ._drag import drag_ratios, lammps_limit_expression, rigid_infile_text
 from ._jam import free_fraction_between_fronts
 from ._input_text import _int, _num, lammps_safe_dir
 from ._lammps import SimulationError, new_lammps
+from ._noise import capture_barrier_kT, thermal_noise_on
 from .scene import load_scene
 
 #: The bodies' Stokes mass and inertia for ``fix rigid ... infile`` (rewritten at every definition).
 RIGID_INFILE = "rigid_bodies.txt"
 
-__all__ = ["Model", "lammps_safe_dir", "MAX_DISPLACEMENT_PER_CHUNK_SIGMA"]
+__all__ = ["Model", "lammps_safe_dir", "capture_barrier_kT", "MAX_DISPLACEMENT_PER_CHUNK_SIGMA"]
 
 #: Blow-up guard: no sphere may move more than this (in σ) per chunk of ``chunk_steps`` steps.
 MAX_DISPLACEMENT_PER_CHUNK_SIGMA = 0.5
@@ -52,74 +52,6 @@ _NO_RIGID_VIRIAL = "\nfix_modify rig virial no"
 #: style tallied its virial at every step (``Pair::virial_fdotr_compute``, 4 % of a step, perf, half-size box).
 #: Without the compute nothing asks for a virial; the forces and the frames are unchanged (test_run).
 _NO_PRESSURE = "\nuncompute thermo_press"
-
-
-def ghost_extent_um(offsets_um: np.ndarray, starts: np.ndarray, counts: np.ndarray) -> float:
-    """The ghost distance ``rigid/small`` needs: a bound on the distance from a body's owning atom to any of
-    its atoms (µm).
-
-    ``rigid/small`` keeps a body's data with the atom nearest the body's centre and reaches the others
-    through ghost atoms, so the ghost cutoff must span that distance (LAMMPS prints it as "max distance from
-    body owner to body atom"). For each body it is at most the nearest sphere's distance from the centre
-    plus the farthest one's (triangle inequality); the maximum over the bodies. Each MPI rank then keeps
-    ghosts of a slab this thick, not of a body's whole diameter plus the pair cutoff: 2 ranks move about
-    half as many ghost atoms.
-
-    Parameters
-    ----------
-    offsets_um : ndarray, shape (n_atoms, 3)
-        Each sphere's offset from its body's centre of mass.
-    starts, counts : ndarray of int
-        Each body's first sphere and number of spheres.
-    """
-    if len(counts) == 0:
-        return 0.0
-    r = np.linalg.norm(offsets_um, axis=1)
-    return float(np.max(np.maximum.reduceat(r, starts) + np.minimum.reduceat(r, starts)))
-
-
-def capture_barrier_kT(scene, n_spheres: int, drag_ratio: float | None = None) -> float:
-    """Energy barrier, in kT, that thermal motion must cross to push a body pushed by a front at speed v
-    into capture (``[model] engulfment = "body"``), for a body of ``n_spheres`` spheres facing the front.
-
-    In the front's frame the body sits in U(h) = n_c k/h + F_d h (n_c spheres at gap h feel k/h² each,
-    F_d = N γ v its drag), minimum at h* = √(n_c k/F_d); it is captured at h_c, where the front force
-    reaches N γ v_c: h_c = δ √(n_c/N). ΔU = U(h_c) − U(h*) = N γ v_c h_c (1 − √(v/v_c))². n_c = N for a
-    sphere or a flat platelet, one face (``cube_spheres``²) for a cube. Zero at and above v_c. With a drag
-    other than free draining, N·γ is the body's drag ``drag_ratio``·γ (:func:`sim._drag.drag_ratios`).
-    """
-    m = scene.params["model"]
-    if m["temperature_K"] == 0:
-        return float("inf")
-    v, v_c = scene.front_speed_um_s, m["critical_velocity_um_s"]
-    if v >= v_c:
-        return 0.0
-    gamma = U.stokes_drag_kg_s(m["sphere_diameter_um"] / 2, m["viscosity_Pa_s"])
-    delta_m = U.critical_distance_um(v_c, hamaker_J=m["hamaker_front_J"], viscosity_Pa_s=m["viscosity_Pa_s"]) * 1e-6
-    n = float(n_spheres)
-    n_c = float(scene.params["particles"]["cube_spheres"]) ** 2 if scene.shape == "cube" and n > 1 else n
-    r = n if drag_ratio is None else float(drag_ratio)
-    barrier_J = r * gamma * v_c * 1e-6 * delta_m * math.sqrt(n_c / r) * (1 - math.sqrt(v / v_c)) ** 2
-    return barrier_J / (U.KB_SI * m["temperature_K"])
-
-
-def thermal_noise_on(scene, counts) -> tuple[bool, float]:
-    """Whether the run applies Langevin noise (``[model] thermal_noise``, and T > 0), and the smallest body's
-    capture barrier in kT (:func:`capture_barrier_kT`, recorded in run.json).
-
-    The default is ``"off"``: the capture rule is the study's deterministic force balance (eq. 3) with the
-    measured critical velocity of the real particles, v_c, which already holds every effect of the real
-    system. With noise, thermal kicks carry bodies over the model's own capture barrier (a few kT for the
-    smallest platelets, because eq. 3 puts F_max·δ ≈ 3 kT on each 1 µm sphere) and lower the model's critical
-    velocity below the measured v_c: measured, the ``small`` preset at 25 µm/s is engulfed with noise and
-    compacts without it; an isolated flat platelet at 0.8 v_c is captured with noise and pushed without it
-    (tests/sim/test_physics.py). ``"on"`` is the study's Langevin thermostat taken literally.
-    """
-    m = scene.params["model"]
-    n_min = int(np.min(counts)) if len(counts) else 1
-    ratio = drag_ratios(m["drag"], [scene.shape if n_min > 1 else "sphere"], [n_min], m["sphere_diameter_um"])[0]
-    return (m["temperature_K"] > 0 and m.get("thermal_noise", "off") == "on",
-            capture_barrier_kT(scene, n_min, ratio))
 
 
 class Model:
@@ -145,6 +77,8 @@ class Model:
         self.counts, self.starts, self.offsets = b["counts"], b["starts"], b["offsets"]
         self.n_bodies, self.n_atoms = len(self.counts), int(self.counts.sum())
         self.body_of_atom = np.repeat(np.arange(self.n_bodies), self.counts)
+        #: the ghost distance rigid/small needs (µm): fixed by the bodies' shapes
+        self.ghost_extent_um = ghost_extent_um(self.offsets, self.starts, self.counts)
         self.frozen = np.zeros(self.n_bodies, dtype=bool)
         from analysis import read_particles
 
@@ -194,7 +128,7 @@ neighbor {_num(skin)} bin
 neigh_modify delay 0 every 1 check yes
 neigh_modify exclude molecule/intra all
 neigh_modify exclude group frozen frozen
-comm_modify cutoff {_num(max(ghost_extent_um(self.offsets, self.starts, self.counts), rc) + skin)}
+comm_modify cutoff {_num(max(self.ghost_extent_um, rc) + skin)}
 timestep {_num(d['dt_micro'])}
 thermo_style custom step time atoms
 thermo_modify lost error

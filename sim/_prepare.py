@@ -15,7 +15,7 @@ from . import _units as U
 from ._bodies import body_offsets_um, min_interbody_distance_um, place_bodies, sphere_positions_um
 from ._drag import drag_summary
 from ._lammps import lammps_version
-from ._model import thermal_noise_on
+from ._noise import thermal_noise_on
 from .scene import Scene, scene_to_toml
 
 __all__ = ["prepare_run", "derived", "compression_timestep", "OVERLAP_FAIL_SIGMA", "OVERLAP_TOLERANCE_SIGMA"]

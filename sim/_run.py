@@ -11,7 +11,7 @@ Model (study section 2.4, docs/contracts.md), in LAMMPS ``units micro`` (convert
   linearly): such a sphere is engulfed at the next check anyway, and the cap keeps the integrator stable;
 * the four side walls fixed at the box faces, harmonic, touching a sphere's surface (centre within σ/2);
 * solvent: per-sphere Stokes drag γ = 6πη(σ/2) (``fix viscous``), free draining: a body of N spheres has drag
-  Nγ; with ``[model] thermal_noise = "on"`` (and T > 0, :func:`sim._model.thermal_noise_on`) Langevin drag and
+  Nγ; with ``[model] thermal_noise = "on"`` (and T > 0, :func:`sim._noise.thermal_noise_on`) Langevin drag and
   noise at T of the same covariance, drawn per rigid body (``fix rigid ... langevin``, docs/model.md);
 * inertia: masses scaled by ``mass_scale`` (drag unchanged), legitimate at Stokes number ~1e-5
   (benchmarks/results_simulate.md shows the results do not move with the scaling).

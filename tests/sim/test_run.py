@@ -135,12 +135,12 @@ def test_fronts_and_side_walls_on_the_spheres_near_them_keep_the_frames(tmp_path
 
 
 def test_the_ghost_cutoff_spans_rigid_small_s_body_extent(tmp_path):
-    """The ghost cutoff is the bound of sim._model.ghost_extent_um (the nearest sphere's distance from the body
+    """The ghost cutoff is the bound of sim._bodies.ghost_extent_um (the nearest sphere's distance from the body
     centre plus the farthest one's) plus the skin: not below the distance LAMMPS's ``rigid/small`` reports from
     a body's owning atom to its atoms, for platelets and cubes."""
     import re
 
-    from sim._model import ghost_extent_um
+    from sim._bodies import ghost_extent_um
 
     for shape, radius in (("platelet", 3.0), ("cube", 1.5)):
         scene = _tiny_scene(particles={"shape": shape, "n": 6, "radius_mean_um": radius}, stop={"max_time_s": 0.004})
