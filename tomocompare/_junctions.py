@@ -23,7 +23,9 @@ thicker than ``SPLIT_THICKNESS`` platelets, the split:
    near rims and contacts at 4 voxels per thickness, which with the angle alone (9° before) cut one
    platelet into several pieces; pieces below the minimum size, and pieces that are no
    sheet (a strip of rim, whose tensor normal is radial: second extent < ``MIN_SHEET_EXTENT`` t),
-   are given up;
+   are given up; a second growth over the voxels left, at lower coherence, finds the platelets barely wider than
+   thick, whose rims hold most of their voxels below the first growth's coherence (``SMALL_COHERENCE``; only
+   whole disks that show their faces stand);
 3. gives the voxels left (junctions, rims) to the nearest piece (Euclidean distance transform);
 4. splits the pieces that are still thicker than ``SPLIT_THICKNESS`` platelets or no disk —
    platelets lying on one another at 0–25° with no gap, platelets side by side in one layer —
@@ -78,6 +80,25 @@ MIN_COHERENCE = 0.45
 #: A piece is a sheet when its second-largest extent (sqrt(12 × middle covariance eigenvalue)) is at
 #: least this many platelet thicknesses; narrower pieces (strips of rim) go to their neighbours.
 MIN_SHEET_EXTENT = 1.8
+#: The second growth, over the voxels the first left: a platelet barely wider than thick (R ≲ 1.6 t) has a rim
+#: about as large as its faces, whose radial gradients hold most of its voxels below ``MIN_COHERENCE``, so the
+#: first growth gives it no piece and its voxels go to its neighbours. Over the voxels no piece took, a growth
+#: with ``SMALL_COHERENCE`` and ``SMALL_ANGLE_DEG`` (the plane test unchanged) finds it again; of its pieces
+#: only whole disks stand (:func:`fit_ratio` ≤ ``SPLIT_FIT_RATIO``, at least ``SMALL_PIECE`` π t³ voxels,
+#: as thick as the segmented slab within ``SMALL_THICKNESS``, and showing its faces: at least ``SMALL_EXPOSURE``
+#: of the voxels around it background). The strips of rim it also grows are no disk (fit ratio 1.4–25 on the walls
+#: of benchmarks/results_roundtrip.md); the disk-like blobs it finds at junctions, or inside a platelet's
+#: low-coherence part, are surrounded by solid (0.10–0.26 of their surroundings background, against 0.46–0.53 for
+#: the platelets of R 1.4–1.8 µm it found on the same walls).
+SMALL_COHERENCE = 0.2
+#: Largest angle between a voxel's normal and its seed's in the second growth (degrees).
+SMALL_ANGLE_DEG = 20.0
+#: Smallest piece of the second growth, in π t³ (a disk of radius t: ~0.45 of it has coherence above 0.2).
+SMALL_PIECE = 0.45
+#: A second-growth disk's moment thickness lies within this factor of the segmented slab (either way).
+SMALL_THICKNESS = 1.35
+#: Least fraction of the voxels 6-adjacent to a second-growth disk that are background.
+SMALL_EXPOSURE = 0.35
 #: Largest angle between the normals of two pieces that may be merged (degrees).
 MERGE_ANGLE_DEG = 10.0
 #: Benchmark hook (benchmarks/bench_roundtrip.py): False skips the face-plane and in-plane splits of
@@ -309,12 +330,13 @@ def split_region(den_box, region, *, voxel_size_um, thickness_um, min_piece, sol
     sigma = max(0.7, 0.2 * t_vox)
     rho = max(1.0, 0.4 * t_vox)
     normals, coh = local_normals(den_box, region, sigma_vox=sigma, rho_vox=rho, voxel_size_um=vs)
-    pieces = _orientation_pieces(region, normals, coh, vs, thickness_um, min_piece, slab_um)
+    solid = region if solid is None else (solid | region)
+    pieces = _orientation_pieces(region, normals, coh, vs, thickness_um, min_piece, slab_um, solid)
     if pieces is None:
         pieces = region.astype(np.uint32)
     if _SPLIT_STACKS:
         pieces, n = split_merged_pieces(pieces, region, normals, coh, voxel_size_um=vs, thickness_um=thickness_um,
-                                        min_piece=min_piece, solid=region if solid is None else (solid | region))
+                                        min_piece=min_piece, solid=solid)
     else:
         n = int(pieces.max())
     if n < 2:
@@ -327,32 +349,78 @@ def split_region(den_box, region, *, voxel_size_um, thickness_um, min_piece, sol
     return pieces, n
 
 
-def _orientation_pieces(region, normals, coh, vs, thickness_um, min_piece, slab_um=None):
+def _orientation_pieces(region, normals, coh, vs, thickness_um, min_piece, slab_um=None, solid=None):
     """Pieces of consistent normal that are sheets, every voxel of ``region`` given to one; None: fewer than 2."""
     from scipy import ndimage as ndi
 
+    slab = slab_um or thickness_um
     pieces = orientation_regions(region, normals, coh, min_piece=min_piece, voxel_size_um=vs,
-                                 max_offset_um=PLANE_OFFSET * (slab_um or thickness_um))
+                                 max_offset_um=PLANE_OFFSET * slab)
     n = int(pieces.max())
-    if n < 2:
-        return None
     # pieces that are no sheet (a strip of rim: one in-plane extent about the thickness) are given up
     cnt, s1, s2 = piece_moments(pieces, n, vs)
     _, cov = piece_cov(cnt, s1, s2, vs)
     w = np.maximum(np.linalg.eigvalsh(cov), 0.0)
     sheet = np.sqrt(12.0 * w[:, 1]) >= MIN_SHEET_EXTENT * thickness_um
     sheet[0] = False
-    if sheet.sum() < 2:
+    n_sheet = int(sheet.sum())
+    if n_sheet < 1:
         return None
     lut = np.zeros(n + 1, np.uint32)
-    lut[sheet] = np.arange(1, int(sheet.sum()) + 1, dtype=np.uint32)
+    lut[sheet] = np.arange(1, n_sheet + 1, dtype=np.uint32)
     pieces = lut[pieces]
+    small, n_small = _small_disks(pieces, region, region if solid is None else solid, normals, coh, vs,
+                                  thickness_um, slab)
+    if n_sheet + n_small < 2:
+        return None
+    if n_small:
+        pieces[small > 0] = small[small > 0] + np.uint32(n_sheet)
     # voxels of no piece → the nearest piece
     miss = region & (pieces == 0)
     if miss.any():
         _, near = ndi.distance_transform_edt(pieces == 0, sampling=vs, return_indices=True)
         pieces[miss] = pieces[tuple(a[miss] for a in near)]
     return pieces
+
+
+def _small_disks(sheets, region, solid, normals, coh, vs, thickness_um, slab_um):
+    """Whole disks among the voxels of ``region`` that no sheet took (the second growth: ``SMALL_COHERENCE``).
+
+    ``sheets``: the first growth's pieces (0: no piece); ``solid``: every solid voxel of the box, other regions
+    included; ``normals``, ``coh``: of the voxels of ``region`` in ``np.nonzero`` order, as
+    :func:`local_normals` gives them. Returns (uint32 pieces 1..k, 0 elsewhere; k).
+    """
+    from scipy import ndimage as ndi
+
+    left = region & (sheets == 0)
+    if not left.any():
+        return None, 0
+    at = np.searchsorted(np.flatnonzero(region), np.flatnonzero(left))
+    h3 = float(np.prod(vs))
+    grown = orientation_regions(left, normals[at], coh[at], max_angle_deg=SMALL_ANGLE_DEG,
+                                min_coherence=SMALL_COHERENCE, min_piece=int(SMALL_PIECE * np.pi * thickness_um**3 / h3),
+                                voxel_size_um=vs, max_offset_um=PLANE_OFFSET * slab_um)
+    n = int(grown.max())
+    if n == 0:
+        return None, 0
+    cnt, s1, s2 = piece_moments(grown, n, vs)
+    _, cov = piece_cov(cnt, s1, s2, vs)
+    thick = np.sqrt(12.0 * np.maximum(np.linalg.eigvalsh(cov)[:, 0], 0.0))
+    disk = (fit_ratio(cnt, cov, h3) <= SPLIT_FIT_RATIO) & (thick * SMALL_THICKNESS >= slab_um) & (
+        thick <= SMALL_THICKNESS * slab_um)
+    disk[0] = False
+    objects = ndi.find_objects(grown)
+    for q in np.nonzero(disk)[0]:  # a platelet shows its faces: a third of what surrounds it is background
+        sl = tuple(slice(max(d.start - 1, 0), d.stop + 1) for d in objects[q - 1])
+        piece = grown[sl] == q
+        ring = ndi.binary_dilation(piece) & ~piece
+        disk[q] = np.count_nonzero(ring & ~solid[sl]) >= SMALL_EXPOSURE * np.count_nonzero(ring)
+    k = int(disk.sum())
+    if k == 0:
+        return None, 0
+    lut = np.zeros(n + 1, np.uint32)
+    lut[disk] = np.arange(1, k + 1, dtype=np.uint32)
+    return lut[grown], k
 
 
 def split_at_junctions(labels, den, acc, *, voxel_size_um, thickness_um, min_size, margin_vox=None, log=None):

@@ -59,6 +59,30 @@ def test_platelets_touching_at_an_angle_are_split(name):
     assert res.meta["warnings"] == []
 
 
+# B barely wider than thick (R 1.3 t: the model's smallest platelets), touching a large A. Its rim's radial
+# gradients hold most of its voxels below the growth's coherence: before the second growth
+# (tomocompare._junctions.SMALL_COHERENCE) it had no piece and its voxels went to A.
+R_SMALL = 1.3 * T
+C60, S60 = np.cos(np.radians(60.0)), np.sin(np.radians(60.0))
+SMALL_SCENES = {
+    # B edge-on (normal z) standing on A's face (normal x)
+    "small T-junction": [(1.5, 3.0, 3.0, 2.2, 1, 0, 0), (1.75 + R_SMALL + 0.02, 3.0, 3.0, R_SMALL, 0, 0, 1)],
+    # B tilted 60° from A with its rim on A's face
+    "small rim-on-face": [(1.5, 3.0, 3.0, 2.2, 1, 0, 0),
+                          (1.75 + R_SMALL * S60 + 0.5 * T * C60 + 0.02, 3.0, 3.0 + R_SMALL * C60 - 0.5 * T * S60,
+                           R_SMALL, C60, 0, -S60)],
+}
+
+
+@pytest.mark.parametrize("name", sorted(SMALL_SCENES))
+def test_a_platelet_barely_wider_than_thick_touching_a_large_one_is_split_off(name):
+    table = _platelets(SMALL_SCENES[name])
+    res = segment(_image(table, BOX), threshold="midpoint", thickness_um=T, progress=False)
+    m = match_tables(table, res.table)
+    assert m["recall"] == 1.0 and m["precision"] == 1.0, (name, len(res.table))
+    assert m["normal_err_p90_deg"] < 5.0
+
+
 def test_without_the_junction_split_a_T_is_one_region_flagged_merged_and_no_larger_than_its_voxels():
     table = _platelets(SCENES["T-junction"])
     res = segment(_image(table, BOX), threshold="midpoint", thickness_um=T, junctions=False, progress=False)
