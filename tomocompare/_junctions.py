@@ -57,8 +57,8 @@ from __future__ import annotations
 from analysis import njit
 import numpy as np
 
-from ._pieces import (MERGE_FIT_RATIO, SPLIT_FIT_RATIO, SPLIT_THICKNESS, absorb_slivers, coplanar_union_ratio,
-                      disk_axes, dissolve_fragments, fit_ratio, piece_cov, piece_moments, reclaim_fragments,
+from ._pieces import (MAX_SLAB_FACTOR, MERGE_FIT_RATIO, SPLIT_FIT_RATIO, SPLIT_THICKNESS, absorb_slivers,
+                      coplanar_union_ratio, disk_axes, dissolve_fragments, fit_ratio, piece_cov, piece_moments, reclaim_fragments,
                       smallest_piece_voxels, typical_thickness)
 from ._stacks import split_merged_pieces
 
@@ -73,8 +73,6 @@ MAX_ANGLE_DEG = 12.0
 #: thickness widened by the blur: the moment thickness of the thinnest quarter of the regions, between t and
 #: ``MAX_SLAB_FACTOR`` t.
 PLANE_OFFSET = 0.6
-#: Upper bound of the segmented slab thickness, in platelet thicknesses.
-MAX_SLAB_FACTOR = 1.5
 #: Lowest coherence for a voxel to seed or join a region.
 MIN_COHERENCE = 0.45
 #: A piece is a sheet when its second-largest extent (sqrt(12 × middle covariance eigenvalue)) is at

@@ -15,12 +15,18 @@ from analysis import njit
 __all__ = ["fit_ratio", "piece_moments", "piece_cov", "thick_and_ratio", "dissolve_fragments", "reclaim_fragments",
            "absorb_slivers", "keep_pieces", "fill_from_nearest", "typical_thickness", "disk_axes", "coplanar_union_ratio", "touching_pairs",
            "merge_fragments", "smallest_piece_voxels",
-           "SPLIT_FIT_RATIO", "SPLIT_THICKNESS", "MERGE_FIT_RATIO"]
+           "SPLIT_FIT_RATIO", "SPLIT_THICKNESS", "MERGE_FIT_RATIO", "MAX_SLAB_FACTOR", "LAYER_OFFSET"]
 
 #: Regions whose equivalent cylinder exceeds their voxel volume by this factor are split.
 SPLIT_FIT_RATIO = 1.12
 #: ... and so are regions thicker than this many platelet thicknesses (stacks at small angles).
 SPLIT_THICKNESS = 1.4
+#: The thickest a segmented slab of one platelet is, in platelet thicknesses (the blur widens it; two platelets
+#: face to face make one of 2 t or more).
+MAX_SLAB_FACTOR = 1.5
+#: Two layers of one platelet have their centres at most this many platelet thicknesses apart (half of one, and
+#: the scatter of the layers' own normals and thicknesses; two platelets face to face: one).
+LAYER_OFFSET = 0.75
 #: Pieces are merged only when their union's equivalent cylinder is within this factor of its voxels
 #: (two halves of a disk of radius R crossed by a platelet of thickness t: ≈ 1 / (1 − 2t/(πR))).
 MERGE_FIT_RATIO = 1.3
@@ -250,12 +256,16 @@ def disk_axes(cnt, s1, s2, vs):
     return c, v[..., :, 0], np.sqrt(12.0 * np.maximum(w[..., 0], 0.0))
 
 
-def coplanar_union_ratio(cnt, s1, s2, a, b, vs, thickness_um, *, max_angle_deg, axes=None):
+def coplanar_union_ratio(cnt, s1, s2, a, b, vs, thickness_um, *, max_angle_deg, axes=None, layers=False):
     """:func:`fit_ratio` of the union of pieces ``a`` and ``b`` when they are parallel and coplanar, else None.
 
     ``cnt, s1, s2``: :func:`piece_moments` (index = piece). Parallel: the smallest inertia axes within
     ``max_angle_deg``; coplanar: centres within half a thickness (the larger of ``thickness_um`` and
-    the two pieces' moment thicknesses) along the mean normal. ``axes``: (centres, normals, thicknesses)
+    the two pieces' moment thicknesses) along the mean normal, or, with ``layers`` — two layers of one
+    platelet, as a split through its thickness leaves them — within ``LAYER_OFFSET`` ``thickness_um`` with a
+    union of one slab (moment thickness at most ``MAX_SLAB_FACTOR`` ``thickness_um``). Layers have their
+    centres half a platelet thickness apart, two platelets face to face a whole one and a union twice as
+    thick. Not inside a split region, whose stack split cuts platelets lying on one another on purpose. ``axes``: (centres, normals, thicknesses)
     of the two pieces from :func:`disk_axes`, when the caller has them. The one test of "these two pieces
     may be one disk", used by the merge inside a split region and by :func:`merge_fragments` across regions.
     """
@@ -265,9 +275,12 @@ def coplanar_union_ratio(cnt, s1, s2, a, b, vs, thickness_um, *, max_angle_deg, 
         return None
     nm = na + np.sign(na @ nb) * nb
     nm /= np.linalg.norm(nm)
-    if abs(float((c[0] - c[1]) @ nm)) > 0.5 * max(thickness_um, thick[0], thick[1]):
-        return None
     _, ucov = piece_cov(cnt[a] + cnt[b], s1[a] + s1[b], s2[a] + s2[b], vs)
+    offset = abs(float((c[0] - c[1]) @ nm))
+    if offset > 0.5 * max(thickness_um, thick[0], thick[1]) and not (
+            layers and offset <= LAYER_OFFSET * thickness_um and
+            np.sqrt(12.0 * max(float(np.linalg.eigvalsh(ucov)[0]), 0.0)) <= MAX_SLAB_FACTOR * thickness_um):
+        return None
     return float(fit_ratio(np.array([cnt[a] + cnt[b]]), ucov[None], float(np.prod(vs)))[0])
 
 
@@ -328,7 +341,8 @@ def merge_fragments(labels, acc, grid, zero, *, voxel_size_um, thickness_um, max
     Cuts and splits in different regions can leave the two parts of one platelet apart (a dip where a
     neighbour crossed it, a junction split of each of two regions). A pair is merged when both touch, at
     least one is no disk by itself (:func:`fit_ratio` > ``SPLIT_FIT_RATIO``: a part of a disk), they are
-    parallel and coplanar (:func:`coplanar_union_ratio`) and their union is a disk (ratio ≤
+    parallel and coplanar, or two layers of one slab (:func:`coplanar_union_ratio` with ``layers``: the two
+    regions of a platelet split through its thickness), and their union is a disk (ratio ≤
     ``MERGE_FIT_RATIO``) that fits better than either part (two whole disks side by side make a worse one:
     they stay apart). Greedy, best union first, moments updated after each merge. ``acc``
     (:class:`tomocompare._regions.MomentAccumulator` of ``labels``) is updated; merged labels are left empty
@@ -367,7 +381,7 @@ def merge_fragments(labels, acc, grid, zero, *, voxel_size_um, thickness_um, max
             fa, fb = ratio_of(ra_), ratio_of(rb_)
             if max(fa, fb) <= SPLIT_FIT_RATIO:
                 continue
-            u = coplanar_union_ratio(cnt, s1, s2, ra_, rb_, vs, thickness_um, max_angle_deg=max_angle_deg)
+            u = coplanar_union_ratio(cnt, s1, s2, ra_, rb_, vs, thickness_um, max_angle_deg=max_angle_deg, layers=True)
             if u is None or u > MERGE_FIT_RATIO or u >= min(fa, fb):
                 continue
             if best is None or u < best[0]:

@@ -110,3 +110,32 @@ def test_touching_halves_of_one_disk_are_joined_and_two_whole_disks_are_not(chun
     assert set(np.unique(lab)) == {0, 1, 3, 4} or set(np.unique(lab)) == {0, 2, 3, 4}
     kept = 1 if (lab == 1).any() else 2
     assert np.count_nonzero(lab == kept) == disk_voxels and acc.count[kept] == disk_voxels
+
+
+
+def test_two_layers_of_one_slab_may_be_one_disk_and_two_slabs_face_to_face_may_not():
+    # segmented slabs are thinner or thicker than the platelet (the threshold, the blur): here a slab of 0.6 µm
+    # for T = 0.5 µm, cut through its middle into two layers of 0.3 µm, as a split through a platelet's thickness
+    # leaves it. Their centres lie 0.3 µm apart, more than half of T and of either layer, but their union is one
+    # slab (0.6 µm ≤ 1.5 T): as layers (the test of merge_fragments, across regions) they are one disk (fit
+    # ratio 1); inside a split region, whose stack split cuts platelets lying on one another, they stay apart.
+    # Two such slabs face to face (centres 0.6 µm apart, union 1.2 µm) are no layers, though their cylinder
+    # fits them as well
+    from tomocompare._pieces import coplanar_union_ratio, piece_moments
+    from tomocompare.voxelize import voxelize
+
+    box = (0.0, 6.0, 0.0, 6.0, 0.0, 6.0)
+    vs = np.full(3, 0.1)
+    x = (np.arange(60) + 0.5) * 0.1
+
+    def pieces(rows, top_from_x):
+        lab = np.asarray(voxelize(_platelets(rows, thickness=0.6), voxel_size=0.1, box_um=box, mode="labels").data)
+        lab = (lab > 0).astype(np.uint32)
+        lab[(lab == 1) & (x[None, None, :] > top_from_x)] = 2
+        return piece_moments(lab, 2, vs)
+
+    layers = pieces([(3.0, 3.0, 3.0, 2.0, 1, 0, 0)], 3.0)
+    assert coplanar_union_ratio(*layers, 1, 2, vs, T, max_angle_deg=10.0) is None  # inside a split region
+    assert coplanar_union_ratio(*layers, 1, 2, vs, T, max_angle_deg=10.0, layers=True) == pytest.approx(1.0, abs=0.05)
+    stacked = pieces([(2.7, 3.0, 3.0, 2.0, 1, 0, 0), (3.3, 3.0, 3.0, 2.0, 1, 0, 0)], 3.0)
+    assert coplanar_union_ratio(*stacked, 1, 2, vs, T, max_angle_deg=10.0, layers=True) is None
