@@ -203,7 +203,8 @@ def main(argv=None):
                    help="only the walls whose label contains TEXT (repeatable); their rows replace those of the "
                         "same walls and voxel sizes in an existing --json, the others are kept")
     p.add_argument("--voxel", metavar="UM", type=float, action="append",
-                   help="only these voxel sizes (repeatable; of 0.25, 0.1, 0.05)")
+                   help="only these voxel sizes (repeatable; of 0.25, 0.1, 0.05; 0.05 named here images every "
+                        "wall's 16 µm cube, not only those of FINE)")
     p.add_argument("--run-dir", metavar="LABEL=PATH", action="append", default=[],
                    help="also score this existing simulation run directory as a wall labelled LABEL (repeatable; "
                         "with --run-dir and no --only, only these walls)")
@@ -242,8 +243,8 @@ def main(argv=None):
                     Path(args.tables).mkdir(parents=True, exist_ok=True)
                     write_particles(table, Path(args.tables) / f"{_slug(label)}-true.csv")
                 for vs, psf, crop in settings:
-                    if crop and label not in FINE:
-                        continue
+                    if crop and label not in FINE and not (args.voxel and vs in args.voxel):
+                        continue  # the 16 µm cube at 0.05 µm: the FINE walls, or any wall when --voxel asks for it
                     imaged = crop_box(box) if crop else box
                     img = image_wall(table, imaged, vs, psf, seed)
                     if base is not None:
