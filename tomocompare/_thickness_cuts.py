@@ -19,6 +19,10 @@ MAX_PERIOD_UM = 3.0
 DIP_SPACING_SPREAD = 0.25
 #: Shortest stacking period (voxels): thinner platelets cannot be cut apart anyway.
 MIN_PERIOD_VOXELS = 4
+#: A flat piece whose smallest covariance eigenvalue is below this fraction of the middle one is at least
+#: twice as wide as thick (a rectangular section w × t: (t/w)²), so its smallest extent is its thickness: a
+#: strip of platelet cut by the field of view measures t as well as a whole disk does.
+SHEET_PIECE_RATIO = 0.25
 
 
 @njit(cache=True, nogil=True)
@@ -436,7 +440,9 @@ def plan_thickness_split(acc, voxel_size_um, *, faces=None, thickness_um=None, m
     thickness_um : float, optional
         Known platelet thickness; default: the 25th percentile of the equivalent (moment)
         thickness of single-looking disks (smallest covariance eigenvalue < 0.1 × the middle
-        one) holding at least a quarter of the median voxel count of those.
+        one) holding at least a quarter of the median voxel count of those; with fewer than three,
+        of the pieces of sheets (< ``SHEET_PIECE_RATIO`` × the middle one: the strips a small field
+        of view cuts out of a wall's platelets), and only without those from the stacking period.
 
     Returns
     -------
@@ -460,6 +466,8 @@ def plan_thickness_split(acc, voxel_size_um, *, faces=None, thickness_um=None, m
     along = np.sqrt(12.0 * np.einsum("ni,nij,nj->n", axis, cov, axis))
     if thickness_um is None:
         single = disk & (w[:, 0] < 0.1 * w[:, 1])
+        if single.sum() < 3:  # no three whole disks: pieces of sheets, at least twice as wide as thick, will do
+            single = disk & (w[:, 0] < SHEET_PIECE_RATIO * w[:, 1])
         t = np.nan
         if single.sum() >= 3:
             big = single & (acc.count[ids] >= 0.25 * np.median(acc.count[ids][single]))

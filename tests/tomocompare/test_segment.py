@@ -218,6 +218,17 @@ def test_thickness_estimated_from_isolated_platelets():
     assert res.meta["thickness_um_used"] == pytest.approx(0.8, rel=0.08)
 
 
+def test_thickness_estimated_from_strips_that_the_field_of_view_cuts_out_of_platelets():
+    # a field of view smaller than the platelets (a 6 µm cube of R 4 µm platelets, t 0.8 µm): in view, each is a
+    # strip 2.4 µm wide (3 t) running out of the volume, no whole disk (moment ratio 0.13-0.17 > 0.1). Its smallest
+    # extent is still its thickness (before: none, with no whole disk in view and no stack to give a period)
+    rows = [(1.2 + 1.8 * i, 6.0 + 4.0 - 2.4, 3.0, 4.0, 1, 0, 0.05 * i) for i in range(3)]
+    table = _platelets(rows, thickness=0.8)
+    frac, img = _image(table, (0, 6, 0, 6, 0, 6), snr=10)
+    res = segment(img, threshold="midpoint", progress=False)
+    assert res.meta["thickness_um_used"] == pytest.approx(0.8, rel=0.08)
+
+
 # ---------------------------------------------------------------- chunks
 @pytest.mark.parametrize("chunks", [(24, 40, 33)])
 def test_chunked_equals_whole_volume(chunks):
