@@ -34,6 +34,8 @@ def _image(table, box, *, voxel=0.1, psf=0.1, snr=5.0, halo=0.0, seed=3):
 
 BOX = (0.0, 6.0, 0.0, 6.0, 0.0, 6.0)
 S = np.sqrt(0.5)
+R_SMALL = 1.3 * T
+C60, S60 = np.cos(np.radians(60.0)), np.sin(np.radians(60.0))
 SCENES = {
     # B edge-on (normal z) standing on A's face (normal x): its rim touches the face along a line
     "T-junction": [(1.5, 3.0, 3.0, 2.0, 1, 0, 0), (1.75 + 1.6, 3.0, 3.0, 1.6, 0, 0, 1)],
@@ -44,6 +46,13 @@ SCENES = {
                     (1.75 + 1.6 * S + 0.5 * T * S + 0.02, 3.0, 3.0 + 1.6 * S - 0.5 * T * S, 1.6, S, 0, -S)],
     # edge-on (normal y) against face-on (normal x): rim of B on the rim of A, at 90°
     "edge-on-face-on": [(1.5, 2.4, 3.0, 2.0, 1, 0, 0), (1.5 + 0.25 + 1.7, 2.4 + 2.0 - 0.25, 3.0, 1.7, 0, 1, 0)],
+    # B barely wider than thick (R 1.3 t: the model's smallest platelets), edge-on on A's face, and tilted 60°
+    # with its rim on A's face. Its rim's radial gradients hold most of its voxels below the growth's coherence:
+    # before the second growth (tomocompare._junctions.SMALL_COHERENCE) it had no piece and its voxels went to A
+    "small T-junction": [(1.5, 3.0, 3.0, 2.2, 1, 0, 0), (1.75 + R_SMALL + 0.02, 3.0, 3.0, R_SMALL, 0, 0, 1)],
+    "small rim-on-face": [(1.5, 3.0, 3.0, 2.2, 1, 0, 0),
+                          (1.75 + R_SMALL * S60 + 0.5 * T * C60 + 0.02, 3.0, 3.0 + R_SMALL * C60 - 0.5 * T * S60,
+                           R_SMALL, C60, 0, -S60)],
 }
 
 
@@ -57,30 +66,6 @@ def test_platelets_touching_at_an_angle_are_split(name):
     assert m["centre_err_median_um"] < 0.2
     assert res.table["merged"].sum() == 0
     assert res.meta["warnings"] == []
-
-
-# B barely wider than thick (R 1.3 t: the model's smallest platelets), touching a large A. Its rim's radial
-# gradients hold most of its voxels below the growth's coherence: before the second growth
-# (tomocompare._junctions.SMALL_COHERENCE) it had no piece and its voxels went to A.
-R_SMALL = 1.3 * T
-C60, S60 = np.cos(np.radians(60.0)), np.sin(np.radians(60.0))
-SMALL_SCENES = {
-    # B edge-on (normal z) standing on A's face (normal x)
-    "small T-junction": [(1.5, 3.0, 3.0, 2.2, 1, 0, 0), (1.75 + R_SMALL + 0.02, 3.0, 3.0, R_SMALL, 0, 0, 1)],
-    # B tilted 60° from A with its rim on A's face
-    "small rim-on-face": [(1.5, 3.0, 3.0, 2.2, 1, 0, 0),
-                          (1.75 + R_SMALL * S60 + 0.5 * T * C60 + 0.02, 3.0, 3.0 + R_SMALL * C60 - 0.5 * T * S60,
-                           R_SMALL, C60, 0, -S60)],
-}
-
-
-@pytest.mark.parametrize("name", sorted(SMALL_SCENES))
-def test_a_platelet_barely_wider_than_thick_touching_a_large_one_is_split_off(name):
-    table = _platelets(SMALL_SCENES[name])
-    res = segment(_image(table, BOX), threshold="midpoint", thickness_um=T, progress=False)
-    m = match_tables(table, res.table)
-    assert m["recall"] == 1.0 and m["precision"] == 1.0, (name, len(res.table))
-    assert m["normal_err_p90_deg"] < 5.0
 
 
 def test_without_the_junction_split_a_T_is_one_region_flagged_merged_and_no_larger_than_its_voxels():
