@@ -58,8 +58,8 @@ from analysis import njit
 import numpy as np
 
 from ._pieces import (MAX_SLAB_FACTOR, MERGE_FIT_RATIO, SPLIT_FIT_RATIO, SPLIT_THICKNESS, absorb_slivers,
-                      coplanar_union_ratio, disk_axes, dissolve_fragments, fit_ratio, piece_cov, piece_moments, reclaim_fragments,
-                      smallest_piece_voxels, typical_thickness)
+                      coplanar_union_ratio, disk_axes, dissolve_fragments, fit_ratio, piece_cov, piece_moments,
+                      reclaim_fragments, smallest_piece_voxels, typical_thickness)
 from ._stacks import split_merged_pieces
 
 __all__ = ["fit_ratio", "local_normals", "orientation_regions", "split_at_junctions", "absorb_slivers", "SPLIT_FIT_RATIO",
@@ -396,8 +396,9 @@ def _small_disks(sheets, region, solid, normals, coh, vs, thickness_um, slab_um)
     at = np.searchsorted(np.flatnonzero(region), np.flatnonzero(left))
     h3 = float(np.prod(vs))
     grown = orientation_regions(left, normals[at], coh[at], max_angle_deg=SMALL_ANGLE_DEG,
-                                min_coherence=SMALL_COHERENCE, min_piece=int(SMALL_PIECE * np.pi * thickness_um**3 / h3),
-                                voxel_size_um=vs, max_offset_um=PLANE_OFFSET * slab_um)
+                                min_coherence=SMALL_COHERENCE,
+                                min_piece=int(SMALL_PIECE * np.pi * thickness_um**3 / h3), voxel_size_um=vs,
+                                max_offset_um=PLANE_OFFSET * slab_um)
     n = int(grown.max())
     if n == 0:
         return None, 0
@@ -408,7 +409,7 @@ def _small_disks(sheets, region, solid, normals, coh, vs, thickness_um, slab_um)
         thick <= SMALL_THICKNESS * slab_um)
     disk[0] = False
     objects = ndi.find_objects(grown)
-    for q in np.nonzero(disk)[0]:  # a platelet shows its faces: a third of what surrounds it is background
+    for q in np.nonzero(disk)[0]:  # a platelet shows its faces: about a third of what surrounds it is background
         sl = tuple(slice(max(d.start - 1, 0), d.stop + 1) for d in objects[q - 1])
         piece = grown[sl] == q
         ring = ndi.binary_dilation(piece) & ~piece

@@ -265,9 +265,10 @@ def coplanar_union_ratio(cnt, s1, s2, a, b, vs, thickness_um, *, max_angle_deg, 
     platelet, as a split through its thickness leaves them — within ``LAYER_OFFSET`` ``thickness_um`` with a
     union of one slab (moment thickness at most ``MAX_SLAB_FACTOR`` ``thickness_um``). Layers have their
     centres half a platelet thickness apart, two platelets face to face a whole one and a union twice as
-    thick. Not inside a split region, whose stack split cuts platelets lying on one another on purpose. ``axes``: (centres, normals, thicknesses)
-    of the two pieces from :func:`disk_axes`, when the caller has them. The one test of "these two pieces
-    may be one disk", used by the merge inside a split region and by :func:`merge_fragments` across regions.
+    thick. Not inside a split region, whose stack split cuts platelets lying on one another on purpose.
+    ``axes``: (centres, normals, thicknesses) of the two pieces from :func:`disk_axes`, when the caller has
+    them. The one test of "these two pieces may be one disk", used by the merge inside a split region and by
+    :func:`merge_fragments` across regions.
     """
     c, nrm, thick = disk_axes(cnt[[a, b]], s1[[a, b]], s2[[a, b]], vs) if axes is None else axes
     na, nb = nrm[0], nrm[1]
@@ -381,7 +382,8 @@ def merge_fragments(labels, acc, grid, zero, *, voxel_size_um, thickness_um, max
             fa, fb = ratio_of(ra_), ratio_of(rb_)
             if max(fa, fb) <= SPLIT_FIT_RATIO:
                 continue
-            u = coplanar_union_ratio(cnt, s1, s2, ra_, rb_, vs, thickness_um, max_angle_deg=max_angle_deg, layers=True)
+            u = coplanar_union_ratio(cnt, s1, s2, ra_, rb_, vs, thickness_um, max_angle_deg=max_angle_deg,
+                                     layers=True)
             if u is None or u > MERGE_FIT_RATIO or u >= min(fa, fb):
                 continue
             if best is None or u < best[0]:
