@@ -59,7 +59,7 @@ import numpy as np
 
 from ._pieces import (MAX_SLAB_FACTOR, MERGE_FIT_RATIO, SPLIT_FIT_RATIO, SPLIT_THICKNESS, absorb_slivers,
                       coplanar_union_ratio, disk_axes, dissolve_fragments, fit_ratio, piece_cov, piece_moments,
-                      reclaim_fragments, smallest_piece_voxels, typical_thickness)
+                      reclaim_fragments, smallest_piece_voxels, thick_and_ratio, typical_thickness)
 from ._stacks import split_merged_pieces
 
 __all__ = ["fit_ratio", "local_normals", "orientation_regions", "split_at_junctions", "absorb_slivers", "SPLIT_FIT_RATIO",
@@ -347,7 +347,7 @@ def split_region(den_box, region, *, voxel_size_um, thickness_um, min_piece, sol
     return pieces, n
 
 
-def _orientation_pieces(region, normals, coh, vs, thickness_um, min_piece, slab_um=None, solid=None):
+def _orientation_pieces(region, normals, coh, vs, thickness_um, min_piece, slab_um, solid):
     """Pieces of consistent normal that are sheets, every voxel of ``region`` given to one; None: fewer than 2."""
     from scipy import ndimage as ndi
 
@@ -367,8 +367,7 @@ def _orientation_pieces(region, normals, coh, vs, thickness_um, min_piece, slab_
     lut = np.zeros(n + 1, np.uint32)
     lut[sheet] = np.arange(1, n_sheet + 1, dtype=np.uint32)
     pieces = lut[pieces]
-    small, n_small = _small_disks(pieces, region, region if solid is None else solid, normals, coh, vs,
-                                  thickness_um, slab)
+    small, n_small = _small_disks(pieces, region, solid, normals, coh, vs, thickness_um, slab)
     if n_sheet + n_small < 2:
         return None
     if n_small:
@@ -402,11 +401,8 @@ def _small_disks(sheets, region, solid, normals, coh, vs, thickness_um, slab_um)
     n = int(grown.max())
     if n == 0:
         return None, 0
-    cnt, s1, s2 = piece_moments(grown, n, vs)
-    _, cov = piece_cov(cnt, s1, s2, vs)
-    thick = np.sqrt(12.0 * np.maximum(np.linalg.eigvalsh(cov)[:, 0], 0.0))
-    disk = (fit_ratio(cnt, cov, h3) <= SPLIT_FIT_RATIO) & (thick * SMALL_THICKNESS >= slab_um) & (
-        thick <= SMALL_THICKNESS * slab_um)
+    _, thick, ratio = thick_and_ratio(grown, n, vs)
+    disk = (ratio <= SPLIT_FIT_RATIO) & (thick * SMALL_THICKNESS >= slab_um) & (thick <= SMALL_THICKNESS * slab_um)
     disk[0] = False
     objects = ndi.find_objects(grown)
     for q in np.nonzero(disk)[0]:  # a platelet shows its faces: about a third of what surrounds it is background
