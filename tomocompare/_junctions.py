@@ -36,9 +36,10 @@ thicker than ``SPLIT_THICKNESS`` platelets, the split:
    itself only with a piece that makes it a better one (a whole disk and a part of a neighbour
    tilted by less than the merge angle make a worse disk); small pieces that are no disk take back
    the voxels of their neighbours that lie on their own plane (:func:`reclaim_fragments`: the
-   growth of a large piece runs on into a small platelet tilted by less than its angle bound), and
-   what is still no disk (the wedge the blur fills between two tilted faces) goes to its nearest
-   neighbour.
+   growth of a large piece runs on into a small platelet tilted by less than its angle bound), and so
+   do the coplanar pieces of a platelet lying between two others, together (each neighbour's growth
+   took the half of it next to its own face, where they overlap); what is still no disk (the wedge
+   the blur fills between two tilted faces) goes to its nearest neighbour.
 
 Before the split, slivers that earlier cuts left against a larger region (:func:`absorb_slivers`)
 join it.
@@ -340,7 +341,8 @@ def split_region(den_box, region, *, voxel_size_um, thickness_um, min_piece, sol
     if n < 2:
         return None, 1
     pieces, n = _merge_pieces(pieces, n, vs, thickness_um)
-    pieces = reclaim_fragments(pieces, region, n, vs, min_piece, slab_um or thickness_um, max_angle_deg=MERGE_ANGLE_DEG)
+    pieces, n = reclaim_fragments(pieces, region, n, vs, min_piece, slab_um or thickness_um,
+                                  max_angle_deg=MERGE_ANGLE_DEG)
     pieces, n = dissolve_fragments(pieces, region, n, vs, min_piece)
     if n < 2:
         return None, 1

@@ -107,74 +107,121 @@ def dissolve_fragments(pieces, region, n, vs, min_piece):
     return keep_pieces(pieces, keep, region, vs)
 
 
+def _fragment_groups(pieces, frags, cnt, s1, s2, vs, slab_um, max_angle_deg):
+    """Fragments that touch (6-neighbours) and are parallel and coplanar (:func:`coplanar_union_ratio`), joined
+    into groups: a list of label arrays, the smallest group first, every fragment in one."""
+    keys = np.empty(_touching_keys(pieces, True, np.zeros(0, np.int64)), np.int64)
+    _touching_keys(pieces, False, keys)
+    keys = np.unique(keys)
+    is_frag = np.zeros(cnt.size, bool)
+    is_frag[frags] = True
+    root = np.arange(cnt.size)
+
+    def find(x):
+        while root[x] != x:
+            x = root[x]
+        return x
+
+    for a, b in zip(keys >> 32, keys & 0xFFFFFFFF):
+        if is_frag[a] and is_frag[b] and coplanar_union_ratio(cnt, s1, s2, int(a), int(b), vs, slab_um,
+                                                               max_angle_deg=max_angle_deg) is not None:
+            root[find(int(a))] = find(int(b))
+    groups = {}
+    for f in frags:
+        groups.setdefault(find(int(f)), []).append(int(f))
+    out = [np.array(g, np.int64) for g in groups.values()]
+    return sorted(out, key=lambda g: float(cnt[g].sum()))
+
+
 def reclaim_fragments(pieces, region, n, vs, min_piece, slab_um, *, max_angle_deg):
-    """Fragments take back the voxels of their neighbours that lie on their own plane (in place; returns ``pieces``).
+    """Fragments take back the voxels of their neighbours that lie on their own plane; returns (pieces, count).
 
     The growth of a large piece runs on into a small platelet tilted by less than its angle bound near
     their contact, and leaves the rest of the small one a fragment (a piece below 4 × ``min_piece``
     that is no disk, fit ratio > ``MERGE_FIT_RATIO``) that :func:`dissolve_fragments` would give to
-    the large piece. Before that, each fragment takes the voxels of other pieces that lie in its own
+    the large piece. A platelet between two others of a stack, offset by less than a thickness from each,
+    loses its voxels to both growths and is left in pieces that are no disk even together: pieces that are no
+    disk, touch and are coplanar are one group here, of any size (alone, a fragment). Before the dissolve,
+    each group takes the voxels of other pieces that lie in its own
     slab (within ``0.5 slab_um`` of its mid-plane, within twice its in-plane radius of its centre) and
     nearer its plane than their own piece's by at least a quarter slab, and that connect to it
-    (6-connected). A fragment takes nothing from a piece it may be one disk with
+    (6-connected). A group takes nothing from a piece it may be one disk with
     (:func:`coplanar_union_ratio` with ``max_angle_deg``: parts of one platelet are left to the merge);
-    the voxels move only when the fragment and what it takes are a disk (fit ratio ≤
-    ``MERGE_FIT_RATIO``: no fragment any more) at least 0.6 slab thick (not a face layer of a
-    neighbour); else nothing moves and the fragment is dissolved as before. Cost: one labelling of
-    the region's box per fragment that takes voxels.
+    the voxels move, and the group becomes one piece, only when the group and what it takes are a disk
+    (fit ratio ≤ ``MERGE_FIT_RATIO``: no fragment any more) at least 0.6 slab thick (not a face layer of a
+    neighbour); else nothing moves and the fragments are dissolved as before. Pieces left empty are
+    dropped (the count shrinks). Cost: one labelling of the region's box per group that takes voxels.
     """
     from scipy import ndimage as ndi
 
     if n < 2:
-        return pieces
+        return pieces, n
     cnt, s1, s2 = piece_moments(pieces, n, vs)
     c, cov = piece_cov(cnt, s1, s2, vs)
-    w, v = np.linalg.eigh(cov)
-    nrm = v[..., :, 0]
-    reach = 2.0 * 2.0 * np.sqrt(np.maximum(w[:, 2], 0.0))  # twice the radius of a disk with this extent
+    nrm = np.linalg.eigh(cov)[1][..., :, 0]
     ratio = fit_ratio(cnt, cov, float(np.prod(vs)))
-    frags = np.nonzero((cnt >= 1) & (cnt < 4 * min_piece) & (ratio > MERGE_FIT_RATIO))[0]
+    frags = np.nonzero((cnt >= 1) & (ratio > MERGE_FIT_RATIO))[0]
     frags = frags[frags > 0]
     if frags.size == 0:
-        return pieces
+        return pieces, n
+    groups = [g for g in _fragment_groups(pieces, frags, cnt, s1, s2, vs, slab_um, max_angle_deg)
+              if len(g) > 1 or cnt[g[0]] < 4 * min_piece]
     vs = np.asarray(vs, np.float64)
     idx = np.nonzero(region)
     p_um = np.stack(idx, axis=1) * vs
     lab = pieces[idx]
     half = 0.5 * float(slab_um)
-    for f in frags[np.argsort(cnt[frags], kind="stable")]:
-        d = p_um - c[f]
-        near = np.all(np.abs(d) <= reach[f], axis=1) & (lab != f) & (lab > 0)
+    merged = False
+    for group in groups:
+        # the group's moments as one more row (index n + 1), so that the coplanar test sees it as one piece
+        g_cnt = np.append(cnt, cnt[group].sum())
+        g_s1 = np.concatenate([s1, s1[group].sum(axis=0)[None]])
+        g_s2 = np.concatenate([s2, s2[group].sum(axis=0)[None]])
+        gc, gcov = piece_cov(g_cnt[-1:], g_s1[-1:], g_s2[-1:], vs)
+        gw, gv = np.linalg.eigh(gcov[0])
+        g_c, g_n = gc[0], gv[:, 0]
+        reach = 2.0 * 2.0 * np.sqrt(max(gw[2], 0.0))  # twice the radius of a disk with this extent
+        mine = np.isin(lab, group)
+        d = p_um - g_c
+        near = np.all(np.abs(d) <= reach, axis=1) & ~mine & (lab > 0)
         if not near.any():
             continue
         dn = d[near]
-        own = np.abs(dn @ nrm[f])
-        inplane = np.linalg.norm(dn - np.outer(dn @ nrm[f], nrm[f]), axis=1)
+        own = np.abs(dn @ g_n)
+        inplane = np.linalg.norm(dn - np.outer(dn @ g_n, g_n), axis=1)
         other = lab[near]
-        tilted = {int(b): coplanar_union_ratio(cnt, s1, s2, int(f), int(b), vs, slab_um, max_angle_deg=max_angle_deg)
-                  is None for b in np.unique(other)}
+        tilted = {int(b): coplanar_union_ratio(g_cnt, g_s1, g_s2, n + 1, int(b), vs, slab_um,
+                                               max_angle_deg=max_angle_deg) is None for b in np.unique(other)}
         allowed = np.array([tilted[int(b)] for b in other], bool)
         theirs = np.abs(np.einsum("ij,ij->i", p_um[near] - c[other], nrm[other]))
-        take = allowed & (own <= half) & (inplane <= reach[f]) & (own + 0.5 * half <= theirs)
+        take = allowed & (own <= half) & (inplane <= reach) & (own + 0.5 * half <= theirs)
         if not take.any():
             continue
         moved = np.zeros(region.shape, bool)
-        sel = tuple(a[near][take] for a in idx)
-        moved[sel] = True
-        comp, _ = ndi.label(moved | (pieces == f))
-        keep = np.unique(comp[pieces == f])
+        moved[tuple(a[near][take] for a in idx)] = True
+        members = np.isin(pieces, group)
+        comp, _ = ndi.label(moved | members)
+        keep = np.unique(comp[members])
         ok = moved & np.isin(comp, keep[keep > 0])
         if not ok.any():
             continue
-        # kept only when the fragment and what it takes are a disk, a slab as thick as a platelet
-        cnt_f, s1_f, s2_f = piece_moments(((pieces == f) | ok).astype(np.uint8), 1, vs)
+        # kept only when the group and what it takes are a disk, a slab as thick as a platelet
+        cnt_f, s1_f, s2_f = piece_moments((members | ok).astype(np.uint8), 1, vs)
         _, cov_f = piece_cov(cnt_f, s1_f, s2_f, vs)
         _, _, thick_f = disk_axes(cnt_f, s1_f, s2_f, vs)
         if fit_ratio(cnt_f[1:], cov_f[1:], float(np.prod(vs)))[0] <= MERGE_FIT_RATIO and \
                 thick_f[1] >= 0.6 * float(slab_um):
-            pieces[ok] = f
+            pieces[ok | members] = group[0]
             lab = pieces[idx]
-    return pieces
+            merged |= len(group) > 1
+    if not merged:
+        return pieces, n
+    sizes = np.bincount(pieces.ravel(), minlength=n + 1)
+    keep = sizes > 0
+    keep[0] = False
+    lut = np.zeros(n + 1, np.uint32)
+    lut[keep] = np.arange(1, int(keep.sum()) + 1, dtype=np.uint32)
+    return lut[pieces], int(keep.sum())
 
 
 def fill_from_nearest(pieces, region, vs):

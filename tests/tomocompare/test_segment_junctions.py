@@ -241,7 +241,7 @@ def test_a_fragment_takes_back_its_voxels_from_the_piece_that_grew_into_it():
     pieces[a | (b & (grid[..., 1] < 9.2))] = 1
     pieces[b & (grid[..., 1] >= 9.2)] = 2
     before = np.count_nonzero(pieces == 2)
-    out = reclaim_fragments(pieces.copy(), a | b, 2, vs, min_piece=600, slab_um=T, max_angle_deg=10.0)
+    out, _ = reclaim_fragments(pieces.copy(), a | b, 2, vs, min_piece=600, slab_um=T, max_angle_deg=10.0)
     assert before < 0.5 * b.sum()
     # what stays with A is B's contact layer, as near A's plane as B's; the rest comes back, so that the
     # fragment is B again: its centroid near B's centre, and nothing of A
@@ -249,6 +249,37 @@ def test_a_fragment_takes_back_its_voxels_from_the_piece_that_grew_into_it():
     assert not ((out == 2) & a).any()
     centre = grid[out == 2].mean(axis=0)
     assert np.linalg.norm(centre - (3.0 + T, 9.0, 6.0)) < 0.25 * 1.5
+
+
+def test_the_middle_platelet_of_a_stack_takes_back_from_both_neighbours_what_their_growths_took():
+    """B lies between A and C, offset 0.8 t from each and overlapping both in-plane (as the walls' soft bodies
+    do). A's growth ran into B's lower half over A, C's into its upper half over C; what is left of B is two
+    fragments, neither of which is a disk even with what lies on its own plane. Together they are."""
+    from tomocompare._pieces import reclaim_fragments
+
+    vs = np.full(3, 0.1)
+    disk, grid = _voxel_disks((50, 130, 120))
+    a = disk((2.0, 3.5, 6.0), (1, 0, 0), 2.5)
+    b = disk((2.0 + 0.8 * T, 6.0, 6.0), (1, 0.02, 0), 2.0) & ~a
+    c = disk((2.0 + 1.6 * T, 8.5, 6.0), (1, -0.05, 0), 2.5) & ~a & ~b
+    height = grid[..., 0] - 2.0
+
+    def over(y0, radius):
+        return np.hypot(grid[..., 1] - y0, grid[..., 2] - 6.0) <= radius
+
+    pieces = np.zeros(a.shape, np.uint32)
+    pieces[a | (b & over(3.5, 2.6) & (height <= 0.8 * T))] = 1
+    pieces[c | (b & over(8.5, 2.6) & (height >= 0.8 * T))] = 2
+    rest = b & (pieces == 0)
+    pieces[rest & (grid[..., 2] < 6.0)] = 3
+    pieces[rest & (grid[..., 2] >= 6.0)] = 4
+    assert np.count_nonzero(rest) < 0.75 * b.sum()
+    out, k = reclaim_fragments(pieces.copy(), a | b | c, 4, vs, min_piece=600, slab_um=T, max_angle_deg=10.0)
+    assert k == 3
+    labels, counts = np.unique(out[b], return_counts=True)
+    mine = labels[np.argmax(counts)]
+    assert counts.max() >= 0.75 * b.sum()
+    assert not ((out == mine) & ~b).any()
 
 
 def test_touching_pairs_are_every_pair_of_6_neighbours_across_block_faces(rng):
