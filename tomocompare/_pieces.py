@@ -27,6 +27,10 @@ MAX_SLAB_FACTOR = 1.5
 #: Two layers of one platelet have their centres at most this many platelet thicknesses apart (half of one, and
 #: the scatter of the layers' own normals and thicknesses; two platelets face to face: one).
 LAYER_OFFSET = 0.75
+#: Three or more parts of one platelet, none of them a disk, no two of them one (a platelet crossed by several
+#: others), are merged when all of them are more compact than two equal whole disks lying rim to rim (1.5: what
+#: two distinct platelets side by side give at the least) — :func:`merge_fragments`, second pass.
+PARTS_FIT_RATIO = 1.5
 #: Pieces are merged only when their union's equivalent cylinder is within this factor of its voxels
 #: (two halves of a disk of radius R crossed by a platelet of thickness t: ≈ 1 / (1 − 2t/(πR))).
 MERGE_FIT_RATIO = 1.3
@@ -383,6 +387,55 @@ def touching_pairs(labels, grid, zero):
     return np.stack([keys >> 32, keys & 0xFFFFFFFF], axis=1).astype(np.int64).reshape(-1, 2)
 
 
+def _find(parent, x):
+    while parent[x] != x:
+        x = parent[x]
+    return x
+
+
+def _ratio_of(cnt, s1, s2, x, vs):
+    _, cov = piece_cov(cnt[[x]], s1[[x]], s2[[x]], vs)
+    return float(fit_ratio(cnt[[x]], cov, float(np.prod(vs)))[0])
+
+
+def _greedy_merge(pairs, cnt, s1, s2, parent, vs, thickness_um, max_angle_deg, *, parts):
+    """Greedy merge of touching ``pairs`` (labels), best union first (``parent``, moments updated in place).
+
+    A pair is merged when its groups are parallel and coplanar or two layers of one slab
+    (:func:`coplanar_union_ratio` with ``layers``) and their union fits better than either; without
+    ``parts``, when at least one is no disk (fit ratio > ``SPLIT_FIT_RATIO``) and the union is one (≤
+    ``MERGE_FIT_RATIO``); with ``parts``, when both are no disk, whatever the union. Returns the merges made.
+    """
+    n_merged = 0
+    while True:
+        best = None
+        seen = set()
+        for a, b in pairs:
+            ra_, rb_ = _find(parent, a), _find(parent, b)
+            key = (min(ra_, rb_), max(ra_, rb_))
+            if ra_ == rb_ or key in seen:
+                continue
+            seen.add(key)
+            fa, fb = _ratio_of(cnt, s1, s2, ra_, vs), _ratio_of(cnt, s1, s2, rb_, vs)
+            if (min(fa, fb) if parts else max(fa, fb)) <= SPLIT_FIT_RATIO:
+                continue
+            u = coplanar_union_ratio(cnt, s1, s2, ra_, rb_, vs, thickness_um, max_angle_deg=max_angle_deg,
+                                     layers=True)
+            if u is None or (not parts and u > MERGE_FIT_RATIO) or u >= min(fa, fb):
+                continue
+            if best is None or u < best[0]:
+                best = (u, ra_, rb_)
+        if best is None:
+            return n_merged
+        _, a, b = best
+        keep, gone = (a, b) if cnt[a] >= cnt[b] else (b, a)
+        parent[gone] = keep
+        cnt[keep] += cnt[gone]
+        s1[keep] += s1[gone]
+        s2[keep] += s2[gone]
+        n_merged += 1
+
+
 def merge_fragments(labels, acc, grid, zero, *, voxel_size_um, thickness_um, max_angle_deg):
     """Touching regions that are fragments of one disk become one region (in place); returns the merges made.
 
@@ -392,7 +445,10 @@ def merge_fragments(labels, acc, grid, zero, *, voxel_size_um, thickness_um, max
     parallel and coplanar, or two layers of one slab (:func:`coplanar_union_ratio` with ``layers``: the two
     regions of a platelet split through its thickness), and their union is a disk (ratio ≤
     ``MERGE_FIT_RATIO``) that fits better than either part (two whole disks side by side make a worse one:
-    they stay apart). Greedy, best union first, moments updated after each merge. ``acc``
+    they stay apart). Greedy, best union first, moments updated after each merge. A second pass joins the
+    parts of a platelet cut into three or more, of which no two make a disk: touching groups that are both no
+    disk, coplanar, and whose union fits better than either, whatever the union (greedy again); each group it
+    makes is kept where it is more compact than ``PARTS_FIT_RATIO`` (fit ratio), else undone. ``acc``
     (:class:`tomocompare._regions.MomentAccumulator` of ``labels``) is updated; merged labels are left empty
     (their voxels take the surviving label).
     """
@@ -407,46 +463,21 @@ def merge_fragments(labels, acc, grid, zero, *, voxel_size_um, thickness_um, max
     for col, a, b in ((0, 0, 0), (1, 1, 1), (2, 2, 2), (3, 0, 1), (4, 0, 2), (5, 1, 2)):  # the accumulator's columns
         s2[:, a, b] = s2[:, b, a] = acc.s2[:, col] * vs[a] * vs[b]
     parent = np.arange(n + 1)
-
-    def root(x):
-        while parent[x] != x:
-            x = parent[x]
-        return x
-
-    def ratio_of(x):
-        _, cov = piece_cov(cnt[[x]], s1[[x]], s2[[x]], vs)
-        return float(fit_ratio(cnt[[x]], cov, float(np.prod(vs)))[0])
-
-    n_merged = 0
-    while True:
-        best = None
-        seen = set()
-        for a, b in pairs:
-            ra_, rb_ = root(a), root(b)
-            if ra_ == rb_ or (min(ra_, rb_), max(ra_, rb_)) in seen:
-                continue
-            seen.add((min(ra_, rb_), max(ra_, rb_)))
-            fa, fb = ratio_of(ra_), ratio_of(rb_)
-            if max(fa, fb) <= SPLIT_FIT_RATIO:
-                continue
-            u = coplanar_union_ratio(cnt, s1, s2, ra_, rb_, vs, thickness_um, max_angle_deg=max_angle_deg,
-                                     layers=True)
-            if u is None or u > MERGE_FIT_RATIO or u >= min(fa, fb):
-                continue
-            if best is None or u < best[0]:
-                best = (u, ra_, rb_)
-        if best is None:
-            break
-        _, a, b = best
-        keep, gone = (a, b) if cnt[a] >= cnt[b] else (b, a)
-        parent[gone] = keep
-        cnt[keep] += cnt[gone]
-        s1[keep] += s1[gone]
-        s2[keep] += s2[gone]
-        n_merged += 1
+    n_merged = _greedy_merge(pairs, cnt, s1, s2, parent, vs, thickness_um, max_angle_deg, parts=False)
+    # a platelet cut into three or more parts: no two of them make a disk, all of them do
+    p2, c2, t1, t2 = parent.copy(), cnt.copy(), s1.copy(), s2.copy()
+    if _greedy_merge(pairs, c2, t1, t2, p2, vs, thickness_um, max_angle_deg, parts=True):
+        r1 = np.array([_find(parent, x) for x in range(n + 1)])
+        r2 = np.array([_find(p2, x) for x in range(n + 1)])
+        for r in np.unique(r2[r1 != r2]):  # the groups pass 2 made: kept where they are a disk
+            if _ratio_of(c2, t1, t2, r, vs) <= PARTS_FIT_RATIO:
+                members = np.setdiff1d(np.unique(r1[r2 == r]), [r])
+                parent[members] = r
+                cnt[r], s1[r], s2[r] = c2[r], t1[r], t2[r]
+                n_merged += members.size
     if not n_merged:
         return 0
-    lut = np.array([root(x) for x in range(n + 1)], np.int64)
+    lut = np.array([_find(parent, x) for x in range(n + 1)], np.int64)
     for blk, core in enumerate(grid.cores()):
         if zero[blk]:
             continue

@@ -113,6 +113,38 @@ def test_touching_halves_of_one_disk_are_joined_and_two_whole_disks_are_not(chun
 
 
 
+def test_three_parts_of_one_disk_are_joined_when_no_two_of_them_are_one_and_two_disks_stay_apart():
+    """Two coplanar disks (R 2.5 µm, t 0.5 µm) rim to rim, each cut into three strips (|y| ≤ 0.5 µm between
+    two caps, as crossing neighbours cut a platelet) with a bite of 0.8 µm taken out of each cap's rim (what a
+    neighbour kept). No two strips of a disk make one (fit ratio 1.39 > 1.3), its three do (1.09); the six
+    strips of both disks make none (1.97), and a cap of one disk with the touching cap of the other is worse
+    than either (2.6). Each disk comes back whole, the two disks apart."""
+    from tomocompare._chunked import BlockGrid
+    from tomocompare._pieces import merge_fragments
+    from tomocompare.voxelize import voxelize
+
+    box = (0.0, 6.0, 0.0, 16.0, 0.0, 7.0)
+    table = _platelets([(3.0, 3.5, 3.5, 2.5, 1, 0, 0), (3.0, 3.5 + 5.2, 3.5, 2.5, 1, 0, 0)])
+    disks = np.asarray(voxelize(table, voxel_size=0.1, box_um=box, mode="labels").data)
+    grid_um = np.stack(np.meshgrid(*[(np.arange(n) + 0.5) * 0.1 for n in disks.shape], indexing="ij"), -1)
+    lab = np.zeros(disks.shape, np.uint32)
+    for disk, y_c in ((1, 3.5), (2, 8.7)):
+        y, z = grid_um[..., 1] - y_c, grid_um[..., 2] - 3.5
+        angle = np.degrees(np.arctan2(y, z)) % 360
+        bites = (np.hypot(y, z) > 1.7) & (((angle > 200) & (angle < 280)) | ((angle > 80) & (angle < 160)))
+        on = (disks == disk) & ~bites
+        for k, part in enumerate((y < -0.5, np.abs(y) <= 0.5, y > 0.5)):
+            lab[on & part] = 3 * (disk - 1) + k + 1
+    acc = MomentAccumulator(6).add(lab)
+    grid = BlockGrid(lab.shape, None)
+    n = merge_fragments(lab, acc, grid, np.zeros(grid.n_blocks, bool), voxel_size_um=(0.1, 0.1, 0.1),
+                        thickness_um=T, max_angle_deg=10.0)
+    assert n == 4
+    for disk in (1, 2):
+        kept = np.unique(lab[(disks == disk) & (lab > 0)])
+        assert kept.size == 1 and not np.isin(lab[disks != disk], kept).any()
+
+
 def test_two_layers_of_one_slab_may_be_one_disk_and_two_slabs_face_to_face_may_not():
     # segmented slabs are thinner or thicker than the platelet (the threshold, the blur): here a slab of 0.6 µm
     # for T = 0.5 µm, cut through its middle into two layers of 0.3 µm, as a split through a platelet's thickness
