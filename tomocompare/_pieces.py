@@ -186,24 +186,34 @@ def reclaim_fragments(pieces, region, n, vs, min_piece, slab_um, *, max_angle_de
         g_c, g_n = gc[0], gv[:, 0]
         reach = 2.0 * 2.0 * np.sqrt(max(gw[2], 0.0))  # twice the radius of a disk with this extent
         mine = np.isin(lab, group)
-        d = p_um - g_c
-        near = np.all(np.abs(d) <= reach, axis=1) & ~mine & (lab > 0)
+        # the voxels within reach: a run of the list (C order, z first), then the box
+        z0, z1 = np.searchsorted(idx[0], [(g_c[0] - reach) / vs[0] - 1, (g_c[0] + reach) / vs[0] + 1])
+        near = np.zeros(lab.size, bool)
+        near[z0:z1] = np.all(np.abs(p_um[z0:z1] - g_c) <= reach, axis=1)
+        near &= ~mine & (lab > 0)
         if not near.any():
             continue
-        dn = d[near]
+        dn = p_um[near] - g_c
         own = np.abs(dn @ g_n)
         inplane = np.linalg.norm(dn - np.outer(dn @ g_n, g_n), axis=1)
         other = lab[near]
-        tilted = {int(b): coplanar_union_ratio(g_cnt, g_s1, g_s2, n + 1, int(b), vs, slab_um,
-                                               max_angle_deg=max_angle_deg) is None for b in np.unique(other)}
-        allowed = np.array([tilted[int(b)] for b in other], bool)
+        tilted = np.zeros(n + 1, bool)
+        for b in np.unique(other):
+            tilted[b] = coplanar_union_ratio(g_cnt, g_s1, g_s2, n + 1, int(b), vs, slab_um,
+                                             max_angle_deg=max_angle_deg) is None
+        allowed = tilted[other]
         theirs = np.abs(np.einsum("ij,ij->i", p_um[near] - c[other], nrm[other]))
         take = allowed & (own <= half) & (inplane <= reach) & (own + 0.5 * half <= theirs)
         if not take.any():
             continue
-        moved = np.zeros(region.shape, bool)
-        moved[tuple(a[near][take] for a in idx)] = True
-        members = np.isin(pieces, group)
+        # within the box of the group and the voxels it may take (C order: the region's voxel order)
+        at = np.nonzero(near)[0][take]
+        both = np.concatenate([at, np.nonzero(mine)[0]])
+        lo = [int(a[both].min()) for a in idx]
+        sub = tuple(slice(m, int(a[both].max()) + 1) for m, a in zip(lo, idx))
+        moved = np.zeros(tuple(x.stop - x.start for x in sub), bool)
+        moved[tuple(a[at] - m for a, m in zip(idx, lo))] = True
+        members = np.isin(pieces[sub], group)
         comp, _ = ndi.label(moved | members)
         keep = np.unique(comp[members])
         ok = moved & np.isin(comp, keep[keep > 0])
@@ -215,8 +225,9 @@ def reclaim_fragments(pieces, region, n, vs, min_piece, slab_um, *, max_angle_de
         _, _, thick_f = disk_axes(cnt_f, s1_f, s2_f, vs)
         if fit_ratio(cnt_f[1:], cov_f[1:], float(np.prod(vs)))[0] <= MERGE_FIT_RATIO and \
                 thick_f[1] >= 0.6 * float(slab_um):
-            pieces[ok | members] = group[0]
-            lab = pieces[idx]
+            pieces[sub][ok | members] = group[0]
+            lab[at[ok[tuple(a[at] - m for a, m in zip(idx, lo))]]] = group[0]
+            lab[mine] = group[0]
             merged |= len(group) > 1
     if not merged:
         return pieces, n
