@@ -120,19 +120,13 @@ def _fragment_groups(pieces, frags, cnt, s1, s2, vs, slab_um, max_angle_deg):
     is_frag = np.zeros(cnt.size, bool)
     is_frag[frags] = True
     root = np.arange(cnt.size)
-
-    def find(x):
-        while root[x] != x:
-            x = root[x]
-        return x
-
     for a, b in zip(keys >> 32, keys & 0xFFFFFFFF):
         if is_frag[a] and is_frag[b] and coplanar_union_ratio(cnt, s1, s2, int(a), int(b), vs, slab_um,
                                                                max_angle_deg=max_angle_deg) is not None:
-            root[find(int(a))] = find(int(b))
+            root[_find(root, int(a))] = _find(root, int(b))
     groups = {}
     for f in frags:
-        groups.setdefault(find(int(f)), []).append(int(f))
+        groups.setdefault(_find(root, int(f)), []).append(int(f))
     out = [np.array(g, np.int64) for g in groups.values()]
     return sorted(out, key=lambda g: float(cnt[g].sum()))
 
@@ -154,7 +148,7 @@ def reclaim_fragments(pieces, region, n, vs, min_piece, slab_um, *, max_angle_de
     the voxels move, and the group becomes one piece, only when the group and what it takes are a disk
     (fit ratio ≤ ``MERGE_FIT_RATIO``: no fragment any more) at least 0.6 slab thick (not a face layer of a
     neighbour); else nothing moves and the fragments are dissolved as before. Pieces left empty are
-    dropped (the count shrinks). Cost: one labelling of the region's box per group that takes voxels.
+    dropped (the count shrinks). Cost: one labelling of the group's box per group that takes voxels.
     """
     from scipy import ndimage as ndi
 
