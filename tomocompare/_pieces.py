@@ -114,9 +114,7 @@ def dissolve_fragments(pieces, region, n, vs, min_piece):
 def _fragment_groups(pieces, frags, cnt, s1, s2, vs, slab_um, max_angle_deg):
     """Fragments that touch (6-neighbours) and are parallel and coplanar (:func:`coplanar_union_ratio`), joined
     into groups: a list of label arrays, the smallest group first, every fragment in one."""
-    keys = np.empty(_touching_keys(pieces, True, np.zeros(0, np.int64)), np.int64)
-    _touching_keys(pieces, False, keys)
-    keys = np.unique(keys)
+    keys = _touching_block(np.ascontiguousarray(pieces))
     is_frag = np.zeros(cnt.size, bool)
     is_frag[frags] = True
     root = np.arange(cnt.size)
@@ -205,8 +203,9 @@ def reclaim_fragments(pieces, region, n, vs, min_piece, slab_um, *, max_angle_de
         both = np.concatenate([at, np.nonzero(mine)[0]])
         lo = [int(a[both].min()) for a in idx]
         sub = tuple(slice(m, int(a[both].max()) + 1) for m, a in zip(lo, idx))
+        at_sub = tuple(a[at] - m for a, m in zip(idx, lo))
         moved = np.zeros(tuple(x.stop - x.start for x in sub), bool)
-        moved[tuple(a[at] - m for a, m in zip(idx, lo))] = True
+        moved[at_sub] = True
         members = np.isin(pieces[sub], group)
         comp, _ = ndi.label(moved | members)
         keep = np.unique(comp[members])
@@ -220,17 +219,14 @@ def reclaim_fragments(pieces, region, n, vs, min_piece, slab_um, *, max_angle_de
         if fit_ratio(cnt_f[1:], cov_f[1:], float(np.prod(vs)))[0] <= MERGE_FIT_RATIO and \
                 thick_f[1] >= 0.6 * float(slab_um):
             pieces[sub][ok | members] = group[0]
-            lab[at[ok[tuple(a[at] - m for a, m in zip(idx, lo))]]] = group[0]
+            lab[at[ok[at_sub]]] = group[0]
             lab[mine] = group[0]
             merged |= len(group) > 1
     if not merged:
         return pieces, n
-    sizes = np.bincount(pieces.ravel(), minlength=n + 1)
-    keep = sizes > 0
+    keep = np.bincount(pieces.ravel(), minlength=n + 1) > 0
     keep[0] = False
-    lut = np.zeros(n + 1, np.uint32)
-    lut[keep] = np.arange(1, int(keep.sum()) + 1, dtype=np.uint32)
-    return lut[pieces], int(keep.sum())
+    return keep_pieces(pieces, keep, region, vs)
 
 
 def fill_from_nearest(pieces, region, vs):
@@ -375,6 +371,14 @@ def _touching_keys(lab, count_only, keys):
     return m
 
 
+def _touching_block(lab):
+    """Unique keys min·2³² + max of the pairs of different non-zero labels that are 6-neighbours in ``lab``."""
+    keys = np.empty(_touching_keys(lab, True, np.zeros(0, np.int64)), np.int64)
+    if keys.size:
+        _touching_keys(lab, False, keys)
+    return np.unique(keys)
+
+
 def touching_pairs(labels, grid, zero):
     """Pairs (a < b) of labels that touch (6-neighbours), over the blocks of ``grid`` (cores + 1 voxel, so that
     pairs across block faces are found; ``zero``: blocks that are all background). Returns an (m, 2) int64 array."""
@@ -383,11 +387,7 @@ def touching_pairs(labels, grid, zero):
         if zero[blk]:
             continue
         outer, _ = grid.padded(core, 1)
-        lab = np.ascontiguousarray(labels[outer])
-        keys = np.empty(_touching_keys(lab, True, np.zeros(0, np.int64)), np.int64)
-        if keys.size:
-            _touching_keys(lab, False, keys)
-            found.append(np.unique(keys))
+        found.append(_touching_block(np.ascontiguousarray(labels[outer])))
     keys = np.unique(np.concatenate(found))
     return np.stack([keys >> 32, keys & 0xFFFFFFFF], axis=1).astype(np.int64).reshape(-1, 2)
 
@@ -412,6 +412,8 @@ def _greedy_merge(pairs, cnt, s1, s2, parent, vs, thickness_um, max_angle_deg, *
     ``MERGE_FIT_RATIO``); with ``parts``, when both are no disk, whatever the union. Returns the merges made.
     """
     n_merged = 0
+    _, cov = piece_cov(cnt, s1, s2, vs)
+    ratio = fit_ratio(cnt, cov, float(np.prod(vs)))
     while True:
         best = None
         seen = set()
@@ -421,7 +423,7 @@ def _greedy_merge(pairs, cnt, s1, s2, parent, vs, thickness_um, max_angle_deg, *
             if ra_ == rb_ or key in seen:
                 continue
             seen.add(key)
-            fa, fb = _ratio_of(cnt, s1, s2, ra_, vs), _ratio_of(cnt, s1, s2, rb_, vs)
+            fa, fb = ratio[ra_], ratio[rb_]
             if (min(fa, fb) if parts else max(fa, fb)) <= SPLIT_FIT_RATIO:
                 continue
             u = coplanar_union_ratio(cnt, s1, s2, ra_, rb_, vs, thickness_um, max_angle_deg=max_angle_deg,
@@ -438,6 +440,7 @@ def _greedy_merge(pairs, cnt, s1, s2, parent, vs, thickness_um, max_angle_deg, *
         cnt[keep] += cnt[gone]
         s1[keep] += s1[gone]
         s2[keep] += s2[gone]
+        ratio[keep] = _ratio_of(cnt, s1, s2, keep, vs)
         n_merged += 1
 
 
